@@ -1,0 +1,177 @@
+"""Command-line entry points; `scripts/*.py` only call these, so tests can run them in-process.
+
+Usage errors print one line on stderr (`<prog>: error: <what is wrong>`) and
+exit with status 2, before anything is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+from rlsnac.config import ALGOS, SIMS, NACConfig, SGAConfig, TrainConfig, learner_config
+
+
+class UsageError(Exception):
+    """A bad command line or config value; exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but errors are one line (no usage dump) and exit 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse's name
+        raise UsageError(message)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is negative; expected an integer >= 0")
+    return value
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not finite")
+    return value
+
+
+#: CLI flag -> (config field, the algos it belongs to).
+_HYPER_FLAGS = {
+    "alpha": ("alpha", ("nac", "sga")),
+    "beta": ("beta", ("nac",)),
+    "gamma": ("gamma", ("nac",)),
+    "lam": ("lam", ("nac",)),
+    "delta": ("delta", ("nac",)),
+    "bound": ("bound", ("nac", "sga")),
+    "trace": ("trace", ("sga",)),
+    "baseline_rate": ("baseline_rate", ("sga",)),
+}
+
+
+def train_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="train.py",
+        description="Train RLS-NAC or SGA on the crawling two-link arm (Park, Kim & Kang 2005).",
+    )
+    p.add_argument("--sim", choices=SIMS, default="kinematic", help="simulator (default kinematic)")
+    p.add_argument("--algo", choices=ALGOS, default="nac", help="learner (default nac = RLS-NAC)")
+    p.add_argument("--trials", type=_positive_int, default=10, help="independent trials (10)")
+    p.add_argument("--steps", type=_positive_int, default=20_000, help="steps per trial (20000)")
+    p.add_argument("--seed", type=_nonneg_int, default=0, help="root seed (0)")
+    p.add_argument(
+        "--out", type=Path, default=None, help="run directory (default runs/<time>-<algo>-<sim>)"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
+    p.add_argument("--no-noise", action="store_true", help="motor noise eps = 0")
+    p.add_argument(
+        "--window", type=_positive_int, default=1000, help="final-velocity window (1000)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    nac = NACConfig()
+    sga = SGAConfig()
+    g = p.add_argument_group("RLS-NAC (paper's symbols; defaults are the paper's)")
+    g.add_argument(
+        "--alpha", type=_finite_float, help=f"learning rate (nac {nac.alpha}, sga {sga.alpha})"
+    )
+    g.add_argument("--beta", type=_finite_float, help=f"RLS forgetting factor ({nac.beta})")
+    g.add_argument("--gamma", type=_finite_float, help=f"discount rate ({nac.gamma})")
+    g.add_argument("--lam", type=_finite_float, help=f"trace decay lambda ({nac.lam})")
+    g.add_argument("--delta", type=_finite_float, help=f"M_0 = delta I + ... ({nac.delta})")
+    g.add_argument("--bound", type=_finite_float, help=f"bound M on |theta_i| ({nac.bound})")
+    g = p.add_argument_group("SGA")
+    g.add_argument("--trace", type=_finite_float, help=f"eligibility trace discount ({sga.trace})")
+    g.add_argument(
+        "--baseline-rate", type=_finite_float, help=f"baseline step size rho ({sga.baseline_rate})"
+    )
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    overrides = {}
+    for flag, (name, algos) in _HYPER_FLAGS.items():
+        value = getattr(args, flag)
+        if value is None:
+            continue
+        if args.algo not in algos:
+            raise UsageError(
+                f"--{flag.replace('_', '-')} applies to --algo {'/'.join(algos)}, not {args.algo}"
+            )
+        overrides[name] = value
+    try:
+        learner = learner_config(args.algo, **overrides)
+        return TrainConfig(
+            sim=args.sim,
+            algo=args.algo,
+            trials=args.trials,
+            steps=args.steps,
+            seed=args.seed,
+            noise=not args.no_noise,
+            window=args.window,
+            learner=learner,
+        )
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+
+
+def _default_out(config: TrainConfig) -> Path:
+    return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{config.algo}-{config.sim}"
+
+
+def train_main(argv: list[str] | None = None) -> int:
+    """`scripts/train.py`; returns the exit status."""
+    from rlsnac.train import holds_run, train, write_run
+
+    parser = train_parser()
+    try:
+        args = parser.parse_args(argv)
+        config = config_from_args(args)
+        out = args.out if args.out is not None else _default_out(config)
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"--out {out} exists and is not a directory")
+        if out.is_dir() and holds_run(out) and not args.overwrite:
+            raise UsageError(
+                f"--out {out} already holds a run; pass --overwrite or choose another directory"
+            )
+    except UsageError as err:
+        print(f"{parser.prog}: error: {err}", file=sys.stderr)
+        return 2
+    progress = not args.quiet and sys.stderr.isatty()
+    result = train(config, progress=progress)
+    summary = write_run(result, out)
+    mean, std = summary["final_velocity_mean"], summary["final_velocity_std"]
+    vel = "n/a" if mean is None else f"{mean:.3f}" + ("" if std is None else f" ± {std:.3f}")
+    print(
+        f"{config.algo}/{config.sim}: final velocity {vel} cm/step "
+        f"({summary['trials_ok']}/{config.trials} trials, last {summary['window']} of "
+        f"{config.steps} steps), {summary['wall_time_s']:.1f} s, "
+        f"{summary['steps_per_s']:.0f} trial-steps/s -> {out}"
+    )
+    for ev in summary["events"]:
+        print(
+            f"  trial {ev['trial']} stopped at step {ev['step']}: {ev['message']}", file=sys.stderr
+        )
+    if summary["trials_ok"] == 0:
+        print(f"{parser.prog}: error: all {config.trials} trials failed", file=sys.stderr)
+        return 1
+    return 0

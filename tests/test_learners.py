@@ -1,0 +1,167 @@
+"""Learners: the RLS recursion against a direct solve, gradients, bounds, batching."""
+
+import numpy as np
+import pytest
+
+from rlsnac import policy
+from rlsnac.config import NACConfig, SGAConfig
+from rlsnac.nac import CRITIC_DIM, RLSNAC
+from rlsnac.sga import SGA
+
+
+def _random_stream(rng, n, steps):
+    x = rng.uniform(-1, 1, size=(steps + 1, n, 2))
+    s = np.concatenate([x, np.ones((steps + 1, n, 1))], axis=-1)
+    r = rng.normal(1.0, 2.0, size=(steps, n))
+    u = rng.random((steps, n, 2))
+    return s, r, u
+
+
+@pytest.mark.parametrize("lam,beta", [(0.5, 0.99), (0.9, 0.95), (0.0, 1.0)])
+def test_rls_critic_equals_direct_least_squares(lam, beta):
+    """[v_t; w_t] from eqs. (5)-(6) equals M_t^{-1} b_t built from the same stream."""
+    cfg = NACConfig(alpha=0.05, beta=beta, lam=lam)  # a large alpha so theta really moves
+    rng = np.random.default_rng(42)
+    steps = 300
+    s, r, u = _random_stream(rng, 1, steps)
+    learner = RLSNAC(cfg, 1)
+    m = b = z = None
+    worst = 0.0
+    for t in range(steps):
+        theta_t = learner.theta.copy()
+        a_t = learner.act(s[t], u[t])
+        learner.update(s[t], a_t, r[t], s[t + 1])
+        g = policy.grad_log_prob(theta_t, s[t], a_t)[0]
+        x_t = np.concatenate([s[t][0], g])
+        d_t = np.concatenate([s[t][0] - cfg.gamma * s[t + 1][0], g])
+        if t == 0:
+            z = x_t
+            m = cfg.delta * np.eye(CRITIC_DIM) + np.outer(z, d_t)
+            b = z * r[t][0]
+        else:
+            z = cfg.gamma * cfg.lam * z + x_t
+            m = cfg.beta * m + np.outer(z, d_t)
+            b = cfg.beta * b + z * r[t][0]
+        direct = np.linalg.solve(m, b)
+        rel = np.abs(learner.vw[0] - direct).max() / np.abs(direct).max()
+        worst = max(worst, rel)
+        if t in (0, 1, steps - 1):
+            np.testing.assert_allclose(learner.p[0], np.linalg.inv(m), rtol=1e-6, atol=1e-9)
+    assert worst < 1e-8
+    assert np.abs(learner.theta).max() > 0.1  # the actor really moved along the way
+
+
+def test_first_step_is_paper_initialisation():
+    cfg = NACConfig()
+    rng = np.random.default_rng(0)
+    s, r, u = _random_stream(rng, 1, 1)
+    learner = RLSNAC(cfg, 1)
+    a = learner.act(s[0], u[0])
+    learner.update(s[0], a, r[0], s[1])
+    g = policy.grad_log_prob(np.zeros((1, 2, 3)), s[0], a)[0]
+    z0 = np.concatenate([s[0][0], g])
+    d0 = np.concatenate([s[0][0] - cfg.gamma * s[1][0], g])
+    m0 = cfg.delta * np.eye(9) + np.outer(z0, d0)
+    np.testing.assert_allclose(learner.vw[0], np.linalg.solve(m0, z0 * r[0][0]), rtol=1e-12)
+    np.testing.assert_allclose(learner.theta.reshape(6), cfg.alpha * learner.vw[0, 3:], rtol=1e-12)
+
+
+def test_grad_log_prob_equals_finite_differences():
+    rng = np.random.default_rng(3)
+    n = 8
+    theta = rng.normal(0, 2, size=(n, 2, 3))
+    s = np.concatenate([rng.uniform(-1, 1, (n, 2)), np.ones((n, 1))], axis=1)
+    a = rng.choice([-1.0, 1.0], size=(n, 2))
+    g = policy.grad_log_prob(theta, s, a)
+    h = 1e-6
+    fd = np.zeros_like(g)
+    for i in range(6):
+        e = np.zeros(6)
+        e[i] = h
+        e = e.reshape(2, 3)
+        fd[:, i] = (policy.log_prob(theta + e, s, a) - policy.log_prob(theta - e, s, a)) / (2 * h)
+    np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8)
+
+
+def test_policy_is_numerically_safe_at_huge_logits():
+    theta = np.full((1, 2, 3), 1e6)
+    s = np.array([[1.0, -1.0, 1.0]])
+    with np.errstate(all="raise"):
+        p = policy.prob_plus(theta, s)
+        g = policy.grad_log_prob(theta, s, np.array([[1.0, -1.0]]))
+    assert np.all(np.isfinite(p)) and np.all(np.isfinite(g))
+
+
+def test_sampling_frequency_matches_probability():
+    theta = np.tile(np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -2.0]]), (20000, 1, 1))
+    s = np.tile([0.3, -0.2, 1.0], (20000, 1))
+    a = policy.sample(theta, s, np.random.default_rng(0).random((20000, 2)))
+    freq = (a == 1).mean(axis=0)
+    np.testing.assert_allclose(freq, policy.sigmoid(np.array([1.0, -2.0])), atol=0.01)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: RLSNAC(NACConfig(alpha=50.0, bound=2.0), 3),
+        lambda: SGA(SGAConfig(alpha=50.0, bound=2.0), 3),
+    ],
+)
+def test_theta_stays_within_bound(make):
+    learner = make()
+    rng = np.random.default_rng(1)
+    s, r, u = _random_stream(rng, 3, 200)
+    hit = False
+    for t in range(200):
+        a = learner.act(s[t], u[t])
+        learner.update(s[t], a, 10 * r[t], s[t + 1])
+        assert np.abs(learner.theta).max() <= 2.0
+        hit |= bool(np.isclose(np.abs(learner.theta).max(), 2.0))
+    assert hit  # the bound was actually reached, so clipping was exercised
+
+
+@pytest.mark.parametrize("cls,cfg", [(RLSNAC, NACConfig(alpha=0.01)), (SGA, SGAConfig())])
+def test_vectorized_learner_equals_single(cls, cfg):
+    rng = np.random.default_rng(9)
+    n, steps = 5, 150
+    s, r, u = _random_stream(rng, n, steps)
+    batch = cls(cfg, n)
+    singles = [cls(cfg, 1) for _ in range(n)]
+    for t in range(steps):
+        a = batch.act(s[t], u[t])
+        batch.update(s[t], a, r[t], s[t + 1])
+        for k, one in enumerate(singles):
+            a_k = one.act(s[t][k : k + 1], u[t][k : k + 1])
+            np.testing.assert_array_equal(a_k, a[k : k + 1])
+            one.update(s[t][k : k + 1], a_k, r[t][k : k + 1], s[t + 1][k : k + 1])
+    for k, one in enumerate(singles):
+        np.testing.assert_array_equal(one.theta[0], batch.theta[k])
+
+
+def test_sga_update_by_hand():
+    cfg = SGAConfig(alpha=0.1, trace=0.5, baseline_rate=0.2)
+    learner = SGA(cfg, 1)
+    s = np.array([[0.5, -0.5, 1.0]])
+    a = np.array([[1.0, -1.0]])
+    learner.update(s, a, np.array([2.0]), s)
+    e0 = policy.grad_log_prob(np.zeros((1, 2, 3)), s, a)[0]
+    np.testing.assert_allclose(learner.theta.reshape(6), 0.1 * 2.0 * e0)
+    assert learner.baseline[0] == pytest.approx(0.4)
+    theta1 = learner.theta.copy()
+    learner.update(s, a, np.array([1.0]), s)
+    e1 = policy.grad_log_prob(theta1, s, a)[0]
+    np.testing.assert_allclose(
+        learner.theta.reshape(6), theta1.reshape(6) + 0.1 * (1.0 - 0.4) * (e1 + 0.5 * e0)
+    )
+
+
+def test_inactive_rows_are_frozen():
+    learner = RLSNAC(NACConfig(alpha=0.1), 2)
+    rng = np.random.default_rng(2)
+    s, r, u = _random_stream(rng, 2, 3)
+    learner.update(s[0], learner.act(s[0], u[0]), r[0], s[1])
+    frozen = learner.get_state()
+    learner.update(s[1], learner.act(s[1], u[1]), r[1], s[2], active=np.array([True, False]))
+    np.testing.assert_array_equal(learner.theta[1], frozen["theta"][1])
+    np.testing.assert_array_equal(learner.p[1], frozen["p"][1])
+    assert not np.array_equal(learner.theta[0], frozen["theta"][0])

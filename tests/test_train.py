@@ -1,0 +1,106 @@
+"""Training loop and the train.py CLI, run in-process."""
+
+import json
+
+import numpy as np
+import pytest
+
+from rlsnac.cli import train_main
+from rlsnac.config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.train import final_velocity, load_policy, train
+
+
+def test_same_seed_identical_and_different_seed_different():
+    cfg = TrainConfig(trials=3, steps=400, seed=5)
+    a, b = train(cfg), train(cfg)
+    np.testing.assert_array_equal(a.rewards, b.rewards)
+    np.testing.assert_array_equal(a.theta, b.theta)
+    c = train(TrainConfig(trials=3, steps=400, seed=6))
+    assert not np.array_equal(a.rewards, c.rewards)
+
+
+def test_trial_results_do_not_depend_on_number_of_trials():
+    few = train(TrainConfig(trials=2, steps=300, seed=1))
+    many = train(TrainConfig(trials=5, steps=300, seed=1))
+    np.testing.assert_array_equal(few.rewards, many.rewards[:2])
+
+
+@pytest.mark.parametrize(
+    "algo,learner", [("nac", NACConfig()), ("sga", SGAConfig())], ids=["nac", "sga"]
+)
+def test_short_learning_run_improves_velocity(algo, learner):
+    res = train(TrainConfig(algo=algo, trials=5, steps=5000, seed=0, learner=learner))
+    early = res.rewards[:, :500].mean()
+    late = final_velocity(res.rewards, 1000).mean()
+    assert late > early + 0.2, (early, late)
+
+
+def test_cli_writes_result_files(tmp_path, capsys):
+    out = tmp_path / "run"
+    status = train_main(
+        ["--trials", "3", "--steps", "1500", "--seed", "2", "--out", str(out), "--lam", "0.9"]
+    )
+    assert status == 0
+    rewards = np.load(out / "rewards.npy")
+    assert rewards.shape == (3, 1500) and rewards.dtype == np.float64
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("final_velocity", "final_velocity_mean", "final_velocity_std", "events"):
+        assert key in summary
+    np.testing.assert_allclose(summary["final_velocity"], rewards[:, -1000:].mean(axis=1))
+    assert summary["final_velocity_mean"] == pytest.approx(rewards[:, -1000:].mean())
+    config = json.loads((out / "config.json").read_text())
+    assert config["config"]["learner"]["lam"] == 0.9
+    assert config["config"]["seed"] == 2
+    assert config["versions"]["mujoco"] and config["versions"]["numpy"]
+    with np.load(out / "policy.npz") as pol:
+        assert pol["theta"].shape == (3, 2, 3)
+        assert str(pol["algo"]) == "nac"
+    np.testing.assert_array_equal(load_policy(out, 1), np.load(out / "policy.npz")["theta"][1])
+    line = capsys.readouterr().out.strip()
+    assert "final velocity" in line and f"{summary['final_velocity_mean']:.3f}" in line
+    assert not list(out.glob(".*.tmp"))  # no temp files left behind
+
+
+def test_cli_result_equals_library_result(tmp_path):
+    out = tmp_path / "sga"
+    assert train_main(["--algo", "sga", "--trials", "2", "--steps", "300", "--out", str(out)]) == 0
+    lib = train(TrainConfig(algo="sga", trials=2, steps=300, learner=SGAConfig()))
+    np.testing.assert_array_equal(np.load(out / "rewards.npy"), lib.rewards)
+
+
+def test_cli_refuses_to_overwrite_a_run(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert train_main(["--trials", "1", "--steps", "50", "--out", str(out)]) == 0
+    before = (out / "rewards.npy").read_bytes()
+    assert train_main(["--trials", "1", "--steps", "60", "--out", str(out)]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    assert (out / "rewards.npy").read_bytes() == before
+    assert train_main(["--trials", "1", "--steps", "60", "--out", str(out), "--overwrite"]) == 0
+    assert np.load(out / "rewards.npy").shape == (1, 60)
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["--sim", "bullet"], "bullet"),
+        (["--algo", "ppo"], "ppo"),
+        (["--trials", "0"], "'0'"),
+        (["--steps", "-5"], "'-5'"),
+        (["--steps", "1.5"], "'1.5'"),
+        (["--alpha", "-1"], "alpha=-1.0"),
+        (["--beta", "1.5"], "beta=1.5"),
+        (["--gamma", "1"], "gamma=1.0"),
+        (["--lam", "nan"], "'nan'"),
+        (["--delta", "0"], "delta=0.0"),
+        (["--bound", "-3"], "bound=-3.0"),
+        (["--algo", "sga", "--lam", "0.9"], "--lam"),
+        (["--trace", "0.5"], "--trace"),
+        (["--seed", "-1"], "'-1'"),
+    ],
+)
+def test_cli_bad_input_is_one_line_exit_2(argv, needle, tmp_path, capsys):
+    status = train_main([*argv, "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err.strip()
+    assert status == 2
+    assert len(err.splitlines()) == 1 and needle in err, err
+    assert not (tmp_path / "x").exists()
