@@ -72,11 +72,11 @@ class SGAConfig:
     reinforcement baseline. Defaults chosen by the sweep in README.md
     ("Choosing SGA's defaults")."""
 
-    alpha: float = 0.01
+    alpha: float = 0.02
     """Learning rate alpha_s: theta <- theta + alpha_s (r_t - b_t) D_t. Must be > 0."""
-    trace: float = 0.9
+    trace: float = 0.95
     """Eligibility-trace discount gamma_e in D_t = e_t + gamma_e D_{t-1}, in [0, 1)."""
-    baseline_rate: float = 0.01
+    baseline_rate: float = 0.003
     """Step size rho of the baseline b_t <- b_{t-1} + rho (r_t - b_{t-1}), in (0, 1]."""
     bound: float = 100.0
     """Bound M on the magnitude of each actor parameter, > 0 (as for RLS-NAC)."""
