@@ -69,23 +69,40 @@ _HYPER_FLAGS = {
 }
 
 
+#: Flags that define the experiment: refused together with --resume.
+_EXPERIMENT_FLAGS = ("sim", "algo", "trials", "steps", "seed", "no_noise", "window", *_HYPER_FLAGS)
+
+
 def train_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="train.py",
         description="Train RLS-NAC or SGA on the crawling two-link arm (Park, Kim & Kang 2005).",
     )
-    p.add_argument("--sim", choices=SIMS, default="kinematic", help="simulator (default kinematic)")
-    p.add_argument("--algo", choices=ALGOS, default="nac", help="learner (default nac = RLS-NAC)")
-    p.add_argument("--trials", type=_positive_int, default=10, help="independent trials (10)")
-    p.add_argument("--steps", type=_positive_int, default=20_000, help="steps per trial (20000)")
-    p.add_argument("--seed", type=_nonneg_int, default=0, help="root seed (0)")
+    # Experiment flags default to None so that --resume can tell which were given.
+    p.add_argument("--sim", choices=SIMS, help="simulator (default kinematic)")
+    p.add_argument("--algo", choices=ALGOS, help="learner (default nac = RLS-NAC)")
+    p.add_argument("--trials", type=_positive_int, help="independent trials (10)")
+    p.add_argument("--steps", type=_positive_int, help="steps per trial (20000)")
+    p.add_argument("--seed", type=_nonneg_int, help="root seed (0)")
+    p.add_argument("--no-noise", action="store_true", default=None, help="motor noise eps = 0")
+    p.add_argument("--window", type=_positive_int, help="final-velocity window, steps (1000)")
     p.add_argument(
         "--out", type=Path, default=None, help="run directory (default runs/<time>-<algo>-<sim>)"
     )
     p.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
-    p.add_argument("--no-noise", action="store_true", help="motor noise eps = 0")
     p.add_argument(
-        "--window", type=_positive_int, default=1000, help="final-velocity window (1000)"
+        "--resume", type=Path, metavar="DIR", help="continue the run in DIR from its checkpoints"
+    )
+    p.add_argument(
+        "--workers",
+        type=_positive_int,
+        help="processes for MuJoCo trials (default: all cores); results do not depend on it",
+    )
+    p.add_argument(
+        "--checkpoint-every",
+        type=_nonneg_int,
+        default=1000,
+        help="steps between checkpoints (1000; 0 = only at the end and on Ctrl-C)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     nac = NACConfig()
@@ -108,26 +125,33 @@ def train_parser() -> argparse.ArgumentParser:
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    default = TrainConfig()
+    algo = args.algo or default.algo
     overrides = {}
     for flag, (name, algos) in _HYPER_FLAGS.items():
         value = getattr(args, flag)
         if value is None:
             continue
-        if args.algo not in algos:
+        if algo not in algos:
             raise UsageError(
-                f"--{flag.replace('_', '-')} applies to --algo {'/'.join(algos)}, not {args.algo}"
+                f"--{flag.replace('_', '-')} applies to --algo {'/'.join(algos)}, not {algo}"
             )
         overrides[name] = value
+
+    def pick(name):
+        value = getattr(args, name)
+        return getattr(default, name) if value is None else value
+
     try:
-        learner = learner_config(args.algo, **overrides)
+        learner = learner_config(algo, **overrides)
         return TrainConfig(
-            sim=args.sim,
-            algo=args.algo,
-            trials=args.trials,
-            steps=args.steps,
-            seed=args.seed,
+            sim=pick("sim"),
+            algo=algo,
+            trials=pick("trials"),
+            steps=pick("steps"),
+            seed=pick("seed"),
             noise=not args.no_noise,
-            window=args.window,
+            window=pick("window"),
             learner=learner,
         )
     except ValueError as err:
@@ -138,31 +162,80 @@ def _default_out(config: TrainConfig) -> Path:
     return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{config.algo}-{config.sim}"
 
 
+def _resume_target(args: argparse.Namespace):
+    from rlsnac.train import load_config
+
+    given = [f for f in _EXPERIMENT_FLAGS if getattr(args, f) not in (None, False)]
+    if given:
+        flags = ", ".join("--" + f.replace("_", "-") for f in given)
+        raise UsageError(f"{flags} would change the experiment; --resume uses the saved config")
+    if args.out is not None and args.out != args.resume:
+        raise UsageError(
+            f"--out {args.out} differs from --resume {args.resume}; give only --resume"
+        )
+    if args.overwrite:
+        raise UsageError("--overwrite and --resume exclude each other")
+    if not args.resume.is_dir():
+        raise UsageError(f"--resume {args.resume} is not a directory")
+    try:
+        return load_config(args.resume), args.resume
+    except ValueError as err:
+        raise UsageError(f"--resume {args.resume}: {err}") from None
+
+
 def train_main(argv: list[str] | None = None) -> int:
     """`scripts/train.py`; returns the exit status."""
-    from rlsnac.train import holds_run, train, write_run
+    from rlsnac.train import Interrupted, holds_run, start_run, train, write_run
 
     parser = train_parser()
     try:
         args = parser.parse_args(argv)
-        config = config_from_args(args)
-        out = args.out if args.out is not None else _default_out(config)
-        if out.exists() and not out.is_dir():
-            raise UsageError(f"--out {out} exists and is not a directory")
-        if out.is_dir() and holds_run(out) and not args.overwrite:
-            raise UsageError(
-                f"--out {out} already holds a run; pass --overwrite or choose another directory"
-            )
+        if args.resume is not None:
+            config, out = _resume_target(args)
+        else:
+            config = config_from_args(args)
+            out = args.out if args.out is not None else _default_out(config)
+            if out.exists() and not out.is_dir():
+                raise UsageError(f"--out {out} exists and is not a directory")
+            if out.is_dir() and holds_run(out) and not args.overwrite:
+                raise UsageError(
+                    f"--out {out} already holds a run; pass --overwrite, --resume {out}, "
+                    "or choose another directory"
+                )
     except UsageError as err:
         print(f"{parser.prog}: error: {err}", file=sys.stderr)
         return 2
+    if args.resume is not None and (out / "summary.json").exists():
+        print(f"{out}: the run is already complete (summary.json exists); nothing to do")
+        return 0
+    if args.resume is None:
+        if args.overwrite and out.is_dir():
+            _clear_run(out)
+        start_run(config, out)
     progress = not args.quiet and sys.stderr.isatty()
-    result = train(config, progress=progress)
+    try:
+        result = train(
+            config,
+            progress=progress,
+            workers=args.workers,
+            run_dir=out,
+            checkpoint_every=args.checkpoint_every,
+            resume=args.resume is not None,
+        )
+    except Interrupted as stop:
+        print(
+            f"{parser.prog}: interrupted at step {stop.step} of {config.steps}; checkpoints are in "
+            f"{out / 'checkpoints'}. Resume with: python scripts/train.py --resume {out}",
+            file=sys.stderr,
+        )
+        return 130
     summary = write_run(result, out)
     mean, std = summary["final_velocity_mean"], summary["final_velocity_std"]
     vel = "n/a" if mean is None else f"{mean:.3f}" + ("" if std is None else f" ± {std:.3f}")
+    frac = summary.get("final_velocity_fraction_of_limit")
+    frac = "" if frac is None else f" ({100 * frac:.0f}% of the limit)"
     print(
-        f"{config.algo}/{config.sim}: final velocity {vel} cm/step "
+        f"{config.algo}/{config.sim}: final velocity {vel} cm/step{frac} "
         f"({summary['trials_ok']}/{config.trials} trials, last {summary['window']} of "
         f"{config.steps} steps), {summary['wall_time_s']:.1f} s, "
         f"{summary['steps_per_s']:.0f} trial-steps/s -> {out}"
@@ -175,3 +248,15 @@ def train_main(argv: list[str] | None = None) -> int:
         print(f"{parser.prog}: error: all {config.trials} trials failed", file=sys.stderr)
         return 1
     return 0
+
+
+def _clear_run(out: Path) -> None:
+    """--overwrite: remove the old run's files (only ours), so no stale checkpoint is resumed."""
+    from rlsnac.train import CHECKPOINT_DIR, RESULT_FILES
+
+    for name in RESULT_FILES:
+        (out / name).unlink(missing_ok=True)
+    ck = out / CHECKPOINT_DIR
+    if ck.is_dir():
+        for f in ck.glob("unit-*.pkl"):
+            f.unlink()

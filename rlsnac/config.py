@@ -109,6 +109,10 @@ class TrainConfig:
     """Motor noise eps ~ U[-4, 4] deg; False sets eps = 0."""
     window: int = 1000
     """Trailing window (steps) for final_velocity (mean reward over the last `window` steps)."""
+    max_abs_state: float = 1e100
+    """Numerical guard: a trial whose learner state (theta, critic, P or trace) has an
+    entry larger than this in magnitude, or a non-finite one, stops at that step and
+    the event is recorded. With the paper's parameters |P| stays below ~1e6."""
     learner: LearnerConfig = field(default_factory=NACConfig)
     """The learner's hyperparameters; its type must match `algo`."""
 
@@ -122,6 +126,7 @@ class TrainConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed={self.seed!r} is not a non-negative integer")
         _positive_int("window", self.window)
+        _positive("max_abs_state", self.max_abs_state)
         expected = NACConfig if self.algo == "nac" else SGAConfig
         if not isinstance(self.learner, expected):
             raise ValueError(

@@ -77,6 +77,16 @@ def rls_update(
     return p_t, vw_t
 
 
+def rows_within(limit: float, *arrays: np.ndarray) -> np.ndarray:
+    """(N,) bool: row n of every array is finite and bounded by `limit` in magnitude."""
+    ok = None
+    for x in arrays:
+        # NaN compares False and inf exceeds any finite limit: one test covers both.
+        row = (np.abs(x) <= limit).reshape(x.shape[0], -1).all(axis=1)
+        ok = row if ok is None else ok & row
+    return ok
+
+
 class RLSNAC:
     """N independent RLS-NAC learners (see the module docstring)."""
 
@@ -118,7 +128,7 @@ class RLSNAC:
         else:
             z_t = cfg.gamma * cfg.lam * self.z + x_t
             beta = cfg.beta
-        # Overflow here is caught by the trainer's finite() check at this very
+        # Overflow here is caught by the trainer's healthy() check at this very
         # step and recorded; numpy's own warning would only be noise.
         with np.errstate(over="ignore", invalid="ignore"):
             p_t, vw_t = rls_update(self.p, self.vw, z_t, d_t, np.asarray(r_t, np.float64), beta)
@@ -135,13 +145,9 @@ class RLSNAC:
         self.z, self.p, self.vw, self.theta = z_t, p_t, vw_t, theta
         self.t += 1
 
-    def finite(self) -> np.ndarray:
-        """(N,) bool: the trial's learner state is all finite."""
-        return (
-            np.isfinite(self.theta).all(axis=(1, 2))
-            & np.isfinite(self.p).all(axis=(1, 2))
-            & np.isfinite(self.vw).all(axis=1)
-        )
+    def healthy(self, limit: float) -> np.ndarray:
+        """(N,) bool: every entry of the trial's learner state is finite and <= limit in size."""
+        return rows_within(limit, self.theta, self.p, self.vw, self.z)
 
     def get_state(self) -> dict[str, np.ndarray]:
         return {

@@ -19,6 +19,7 @@ import numpy as np
 
 from rlsnac import policy
 from rlsnac.config import SGAConfig
+from rlsnac.nac import rows_within
 from rlsnac.spec import NUM_JOINTS, STATE_DIM
 
 
@@ -73,12 +74,9 @@ class SGA:
         self.trace, self.theta, self.baseline = trace_t, theta, baseline
         self.t += 1
 
-    def finite(self) -> np.ndarray:
-        return (
-            np.isfinite(self.theta).all(axis=(1, 2))
-            & np.isfinite(self.trace).all(axis=1)
-            & np.isfinite(self.baseline)
-        )
+    def healthy(self, limit: float) -> np.ndarray:
+        """(N,) bool: every entry of the trial's learner state is finite and <= limit in size."""
+        return rows_within(limit, self.theta, self.trace, self.baseline)
 
     def get_state(self) -> dict[str, np.ndarray]:
         return {

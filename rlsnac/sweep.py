@@ -51,7 +51,9 @@ def _run_one(args: tuple[TrainConfig, tuple[str, ...]]) -> dict:
     row.update(
         final_velocity_mean=float(ok.mean()) if ok.size else float("nan"),
         final_velocity_std=float(ok.std(ddof=1)) if ok.size > 1 else float("nan"),
-        final_velocity_sem=float(ok.std(ddof=1) / np.sqrt(ok.size)) if ok.size > 1 else float("nan"),
+        final_velocity_sem=float(ok.std(ddof=1) / np.sqrt(ok.size))
+        if ok.size > 1
+        else float("nan"),
         trials_ok=int(ok.size),
         trials=config.trials,
         mean_velocity=float(np.nanmean(res.rewards)),

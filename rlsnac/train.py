@@ -3,26 +3,44 @@
     result = train(TrainConfig(sim="kinematic", algo="nac", trials=10, steps=20_000))
     write_run(result, "runs/nac")
 
-Each step t, for all trials at once:
+Each step t, for all trials of a *unit* at once:
 
     a_t ~ pi_theta_t(. | s_t)
     r_t, s_{t+1} = sim.step(a_t)
     learner.update(s_t, a_t, r_t, s_{t+1})
 
-A trial whose simulator fails (MuJoCo warning or PhysicsError) or whose
-learner state turns non-finite stops there: its rewards are NaN from that step
-on, the event (trial, step, what, message) goes into `summary.json`, and the
-other trials go on.
+Units. Trials are independent, and each trial's numbers do not depend on
+which other trials share its arrays (tested), so the trainer may group them
+freely: the kinematic simulator runs all trials as one vectorized unit in one
+process; MuJoCo runs one unit per trial, spread over `workers` processes.
+Results are bit-identical whatever the number of workers.
+
+Checkpoints. Every `checkpoint_every` steps, each unit atomically writes
+everything needed to continue exactly (learner, simulator and RNG states, the
+rewards so far) to `<run>/checkpoints/unit-XXX.pkl`; `train(..., resume=True)`
+continues each unit from its own checkpoint, so a run killed at any moment
+and resumed gives the same rewards as an uninterrupted one. A stop request
+(SIGINT) is honoured at a step boundary: each unit checkpoints and returns.
+
+Guards. A trial whose simulator fails (MuJoCo warning or PhysicsError) or
+whose learner state turns non-finite or larger than `max_abs_state` stops at
+that step: its rewards are NaN from then on, the event (trial, step, what,
+message) goes into `summary.json`, and the other trials go on.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import multiprocessing as mp
+import os
+import pickle
 import platform
+import signal
 import subprocess
 import sys
 import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
@@ -30,12 +48,24 @@ import numpy as np
 from rlsnac import spec
 from rlsnac.config import NACConfig, TrainConfig
 from rlsnac.envs import make_batch
-from rlsnac.io import write_json_atomic, write_npy_atomic, write_npz_atomic
+from rlsnac.io import write_bytes_atomic, write_json_atomic, write_npy_atomic, write_npz_atomic
 from rlsnac.nac import RLSNAC
 from rlsnac.rng import BlockUniform, trial_seeds
 from rlsnac.sga import SGA
 
 RESULT_FILES = ("config.json", "rewards.npy", "summary.json", "policy.npz")
+CHECKPOINT_DIR = "checkpoints"
+_CKPT_VERSION = 1
+#: How often (steps) a unit looks at the stop flag and reports progress.
+_POLL = 64
+
+
+class Interrupted(Exception):
+    """Training stopped on request (SIGINT) after writing checkpoints."""
+
+    def __init__(self, step: int):
+        super().__init__(f"interrupted at step {step}")
+        self.step = step
 
 
 @dataclasses.dataclass
@@ -46,66 +76,312 @@ class TrainResult:
     theta: np.ndarray
     """(trials, 2, 3) final policy parameters."""
     learner_state: dict
+    """Final learner state per unit, keyed by the unit's first trial."""
     events: list[dict]
     wall_time_s: float
+    workers: int = 1
 
 
-def make_learner(config: TrainConfig) -> RLSNAC | SGA:
+def make_learner(config: TrainConfig, num_trials: int | None = None) -> RLSNAC | SGA:
+    n = config.trials if num_trials is None else num_trials
     if config.algo == "nac":
-        return RLSNAC(config.learner, config.trials)
-    return SGA(config.learner, config.trials)
+        return RLSNAC(config.learner, n)
+    return SGA(config.learner, n)
 
 
-def train(config: TrainConfig, progress: bool = False) -> TrainResult:
-    """Runs the experiment `config` and returns its rewards and final state."""
+def units_for(config: TrainConfig) -> list[list[int]]:
+    """How trials are grouped: one vectorized unit (kinematic) or one per trial (MuJoCo)."""
+    if config.sim == "kinematic":
+        return [list(range(config.trials))]
+    return [[k] for k in range(config.trials)]
+
+
+@dataclasses.dataclass
+class _Job:
+    config: TrainConfig
+    trial_ids: list[int]
+    checkpoint: str | None
+    checkpoint_every: int
+    resume: bool
+
+
+# Per-process plumbing for units run in a pool: a shared progress counter per
+# unit and a shared stop flag set by the parent on SIGINT.
+_progress = None
+_stop = None
+
+
+def _init_worker(progress, stop) -> None:
+    global _progress, _stop
+    # The parent turns Ctrl-C into the stop flag; a worker must not die half-way
+    # through a step (its last checkpoint would still be fine, but this is cleaner).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _progress, _stop = progress, stop
+
+
+class _LocalStop:
+    """Stop flag for units run in this process: set by a SIGINT handler."""
+
+    def __init__(self):
+        self.flag = False
+
+    def is_set(self) -> bool:
+        return self.flag
+
+
+def _save_unit(path: str, state: dict) -> None:
+    write_bytes_atomic(path, pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL), fsync=False)
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    try:
+        with open(path, "rb") as f:
+            state = pickle.load(f)
+    except (OSError, pickle.UnpicklingError, EOFError) as err:
+        raise ValueError(f"checkpoint {path} cannot be read: {err}") from None
+    if not isinstance(state, dict) or state.get("version") != _CKPT_VERSION:
+        raise ValueError(f"checkpoint {path} is not a version-{_CKPT_VERSION} rlsnac checkpoint")
+    return state
+
+
+def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> dict:
+    """Runs (or continues) one unit to the end, or until `stop` is set.
+
+    Progress (steps done) goes to `on_progress(unit_index, t)` when given, else
+    to the pool's shared counters.
+    """
+    config, ids = job.config, job.trial_ids
+    stop = stop if stop is not None else _stop
     seeds = trial_seeds(config.seed, config.trials)
-    sim = make_batch(config.sim, [env for env, _ in seeds], noise=config.noise)
-    learner = make_learner(config)
-    uniforms = BlockUniform([pol for _, pol in seeds], (spec.NUM_JOINTS,))
-    n, steps = config.trials, config.steps
+    sim = make_batch(config.sim, [seeds[k][0] for k in ids], noise=config.noise)
+    learner = make_learner(config, len(ids))
+    uniforms = BlockUniform([seeds[k][1] for k in ids], (spec.NUM_JOINTS,))
+    n, steps = len(ids), config.steps
     rewards = np.full((n, steps), np.nan)
-    events = sim.events  # the simulator appends its own failures here
     active = np.ones(n, dtype=bool)
+    events: list[dict] = []
+    t0 = 0
 
+    def state_at(t: int) -> dict:
+        return {
+            "version": _CKPT_VERSION,
+            "config": config.to_dict(),
+            "trial_ids": list(ids),
+            "t": t,
+            "rewards": rewards[:, :t].copy(),
+            "active": active.copy(),
+            "events": list(events),
+            "learner": learner.get_state(),
+            "sim": sim.get_state(),
+            "uniforms": uniforms.get_state(),
+        }
+
+    if job.resume and job.checkpoint and os.path.exists(job.checkpoint):
+        ck = load_checkpoint(job.checkpoint)
+        if ck["config"] != config.to_dict() or ck["trial_ids"] != list(ids):
+            raise ValueError(
+                f"checkpoint {job.checkpoint} belongs to another experiment or trial grouping"
+            )
+        t0 = int(ck["t"])
+        rewards[:, :t0] = ck["rewards"]
+        active[:] = ck["active"]
+        events = list(ck["events"])
+        learner.set_state(ck["learner"])
+        sim.set_state(ck["sim"])
+        uniforms.set_state(ck["uniforms"])
+    sim.alive &= active
+
+    def report(t: int) -> None:
+        if on_progress is not None:
+            on_progress(unit_index, t)
+        elif _progress is not None:
+            _progress[unit_index] = t
+
+    interrupted = False
+    s_t = spec.features(sim.observe())
+    for t in range(t0, steps):
+        if t % _POLL == 0:
+            report(t)
+            if stop is not None and stop.is_set() and t > t0:
+                interrupted = True
+                break
+        if job.checkpoint and job.checkpoint_every and t > t0 and t % job.checkpoint_every == 0:
+            _save_unit(job.checkpoint, state_at(t))
+        a_t = learner.act(s_t, uniforms.next())
+        r_t = sim.step(a_t, t)
+        s_tp1 = spec.features(sim.observe())
+        for ev in sim.events:
+            events.append({**ev, "trial": ids[ev["trial"]]})
+        sim.events.clear()
+        active &= sim.alive
+        learner.update(s_t, a_t, np.where(active, r_t, 0.0), s_tp1, active=active)
+        broken = active & ~learner.healthy(config.max_abs_state)
+        for k in np.flatnonzero(broken):
+            events.append(
+                {
+                    "trial": ids[k],
+                    "step": t,
+                    "what": "learner",
+                    "message": (
+                        f"learner state of trial {ids[k]} became non-finite or exceeded "
+                        f"{config.max_abs_state:g} in magnitude at step {t}; trial stopped"
+                    ),
+                }
+            )
+        rewards[:, t] = np.where(active, r_t, np.nan)
+        active &= ~broken
+        sim.alive &= active
+        s_t = s_tp1
+    else:
+        t = steps
+    report(t)
+    if job.checkpoint:
+        _save_unit(job.checkpoint, state_at(t))
+    return {
+        "trial_ids": list(ids),
+        "t": t,
+        "interrupted": interrupted,
+        "rewards": rewards,
+        "theta": learner.theta.copy(),
+        "learner": learner.get_state(),
+        "events": events,
+    }
+
+
+def _checkpoint_path(run_dir: Path | None, unit_index: int) -> str | None:
+    if run_dir is None:
+        return None
+    return str(Path(run_dir) / CHECKPOINT_DIR / f"unit-{unit_index:03d}.pkl")
+
+
+def train(
+    config: TrainConfig,
+    progress: bool = False,
+    workers: int | None = None,
+    run_dir: str | Path | None = None,
+    checkpoint_every: int = 0,
+    resume: bool = False,
+) -> TrainResult:
+    """Runs the experiment `config` and returns its rewards and final state.
+
+    Args:
+      progress: show a tqdm bar on stderr.
+      workers: processes for MuJoCo units (default: all cores; 1 = in this process).
+      run_dir: where checkpoints go (`<run_dir>/checkpoints/`); None = no checkpoints.
+      checkpoint_every: steps between checkpoints (0 = only at the end or on a stop).
+      resume: continue each unit from its checkpoint in `run_dir`, if there is one.
+
+    Raises:
+      Interrupted: on SIGINT, after every unit wrote a checkpoint (needs `run_dir`
+        to be resumable).
+    """
+    if workers is not None and (isinstance(workers, bool) or int(workers) < 1):
+        raise ValueError(f"workers={workers!r} is not a positive integer")
+    if isinstance(checkpoint_every, bool) or int(checkpoint_every) < 0:
+        raise ValueError(f"checkpoint_every={checkpoint_every!r} is not an integer >= 0")
+    units = units_for(config)
+    workers = min(workers or os.cpu_count() or 1, len(units))
+    run_dir = Path(run_dir) if run_dir is not None else None
+    jobs = [
+        _Job(config, ids, _checkpoint_path(run_dir, i), int(checkpoint_every), resume)
+        for i, ids in enumerate(units)
+    ]
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=steps, desc=f"{config.algo}/{config.sim}", unit="step", file=sys.stderr)
+        total = config.trials * config.steps
+        bar = tqdm(total=total, desc=f"{config.algo}/{config.sim}", unit="step", file=sys.stderr)
     start = time.perf_counter()
-    s_t = spec.features(sim.observe())
-    for t in range(steps):
-        a_t = learner.act(s_t, uniforms.next())
-        r_t = sim.step(a_t, t)
-        s_tp1 = spec.features(sim.observe())
-        active &= sim.alive
-        learner.update(s_t, a_t, np.where(active, r_t, 0.0), s_tp1, active=active)
-        broken = active & ~learner.finite()
-        if broken.any():
-            for k in np.flatnonzero(broken):
-                events.append(
-                    {
-                        "trial": int(k),
-                        "step": t,
-                        "what": "learner",
-                        "message": f"learner state of trial {k} became non-finite at step {t}",
-                    }
-                )
-            active &= ~broken
-        rewards[:, t] = np.where(active | broken, r_t, np.nan)
-        s_t = s_tp1
-        if bar is not None and (t % 100 == 99 or t == steps - 1):
-            bar.update(t + 1 - bar.n)
+    if workers == 1:
+        outs = _run_inline(jobs, bar, config)
+    else:
+        outs = _run_pool(jobs, workers, bar, config)
     if bar is not None:
         bar.close()
+    stopped = [o["t"] for o in outs if o["interrupted"]]
+    if stopped:
+        raise Interrupted(min(stopped))
+    rewards = np.full((config.trials, config.steps), np.nan)
+    theta = np.zeros((config.trials, spec.NUM_JOINTS, spec.STATE_DIM))
+    events: list[dict] = []
+    for o in outs:
+        rewards[o["trial_ids"]] = o["rewards"]
+        theta[o["trial_ids"]] = o["theta"]
+        events.extend(o["events"])
+    events.sort(key=lambda e: (e["step"], e["trial"]))
     return TrainResult(
         config=config,
         rewards=rewards,
-        theta=learner.theta.copy(),
-        learner_state=learner.get_state(),
-        events=list(events),
+        theta=theta,
+        learner_state={str(o["trial_ids"][0]): o["learner"] for o in outs},
+        events=events,
         wall_time_s=time.perf_counter() - start,
+        workers=workers,
     )
+
+
+def _run_inline(jobs: list[_Job], bar, config: TrainConfig) -> list[dict]:
+    stop = _LocalStop()
+    done_trials = 0
+
+    def on_progress(i: int, t: int) -> None:
+        if bar is not None and (t % 1024 == 0 or t == config.steps):
+            bar.update(done_trials * config.steps + t * len(jobs[i].trial_ids) - bar.n)
+
+    def on_sigint(signum, frame):
+        stop.flag = True
+
+    use_handler = mp.current_process().name == "MainProcess" and _is_main_thread()
+    previous = signal.signal(signal.SIGINT, on_sigint) if use_handler else None
+    outs = []
+    try:
+        for i, job in enumerate(jobs):
+            out = _run_unit(job, unit_index=i, stop=stop, on_progress=on_progress)
+            outs.append(out)
+            done_trials += len(job.trial_ids)
+            if out["interrupted"]:
+                break
+    finally:
+        if use_handler:
+            signal.signal(signal.SIGINT, previous)
+    return outs
+
+
+def _is_main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _run_pool(jobs: list[_Job], workers: int, bar, config: TrainConfig) -> list[dict]:
+    # spawn, not fork: a forked MuJoCo/GL state or a tqdm thread is a known source
+    # of hangs, and start-up cost (~1 s) is small next to a training run.
+    ctx = mp.get_context("spawn")
+    progress = ctx.Array("q", len(jobs), lock=False)
+    stop = ctx.Event()
+    sizes = [len(j.trial_ids) for j in jobs]
+
+    def on_sigint(signum, frame):
+        stop.set()
+
+    use_handler = _is_main_thread()
+    previous = signal.signal(signal.SIGINT, on_sigint) if use_handler else None
+    try:
+        with ProcessPoolExecutor(
+            max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(progress, stop)
+        ) as pool:
+            futures = {pool.submit(_run_unit, job, i): i for i, job in enumerate(jobs)}
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+                if bar is not None:
+                    bar.update(sum(p * s for p, s in zip(progress, sizes, strict=True)) - bar.n)
+            outs = [f.result() for f in futures]
+    finally:
+        if use_handler:
+            signal.signal(signal.SIGINT, previous)
+    return outs
 
 
 def final_velocity(rewards: np.ndarray, window: int) -> np.ndarray:
@@ -128,10 +404,33 @@ def summarize(result: TrainResult) -> dict:
         "trials_ok": int(ok.sum()),
         "events": result.events,
         "wall_time_s": result.wall_time_s,
+        "workers": result.workers,
         "steps_per_s": result.config.trials * result.config.steps / max(result.wall_time_s, 1e-9),
         "units": {"final_velocity": "cm per control step"},
     }
+    if result.events:
+        summary["note"] = (
+            "rewards.npy holds NaN for a stopped trial from the step after its event on; "
+            "final_velocity is null for such trials and the mean/std are over the others"
+        )
+    limit = _known_limit(result.config.sim, result.config.noise)
+    if limit is not None:
+        summary["velocity_limit"] = limit
+        if summary["final_velocity_mean"] is not None:
+            summary["final_velocity_fraction_of_limit"] = summary["final_velocity_mean"] / limit
     return summary
+
+
+def _known_limit(sim: str, noise: bool) -> float | None:
+    """The best achievable velocity from `rlsnac.limit`, when it is known."""
+    try:
+        from rlsnac.limit import known_limit
+    except ImportError:
+        return None
+    try:
+        return known_limit(sim, noise=noise)
+    except TypeError:  # an older signature without `noise`
+        return known_limit(sim) if noise else None
 
 
 def _git_commit() -> str | None:
@@ -173,12 +472,23 @@ def holds_run(out_dir: Path) -> bool:
     return any((out_dir / name).exists() for name in RESULT_FILES)
 
 
+def start_run(config: TrainConfig, out_dir: str | Path) -> None:
+    """Writes config.json before training, so that a killed run can be resumed."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "config.json", resolved_config(config))
+
+
 def write_run(result: TrainResult, out_dir: str | Path) -> dict:
-    """Writes config.json, rewards.npy, summary.json, policy.npz atomically; returns the summary."""
+    """Writes config.json (if missing), rewards.npy, policy.npz, summary.json atomically.
+
+    Returns the summary. summary.json is written last: it marks a complete run.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(result)
-    write_json_atomic(out / "config.json", resolved_config(result.config))
+    if not (out / "config.json").exists():
+        write_json_atomic(out / "config.json", resolved_config(result.config))
     write_npy_atomic(out / "rewards.npy", result.rewards)
     write_npz_atomic(
         out / "policy.npz",
@@ -190,7 +500,6 @@ def write_run(result: TrainResult, out_dir: str | Path) -> dict:
         joint_lower_deg=spec.JOINT_LOWER_DEG,
         joint_upper_deg=spec.JOINT_UPPER_DEG,
     )
-    # summary.json last: its presence marks a complete run.
     write_json_atomic(out / "summary.json", summary)
     return summary
 
@@ -210,8 +519,15 @@ def load_policy(run_dir: str | Path, trial: int = 0) -> np.ndarray:
 
 
 def load_config(run_dir: str | Path) -> TrainConfig:
-    with open(Path(run_dir) / "config.json") as f:
-        return TrainConfig.from_dict(json.load(f)["config"])
+    """The TrainConfig saved in a run directory's config.json."""
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise ValueError(f"{path} does not exist; expected a run directory of scripts/train.py")
+    try:
+        with open(path) as f:
+            return TrainConfig.from_dict(json.load(f)["config"])
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ValueError(f"{path} is not a valid run config: {err}") from None
 
 
 __all__ = [

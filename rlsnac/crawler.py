@@ -1,0 +1,424 @@
+"""MuJoCo crawler domain (dm_control), shaped like `dm_control.suite.acrobot`.
+
+The robot of Park, Kim & Kang (2005), Section 3, simulated with contacts: a 40 cm box body
+rests on a low-friction floor; a two-link arm (upper arm 34 cm, forearm 20 cm, shoulder at
+(32, 18) cm from the body's bottom-rear corner) ends in a high-friction tip that grips the
+floor, so moving the arm drags the body. Model: ``models/crawler.xml``; geometry, ranges and
+step sizes come from `rlsnac.spec`.
+
+Conventions and units
+* Body frame: origin at the body's bottom-rear corner, +x forward, +z up. The torso can
+  slide in x and z and pitch about its bottom-rear edge (it tilts nose-up when the tip
+  presses on the floor); `Physics.body_x` is that corner's x, in metres.
+* Joint angles in degrees at this module's interface (radians inside MuJoCo). ``shoulder`` =
+  upper arm from the body's horizontal, ``elbow`` = forearm from the upper-arm axis; positive
+  = up / counter-clockwise with +x right and +z up (the MJCF hinges turn about -y).
+* Observation ``joint_angles``: the *measured* joint angles normalized with
+  `rlsnac.spec.normalize_angles` and clipped to [-1, 1]. The clip only removes the servo's
+  small excursions past a limit (< 1 deg, i.e. < 0.05 in normalized units; tested). At
+  home the arm's weight sags the shoulder ~0.12 deg below mid-range, so s_0 is within 0.01 of
+  [0, 0, 1], not exactly equal to it.
+* Reward: forward displacement of `body_x` during the control step, in centimetres.
+* Continuing task: no termination; episodes end only at ``time_limit`` (default: never).
+
+Actuation (one control step = one `CrawlerEnv.step`)
+Each joint has an ``intvelocity`` servo: its activation is the joint *target*, it integrates
+``ctrl`` (rad/s) and MuJoCo clips it to the joint range (``actlimited`` + ``inheritrange``).
+A control step moves each target by ``a_i (12 deg + eps_i)``, ``eps_i ~ U[-4, 4] deg`` drawn
+from the task's own random state (``eps = 0`` with ``noise=False``), clipped to the range,
+along a trapezoidal speed profile over `RAMP_TIME` (accelerate over the first quarter,
+cruise, decelerate over the last quarter), then holds for `HOLD_TIME` so the joint settles
+on its target. That is four C-level ``mj_step`` calls with constant ctrl each (80 substeps
+of 5 ms in all); no Python runs per substep. A sudden 12 deg set-point jump makes the tip
+skate, so the target is moved smoothly.
+
+Failures
+After every control step the MuJoCo warning counters (every `mujoco.mjtWarning`) and the
+simulation time are checked; a new warning (MuJoCo then silently resets the state) raises
+`PhysicsFailure`, so a reset is never reported as motion. `PhysicsFailure` is a
+`RuntimeError` (and a `dm_control.rl.control.PhysicsError`). After one, call ``reset()``.
+"""
+
+from __future__ import annotations
+
+import collections
+from collections.abc import Sequence
+from pathlib import Path
+
+import dm_env
+import mujoco as mj
+import numpy as np
+from dm_control import mujoco
+from dm_control.rl import control
+from dm_control.suite import base
+from dm_env import specs
+
+from rlsnac import spec
+
+#: The MJCF model, resolved relative to the repository.
+MODEL_PATH = Path(__file__).resolve().parents[1] / "models" / "crawler.xml"
+
+#: Seconds over which a control step moves the joint targets, then holds them.
+RAMP_TIME = 0.3
+HOLD_TIME = 0.1
+#: Seconds of simulated time per control step.
+CONTROL_TIMESTEP = RAMP_TIME + HOLD_TIME
+#: Seconds the robot settles at the home keyframe when an episode starts.
+SETTLE_TIME = 0.5
+#: The ramp's phases as (fraction of RAMP_TIME, speed relative to the peak): a trapezoid.
+_RAMP_PHASES = ((0.25, 0.5), (0.5, 1.0), (0.25, 0.5))
+
+#: A gait that crawls in this model, as (a_shoulder, a_elbow) per control step: the tip
+#: reaches forward and down (3 x (-, +)), drags the body while the elbow folds with the
+#: shoulder pressed down (5 x (-, -)), lifts (+, -) and swings back (2 x (+, +)). From
+#: Kimura & Kobayashi's crawler gait; it moves the body ~1.7 cm per step here (tested).
+CRAWL_GAIT: list[tuple[int, int]] = [(-1, -1)] * 5 + [(1, -1)] + [(1, 1)] * 2 + [(-1, 1)] * 3
+
+_JOINTS = list(spec.JOINT_NAMES)
+_ROOT_X = "root_x"
+_TORSO = "torso"
+_TIP = "tip"
+_FLOOR = "floor"
+_HOME = "home"
+_OBS_KEY = "joint_angles"
+_WARNING_NAMES = [
+    name
+    for name, value in sorted(mj.mjtWarning.__members__.items(), key=lambda kv: int(kv[1]))
+    if name != "mjNWARNING"
+]
+
+
+class PhysicsFailure(control.PhysicsError):
+    """The simulation went invalid (a MuJoCo warning, e.g. bad accelerations).
+
+    A `RuntimeError`; the control step's result is discarded and the env must be reset.
+    """
+
+
+class Physics(mujoco.Physics):
+    """Physics with named accessors for the crawler."""
+
+    def _reload_from_data(self, data) -> None:
+        super()._reload_from_data(data)
+        # Ids resolved once by name for the per-step hot path (no index hard-coded).
+        model = self.model
+        self._tip_id = model.name2id(_TIP, "geom")
+        self._floor_id = model.name2id(_FLOOR, "geom")
+        self._torso_id = model.name2id(_TORSO, "body")
+        self._arm_qadr = np.array(
+            [model.jnt_qposadr[model.name2id(n, "joint")] for n in _JOINTS], dtype=np.intp
+        )
+        self._root_x_qadr = int(model.jnt_qposadr[model.name2id(_ROOT_X, "joint")])
+        self._warning_numbers = self.data.warning.number  # a live view of the counters
+        self._warnings_at_start = np.zeros_like(self._warning_numbers)
+
+    # --- accessors -------------------------------------------------------------------
+    def joint_angles_deg(self) -> np.ndarray:
+        """Measured [shoulder, elbow] angles, degrees, (2,)."""
+        return np.rad2deg(self.named.data.qpos[_JOINTS])
+
+    def joint_targets_deg(self) -> np.ndarray:
+        """The servos' current targets (activations) [shoulder, elbow], degrees, (2,)."""
+        return np.rad2deg(self.named.data.act[_JOINTS])
+
+    def body_x(self) -> float:
+        """x of the torso frame (the body's bottom-rear corner), metres."""
+        return self.named.data.qpos[_ROOT_X].item()
+
+    def body_pitch_deg(self) -> float:
+        """Body pitch, degrees, positive = nose up."""
+        return float(np.rad2deg(self.named.data.qpos["root_pitch"].item()))
+
+    def tip_position(self) -> np.ndarray:
+        """World position of the tip sphere's centre, metres, (3,)."""
+        return self.named.data.geom_xpos[_TIP].copy()
+
+    def tip_radius(self) -> float:
+        """Radius of the tip sphere, metres."""
+        return float(self.named.model.geom_size[_TIP, 0])
+
+    def tip_in_contact(self) -> bool:
+        """Whether the tip touches the floor (in the last computed contact list)."""
+        contact = self.data.contact
+        tip, floor = self._tip_id, self._floor_id
+        g1, g2 = contact.geom1, contact.geom2
+        return bool(np.any(((g1 == tip) & (g2 == floor)) | ((g1 == floor) & (g2 == tip))))
+
+    def tip_contact_point_velocity(self) -> np.ndarray:
+        """Horizontal (x, y) velocity of the tip sphere's lowest point, m/s, (2,).
+
+        v_centre + omega x (-r z): zero while the tip grips the floor without slipping.
+        """
+        linear, angular = self.data.object_velocity(_TIP, "geom", local_frame=False)
+        point = linear + np.cross(angular, [0.0, 0.0, -self.tip_radius()])
+        return point[:2].copy()
+
+    def warning_counts(self) -> dict[str, int]:
+        """MuJoCo warning counters by name (mjWARN_...)."""
+        return {name: int(n) for name, n in zip(_WARNING_NAMES, self._warning_numbers, strict=True)}
+
+    # --- stepping ----------------------------------------------------------------------
+    def reset_to_home(self, settle_steps: int) -> None:
+        """Home keyframe, ctrl = 0, then `settle_steps` substeps so the body rests on the floor.
+
+        The clock is set back to 0 afterwards.
+        """
+        m, d = self.model.ptr, self.data.ptr
+        mj.mj_resetDataKeyframe(m, d, self.model.name2id(_HOME, "key"))
+        d.ctrl[:] = 0.0
+        mj.mj_forward(m, d)  # the stepping below assumes mj_step1 was done for this state
+        self._checked_steps(((None, settle_steps),), what="settling at the home keyframe")
+        d.time = 0.0
+        mj.mj_forward(m, d)
+
+    def step_segments(self, segments: Sequence[tuple[np.ndarray | None, int]]) -> None:
+        """Runs (ctrl, nstep) segments back to back, then checks for MuJoCo warnings.
+
+        Keeps dm_control's "legacy step" invariant (mj_step1 already done for the current
+        state), so every derived quantity (contacts, xpos, ...) matches the final state.
+        Raises `PhysicsFailure` on any new MuJoCo warning or a clock that did not advance.
+        """
+        self._checked_steps(segments, what="a control step")
+
+    def _checked_steps(self, segments, what: str) -> None:
+        m, d = self.model.ptr, self.data.ptr
+        t0 = d.time
+        np.copyto(self._warnings_at_start, self._warning_numbers)
+        total = 0
+        ctrl = d.ctrl
+        for c, n in segments:
+            if c is not None:
+                ctrl[:] = c
+            mj.mj_step2(m, d)
+            if n > 1:
+                mj.mj_step(m, d, n - 1)
+            mj.mj_step1(m, d)
+            total += n
+        new = self._warning_numbers > self._warnings_at_start
+        expected = t0 + total * m.opt.timestep
+        if new.any() or not abs(d.time - expected) <= 1e-9 * max(1.0, abs(expected)):
+            self._raise_failure(what, t0, expected, new)
+
+    def _raise_failure(self, what: str, t0: float, expected: float, new: np.ndarray) -> None:
+        d = self.data.ptr
+        if new.any():
+            counts = self._warning_numbers - self._warnings_at_start
+            parts = [
+                f"{_WARNING_NAMES[i]} (x{int(counts[i])}, info {int(d.warning[i].lastinfo)})"
+                for i in np.flatnonzero(new)
+            ]
+            cause = "MuJoCo warning " + ", ".join(parts)
+        else:
+            cause = f"simulation clock at {d.time:.6g} s instead of {expected:.6g} s"
+        raise PhysicsFailure(
+            f"physics failure in {what} from t={t0:.4f} s to t={expected:.4f} s: {cause}; "
+            "MuJoCo reset the state, so this step's result is void; call reset()"
+        )
+
+
+class CrawlerTask(base.Task):
+    """Move forward: reward = forward displacement of the body per control step, in cm."""
+
+    def __init__(self, random: np.random.RandomState, noise: bool = True) -> None:
+        """`random` draws the motor noise eps; `noise=False` sets eps = 0."""
+        if not isinstance(random, np.random.RandomState):
+            raise ValueError(f"random must be a numpy RandomState, got {type(random).__name__}")
+        super().__init__(random=random)
+        self._noise = bool(noise)
+        self._x_before = 0.0
+        self._segments: list[tuple[np.ndarray, int]] = []
+        self._phase_steps: tuple[int, ...] = ()
+        self._unit_rate = 0.0
+        self._settle_steps = 0
+
+    @property
+    def noise(self) -> bool:
+        return self._noise
+
+    def reseed(self, seed: int | np.random.SeedSequence) -> None:
+        """A fresh noise stream from `seed` (an int >= 0 or a SeedSequence)."""
+        self._random = np.random.RandomState(np.random.MT19937(spec.as_seed_sequence(seed)))
+
+    def configure(self, timestep: float) -> None:
+        """Substep counts of the ramp phases and the hold for the model's timestep."""
+        phases = [frac * RAMP_TIME for frac, _ in _RAMP_PHASES] + [HOLD_TIME, SETTLE_TIME]
+        counts = [round(t / timestep) for t in phases]
+        if any(n < 1 or abs(n * timestep - t) > 1e-9 for n, t in zip(counts, phases, strict=True)):
+            raise ValueError(
+                f"timestep {timestep} s does not divide the ramp phases {phases[:3]} s, "
+                f"the hold {HOLD_TIME} s and the settling {SETTLE_TIME} s"
+            )
+        *ramp_counts, hold, self._settle_steps = counts
+        self._phase_steps = (*ramp_counts, hold)
+        # Target moved per unit peak rate: sum over ramp phases of dt * n * relative speed.
+        moved = sum(
+            timestep * n * rel for n, (_, rel) in zip(ramp_counts, _RAMP_PHASES, strict=True)
+        )
+        self._unit_rate = 1.0 / moved
+        zero = np.zeros(spec.NUM_JOINTS)
+        self._segments = [(np.zeros(spec.NUM_JOINTS), n) for n in ramp_counts] + [(zero, hold)]
+
+    @property
+    def substeps(self) -> int:
+        """MuJoCo substeps per control step."""
+        return int(sum(self._phase_steps))
+
+    @property
+    def segments(self) -> list[tuple[np.ndarray, int]]:
+        """(ctrl, nstep) of the current control step, set by `before_step`."""
+        return self._segments
+
+    def action_spec(self, physics: Physics) -> specs.BoundedArray:
+        """Two turn directions; only exactly -1 or +1 are valid (see `spec.validate_action`)."""
+        del physics
+        return specs.BoundedArray(
+            shape=(spec.NUM_JOINTS,),
+            dtype=np.float64,
+            minimum=-1.0,
+            maximum=1.0,
+            name="turn_directions",
+        )
+
+    def observation_spec(self, physics: Physics) -> collections.OrderedDict:
+        del physics
+        return collections.OrderedDict(
+            [(_OBS_KEY, specs.BoundedArray((spec.NUM_JOINTS,), np.float64, -1.0, 1.0, _OBS_KEY))]
+        )
+
+    def initialize_episode(self, physics: Physics) -> None:
+        """Home keyframe (mid-range joint targets, s_0 ~ [0, 0, 1]), settled on the floor."""
+        physics.reset_to_home(self._settle_steps)
+        self._x_before = physics.body_x()
+        super().initialize_episode(physics)
+
+    def before_step(self, action: object, physics: Physics) -> None:
+        """Validates `action`, draws eps, and sets the ramp that moves the targets."""
+        a = spec.validate_action(action)
+        if self._noise:
+            eps = self._random.uniform(-spec.NOISE_DEG, spec.NOISE_DEG, spec.NUM_JOINTS)
+        else:
+            eps = np.zeros(spec.NUM_JOINTS)
+        peak_rate = np.deg2rad(a * (spec.STEP_DEG + eps)) * self._unit_rate
+        for (ctrl, _), (_, rel) in zip(self._segments[:-1], _RAMP_PHASES, strict=True):
+            np.multiply(peak_rate, rel, out=ctrl)
+        self._x_before = physics.body_x()
+
+    def get_observation(self, physics: Physics) -> collections.OrderedDict:
+        x = spec.normalize_angles(physics.joint_angles_deg())
+        np.clip(x, -1.0, 1.0, out=x)
+        return collections.OrderedDict([(_OBS_KEY, x)])
+
+    def get_reward(self, physics: Physics) -> float:
+        return (physics.body_x() - self._x_before) * 100.0
+
+    def get_termination(self, physics: Physics) -> None:
+        del physics
+        return None
+
+
+class CrawlerEnv(control.Environment):
+    """A dm_control Environment whose `step` is one control step of the crawler."""
+
+    def __init__(
+        self, physics: Physics, task: CrawlerTask, time_limit: float = float("inf")
+    ) -> None:
+        task.configure(physics.model.opt.timestep)
+        super().__init__(physics, task, time_limit=time_limit, n_sub_steps=task.substeps)
+        if np.isfinite(time_limit):
+            # Whole control steps; avoids 4.0 / 0.4 = 10.000000000000002 -> 11 steps.
+            self._step_limit = float(np.floor(time_limit / self.control_timestep() + 1e-9))
+
+    def reset(self, seed: int | np.random.SeedSequence | None = None) -> dm_env.TimeStep:
+        """Starts an episode at the home pose; a `seed` re-seeds the motor noise first."""
+        if seed is not None:
+            self._task.reseed(seed)
+        try:
+            return super().reset()
+        except PhysicsFailure:
+            raise
+        except control.PhysicsError as err:
+            raise PhysicsFailure(f"physics failure while resetting: {err}") from err
+
+    def step(self, action: object) -> dm_env.TimeStep:
+        """One control step (see the module docstring)."""
+        if self._reset_next_step:
+            return self.reset()
+        task, physics = self._task, self._physics
+        task.before_step(action, physics)
+        try:
+            physics.step_segments(task.segments)
+        except PhysicsFailure:
+            self._reset_next_step = True
+            raise
+        reward = task.get_reward(physics)
+        observation = task.get_observation(physics)
+        self._step_count += 1
+        if self._step_count >= self._step_limit:
+            self._reset_next_step = True
+            return dm_env.TimeStep(dm_env.StepType.LAST, reward, 1.0, observation)
+        return dm_env.TimeStep(dm_env.StepType.MID, reward, 1.0, observation)
+
+
+def load(
+    seed: int | np.random.SeedSequence = 0,
+    *,
+    model_path: str | None = None,
+    noise: bool = True,
+    time_limit: float = float("inf"),
+) -> CrawlerEnv:
+    """The crawler env; `seed` (int >= 0 or SeedSequence) seeds the motor noise.
+
+    Raises ValueError (naming the path) if the model cannot be read or is not a crawler model.
+    """
+    seed_seq = spec.as_seed_sequence(seed)
+    path = MODEL_PATH if model_path is None else Path(model_path)
+    physics = _load_physics(path)
+    random = np.random.RandomState(np.random.MT19937(seed_seq))
+    task = CrawlerTask(random=random, noise=noise)
+    try:
+        return CrawlerEnv(physics, task, time_limit=time_limit)
+    except ValueError as err:
+        raise ValueError(f"model {path}: {err}") from err
+
+
+def _load_physics(path: Path) -> Physics:
+    try:
+        physics = Physics.from_xml_path(str(path))
+    except Exception as err:  # MuJoCo raises ValueError, the file system OSError.
+        lines = str(err).strip().splitlines()
+        first = lines[0] if lines else type(err).__name__
+        raise ValueError(f"cannot load MuJoCo model {path}: {first}") from err
+    problem = _model_problem(physics)
+    if problem:
+        raise ValueError(f"model {path} is not a crawler model: {problem}")
+    return physics
+
+
+def _model_problem(physics: Physics) -> str | None:
+    """What makes the model unusable here, or None."""
+    model = physics.model
+    required = [("joint", n) for n in (*_JOINTS, _ROOT_X)] + [("actuator", n) for n in _JOINTS]
+    required += [("geom", _TIP), ("geom", _FLOOR), ("body", _TORSO), ("key", _HOME)]
+    for kind, name in required:
+        if model.name2id(name, kind) < 0:
+            return f"no {kind} named {name!r}"
+    if model.nu != spec.NUM_JOINTS:
+        return f"{model.nu} actuators, expected {spec.NUM_JOINTS}"
+    lo = np.deg2rad(spec.JOINT_LOWER_DEG)
+    hi = np.deg2rad(spec.JOINT_UPPER_DEG)
+    for i, name in enumerate(_JOINTS):
+        j = model.name2id(name, "joint")
+        a = model.name2id(name, "actuator")
+        if model.jnt_type[j] != mj.mjtJoint.mjJNT_HINGE:
+            return f"joint {name!r} is not a hinge"
+        if not np.allclose(model.jnt_range[j], [lo[i], hi[i]], rtol=0.0, atol=1e-9):
+            return f"joint {name!r} range {np.rad2deg(model.jnt_range[j])} deg is not the spec's"
+        if model.actuator_trnid[a, 0] != j:
+            return f"actuator {name!r} does not drive joint {name!r}"
+        if model.actuator_dyntype[a] != mj.mjtDyn.mjDYN_INTEGRATOR or model.actuator_actadr[a] < 0:
+            return f"actuator {name!r} is not an intvelocity servo"
+        if not model.actuator_actlimited[a] or not np.allclose(
+            model.actuator_actrange[a], model.jnt_range[j], rtol=0.0, atol=1e-9
+        ):
+            return f"actuator {name!r} target is not limited to the joint range"
+    return None

@@ -1,0 +1,101 @@
+"""Never lose a run: SIGKILL + resume and SIGINT + resume give bit-identical rewards."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rlsnac.cli import train_main
+
+ROOT = Path(__file__).resolve().parents[1]
+TRAIN = [sys.executable, str(ROOT / "scripts" / "train.py")]
+
+
+def _wait_for(path: Path, proc: subprocess.Popen, timeout: float = 120.0) -> None:
+    t0 = time.time()
+    while not path.exists():
+        if proc.poll() is not None:
+            raise AssertionError(f"run ended before {path} appeared: {proc.stderr.read()}")
+        if time.time() - t0 > timeout:
+            proc.kill()
+            raise AssertionError(f"{path} did not appear in {timeout} s")
+        time.sleep(0.05)
+
+
+def _start(args):
+    return subprocess.Popen(
+        TRAIN + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
+    )
+
+
+CASES = {
+    "kinematic": ["--sim", "kinematic", "--trials", "4", "--steps", "6000", "--checkpoint-every", "500"],
+    "mujoco": [
+        "--sim", "mujoco", "--trials", "2", "--steps", "600", "--workers", "2",
+        "--checkpoint-every", "100",
+    ],
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("sim", list(CASES))
+def test_sigkill_then_resume_is_bit_identical(sim, tmp_path):
+    args = [*CASES[sim], "--quiet", "--seed", "3"]
+    ref, run = tmp_path / "ref", tmp_path / "killed"
+    assert train_main([*args, "--out", str(ref), "--workers", "1"]) == 0
+
+    proc = _start([*args, "--out", str(run)])
+    _wait_for(run / "checkpoints" / "unit-000.pkl", proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    assert not (run / "summary.json").exists()  # it really died mid-run
+
+    assert train_main(["--resume", str(run), "--quiet"]) == 0
+    assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
+    np.testing.assert_array_equal(
+        np.load(ref / "policy.npz")["theta"], np.load(run / "policy.npz")["theta"]
+    )
+
+
+def test_sigint_checkpoints_and_resumes(tmp_path):
+    args = [*CASES["kinematic"], "--quiet", "--seed", "4", "--steps", "40000"]
+    ref, run = tmp_path / "ref", tmp_path / "int"
+    assert train_main([*args, "--out", str(ref)]) == 0
+    proc = _start([*args, "--out", str(run)])
+    _wait_for(run / "checkpoints" / "unit-000.pkl", proc)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert f"--resume {run}" in err and "interrupted at step" in err
+    assert not (run / "summary.json").exists()
+    assert train_main(["--resume", str(run), "--quiet"]) == 0
+    assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
+
+
+def test_resume_refuses_experiment_flags_and_completed_run(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert train_main(["--trials", "1", "--steps", "200", "--out", str(run), "--quiet"]) == 0
+    before = (run / "rewards.npy").read_bytes()
+    assert train_main(["--resume", str(run), "--steps", "500"]) == 2
+    err = capsys.readouterr().err
+    assert "--steps" in err and len(err.strip().splitlines()) == 1
+    assert train_main(["--resume", str(run)]) == 0
+    assert "already complete" in capsys.readouterr().out
+    assert (run / "rewards.npy").read_bytes() == before
+    assert train_main(["--resume", str(tmp_path / "nowhere")]) == 2
+    assert "nowhere" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(os.cpu_count() < 2, reason="needs 2 cores for a meaningful pool")
+def test_workers_do_not_change_results(tmp_path):
+    args = ["--sim", "mujoco", "--trials", "2", "--steps", "150", "--quiet"]
+    one, two = tmp_path / "w1", tmp_path / "w2"
+    assert train_main([*args, "--workers", "1", "--out", str(one)]) == 0
+    assert train_main([*args, "--workers", "2", "--out", str(two)]) == 0
+    assert (one / "rewards.npy").read_bytes() == (two / "rewards.npy").read_bytes()
