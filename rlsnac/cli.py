@@ -260,3 +260,88 @@ def _clear_run(out: Path) -> None:
     if ck.is_dir():
         for f in ck.glob("unit-*.pkl"):
             f.unlink()
+
+
+def fig1_main(argv: list[str] | None = None) -> int:
+    """`scripts/reproduce_fig1.py`: both learners, Fig. 1 PNG + data; or redraw from data."""
+    from rlsnac.experiments import draw_fig1, reproduce_fig1
+
+    p = _Parser(prog="reproduce_fig1.py", description="Reproduce the paper's Fig. 1.")
+    p.add_argument("--sim", choices=SIMS, default="kinematic", help="simulator (kinematic)")
+    p.add_argument("--trials", type=_positive_int, default=10, help="trials per learner (10)")
+    p.add_argument("--steps", type=_positive_int, default=20_000, help="steps per trial (20000)")
+    p.add_argument("--seed", type=_nonneg_int, default=0, help="root seed (0)")
+    p.add_argument("--smooth", type=_positive_int, default=500, help="moving-average steps (500)")
+    p.add_argument("--lam", type=_finite_float, help="RLS-NAC lambda (paper: 0.5)")
+    p.add_argument("--workers", type=_positive_int, help="processes for MuJoCo trials")
+    p.add_argument("--out", type=Path, default=Path("renders"), help="output folder (renders/)")
+    p.add_argument("--tag", default="", help="suffix for the file names, e.g. _lam0.9")
+    p.add_argument("--from-data", type=Path, metavar="NPZ", help="redraw from a saved .npz")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    try:
+        args = p.parse_args(argv)
+        if args.from_data is not None:
+            print(f"redrew {draw_fig1(args.from_data)}")
+            return 0
+        nac = NACConfig(lam=args.lam) if args.lam is not None else None
+    except (UsageError, ValueError) as err:
+        print(f"{p.prog}: error: {err}", file=sys.stderr)
+        return 2
+    meta = reproduce_fig1(
+        args.sim,
+        args.out,
+        trials=args.trials,
+        steps=args.steps,
+        seed=args.seed,
+        smooth=args.smooth,
+        workers=args.workers,
+        nac=nac,
+        progress=not args.quiet and sys.stderr.isatty(),
+        tag=args.tag,
+    )
+    for algo, fv in meta["final_velocity"].items():
+        print(
+            f"{algo}/{args.sim}: final velocity {fv['mean']:.3f} ± {fv['std']:.3f} cm/step "
+            f"({args.trials} trials, {meta['wall_time_s'][algo]:.1f} s)"
+        )
+    print(f"wrote {args.out / f'fig1_{args.sim}{args.tag}'}.{{png,npz,json}}")
+    return 0
+
+
+def sweep_main(argv: list[str] | None = None) -> int:
+    """`scripts/sweep.py`: RLS-NAC sensitivity to lambda and alpha."""
+    from rlsnac.experiments import ALPHAS, LAMBDAS, sensitivity
+
+    p = _Parser(prog="sweep.py", description="RLS-NAC final velocity over a lambda x alpha grid.")
+    p.add_argument("--sim", choices=SIMS, default="kinematic", help="simulator (kinematic)")
+    p.add_argument("--trials", type=_positive_int, default=10, help="trials per grid point (10)")
+    p.add_argument("--steps", type=_positive_int, default=20_000, help="steps per trial (20000)")
+    p.add_argument("--seed", type=_nonneg_int, default=0, help="root seed (0)")
+    p.add_argument("--lams", type=_finite_float, nargs="+", default=LAMBDAS, help="lambda values")
+    p.add_argument("--alphas", type=_finite_float, nargs="+", default=ALPHAS, help="alpha values")
+    p.add_argument("--workers", type=_positive_int, help="processes (default: all cores)")
+    p.add_argument("--out", type=Path, default=Path("renders"), help="output folder (renders/)")
+    try:
+        args = p.parse_args(argv)
+        for lam in args.lams:
+            NACConfig(lam=lam)
+        for alpha in args.alphas:
+            NACConfig(alpha=alpha)
+    except (UsageError, ValueError) as err:
+        print(f"{p.prog}: error: {err}", file=sys.stderr)
+        return 2
+    rows = sensitivity(
+        args.out,
+        sim=args.sim,
+        trials=args.trials,
+        steps=args.steps,
+        seed=args.seed,
+        lambdas=args.lams,
+        alphas=args.alphas,
+        workers=args.workers,
+    )
+    print((args.out / f"sweep_nac_{args.sim}.md").read_text(), end="")
+    print(
+        f"({len(rows)} grid points) wrote {args.out / f'sweep_nac_{args.sim}'}.{{md,csv,json,png}}"
+    )
+    return 0

@@ -44,7 +44,7 @@ _L1, _L2 = spec.UPPER_ARM_CM, spec.FOREARM_CM
 #: Samples of one move; crossings are refined by Newton, so 32 is already exact
 #: (a move is at most 16 deg, and the tip height is smooth along it).
 DEFAULT_SUBSTEPS = 32
-_NEWTON_ITERS = 6
+_NEWTON_ITERS = 3
 
 
 def tip_position(angles_deg: np.ndarray) -> np.ndarray:
@@ -64,6 +64,11 @@ def next_angles(angles_deg: np.ndarray, actions: np.ndarray, eps_deg: np.ndarray
     )
 
 
+#: Below this shoulder angle the tip can reach the ground: z >= 18 + 34 sin j1 - 20,
+#: so a move whose shoulder stays above asin(2/34) never touches (a cheap early out).
+_TOUCH_MAX_J1_RAD = float(np.arcsin((_L2 - _Z0) / _L1))
+
+
 def body_displacement(
     start_deg: np.ndarray, end_deg: np.ndarray, substeps: int = DEFAULT_SUBSTEPS
 ) -> np.ndarray:
@@ -72,28 +77,38 @@ def body_displacement(
     Integrates -d(tip x) over the parts of the straight joint-space move where
     the tip is at or below the ground.
     """
-    start = np.deg2rad(np.asarray(start_deg, dtype=np.float64))
-    delta = np.deg2rad(np.asarray(end_deg, dtype=np.float64)) - start
-    u = np.linspace(0.0, 1.0, substeps + 1)
-    th1 = start[:, 0:1] + u * delta[:, 0:1]  # (N, K+1)
+    start_all = np.deg2rad(np.asarray(start_deg, dtype=np.float64))
+    end_all = np.deg2rad(np.asarray(end_deg, dtype=np.float64))
+    out = np.zeros(start_all.shape[0])
+    # The shoulder moves monotonically, so its lowest angle is at an end of the move.
+    rows = np.flatnonzero(np.minimum(start_all[:, 0], end_all[:, 0]) < _TOUCH_MAX_J1_RAD)
+    if rows.size == 0:
+        return out
+    start = start_all[rows]
+    delta = end_all[rows] - start
+    u = _unit_grid(substeps)
+    th1 = start[:, 0:1] + u * delta[:, 0:1]  # (n, K+1)
     th12 = th1 + start[:, 1:2] + u * delta[:, 1:2]
     z = _Z0 + _L1 * np.sin(th1) + _L2 * np.sin(th12)
     contact = z <= 0.0
     if not contact.any():
-        return np.zeros(start.shape[0])
-    x = _L1 * np.cos(th1) + _L2 * np.cos(th12)
-    dx = np.diff(x, axis=1)
-    both = contact[:, :-1] & contact[:, 1:]
-    out = -np.where(both, dx, 0.0).sum(axis=1)
+        return out
+    # Each contact interval [u_a, u_b] moves the body by -(x(u_b) - x(u_a)); so only
+    # the tip's x at the intervals' ends is needed: at the move's ends (if touching
+    # there) and at each crossing of the ground.
+    end = np.deg2rad(np.asarray(end_deg, dtype=np.float64))[rows]
+    x0 = _L1 * np.cos(start[:, 0]) + _L2 * np.cos(start[:, 0] + start[:, 1])
+    x1 = _L1 * np.cos(end[:, 0]) + _L2 * np.cos(end[:, 0] + end[:, 1])
+    sub = np.where(contact[:, 0], x0, 0.0) - np.where(contact[:, -1], x1, 0.0)
 
-    # Segments where the tip enters or leaves the ground: find the crossing.
     n, k = np.nonzero(contact[:, :-1] != contact[:, 1:])
     if n.size:
         d1, d2 = delta[n, 0], delta[n, 0] + delta[n, 1]
         a1, a2 = start[n, 0], start[n, 0] + start[n, 1]
         z_lo, z_hi = z[n, k], z[n, k + 1]
         lo, hi = u[k], u[k + 1]
-        # Start from the chord's root, then Newton, kept inside the segment.
+        # Start from the chord's root, then Newton (quadratic: the chord is already
+        # within ~1e-5 of the root on a segment this short), kept inside the segment.
         us = lo + (hi - lo) * z_lo / (z_lo - z_hi)
         for _ in range(_NEWTON_ITERS):
             f = _Z0 + _L1 * np.sin(a1 + us * d1) + _L2 * np.sin(a2 + us * d2)
@@ -101,12 +116,21 @@ def body_displacement(
             step = np.divide(f, df, out=np.zeros_like(f), where=df != 0.0)
             us = np.clip(us - step, lo, hi)
         xs = _L1 * np.cos(a1 + us * d1) + _L2 * np.cos(a2 + us * d2)
-        entering = contact[n, k + 1]
-        # Entering: in contact from the crossing to the segment's end; leaving:
-        # from the segment's start to the crossing.
-        seg = np.where(entering, x[n, k + 1] - xs, xs - x[n, k])
-        np.add.at(out, n, -seg)
+        # Entering the ground starts an interval (+x), leaving ends one (-x).
+        np.add.at(sub, n, np.where(contact[n, k + 1], xs, -xs))
+    out[rows] = sub
     return out
+
+
+_GRIDS: dict[int, np.ndarray] = {}
+
+
+def _unit_grid(substeps: int) -> np.ndarray:
+    grid = _GRIDS.get(substeps)
+    if grid is None:
+        grid = _GRIDS[substeps] = np.linspace(0.0, 1.0, substeps + 1)
+        grid.setflags(write=False)
+    return grid
 
 
 class KinematicCrawler:

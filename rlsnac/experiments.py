@@ -1,0 +1,158 @@
+"""The paper's experiments: Fig. 1 (RLS-NAC vs SGA) and a sensitivity grid.
+
+    python scripts/reproduce_fig1.py --sim kinematic     # renders/fig1_kinematic.{png,npz,json}
+    python scripts/sweep.py                              # renders/sweep_nac_kinematic.{md,csv,png}
+
+Every figure is written with the data it was drawn from (`.npz`) and the
+resolved configs (`.json`), so it can be redrawn without re-running
+(`--from-data`).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rlsnac.config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.io import write_json_atomic, write_npz_atomic
+from rlsnac.plots import curve_stats, plot_fig1, plot_heatmap
+from rlsnac.sweep import sweep, write_table
+from rlsnac.train import final_velocity, resolved_config, train
+
+
+def fig1_configs(
+    sim: str, trials: int, steps: int, seed: int, nac: NACConfig | None = None
+) -> dict[str, TrainConfig]:
+    """RLS-NAC with the paper's parameters (or `nac`) and SGA with our defaults."""
+    return {
+        "nac": TrainConfig(
+            sim=sim, algo="nac", trials=trials, steps=steps, seed=seed, learner=nac or NACConfig()
+        ),
+        "sga": TrainConfig(
+            sim=sim, algo="sga", trials=trials, steps=steps, seed=seed, learner=SGAConfig()
+        ),
+    }
+
+
+def _limit(sim: str) -> float | None:
+    try:
+        from rlsnac.limit import known_limit
+    except ImportError:
+        return None
+    return known_limit(sim)
+
+
+def reproduce_fig1(
+    sim: str,
+    out_dir: str | Path,
+    *,
+    trials: int = 10,
+    steps: int = 20_000,
+    seed: int = 0,
+    smooth: int = 500,
+    workers: int | None = None,
+    nac: NACConfig | None = None,
+    progress: bool = False,
+    tag: str = "",
+) -> dict:
+    """Trains both learners, writes fig1_<sim><tag>.{npz,json,png}; returns the summary."""
+    out_dir = Path(out_dir)
+    configs = fig1_configs(sim, trials, steps, seed, nac)
+    rewards, wall = {}, {}
+    for algo, cfg in configs.items():
+        t0 = time.perf_counter()
+        rewards[algo] = train(cfg, progress=progress, workers=workers).rewards
+        wall[algo] = time.perf_counter() - t0
+    stem = out_dir / f"fig1_{sim}{tag}"
+    meta = {
+        "sim": sim,
+        "smooth": smooth,
+        "configs": {a: resolved_config(c) for a, c in configs.items()},
+        "wall_time_s": wall,
+        "final_velocity": {
+            a: {
+                "per_trial": final_velocity(r, 1000).tolist(),
+                "mean": float(np.nanmean(final_velocity(r, 1000))),
+                "std": float(np.nanstd(final_velocity(r, 1000), ddof=1)) if trials > 1 else 0.0,
+                "window": min(1000, steps),
+            }
+            for a, r in rewards.items()
+        },
+        "limit": _limit(sim),
+    }
+    write_npz_atomic(stem.with_suffix(".npz"), **{f"rewards_{a}": r for a, r in rewards.items()})
+    write_json_atomic(stem.with_suffix(".json"), meta)
+    draw_fig1(stem.with_suffix(".npz"))
+    return meta
+
+
+def draw_fig1(data_path: str | Path, png_path: str | Path | None = None) -> Path:
+    """Redraws a Fig. 1 PNG from its `.npz` and `.json` (no training)."""
+    data_path = Path(data_path)
+    meta_path = data_path.with_suffix(".json")
+    if not data_path.is_file() or not meta_path.is_file():
+        raise ValueError(f"{data_path} or {meta_path} is missing; run reproduce_fig1.py first")
+    meta = json.loads(meta_path.read_text())
+    with np.load(data_path) as f:
+        curves = {k.removeprefix("rewards_"): f[k] for k in f.files if k.startswith("rewards_")}
+    lam = meta["configs"]["nac"]["config"]["learner"]["lam"]
+    n = next(iter(curves.values())).shape[0]
+    title = f"{meta['sim']} crawler: mean of {n} trials (RLS-NAC λ={lam:g})"
+    png = Path(png_path) if png_path else data_path.with_suffix(".png")
+    limit = meta.get("limit")
+    limit = _limit(meta["sim"]) if limit is None else limit
+    plot_fig1(curves, png, smooth=int(meta["smooth"]), title=title, limit=limit)
+    return png
+
+
+#: The sensitivity grid of the reproduction report.
+LAMBDAS = [0.0, 0.5, 0.7, 0.9, 1.0]
+ALPHAS = [1e-4, 3e-4, 1e-3]
+
+
+def sensitivity(
+    out_dir: str | Path,
+    *,
+    sim: str = "kinematic",
+    trials: int = 10,
+    steps: int = 20_000,
+    seed: int = 0,
+    lambdas: list[float] = LAMBDAS,
+    alphas: list[float] = ALPHAS,
+    workers: int | None = None,
+) -> list[dict]:
+    """RLS-NAC over lambda x alpha; writes sweep_nac_<sim>.{csv,md,json,png}."""
+    base = TrainConfig(sim=sim, algo="nac", trials=trials, steps=steps, seed=seed)
+    t0 = time.perf_counter()
+    rows = sweep(base, {"lam": lambdas, "alpha": alphas}, workers=workers)
+    stem = Path(out_dir) / f"sweep_nac_{sim}"
+    meta = {"base": resolved_config(base), "wall_time_s": time.perf_counter() - t0}
+    write_table(rows, stem, meta)
+    grid = np.array(
+        [[r["final_velocity_mean"] for r in rows if r["lam"] == lam] for lam in lambdas]
+    )
+    notes = [
+        [
+            f"{r['final_velocity_mean']:.2f}\n±{r['final_velocity_std']:.2f}"
+            for r in rows
+            if r["lam"] == lam
+        ]
+        for lam in lambdas
+    ]
+    plot_heatmap(
+        grid,
+        alphas,
+        lambdas,
+        stem.with_suffix(".png"),
+        xlabel="α (actor learning rate)",
+        ylabel="λ (trace decay)",
+        title=f"RLS-NAC final velocity, {sim}, {trials} trials × {steps} steps (mean ± std)",
+        annotations=notes,
+    )
+    return rows
+
+
+__all__ = ["reproduce_fig1", "draw_fig1", "sensitivity", "curve_stats"]

@@ -1,0 +1,136 @@
+"""Figures: the paper's Fig. 1 (mean velocity over trials vs steps) and sweep heatmaps.
+
+Fig. 1 curve: for each trial, the trailing moving average of its per-step
+reward over `smooth` steps (cm/step); the line is the mean over trials, the
+dark band +-1 standard deviation over trials, the light band the 95 %
+confidence interval of the mean (Student t). Matplotlib's Agg backend is used,
+so no display is needed.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from rlsnac.io import write_bytes_atomic
+
+# Two-sided 95 % Student-t quantiles by degrees of freedom (scipy is not a
+# dependency); past 30 the normal 1.96 is within 4 %.
+_T95 = {
+    1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
+    9: 2.262, 10: 2.228, 12: 2.179, 15: 2.131, 20: 2.086, 25: 2.060, 30: 2.042,
+}  # fmt: skip
+
+LABELS = {"nac": "RLS-NAC", "sga": "SGA"}
+STYLES = {"nac": "-", "sga": "--"}  # the paper: solid RLS-NAC, dashed SGA
+
+
+def t95(dof: int) -> float:
+    if dof < 1:
+        return float("nan")
+    keys = [k for k in _T95 if k <= dof]
+    return _T95[max(keys)] if dof <= 30 else 1.96
+
+
+def trailing_mean(rewards: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average along the last axis; the first window-1 entries average
+    what is there so far. NaN (a stopped trial) propagates from its step on."""
+    if window < 1:
+        raise ValueError(f"window={window} is not a positive integer")
+    c = np.cumsum(rewards, axis=-1)
+    out = np.empty_like(c)
+    w = min(window, rewards.shape[-1])
+    out[..., :w] = c[..., :w] / np.arange(1, w + 1)
+    out[..., w:] = (c[..., w:] - c[..., :-w]) / w
+    return out
+
+
+def curve_stats(rewards: np.ndarray, window: int) -> dict[str, np.ndarray]:
+    """Mean, std and 95 % CI half-width over trials of the smoothed curves, (steps,) each."""
+    sm = trailing_mean(rewards, window)
+    n = np.isfinite(sm).sum(axis=0)
+    mean = np.nanmean(sm, axis=0) if sm.shape[0] else sm
+    std = np.nanstd(sm, axis=0, ddof=1) if sm.shape[0] > 1 else np.zeros_like(mean)
+    half = np.array([t95(int(k) - 1) for k in n]) * std / np.sqrt(np.maximum(n, 1))
+    return {"mean": mean, "std": std, "ci95": half, "n": n}
+
+
+def plot_fig1(
+    curves: dict[str, np.ndarray],
+    path: str | Path,
+    *,
+    smooth: int,
+    title: str,
+    limit: float | None = None,
+    limit_label: str = "best achievable",
+    every: int = 10,
+) -> None:
+    """Draws Fig. 1 from per-learner rewards (trials, steps) and writes a PNG atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=120)
+    for algo, rewards in curves.items():
+        st = curve_stats(rewards, smooth)
+        steps = np.arange(1, rewards.shape[1] + 1)[::every]
+        m, s, h = st["mean"][::every], st["std"][::every], st["ci95"][::every]
+        label = f"{LABELS.get(algo, algo)} (mean of {rewards.shape[0]} trials)"
+        (line,) = ax.plot(steps, m, STYLES.get(algo, "-"), lw=1.6, label=label)
+        ax.fill_between(steps, m - s, m + s, color=line.get_color(), alpha=0.15, lw=0)
+        ax.fill_between(steps, m - h, m + h, color=line.get_color(), alpha=0.35, lw=0)
+    if limit is not None:
+        ax.axhline(limit, color="k", lw=1.0, ls=":", label=f"{limit_label} ({limit:.2f})")
+    ax.set_xlabel("control step")
+    ax.set_ylabel(f"velocity, cm/step (trailing mean over {smooth} steps)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.set_xlim(0, max(r.shape[1] for r in curves.values()))
+    handles, labels = ax.get_legend_handles_labels()
+    ax.legend(handles, labels, loc="lower right", fontsize=8, title="band: ±1 std, dark: 95% CI")
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def plot_heatmap(
+    values: np.ndarray,
+    xs: list,
+    ys: list,
+    path: str | Path,
+    *,
+    xlabel: str,
+    ylabel: str,
+    title: str,
+    annotations: list[list[str]] | None = None,
+) -> None:
+    """A grid of final velocities, values[i, j] for ys[i], xs[j], annotated in each cell."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(xs), 1.2 + 0.55 * len(ys)), dpi=120)
+    im = ax.imshow(values, cmap="viridis", aspect="auto", origin="lower")
+    ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
+    ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    for i in range(len(ys)):
+        for j in range(len(xs)):
+            text = annotations[i][j] if annotations else f"{values[i, j]:.2f}"
+            ax.text(j, i, text, ha="center", va="center", fontsize=7, color="w")
+    fig.colorbar(im, ax=ax, label="final velocity, cm/step")
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def _save(fig, path: str | Path) -> None:
+    buf = io.BytesIO()
+    fig.savefig(buf, format=Path(path).suffix.lstrip(".") or "png")
+    write_bytes_atomic(path, buf.getvalue())

@@ -1,0 +1,9 @@
+#!/usr/bin/env python
+"""`python scripts/reproduce_fig1.py --help`."""
+
+import sys
+
+from rlsnac.cli import fig1_main
+
+if __name__ == "__main__":
+    sys.exit(fig1_main())

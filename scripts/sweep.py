@@ -1,0 +1,9 @@
+#!/usr/bin/env python
+"""`python scripts/sweep.py --help`."""
+
+import sys
+
+from rlsnac.cli import sweep_main
+
+if __name__ == "__main__":
+    sys.exit(sweep_main())
