@@ -1,0 +1,294 @@
+"""Watching the crawler: offscreen MuJoCo videos and kinematic stick-figure animations.
+
+    python scripts/render.py --gait crawl --steps 40 --out renders/crawl.mp4
+    python scripts/render.py --policy runs/RUN --trial 0 --steps 200 --out renders/learned.gif
+
+MuJoCo frames come from dm_control's `physics.render` (one renderer kind per
+process: mixing it with `mujoco.Renderer` gave garbage frames here) with the
+EGL backend unless the user set `MUJOCO_GL` (`rlsnac/__init__.py` sets the
+default before dm_control is imported). Frames are sampled at a fixed rate
+of *simulated* time, several per control step, by cutting the control step's
+substeps at frame boundaries; this runs exactly the same substeps as
+`env.step`, so the filmed trajectory is the trained one (tested).
+
+Every frame carries a small overlay: step, distance travelled, and the action.
+Output by extension: `.mp4` (imageio-ffmpeg, H.264) or `.gif` (Pillow).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from rlsnac import spec
+
+VIDEO_EXTENSIONS = (".mp4", ".gif")
+CAMERAS = ("tracking", "fixed")
+
+
+class RenderError(RuntimeError):
+    """Offscreen rendering is not available (no working OpenGL backend)."""
+
+
+def check_video_path(path: str | Path) -> Path:
+    """The path if its extension is one we write; else ValueError naming it."""
+    path = Path(path)
+    if path.suffix.lower() not in VIDEO_EXTENSIONS:
+        raise ValueError(
+            f"video path {path} has extension {path.suffix or '(none)'!r}; "
+            f"allowed: {', '.join(VIDEO_EXTENSIONS)}"
+        )
+    return path
+
+
+def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float) -> int:
+    """Writes RGB uint8 frames (H, W, 3) to `path` (.mp4 or .gif) atomically; returns the count.
+
+    Works without OpenGL (frames can be anything), so it is tested on synthetic frames.
+    """
+    import imageio.v2 as imageio
+
+    path = check_video_path(path)
+    if not fps > 0:
+        raise ValueError(f"fps={fps!r} is not positive")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.partial{path.suffix}")
+    count = 0
+    try:
+        if path.suffix.lower() == ".mp4":
+            # macro_block_size=1: keep the exact size (ffmpeg's default would rescale
+            # to a multiple of 16); libx264 needs even sizes, checked by the caller.
+            writer = imageio.get_writer(
+                tmp, fps=fps, codec="libx264", quality=7, macro_block_size=1, pixelformat="yuv420p"
+            )
+        else:
+            writer = imageio.get_writer(tmp, mode="I", duration=1000.0 / fps, loop=0)
+        with writer:
+            for frame in frames:
+                frame = np.asarray(frame)
+                if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
+                    raise ValueError(
+                        f"frame {count} has shape {frame.shape} dtype {frame.dtype}; "
+                        "expected (H, W, 3) uint8"
+                    )
+                writer.append_data(frame)
+                count += 1
+        if count == 0:
+            raise ValueError("no frames to write")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return count
+
+
+def overlay(frame: np.ndarray, lines: list[str]) -> np.ndarray:
+    """Draws text lines in the frame's top-left corner (Pillow's default font)."""
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img)
+    h = max(12, frame.shape[0] // 32)
+    for i, line in enumerate(lines):
+        xy = (6, 4 + i * (h + 2))
+        draw.text((xy[0] + 1, xy[1] + 1), line, fill=(0, 0, 0))
+        draw.text(xy, line, fill=(255, 255, 255))
+    return np.asarray(img)
+
+
+# --- actions ---------------------------------------------------------------------------
+
+
+def gait_actions(name: str, seed: int = 0) -> Callable[[np.ndarray], np.ndarray]:
+    """An action source for a scripted gait: "crawl" (the tests' gait) or "random"."""
+    if name == "crawl":
+        from rlsnac.crawler import CRAWL_GAIT
+
+        gait = [np.array(a, dtype=np.float64) for a in CRAWL_GAIT]
+        counter = iter(range(10**12))
+        return lambda obs: gait[next(counter) % len(gait)]
+    if name == "random":
+        rng = np.random.default_rng(np.random.SeedSequence(seed))
+        return lambda obs: rng.choice([-1.0, 1.0], size=spec.NUM_JOINTS)
+    raise ValueError(f"gait {name!r} is not one of crawl, random")
+
+
+def policy_actions(theta: np.ndarray, seed: int = 0) -> Callable[[np.ndarray], np.ndarray]:
+    """Samples the logistic policy theta (2, 3) given normalized joint angles (2,)."""
+    from rlsnac import policy
+
+    theta = np.asarray(theta, dtype=np.float64).reshape(1, spec.NUM_JOINTS, spec.STATE_DIM)
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        s = spec.features(np.asarray(obs)[None, :])
+        return policy.sample(theta, s, rng.random((1, spec.NUM_JOINTS)))[0]
+
+    return act
+
+
+# --- MuJoCo ----------------------------------------------------------------------------
+
+
+def mujoco_frames(
+    env,
+    act: Callable[[np.ndarray], np.ndarray],
+    steps: int,
+    *,
+    width: int = 640,
+    height: int = 480,
+    camera: str = "tracking",
+    frames_per_step: int = 8,
+    on_step: Callable[[int, float], None] | None = None,
+) -> Iterator[np.ndarray]:
+    """Frames of `steps` control steps of a crawler env, `frames_per_step` per step.
+
+    The first frame shows the reset pose. `on_step(t, reward)` is called after each
+    control step (progress bars, tests).
+    """
+    if camera not in CAMERAS:
+        raise ValueError(f"camera {camera!r} is not one of {', '.join(CAMERAS)}")
+    physics, task = env.physics, env.task
+    ts = env.reset()
+    obs = ts.observation["joint_angles"]
+    x0 = physics.body_x()
+    substeps = task.substeps
+    if substeps % frames_per_step:
+        raise ValueError(
+            f"frames_per_step={frames_per_step} does not divide the {substeps} substeps "
+            "of a control step"
+        )
+    every = substeps // frames_per_step
+    cam = physics.model.name2id(camera, "camera")
+
+    def frame(t: int, a: np.ndarray | None) -> np.ndarray:
+        try:
+            img = physics.render(height=height, width=width, camera_id=cam)
+        except Exception as err:  # dm_control raises various GL errors
+            raise RenderError(_gl_message(err)) from err
+        label = "" if a is None else f"  action ({int(a[0]):+d}, {int(a[1]):+d})"
+        dist = 100.0 * (physics.body_x() - x0)
+        # The simulated time makes every frame distinct (GIF writers merge equal frames).
+        return overlay(
+            img, [f"step {t}{label}", f"travelled {dist:6.1f} cm   t = {physics.data.time:5.2f} s"]
+        )
+
+    yield frame(0, None)
+    for t in range(1, steps + 1):
+        a = spec.validate_action(act(obs))
+        task.before_step(a, physics)
+        done = 0
+        for ctrl, n in zip(task.phase_ctrls, task.phase_steps, strict=True):
+            while n > 0:
+                chunk = min(n, every - done % every)
+                physics.step_segments(ctrl[None, :], (chunk,), what=f"control step {t}")
+                done += chunk
+                n -= chunk
+                if done % every == 0:
+                    yield frame(t, a)
+        reward = task.get_reward(physics)
+        obs = task.get_observation(physics)["joint_angles"]
+        if on_step is not None:
+            on_step(t, reward)
+
+
+def _gl_message(err: Exception) -> str:
+    backend = os.environ.get("MUJOCO_GL", "(unset)")
+    return (
+        f"offscreen rendering failed with MUJOCO_GL={backend}: {type(err).__name__}: "
+        f"{str(err).splitlines()[0] if str(err) else ''}. Tried: {backend}. "
+        "Set MUJOCO_GL=egl (needs libEGL, e.g. Mesa's llvmpipe) or MUJOCO_GL=osmesa "
+        "before starting Python."
+    )
+
+
+def check_gl() -> None:
+    """Raises RenderError with a clear message when no GL context can be made."""
+    try:
+        from dm_control import _render
+
+        ctx = _render.Renderer(max_width=16, max_height=16)
+        ctx.free()
+    except Exception as err:
+        raise RenderError(_gl_message(err)) from err
+
+
+# --- kinematic -------------------------------------------------------------------------
+
+
+def kinematic_frames(
+    act: Callable[[np.ndarray], np.ndarray],
+    steps: int,
+    *,
+    seed: int = 0,
+    noise: bool = True,
+    width: int = 640,
+    height: int = 480,
+    frames_per_step: int = 8,
+    on_step: Callable[[int, float], None] | None = None,
+) -> Iterator[np.ndarray]:
+    """Stick-figure frames of the kinematic crawler (matplotlib, no OpenGL).
+
+    Within a step both joints move linearly (the model's own rule), and the body's
+    position at each frame is the contact integral up to that fraction of the move.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rlsnac.kinematic import KinematicEnv, body_displacement, tip_position
+
+    env = KinematicEnv(seed, noise=noise)
+    ts = env.reset()
+    obs = ts.observation["joint_angles"]
+    dpi = 100
+    fig, ax = plt.subplots(figsize=(width / dpi, height / dpi), dpi=dpi)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.12, top=0.86)
+
+    def draw(angles: np.ndarray, body_x: float, t: int, a, k: int) -> np.ndarray:
+        ax.clear()
+        sx, sz = spec.SHOULDER_CM
+        elbow = np.array(
+            [sx + spec.UPPER_ARM_CM * np.cos(np.deg2rad(angles[0])),
+             sz + spec.UPPER_ARM_CM * np.sin(np.deg2rad(angles[0]))]
+        )  # fmt: skip
+        tip = tip_position(angles)
+        bx = body_x
+        ax.add_patch(plt.Rectangle((bx, 0), spec.BODY_LENGTH_CM, 20.0, color="#4a6fa5"))
+        ax.plot([bx + sx, bx + elbow[0], bx + tip[0]], [sz, elbow[1], max(tip[1], 0.0)],
+                "-o", color="#d08c2f", lw=4, ms=5)  # fmt: skip
+        for k in range(-20, 60):  # ground marks every 10 cm: the motion is visible
+            ax.plot([10 * k, 10 * k - 3], [0, -3], color="0.5", lw=1)
+        ax.axhline(0, color="0.3", lw=1.5)
+        ax.set_xlim(bx - 30, bx + 120)
+        ax.set_ylim(-10, 70)
+        ax.set_aspect("equal")
+        action = "" if a is None else f"   action ({int(a[0]):+d}, {int(a[1]):+d})"
+        ax.set_title(
+            f"kinematic crawler   step {t}{action}\ntravelled {body_x:.1f} cm   frame {k}",
+            fontsize=max(7, width // 55),
+        )
+        ax.set_xlabel("x, cm")
+        fig.canvas.draw()
+        return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+
+    try:
+        yield draw(env.angles_deg, env.body_x_cm, 0, None, 0)
+        for t in range(1, steps + 1):
+            a = spec.validate_action(act(obs))
+            start, x_start = env.angles_deg, env.body_x_cm
+            ts = env.step(a)
+            end = env.angles_deg
+            for f in np.arange(1, frames_per_step + 1) / frames_per_step:
+                mid = start + f * (end - start)
+                x = x_start + float(body_displacement(start[None], mid[None])[0])
+                yield draw(mid, x, t, a, (t - 1) * frames_per_step + round(f * frames_per_step))
+            obs = ts.observation["joint_angles"]
+            if on_step is not None:
+                on_step(t, float(ts.reward))
+    finally:
+        plt.close(fig)

@@ -1,0 +1,90 @@
+"""Videos: the frame writer without OpenGL, and offscreen MuJoCo renders read back."""
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+import rlsnac
+from rlsnac import render
+from rlsnac.cli import render_main
+
+
+def _synthetic(n, h=48, w=64):
+    for k in range(n):
+        f = np.zeros((h, w, 3), np.uint8)
+        f[:, (4 * k) % w] = 255  # a moving bar, so frames differ
+        yield f
+
+
+@pytest.mark.parametrize("ext", [".mp4", ".gif"])
+def test_write_video_synthetic_frames_round_trip(tmp_path, ext):
+    path = tmp_path / f"bars{ext}"
+    assert render.write_video(_synthetic(12), path, fps=10) == 12
+    frames = iio.imread(path)
+    assert frames.shape[0] == 12 and frames.shape[1:3] == (48, 64)
+    assert not np.array_equal(frames[0], frames[1])
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_write_video_rejects_bad_input(tmp_path):
+    with pytest.raises(ValueError, match=r"\.avi"):
+        render.write_video(_synthetic(2), tmp_path / "x.avi", fps=10)
+    with pytest.raises(ValueError, match="uint8"):
+        render.write_video([np.zeros((4, 4, 3), np.float32)], tmp_path / "x.gif", fps=10)
+    with pytest.raises(ValueError, match="no frames"):
+        render.write_video([], tmp_path / "x.gif", fps=10)
+    assert not list(tmp_path.iterdir())  # nothing half-written is left
+
+
+def test_kinematic_stick_figure(tmp_path):
+    out = tmp_path / "k.gif"
+    assert render_main(
+        ["--gait", "crawl", "--sim", "kinematic", "--steps", "3", "--out", str(out),
+         "--width", "160", "--height", "120", "--frames-per-step", "4", "--quiet"]
+    ) == 0  # fmt: skip
+    frames = iio.imread(out)
+    assert frames.shape == (1 + 3 * 4, 120, 160, 3)
+    assert not np.array_equal(frames[0], frames[-1])
+
+
+@pytest.fixture(scope="module")
+def gl():
+    try:
+        render.check_gl()
+    except render.RenderError as err:
+        pytest.skip(f"no OpenGL backend for offscreen rendering: {err}")
+
+
+@pytest.mark.parametrize("ext", [".mp4", ".gif"])
+def test_mujoco_offscreen_video(gl, tmp_path, ext):
+    out = tmp_path / f"crawl{ext}"
+    argv = ["--gait", "crawl", "--steps", "3", "--out", str(out), "--width", "160",
+            "--height", "120", "--frames-per-step", "4", "--quiet"]  # fmt: skip
+    assert render_main(argv) == 0
+    frames = iio.imread(out)
+    assert frames.shape == (1 + 3 * 4, 120, 160, 3)
+    diffs = [np.abs(frames[i + 1].astype(int) - frames[i]).mean() for i in range(len(frames) - 1)]
+    assert min(diffs) > 0.0  # every frame differs from the one before: the robot moves
+
+
+def test_filmed_trajectory_is_the_trained_one(gl):
+    actions = [np.array(a, float) for a in [(1, -1), (-1, -1), (-1, 1), (1, 1)] * 2]
+    env = rlsnac.make_env("mujoco", seed=5)
+    env.reset()
+    expected = [env.step(a).reward for a in actions]
+    filmed = []
+    it = iter(actions)
+    frames = render.mujoco_frames(
+        rlsnac.make_env("mujoco", seed=5), lambda obs: next(it), len(actions),
+        width=32, height=24, frames_per_step=4, on_step=lambda t, r: filmed.append(r),
+    )  # fmt: skip
+    assert sum(1 for _ in frames) == 1 + 4 * len(actions)
+    np.testing.assert_array_equal(filmed, expected)
+
+
+def test_render_cli_errors(tmp_path, capsys):
+    assert render_main(["--gait", "crawl", "--out", str(tmp_path / "v.avi")]) == 2
+    assert ".avi" in capsys.readouterr().err
+    assert render_main(["--policy", str(tmp_path), "--out", str(tmp_path / "v.mp4")]) == 2
+    assert "policy.npz" in capsys.readouterr().err
+    assert not (tmp_path / "v.mp4").exists()
