@@ -434,3 +434,25 @@ def render_video(args: argparse.Namespace) -> str:
         f"{what} on {sim}: {args.steps} steps, {n} frames {args.width}x{args.height} -> {out} "
         f"(travelled {travelled[0]:.1f} cm, {travelled[0] / args.steps:.2f} cm/step)"
     )
+
+
+def benchmark_main(argv: list[str] | None = None) -> int:
+    """`scripts/benchmark.py`: the speed table (and --json)."""
+    from rlsnac.benchmark import format_table, run
+    from rlsnac.io import write_json_atomic
+
+    p = _Parser(prog="benchmark.py", description="Speed of the simulators, learners and renderer.")
+    p.add_argument("--quick", action="store_true", help="short measurements (a smoke test)")
+    p.add_argument("--full", action="store_true", help="also time full Fig. 1 reproductions")
+    p.add_argument("--repeats", type=_positive_int, default=3, help="repeats per figure (3)")
+    p.add_argument("--json", type=Path, help="also write the results here")
+    try:
+        args = p.parse_args(argv)
+    except UsageError as err:
+        print(f"{p.prog}: error: {err}", file=sys.stderr)
+        return 2
+    result = run(quick=args.quick, full=args.full, repeats=args.repeats)
+    print(format_table(result))
+    if args.json is not None:
+        write_json_atomic(args.json, result)
+    return 0

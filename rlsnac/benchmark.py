@@ -1,0 +1,234 @@
+"""Speed measurements behind `scripts/benchmark.py`; each is a median over repeats.
+
+Targets (issue "Fast and measured", on the project's 2-core machine):
+  * MuJoCo env control-step rate >= 0.95 x a raw mj_step loop of the same
+    model, substeps and actions; learner update <= 5 % of a control step;
+  * speed-up with 2 workers >= 1.8 x;
+  * full Fig. 1 reproduction (2 learners x 10 trials x 20,000 steps):
+    MuJoCo <= 120 s, kinematic <= 2 s.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from rlsnac.config import NACConfig, SGAConfig, TrainConfig
+
+
+def machine() -> dict:
+    model = platform.processor() or "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
+
+
+def _repeat(fn: Callable[[], float], repeats: int) -> dict:
+    """fn returns a rate (or a time); the median and the spread (min, max) over repeats."""
+    vals = [fn() for _ in range(repeats)]
+    return {"median": statistics.median(vals), "min": min(vals), "max": max(vals), "n": repeats}
+
+
+def _actions(n: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).choice([-1.0, 1.0], size=(n, 2))
+
+
+def mujoco_env_rate(steps: int) -> float:
+    """Control steps/s through the dm_env `step` (random actions)."""
+    from rlsnac.crawler import load
+
+    env = load(0)
+    env.reset()
+    acts = _actions(steps)
+    t0 = time.perf_counter()
+    for a in acts:
+        env.step(a)
+    return steps / (time.perf_counter() - t0)
+
+
+def mujoco_raw_rate(steps: int) -> float:
+    """Control steps/s of a bare mj_step loop: same model, phases, substeps and ctrl values."""
+    import mujoco
+
+    from rlsnac.crawler import load
+
+    env = load(0)
+    env.reset()
+    task, physics = env.task, env.physics
+    m, d = physics.model.ptr, physics.data.ptr
+    # The ctrl schedule the env would use for these actions, computed beforehand so the
+    # loop below is nothing but C calls.
+    schedule = []
+    for a in _actions(steps):
+        task.before_step(a, physics)
+        schedule.append(task.phase_ctrls.copy())
+    counts = task.phase_steps
+    t0 = time.perf_counter()
+    for ctrls in schedule:
+        for ctrl, n in zip(ctrls, counts, strict=True):
+            d.ctrl[:] = ctrl
+            mujoco.mj_step(m, d, n)
+    return steps / (time.perf_counter() - t0)
+
+
+def learner_update_time(algo: str, steps: int = 5000) -> float:
+    """Seconds per act + update of one trial's learner."""
+    from rlsnac.train import make_learner
+
+    learner = make_learner(TrainConfig(algo=algo, trials=1, learner=_learner(algo)))
+    rng = np.random.default_rng(0)
+    s = np.concatenate([rng.uniform(-1, 1, (steps + 1, 1, 2)), np.ones((steps + 1, 1, 1))], -1)
+    u = rng.random((steps, 1, 2))
+    r = rng.normal(size=(steps, 1))
+    t0 = time.perf_counter()
+    for t in range(steps):
+        a = learner.act(s[t], u[t])
+        learner.update(s[t], a, r[t], s[t + 1])
+        learner.healthy(1e100)
+    return (time.perf_counter() - t0) / steps
+
+
+def _learner(algo: str):
+    return NACConfig() if algo == "nac" else SGAConfig()
+
+
+def train_rate(sim: str, trials: int, steps: int, workers: int, algo: str = "nac") -> float:
+    """Trial-steps/s of a whole training run (simulator + learner + bookkeeping)."""
+    from rlsnac.train import train
+
+    cfg = TrainConfig(sim=sim, algo=algo, trials=trials, steps=steps, learner=_learner(algo))
+    t0 = time.perf_counter()
+    train(cfg, workers=workers)
+    return trials * steps / (time.perf_counter() - t0)
+
+
+def render_rate(width: int, height: int, frames: int = 40) -> float:
+    """Frames/s of dm_control offscreen rendering of the crawler (EGL)."""
+    from rlsnac.crawler import load
+
+    env = load(0)
+    env.reset()
+    physics = env.physics
+    physics.render(height=height, width=width, camera_id="tracking")  # context warm-up
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        physics.render(height=height, width=width, camera_id="tracking")
+    return frames / (time.perf_counter() - t0)
+
+
+def fig1_wall_time(sim: str, trials: int = 10, steps: int = 20_000) -> float:
+    """Seconds for the full Fig. 1 reproduction: both learners, `trials` x `steps` each."""
+    import tempfile
+
+    from rlsnac.experiments import reproduce_fig1
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        reproduce_fig1(sim, tmp, trials=trials, steps=steps)
+        return time.perf_counter() - t0
+
+
+def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
+    """All measurements; `quick` shortens them (for tests), `full` times real Fig. 1 runs."""
+    cores = os.cpu_count() or 1
+    out: dict = {"machine": machine(), "quick": quick, "rows": []}
+
+    def row(name: str, value: dict, unit: str, target: str = "", note: str = "") -> float:
+        out["rows"].append({"name": name, **value, "unit": unit, "target": target, "note": note})
+        return value["median"]
+
+    def derived(name: str, value: float, unit: str, target: str, ok: bool, note: str = ""):
+        verdict = "PASS" if ok else "MISS"
+        single = {"median": value, "min": None, "max": None, "n": 0}
+        row(name, single, unit, target, f"{note} ({verdict})" if note else verdict)
+
+    env_steps = 100 if quick else 1000
+    env_rate = row(
+        "mujoco env.step", _repeat(lambda: mujoco_env_rate(env_steps), repeats), "steps/s"
+    )
+    raw_rate = row(
+        "mujoco raw mj_step loop", _repeat(lambda: mujoco_raw_rate(env_steps), repeats), "steps/s"
+    )
+    derived("env / raw rate", env_rate / raw_rate, "ratio", ">= 0.95", env_rate / raw_rate >= 0.95)
+    for algo in ("nac", "sga"):
+        upd = _repeat(lambda a=algo: learner_update_time(a, 500 if quick else 5000), repeats)
+        frac = upd["median"] * env_rate
+        row(
+            f"{algo} act+update, 1 trial",
+            {k: (v * 1e6 if isinstance(v, float) else v) for k, v in upd.items()},
+            "us/step",
+            "<= 5 % of a control step",
+            f"{100 * frac:.1f} % of a control step: {'PASS' if frac <= 0.05 else 'MISS'}",
+        )
+    mj_steps = 100 if quick else 1000
+    rates = {
+        w: row(
+            f"mujoco training, {w} worker(s)",
+            _repeat(lambda w=w: train_rate("mujoco", 2 * cores, mj_steps, w), repeats),
+            "trial-steps/s",
+        )
+        for w in sorted({1, cores})
+    }
+    speedup = rates[cores] / rates[1]
+    derived(f"speed-up with {cores} workers", speedup, "x", ">= 1.8", speedup >= 1.8)
+    frames = 10 if quick else 40
+    for w, h in ((320, 240), (640, 480)):
+        rate = _repeat(lambda w=w, h=h: render_rate(w, h, frames), repeats)
+        row(f"render {w}x{h}", rate, "frames/s")
+    kin_steps = 500 if quick else 5000
+    kin = {
+        n: row(
+            f"kinematic + RLS-NAC, N={n}",
+            _repeat(lambda n=n: train_rate("kinematic", n, kin_steps, 1), repeats),
+            "trial-steps/s",
+        )
+        for n in (1, 10, 100)
+    }
+    total = 2 * 10 * 20_000
+    for sim, rate, target in (("kinematic", kin[10], 2.0), ("mujoco", rates[cores], 120.0)):
+        if full:
+            t = fig1_wall_time(sim)
+            derived(f"Fig. 1 full ({sim})", t, "s", f"<= {target:g} s", t <= target, "timed")
+        else:
+            est = total / rate
+            derived(
+                f"Fig. 1 full ({sim}), estimated", est, "s", f"<= {target:g} s", est <= target,
+                "from the rate above; --full times it",
+            )  # fmt: skip
+    return out
+
+
+def format_table(result: dict) -> str:
+    m = result["machine"]
+    lines = [
+        f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}",
+        f"{'measurement':38s} {'median':>12s} {'min':>10s} {'max':>10s}  {'unit':14s} "
+        "target / note",
+    ]
+    for r in result["rows"]:
+
+        def fmt(v):
+            return "" if v is None else f"{v:.4g}"
+
+        note = " ".join(x for x in (r["target"], r["note"]) if x)
+        lines.append(
+            f"{r['name']:38s} {fmt(r['median']):>12s} {fmt(r['min']):>10s} {fmt(r['max']):>10s}"
+            f"  {r['unit']:14s} {note}"
+        )
+    return "\n".join(lines)
