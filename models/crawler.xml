@@ -25,10 +25,13 @@
   <compiler angle="degree" autolimits="true"/>
 
   <!-- timestep 5 ms: 80 substeps per 0.4 s control step (~0.4 ms of CPU per control step).
-       implicitfast: the servo damping (kv) is integrated implicitly; stable at 5 ms.
-       cone="elliptic" + impratio="10": stiffer friction than normal direction, which cut the
-       measured tip creep during the drag (pyramidal cones slipped 2-4x more). -->
-  <option timestep="0.005" integrator="implicitfast" cone="elliptic" impratio="10"/>
+       integrator="Euler" (semi-implicit), NOT implicitfast/implicit: those integrate the servo
+       damping kv after the contact solve, which let the gripping tip creep ~8 % of the body's
+       travel (measured); with Euler the creep is < 1 %. Euler treats kv explicitly, so it is
+       stable only while (w h)^2 + 2 (kv / I) h < 4 (w^2 = kp / I, h = timestep); the armature
+       and kp below keep that <= 2.2 over the whole joint range (kp 400 with armature 0.01
+       diverged). cone="elliptic" + impratio="10": halved the residual creep vs impratio 1. -->
+  <option timestep="0.005" integrator="Euler" cone="elliptic" impratio="10"/>
 
   <visual>
     <global offwidth="640" offheight="480"/>
@@ -37,8 +40,9 @@
 
   <default>
     <default class="crawler">
-      <!-- armature 0.01 kg m^2 (motor rotor inertia) keeps the stiff servo well conditioned. -->
-      <joint armature="0.01" damping="0"/>
+      <!-- armature 0.03 kg m^2 (reflected motor rotor inertia, larger than the links' own
+           ~0.01 kg m^2): it bounds the servo's natural frequency for the explicit integrator. -->
+      <joint armature="0.03" damping="0"/>
       <!-- Body DoFs: free sliding/pitching, no armature, no damping: only contacts act. -->
       <default class="root">
         <joint armature="0" limited="false"/>
@@ -50,13 +54,13 @@
       <!-- Servo: torque = kp (act - q) - kv qdot, act integrates ctrl (rad/s) and is clipped to
            the joint range (inheritrange="1" copies the compiled joint range, in radians, into
            actrange; a literal actrange would not be converted from degrees).
-           kp = 150 N m/rad: the joint ends each control step within ~0.7 deg of its target
-           while the arm carries the body's front (kp 100 -> ~1.7 deg; kp 300 doubled tip slip).
-           dampratio="1": critically damped about the reflected inertia (no overshoot past the
-           limits). ctrlrange +-2 rad/s covers the peak ramp rate 16 deg / (0.75 * 0.3 s) =
-           1.24 rad/s; forcerange is generous (the servo never saturates in the gait). -->
+           kp = 300 N m/rad: the joint ends each control step within ~0.3 deg of its target, and
+           the arm's weight sags it only ~0.12 deg at home (s_0 within 0.01 of [0, 0]).
+           dampratio="1": critically damped about the reflected inertia, no overshoot.
+           ctrlrange +-2 rad/s covers the peak ramp rate 16 deg / (0.75 * 0.3 s) = 1.24 rad/s;
+           forcerange +-30 N m is never reached in the gait (a safety bound only). -->
       <default class="servo">
-        <intvelocity kp="150" dampratio="1" inheritrange="1" ctrlrange="-2 2"
+        <intvelocity kp="300" dampratio="1" inheritrange="1" ctrlrange="-2 2"
           forcerange="-30 30"/>
       </default>
       <!-- Body collision box: 1 kg (not given by the paper; a heavier body loads the tip more
@@ -75,7 +79,7 @@
            priority, so tip-floor = 2 and body-floor = 0.1. -->
       <default class="tip">
         <geom type="sphere" size="0.015" contype="1" conaffinity="0" friction="2 0.005 0.0001"
-          mass="0.02" rgba="0.9 0.2 0.2 1"/>
+          mass="0.01" rgba="0.9 0.2 0.2 1"/>
       </default>
     </default>
   </default>
@@ -112,12 +116,12 @@
       <!-- Shoulder at (32, 18) cm from the bottom-rear corner (paper, Section 3). -->
       <body name="upper_arm" pos="0.32 0 0.18">
         <joint name="shoulder" class="arm_joint" range="-4 35"/>
-        <!-- Upper arm 34 cm (paper), 0.3 kg (not given by the paper). -->
-        <geom name="upper_arm" class="link" fromto="0 0 0 0.34 0 0" mass="0.3"/>
+        <!-- Upper arm 34 cm (paper), 0.15 kg (not given by the paper). -->
+        <geom name="upper_arm" class="link" fromto="0 0 0 0.34 0 0" mass="0.15"/>
         <body name="forearm" pos="0.34 0 0">
           <joint name="elbow" class="arm_joint" range="-120 10"/>
-          <!-- Forearm 20 cm (paper), 0.15 kg (not given by the paper). -->
-          <geom name="forearm" class="link" fromto="0 0 0 0.2 0 0" mass="0.15"/>
+          <!-- Forearm 20 cm (paper), 0.08 kg (not given by the paper). -->
+          <geom name="forearm" class="link" fromto="0 0 0 0.2 0 0" mass="0.08"/>
           <!-- Tip centre = forearm end (the paper's tip point). -->
           <geom name="tip" class="tip" pos="0.2 0 0"/>
         </body>

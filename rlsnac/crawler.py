@@ -81,6 +81,7 @@ _TIP = "tip"
 _FLOOR = "floor"
 _HOME = "home"
 _OBS_KEY = "joint_angles"
+_TURN_BLOCK = 256
 _WARNING_NAMES = [
     name
     for name, value in sorted(mj.mjtWarning.__members__.items(), key=lambda kv: int(kv[1]))
@@ -110,7 +111,18 @@ class Physics(mujoco.Physics):
         )
         self._root_x_qadr = int(model.jnt_qposadr[model.name2id(_ROOT_X, "joint")])
         self._warning_numbers = self.data.warning.number  # a live view of the counters
-        self._warnings_at_start = np.zeros_like(self._warning_numbers)
+        # Counters already reported in a PhysicsFailure (mj_resetData zeroes all).
+        self._warnings_reported = np.zeros_like(self._warning_numbers)
+        self._ctrl = self.data.ptr.ctrl  # a live view
+        self._qpos = self.data.ptr.qpos  # a live view
+
+    # Hot-path twins of `joint_angles_deg` / `body_x` via ids resolved by name at load
+    # (dm_control's named indexing costs ~1-3 us a call; tested equal to the named ones).
+    def _arm_angles_deg_fast(self) -> np.ndarray:
+        return np.rad2deg(self._qpos[self._arm_qadr])
+
+    def _body_x_fast(self) -> float:
+        return float(self._qpos[self._root_x_qadr])
 
     # --- accessors -------------------------------------------------------------------
     def joint_angles_deg(self) -> np.ndarray:
@@ -165,44 +177,50 @@ class Physics(mujoco.Physics):
         """
         m, d = self.model.ptr, self.data.ptr
         mj.mj_resetDataKeyframe(m, d, self.model.name2id(_HOME, "key"))
+        self._warnings_reported[:] = 0  # the reset zeroed MuJoCo's counters
         d.ctrl[:] = 0.0
-        mj.mj_forward(m, d)  # the stepping below assumes mj_step1 was done for this state
-        self._checked_steps(((None, settle_steps),), what="settling at the home keyframe")
+        mj.mj_forward(m, d)  # step_segments assumes mj_step1 was done for this state
+        self.step_segments(
+            np.zeros((1, self.model.nu)), (settle_steps,), what="settling at the home keyframe"
+        )
         d.time = 0.0
         mj.mj_forward(m, d)
 
-    def step_segments(self, segments: Sequence[tuple[np.ndarray | None, int]]) -> None:
-        """Runs (ctrl, nstep) segments back to back, then checks for MuJoCo warnings.
+    def step_segments(
+        self, ctrls: np.ndarray, counts: Sequence[int], what: str = "a control step"
+    ) -> None:
+        """Runs segment k for counts[k] substeps with ctrl = ctrls[k], then checks for failure.
 
         Keeps dm_control's "legacy step" invariant (mj_step1 already done for the current
-        state), so every derived quantity (contacts, xpos, ...) matches the final state.
+        state, as after `forward`), so every derived quantity (contacts, xpos, ...) matches
+        the final state, at the cost of exactly sum(counts) substeps in six C calls.
         Raises `PhysicsFailure` on any new MuJoCo warning or a clock that did not advance.
         """
-        self._checked_steps(segments, what="a control step")
-
-    def _checked_steps(self, segments, what: str) -> None:
         m, d = self.model.ptr, self.data.ptr
+        ctrl = self._ctrl
         t0 = d.time
-        np.copyto(self._warnings_at_start, self._warning_numbers)
-        total = 0
-        ctrl = d.ctrl
-        for c, n in segments:
-            if c is not None:
-                ctrl[:] = c
-            mj.mj_step2(m, d)
-            if n > 1:
-                mj.mj_step(m, d, n - 1)
-            mj.mj_step1(m, d)
-            total += n
-        new = self._warning_numbers > self._warnings_at_start
-        expected = t0 + total * m.opt.timestep
-        if new.any() or not abs(d.time - expected) <= 1e-9 * max(1.0, abs(expected)):
-            self._raise_failure(what, t0, expected, new)
+        ctrl[:] = ctrls[0]
+        mj.mj_step2(m, d)  # completes the substep whose mj_step1 is already done
+        if counts[0] > 1:
+            mj.mj_step(m, d, counts[0] - 1)
+        for k in range(1, len(counts)):
+            ctrl[:] = ctrls[k]
+            mj.mj_step(m, d, counts[k])
+        mj.mj_step1(m, d)  # positions, velocities, contacts of the final state
+        expected = t0 + sum(counts) * m.opt.timestep
+        # Fast test: any warning counter set (they start at 0) or a clock that jumped.
+        if self._warning_numbers.any() or abs(d.time - expected) > 1e-9 * max(1.0, expected):
+            self._check_failure(what, t0, expected)
 
-    def _raise_failure(self, what: str, t0: float, expected: float, new: np.ndarray) -> None:
+    def _check_failure(self, what: str, t0: float, expected: float) -> None:
+        """Raises PhysicsFailure for warnings newer than the last failure or a clock jump."""
         d = self.data.ptr
+        new = self._warning_numbers > self._warnings_reported
+        clock_ok = abs(d.time - expected) <= 1e-9 * max(1.0, abs(expected))
+        if not new.any() and clock_ok:
+            return
         if new.any():
-            counts = self._warning_numbers - self._warnings_at_start
+            counts = self._warning_numbers - self._warnings_reported
             parts = [
                 f"{_WARNING_NAMES[i]} (x{int(counts[i])}, info {int(d.warning[i].lastinfo)})"
                 for i in np.flatnonzero(new)
@@ -210,9 +228,10 @@ class Physics(mujoco.Physics):
             cause = "MuJoCo warning " + ", ".join(parts)
         else:
             cause = f"simulation clock at {d.time:.6g} s instead of {expected:.6g} s"
+        np.copyto(self._warnings_reported, self._warning_numbers)
         raise PhysicsFailure(
             f"physics failure in {what} from t={t0:.4f} s to t={expected:.4f} s: {cause}; "
-            "MuJoCo reset the state, so this step's result is void; call reset()"
+            "MuJoCo may have reset the state, so this step's result is void; call reset()"
         )
 
 
@@ -226,10 +245,14 @@ class CrawlerTask(base.Task):
         super().__init__(random=random)
         self._noise = bool(noise)
         self._x_before = 0.0
-        self._segments: list[tuple[np.ndarray, int]] = []
+        # ctrl (rad/s) per degree of target move for each phase, (4, 1); set by `configure`.
+        self._rate = np.zeros((len(_RAMP_PHASES) + 1, 1))
+        self._ctrls = np.zeros((len(_RAMP_PHASES) + 1, spec.NUM_JOINTS))
         self._phase_steps: tuple[int, ...] = ()
-        self._unit_rate = 0.0
         self._settle_steps = 0
+        # Turn sizes 12 deg + eps, drawn in blocks (see `_turn_sizes_deg`).
+        self._turns = np.empty((0, spec.NUM_JOINTS))
+        self._turn_i = 0
 
     @property
     def noise(self) -> bool:
@@ -238,6 +261,23 @@ class CrawlerTask(base.Task):
     def reseed(self, seed: int | np.random.SeedSequence) -> None:
         """A fresh noise stream from `seed` (an int >= 0 or a SeedSequence)."""
         self._random = np.random.RandomState(np.random.MT19937(spec.as_seed_sequence(seed)))
+        self._turns = self._turns[:0]  # drop turns drawn from the old stream
+        self._turn_i = 0
+
+    def _refill_turns(self) -> None:
+        """Draws the next `_TURN_BLOCK` turn sizes 12 deg + eps, (block, 2), degrees.
+
+        A block is exactly the concatenation of single (2,) draws: RandomState.uniform uses
+        the MT19937 words in order (tested), so blocks are a speed measure only.
+        """
+        if self._noise:
+            eps = self._random.uniform(
+                -spec.NOISE_DEG, spec.NOISE_DEG, (_TURN_BLOCK, spec.NUM_JOINTS)
+            )
+        else:
+            eps = np.zeros((_TURN_BLOCK, spec.NUM_JOINTS))
+        self._turns = spec.STEP_DEG + eps
+        self._turn_i = 0
 
     def configure(self, timestep: float) -> None:
         """Substep counts of the ramp phases and the hold for the model's timestep."""
@@ -250,13 +290,13 @@ class CrawlerTask(base.Task):
             )
         *ramp_counts, hold, self._settle_steps = counts
         self._phase_steps = (*ramp_counts, hold)
-        # Target moved per unit peak rate: sum over ramp phases of dt * n * relative speed.
+        # act integrates ctrl: a turn of D rad moves the target by D exactly when the peak
+        # ctrl is D / sum_k(dt * n_k * rel_k) (a trapezoid, then 0 in the hold).
         moved = sum(
             timestep * n * rel for n, (_, rel) in zip(ramp_counts, _RAMP_PHASES, strict=True)
         )
-        self._unit_rate = 1.0 / moved
-        zero = np.zeros(spec.NUM_JOINTS)
-        self._segments = [(np.zeros(spec.NUM_JOINTS), n) for n in ramp_counts] + [(zero, hold)]
+        rel = np.array([r for _, r in _RAMP_PHASES] + [0.0])
+        self._rate[:, 0] = rel * (np.deg2rad(1.0) / moved)
 
     @property
     def substeps(self) -> int:
@@ -264,9 +304,14 @@ class CrawlerTask(base.Task):
         return int(sum(self._phase_steps))
 
     @property
-    def segments(self) -> list[tuple[np.ndarray, int]]:
-        """(ctrl, nstep) of the current control step, set by `before_step`."""
-        return self._segments
+    def phase_ctrls(self) -> np.ndarray:
+        """ctrl (rad/s) of each phase of the current control step, (4, 2); see `before_step`."""
+        return self._ctrls
+
+    @property
+    def phase_steps(self) -> tuple[int, ...]:
+        """Substeps of each phase (accelerate, cruise, decelerate, hold)."""
+        return self._phase_steps
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
         """Two turn directions; only exactly -1 or +1 are valid (see `spec.validate_action`)."""
@@ -294,22 +339,22 @@ class CrawlerTask(base.Task):
     def before_step(self, action: object, physics: Physics) -> None:
         """Validates `action`, draws eps, and sets the ramp that moves the targets."""
         a = spec.validate_action(action)
-        if self._noise:
-            eps = self._random.uniform(-spec.NOISE_DEG, spec.NOISE_DEG, spec.NUM_JOINTS)
-        else:
-            eps = np.zeros(spec.NUM_JOINTS)
-        peak_rate = np.deg2rad(a * (spec.STEP_DEG + eps)) * self._unit_rate
-        for (ctrl, _), (_, rel) in zip(self._segments[:-1], _RAMP_PHASES, strict=True):
-            np.multiply(peak_rate, rel, out=ctrl)
-        self._x_before = physics.body_x()
+        i = self._turn_i
+        if i >= len(self._turns):
+            self._refill_turns()
+            i = 0
+        self._turn_i = i + 1
+        # ctrl of each phase = rate per degree x signed turn a_i (12 deg + eps_i).
+        np.multiply(self._rate, a * self._turns[i], out=self._ctrls)
+        self._x_before = physics._body_x_fast()
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
-        x = spec.normalize_angles(physics.joint_angles_deg())
-        np.clip(x, -1.0, 1.0, out=x)
+        x = spec.normalize_angles(physics._arm_angles_deg_fast())
+        np.minimum(np.maximum(x, -1.0, out=x), 1.0, out=x)  # servo excursions past a limit
         return collections.OrderedDict([(_OBS_KEY, x)])
 
     def get_reward(self, physics: Physics) -> float:
-        return (physics.body_x() - self._x_before) * 100.0
+        return (physics._body_x_fast() - self._x_before) * 100.0
 
     def get_termination(self, physics: Physics) -> None:
         del physics
@@ -346,7 +391,7 @@ class CrawlerEnv(control.Environment):
         task, physics = self._task, self._physics
         task.before_step(action, physics)
         try:
-            physics.step_segments(task.segments)
+            physics.step_segments(task.phase_ctrls, task.phase_steps)
         except PhysicsFailure:
             self._reset_next_step = True
             raise

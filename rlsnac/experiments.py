@@ -137,6 +137,7 @@ def sensitivity(
     notes = [
         [
             f"{r['final_velocity_mean']:.2f}\n±{r['final_velocity_std']:.2f}"
+            + ("" if r["trials_ok"] == r["trials"] else f"\n{r['trials_ok']}/{r['trials']} ok")
             for r in rows
             if r["lam"] == lam
         ]

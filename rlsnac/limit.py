@@ -570,8 +570,12 @@ def solve_grid(
     max_iter: int = 50_000,
     init: GridSolution | None = None,
     substeps: int = DEFAULT_SUBSTEPS,
+    stop: str = "span",
 ) -> GridSolution:
-    """Average-reward value iteration of the kinematic crawler on a joint-angle grid."""
+    """Average-reward value iteration of the kinematic crawler on a joint-angle grid.
+
+    `noise_deg=0` gives the noise-free motor (then the grid MDP is multichain:
+    pass `stop="pointwise"` and read `gain_start`)."""
     t0 = time.perf_counter()
     g1, g2 = joint_grid(resolution_deg)
     n1, n2 = len(g1), len(g2)
@@ -593,11 +597,10 @@ def solve_grid(
     if init is not None:
         pts = np.stack(np.meshgrid(g1, g2, indexing="ij"), axis=-1).reshape(-1, 2)
         v0 = interp_grid(init.g1, init.g2, init.values, pts)
-    ref = int(np.ravel_multi_index(interp_weights(g1, [spec.JOINT_HOME_DEG[0]])[0].tolist()
-                                   + interp_weights(g2, [spec.JOINT_HOME_DEG[1]])[0].tolist(),
-                                   (n1, n2)))
+    home_1 = int(np.argmin(np.abs(g1 - spec.JOINT_HOME_DEG[0])))
+    home_2 = int(np.argmin(np.abs(g2 - spec.JOINT_HOME_DEG[1])))
     res = relative_value_iteration(
-        reward, expect, tol=tol, max_iter=max_iter, v0=v0, ref=ref, stop="span"
+        reward, expect, tol=tol, max_iter=max_iter, v0=v0, ref=home_1 * n2 + home_2, stop=stop
     )
     gain = res.gain.reshape(n1, n2)
     gain_start = float(interp_grid(g1, g2, gain, spec.JOINT_HOME_DEG[None, :])[0])
@@ -644,3 +647,575 @@ def _mean_se(per_trial: np.ndarray) -> dict:
     n = per_trial.size
     se = float(per_trial.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
     return {"mean": float(per_trial.mean()), "se": se}
+
+
+# --------------------------------------------------------------------------------------------
+# Kinematic: the best logistic policy (cross-entropy method).
+
+#: The paper's bound on each policy parameter.
+THETA_BOUND = 100.0
+
+
+def evaluate_thetas(
+    thetas: np.ndarray,
+    *,
+    seed: int | np.random.SeedSequence,
+    trials: int,
+    steps: int,
+    noise: bool = True,
+    warmup: int = 0,
+) -> np.ndarray:
+    """Mean reward per step of each logistic policy in each trial, (P, trials).
+
+    Candidate c, trial k uses the env and policy streams of trial k of `seed`
+    (common random numbers across candidates). The first `warmup` steps are not
+    counted. All P * trials crawlers are stepped as one vectorized batch.
+    """
+    thetas = np.asarray(thetas, dtype=np.float64).reshape(-1, spec.NUM_JOINTS, spec.STATE_DIM)
+    n_cand = thetas.shape[0]
+    seeds = trial_seeds(seed, trials)
+    env_seeds = [env for _ in range(n_cand) for env, _ in seeds]
+    pol_seeds = [pol for _ in range(n_cand) for _, pol in seeds]
+    sim = KinematicCrawler(env_seeds, noise=noise)
+    uniforms = BlockUniform(pol_seeds, (spec.NUM_JOINTS,))
+    theta_rep = np.repeat(thetas, trials, axis=0)
+    total = np.zeros(n_cand * trials)
+    for t in range(warmup + steps):
+        s = spec.features(sim.observe())
+        a = policy.sample(theta_rep, s, uniforms.next())
+        r = sim.step(a)
+        if t >= warmup:
+            total += r
+    return (total / steps).reshape(n_cand, trials)
+
+
+def _evaluate_parallel(thetas: np.ndarray, workers: int, **kwargs) -> np.ndarray:
+    """`evaluate_thetas` with the candidates split over `workers` processes."""
+    if workers <= 1 or len(thetas) < 2:
+        return evaluate_thetas(thetas, **kwargs)
+    import concurrent.futures
+    import functools
+    import multiprocessing
+
+    chunks = np.array_split(np.asarray(thetas), min(workers, len(thetas)))
+    ctx = multiprocessing.get_context("fork" if os.name == "posix" else "spawn")
+    with concurrent.futures.ProcessPoolExecutor(len(chunks), mp_context=ctx) as pool:
+        parts = list(pool.map(functools.partial(evaluate_thetas, **kwargs), chunks))
+    return np.concatenate(parts, axis=0)
+
+
+def _cem(
+    means: np.ndarray,
+    stds: np.ndarray,
+    score: Callable[[np.ndarray], np.ndarray],
+    rng: np.random.Generator,
+    *,
+    iterations: int,
+    population: int,
+    elite: int,
+    min_std: float,
+    stage: str,
+    history: list[dict],
+    log: Callable[[str], None] | None,
+) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+    """`len(means)` independent CEM runs over the box [-THETA_BOUND, THETA_BOUND]^6, scored
+    together; returns the best candidate seen, its score, and the final means and stds."""
+    runs, dim = means.shape
+    best_theta, best_score = means[0].copy(), -np.inf
+    for it in range(iterations):
+        noise = rng.standard_normal((runs, population, dim))
+        cand = np.clip(means[:, None, :] + stds[:, None, :] * noise, -THETA_BOUND, THETA_BOUND)
+        cand = np.concatenate([cand, means[:, None, :]], axis=1)  # each run's mean too
+        scores = score(cand.reshape(-1, dim)).reshape(runs, population + 1)
+        order = np.argsort(scores, axis=1)[:, ::-1][:, :elite]
+        elites = np.take_along_axis(cand, order[:, :, None], axis=1)
+        top = np.take_along_axis(scores, order, axis=1)
+        r, c = np.unravel_index(np.argmax(scores), scores.shape)
+        if scores[r, c] > best_score:
+            best_score, best_theta = float(scores[r, c]), cand[r, c].copy()
+        means = elites.mean(axis=1)
+        stds = np.maximum(elites.std(axis=1), min_std)
+        history.append(
+            {
+                "stage": stage,
+                "iteration": it,
+                "best_per_run": top[:, 0].tolist(),
+                "elite_mean_per_run": top.mean(axis=1).tolist(),
+                "best_so_far": best_score,
+            }
+        )
+        if log is not None:
+            log(
+                f"  CEM {stage} {it + 1:2d}/{iterations}: best {top[:, 0].max():.4f} "
+                f"(median over {runs} runs {np.median(top[:, 0]):.4f}), "
+                f"best so far {best_score:.4f} cm/step"
+            )
+    return best_theta, best_score, means, stds
+
+
+def logistic_cem(
+    *,
+    seed: int | np.random.SeedSequence,
+    restarts: int = 16,
+    iterations: int = 10,
+    population: int = 24,
+    elite: int = 5,
+    trials: int = 8,
+    steps: int = 500,
+    polish_iterations: int = 10,
+    polish_population: int = 32,
+    polish_elite: int = 6,
+    polish_trials: int = 32,
+    polish_steps: int = 2000,
+    polish_std: float = 10.0,
+    init_std: float = 50.0,
+    min_std: float = 1.0,
+    final_trials: int = 128,
+    final_steps: int = 5000,
+    warmup: int = 100,
+    workers: int = 2,
+    noise: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """Cross-entropy search over theta in [-100, 100]^6 for the best logistic policy.
+
+    The objective is very multimodal, so the search has two stages. Exploration:
+    `restarts` independent CEM runs from N(0, init_std^2 I), each generation sampling
+    `population` candidates per run (clipped to the box) plus the run's mean, all
+    scored in one vectorized batch by the mean reward of `trials` x `steps`
+    stochastic-policy steps (after `warmup` uncounted steps from the mid-range start;
+    common random numbers: every candidate sees the same env and policy streams),
+    each run refitting its Gaussian to its `elite` best. Polish: one CEM run from the
+    best exploration candidate (std `polish_std`) with the longer `polish_trials` x
+    `polish_steps` evaluation. The best polished candidate is then re-run with fresh
+    seeds (`final_trials` x `final_steps`, mean +- s.e. over trials), with and
+    without motor noise.
+    """
+    t0 = time.perf_counter()
+    ss = _child_seeds_of(seed, 5)
+    sample_ss, crn_ss, polish_ss, fresh_ss, fresh_nf_ss = ss
+    rng = np.random.Generator(np.random.PCG64(sample_ss))
+    dim = policy.THETA_DIM
+    history: list[dict] = []
+
+    def explore_score(cand: np.ndarray) -> np.ndarray:
+        return _evaluate_parallel(
+            cand, workers, seed=crn_ss, trials=trials, steps=steps, noise=noise, warmup=warmup
+        ).mean(axis=1)
+
+    def polish_score(cand: np.ndarray) -> np.ndarray:
+        return _evaluate_parallel(
+            cand, workers, seed=polish_ss, trials=polish_trials, steps=polish_steps,
+            noise=noise, warmup=warmup,
+        ).mean(axis=1)
+
+    explore_theta, explore_score_best, _, _ = _cem(
+        np.zeros((restarts, dim)),
+        np.full((restarts, dim), init_std),
+        explore_score,
+        rng,
+        iterations=iterations,
+        population=population,
+        elite=elite,
+        min_std=min_std,
+        stage="explore",
+        history=history,
+        log=log,
+    )
+    best_theta, best_score = explore_theta, -np.inf
+    if polish_iterations > 0:
+        best_theta, best_score, _, _ = _cem(
+            explore_theta[None, :],
+            np.full((1, dim), polish_std),
+            polish_score,
+            rng,
+            iterations=polish_iterations,
+            population=polish_population,
+            elite=polish_elite,
+            min_std=min_std,
+            stage="polish",
+            history=history,
+            log=log,
+        )
+    fresh = _evaluate_parallel(
+        np.stack([best_theta] * 2), workers, seed=fresh_ss, trials=final_trials // 2,
+        steps=final_steps, noise=noise, warmup=warmup,
+    ).ravel()
+    fresh_nf = evaluate_thetas(
+        best_theta[None, :], seed=fresh_nf_ss, trials=8, steps=final_steps, noise=False,
+        warmup=warmup,
+    ).ravel()
+    final = _mean_se(fresh)
+    return {
+        "value": final["mean"],
+        "se": final["se"],
+        "theta": best_theta.reshape(spec.NUM_JOINTS, spec.STATE_DIM).tolist(),
+        "explore_score": explore_score_best,
+        "polish_score": best_score,
+        "noise_free": _mean_se(fresh_nf),
+        "settings": {
+            "restarts": restarts,
+            "iterations": iterations,
+            "population": population,
+            "elite": elite,
+            "trials": trials,
+            "steps": steps,
+            "polish_iterations": polish_iterations,
+            "polish_population": polish_population,
+            "polish_elite": polish_elite,
+            "polish_trials": polish_trials,
+            "polish_steps": polish_steps,
+            "polish_std": polish_std,
+            "init_std": init_std,
+            "min_std": min_std,
+            "final_trials": final_trials,
+            "final_steps": final_steps,
+            "warmup": warmup,
+            "noise": noise,
+        },
+        "history": history,
+        "time_s": time.perf_counter() - t0,
+    }
+
+
+def _child_seeds_of(seed: int | np.random.SeedSequence, n: int) -> list[np.random.SeedSequence]:
+    """n children of `seed`, the same on every call (spawn() on a SeedSequence is stateful)."""
+    root = spec.as_seed_sequence(seed)
+    return np.random.SeedSequence(root.entropy, spawn_key=root.spawn_key).spawn(n)
+
+
+# --------------------------------------------------------------------------------------------
+# Kinematic: the whole computation.
+
+
+@dataclasses.dataclass(frozen=True)
+class KinematicSettings:
+    resolutions_deg: tuple[float, ...] = (1.0, 0.5, 0.25)
+    quad_nodes: int = 8
+    quad_check_nodes: int = 16
+    """A second quadrature order, run at the coarsest grid, to show the rule has converged."""
+    vi_tol: float = 1e-7
+    check_trials: int = 128
+    check_steps: int = 20_000
+    check_warmup: int = 100
+    cem_iterations: int = 25
+    cem_population: int = 48
+    cem_elite: int = 8
+    cem_trials: int = 32
+    cem_steps: int = 2000
+    cem_final_trials: int = 128
+    cem_final_steps: int = 5000
+    cem_warmup: int = 100
+    workers: int = 2
+
+
+#: `--quick`: coarser grids and a short search, for tests (< 20 s).
+QUICK_KINEMATIC = KinematicSettings(
+    resolutions_deg=(2.0, 1.0),
+    quad_nodes=6,
+    quad_check_nodes=8,
+    vi_tol=1e-6,
+    check_trials=32,
+    check_steps=2000,
+    cem_iterations=5,
+    cem_population=16,
+    cem_elite=4,
+    cem_trials=8,
+    cem_steps=400,
+    cem_final_trials=16,
+    cem_final_steps=1000,
+    cem_warmup=20,
+)
+
+
+def _child_seeds(seed: int, names: Sequence[str]) -> dict[str, np.random.SeedSequence]:
+    root = spec.as_seed_sequence(seed)
+    root = np.random.SeedSequence(root.entropy, spawn_key=root.spawn_key)
+    return dict(zip(names, root.spawn(len(names)), strict=True))
+
+
+def _grid_row(sol: GridSolution) -> dict:
+    return {
+        "resolution_deg": sol.resolution_deg,
+        "quad_nodes": sol.quad_nodes,
+        "grid_shape": [len(sol.g1), len(sol.g2)],
+        "gain_start": sol.gain_start,
+        "gain_lower": sol.lower,
+        "gain_upper": sol.upper,
+        "iterations": sol.iterations,
+        "converged": sol.converged,
+        "time_s": sol.time_s,
+    }
+
+
+def noisy_limit(
+    settings: KinematicSettings,
+    seed: int | np.random.SeedSequence,
+    log: Callable[[str], None] | None = None,
+) -> tuple[dict, GridSolution]:
+    """Grid refinement of the noisy value iteration and the simulated check of its policy."""
+    t0 = time.perf_counter()
+    rows = []
+    sol: GridSolution | None = None
+    for res in settings.resolutions_deg:
+        sol = solve_grid(res, quad_nodes=settings.quad_nodes, tol=settings.vi_tol, init=sol)
+        rows.append(_grid_row(sol))
+        if log is not None:
+            log(
+                f"  grid {res:g} deg {len(sol.g1)}x{len(sol.g2)}: gain {sol.gain_start:.5f} "
+                f"[{sol.lower:.5f}, {sol.upper:.5f}] cm/step, {sol.iterations} iterations, "
+                f"{sol.time_s:.1f} s"
+            )
+    assert sol is not None
+    quad = solve_grid(
+        settings.resolutions_deg[0], quad_nodes=settings.quad_check_nodes, tol=settings.vi_tol
+    )
+    check = simulate_grid_policy(
+        sol,
+        seed=seed,
+        trials=settings.check_trials,
+        steps=settings.check_steps,
+        warmup=settings.check_warmup,
+    )
+    if log is not None:
+        log(
+            f"  quadrature check at {quad.resolution_deg:g} deg with {quad.quad_nodes}^2 nodes: "
+            f"{quad.gain_start:.5f} cm/step"
+        )
+        log(
+            f"  greedy policy of the {sol.resolution_deg:g} deg grid in KinematicCrawler: "
+            f"{check['mean']:.5f} +- {check['se']:.5f} cm/step "
+            f"({check['trials']} trials x {check['steps']} steps)"
+        )
+    out = {
+        "value": sol.gain_start,
+        "grid_convergence": rows,
+        "quadrature_check": _grid_row(quad),
+        "simulated": check | {"policy": "argmax of bilinearly interpolated Q, finest grid"},
+        "noise_deg": spec.NOISE_DEG,
+        "method": "relative value iteration (aperiodicity transform tau = 0.5) on a joint-angle "
+        "grid, exact hat-function integration of the uniform noise per joint, "
+        "Gauss-Legendre product rule for the expected reward",
+        "time_s": time.perf_counter() - t0,
+    }
+    return out, sol
+
+
+def kinematic_limits(
+    settings: KinematicSettings = KinematicSettings(),
+    seed: int = 0,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """All three kinematic limits (see the module docstring), as a JSON-ready dict."""
+    t0 = time.perf_counter()
+    seeds = _child_seeds(seed, ["vi_check", "cem"])
+    nf = noise_free_limit()
+    if log is not None:
+        log(f"  noise-free: {nf['n_states']} reachable states, best cycle {nf['value']:.6f}")
+    noisy, _ = noisy_limit(settings, seeds["vi_check"], log)
+    cem = logistic_cem(
+        seed=seeds["cem"],
+        iterations=settings.cem_iterations,
+        population=settings.cem_population,
+        elite=settings.cem_elite,
+        trials=settings.cem_trials,
+        steps=settings.cem_steps,
+        final_trials=settings.cem_final_trials,
+        final_steps=settings.cem_final_steps,
+        warmup=settings.cem_warmup,
+        workers=settings.workers,
+        log=log,
+    )
+    return {
+        "sim": "kinematic",
+        "units": "cm per control step",
+        "limit_noise_free": nf["value"],
+        "limit_noisy": noisy["value"],
+        "limit_noisy_simulated": noisy["simulated"]["mean"],
+        "limit_logistic": cem["value"],
+        "noise_free": nf,
+        "noisy": noisy,
+        "logistic": cem,
+        "seed": seed,
+        "seeds": {name: list(ss.spawn_key) for name, ss in seeds.items()},
+        "settings": dataclasses.asdict(settings),
+        "wall_time_s": time.perf_counter() - t0,
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# MuJoCo: periodic action cycles and replayed policies.
+
+
+def lyndon_words(alphabet: int, max_len: int, min_len: int = 1) -> list[tuple[int, ...]]:
+    """All Lyndon words (primitive necklaces, smallest rotation) over range(alphabet) with
+    min_len <= length <= max_len, by Duval's algorithm. Each primitive cycle appears once."""
+    out = []
+    w = [-1]
+    while w:
+        w[-1] += 1
+        if len(w) >= min_len:
+            out.append(tuple(w))
+        m = len(w)
+        while len(w) < max_len:
+            w.append(w[len(w) - m])
+        while w and w[-1] == alphabet - 1:
+            w.pop()
+    return out
+
+
+def canonical_cycle(word: Sequence[int]) -> tuple[int, ...]:
+    """The smallest rotation of the primitive root of `word` (its name as a cycle)."""
+    word = tuple(int(a) for a in word)
+    n = len(word)
+    for p in range(1, n + 1):
+        if n % p == 0 and word == word[:p] * (n // p):
+            word = word[:p]
+            break
+    return min(word[k:] + word[:k] for k in range(len(word)))
+
+
+def target_transient(words: Sequence[Sequence[int]], max_periods: int = 64) -> np.ndarray:
+    """Whole periods after which the noise-free joint targets of each open-loop cycle
+    (started at mid-range) repeat period to period; (len(words),) ints.
+
+    The period map of one joint is monotone (shifts and clips), so its orbit reaches a
+    fixed point; MuJoCo's servo targets follow exactly this clipped motor.
+    """
+    out = np.zeros(len(words), dtype=np.int64)
+    by_len: dict[int, list[int]] = {}
+    for k, w in enumerate(words):
+        by_len.setdefault(len(w), []).append(k)
+    for length, idx in by_len.items():
+        acts = ACTIONS[np.array([words[k] for k in idx])]  # (n, L, 2)
+        x = np.tile(spec.JOINT_HOME_DEG, (len(idx), 1))
+        done = np.zeros(len(idx), dtype=bool)
+        zeros = np.zeros_like(x)
+        for p in range(1, max_periods + 1):
+            prev = x
+            for t in range(length):
+                x = next_angles(x, acts[:, t], zeros)
+            same = np.all(x == prev, axis=1)
+            newly = same & ~done
+            out[np.array(idx)[newly]] = p - 1
+            done |= same
+            if done.all():
+                break
+        out[np.array(idx)[~done]] = max_periods
+    return out
+
+
+def kinematic_cycle_values(words: Sequence[Sequence[int]], periods: int = 2) -> np.ndarray:
+    """Noise-free kinematic mean reward of each open-loop cycle after its target transient."""
+    warm = target_transient(words)
+    out = np.zeros(len(words))
+    by_len: dict[int, list[int]] = {}
+    for k, w in enumerate(words):
+        by_len.setdefault(len(w), []).append(k)
+    for length, idx in by_len.items():
+        idx_arr = np.array(idx)
+        acts = ACTIONS[np.array([words[k] for k in idx])]
+        x = np.tile(spec.JOINT_HOME_DEG, (len(idx), 1))
+        zeros = np.zeros_like(x)
+        total = np.zeros(len(idx))
+        w_idx = warm[idx_arr]
+        for p in range(int(w_idx.max()) + periods):
+            counted = (p >= w_idx) & (p < w_idx + periods)
+            for t in range(length):
+                new = next_angles(x, acts[:, t], zeros)
+                r = body_displacement(x, new)
+                total += np.where(counted, r, 0.0)
+                x = new
+        out[idx_arr] = total / (periods * length)
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class MujocoJob:
+    """One evaluation in MuJoCo, run by a pool worker.
+
+    kind: "cycle" (open loop: `prefix` once, then `actions` repeated), "grid" (the
+    greedy policy of a `GridSolution`, given as g1, g2, q) or "logistic" (theta,
+    stochastic, policy uniforms from the job's seed). Returns the mean reward of
+    steps warmup .. warmup + steps - 1.
+    """
+
+    kind: str
+    seed: int
+    noise: bool
+    warmup: int
+    steps: int
+    actions: tuple[int, ...] = ()
+    prefix: tuple[int, ...] = ()
+    theta: tuple[float, ...] = ()
+    grid: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
+_WORKER_ENVS: dict = {}
+
+
+def _worker_env(noise: bool):
+    if noise not in _WORKER_ENVS:
+        import warnings
+
+        warnings.filterwarnings("ignore", message=".*DISPLAY.*")
+        from rlsnac import crawler
+
+        _WORKER_ENVS[noise] = crawler.load(0, noise=noise)
+    return _WORKER_ENVS[noise]
+
+
+def _angles_from_obs(x: np.ndarray) -> np.ndarray:
+    return spec.JOINT_LOWER_DEG + 0.5 * (np.asarray(x) + 1.0) * (
+        spec.JOINT_UPPER_DEG - spec.JOINT_LOWER_DEG
+    )
+
+
+def run_mujoco_job(job: MujocoJob) -> dict:
+    """Runs one `MujocoJob`; {"mean": ..., "error": None or the failure message}."""
+    env = _worker_env(job.noise)
+    env_ss, pol_ss = trial_seeds(job.seed, 1)[0]
+    obs = env.reset(seed=env_ss).observation["joint_angles"]
+    total = 0.0
+    n_total = job.warmup + job.steps
+    uniforms = None
+    theta = None
+    if job.kind == "logistic":
+        uniforms = BlockUniform([pol_ss], (spec.NUM_JOINTS,))
+        theta = np.asarray(job.theta, dtype=np.float64).reshape(1, spec.NUM_JOINTS, -1)
+    elif job.kind not in ("cycle", "grid"):
+        raise ValueError(f"job kind {job.kind!r} is not cycle, grid or logistic")
+    try:
+        for t in range(n_total):
+            if job.kind == "cycle":
+                if t < len(job.prefix):
+                    a = ACTIONS[job.prefix[t]]
+                else:
+                    a = ACTIONS[job.actions[(t - len(job.prefix)) % len(job.actions)]]
+            elif job.kind == "grid":
+                assert job.grid is not None
+                g1, g2, q = job.grid
+                qa = interp_grid(g1, g2, q, _angles_from_obs(obs)[None, :])
+                a = ACTIONS[int(np.argmax(qa[0]))]
+            else:
+                assert theta is not None and uniforms is not None
+                s = spec.features(obs[None, :])
+                a = policy.sample(theta, s, uniforms.next())[0]
+            ts = env.step(a)
+            obs = ts.observation["joint_angles"]
+            if t >= job.warmup:
+                total += float(ts.reward)
+    except RuntimeError as err:  # crawler.PhysicsFailure is a RuntimeError
+        return {"mean": float("nan"), "error": str(err).splitlines()[0]}
+    return {"mean": total / job.steps, "error": None}
+
+
+def run_mujoco_jobs(jobs: Sequence[MujocoJob], workers: int = 2, chunksize: int = 8) -> list[dict]:
+    """`run_mujoco_job` over a process pool (in order)."""
+    if workers <= 1 or len(jobs) <= 1:
+        return [run_mujoco_job(j) for j in jobs]
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork" if os.name == "posix" else "spawn")
+    with ctx.Pool(workers) as pool:
+        return list(pool.imap(run_mujoco_job, jobs, chunksize=chunksize))

@@ -120,10 +120,13 @@ def plot_heatmap(
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=9)
+    lo, hi = np.nanmin(values), np.nanmax(values)
     for i in range(len(ys)):
         for j in range(len(xs)):
             text = annotations[i][j] if annotations else f"{values[i, j]:.2f}"
-            ax.text(j, i, text, ha="center", va="center", fontsize=7, color="w")
+            # Dark text on the bright end of viridis, light text on the dark end.
+            bright = hi > lo and (values[i, j] - lo) / (hi - lo) > 0.6
+            ax.text(j, i, text, ha="center", va="center", fontsize=7, color="k" if bright else "w")
     fig.colorbar(im, ax=ax, label="final velocity, cm/step")
     fig.tight_layout()
     _save(fig, path)
