@@ -1,0 +1,96 @@
+"""Bad input anywhere a user can type it: one line on stderr naming the value, exit 2,
+no traceback, and an existing run left exactly as it was."""
+
+import hashlib
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rlsnac.cli import train_main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# (script, argv, text the message must contain); {run} is a finished run, {empty} an
+# empty folder.
+CASES = [
+    ("train", ["--sim", "bullet"], "bullet"),
+    ("train", ["--algo", "ppo"], "ppo"),
+    ("train", ["--trials", "0"], "'0'"),
+    ("train", ["--trials", "abc"], "'abc'"),
+    ("train", ["--steps", "-5"], "'-5'"),
+    ("train", ["--steps", "1.5"], "'1.5'"),
+    ("train", ["--workers", "0"], "'0'"),
+    ("train", ["--seed", "-1"], "'-1'"),
+    ("train", ["--checkpoint-every", "-1"], "'-1'"),
+    ("train", ["--alpha", "0"], "alpha=0.0"),
+    ("train", ["--alpha", "-1"], "alpha=-1.0"),
+    ("train", ["--alpha", "nan"], "'nan'"),
+    ("train", ["--beta", "0"], "beta=0.0"),
+    ("train", ["--beta", "1.5"], "beta=1.5"),
+    ("train", ["--gamma", "1"], "gamma=1.0"),
+    ("train", ["--gamma", "0"], "gamma=0.0"),
+    ("train", ["--lam", "-0.1"], "lam=-0.1"),
+    ("train", ["--lam", "1.1"], "lam=1.1"),
+    ("train", ["--delta", "0"], "delta=0.0"),
+    ("train", ["--delta", "inf"], "'inf'"),
+    ("train", ["--bound", "0"], "bound=0.0"),
+    ("train", ["--algo", "sga", "--lam", "0.9"], "--lam"),
+    ("train", ["--algo", "sga", "--trace", "1"], "trace=1.0"),
+    ("train", ["--algo", "sga", "--baseline-rate", "0"], "baseline_rate=0.0"),
+    ("train", ["--out", "{run}"], "{run}"),
+    ("train", ["--resume", "{empty}"], "{empty}"),
+    ("train", ["--resume", "{run}", "--steps", "99"], "--steps"),
+    ("train", ["--resume", "{run}", "--overwrite"], "--overwrite"),
+    ("render", ["--policy", "{empty}", "--out", "{empty}/v.mp4"], "policy.npz"),
+    ("render", ["--policy", "{run}", "--trial", "7", "--out", "{empty}/v.mp4"], "trial=7"),
+    ("render", ["--gait", "crawl", "--out", "{empty}/v.avi"], ".avi"),
+    ("render", ["--gait", "crawl", "--out", "{empty}/v.mp4", "--width", "321"], "321"),
+    ("render", ["--gait", "moonwalk", "--out", "{empty}/v.mp4"], "moonwalk"),
+    ("reproduce_fig1", ["--trials", "0"], "'0'"),
+    ("reproduce_fig1", ["--from-data", "{empty}/none.npz"], "none.npz"),
+    ("sweep", ["--alphas", "-1"], "alpha=-1.0"),
+    ("sweep", ["--lams", "2"], "lam=2.0"),
+]
+
+
+def _snapshot(folder: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def dirs(tmp_path_factory):
+    base = tmp_path_factory.mktemp("bad")
+    run, empty = base / "run", base / "empty"
+    empty.mkdir()
+    assert train_main(["--trials", "2", "--steps", "50", "--out", str(run), "--quiet"]) == 0
+    return run, empty
+
+
+@pytest.mark.parametrize("script,argv,needle", CASES, ids=[" ".join(c[1]) for c in CASES])
+def test_bad_input(dirs, script, argv, needle):
+    run, empty = dirs
+    fill = {"{run}": str(run), "{empty}": str(empty)}
+    for k, v in fill.items():
+        argv = [a.replace(k, v) for a in argv]
+        needle = needle.replace(k, v)
+    before = _snapshot(run)
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / f"{script}.py"), *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=empty,  # nothing may be written into the project by a failed call
+    )
+    err = proc.stderr.strip()
+    assert proc.returncode == 2, (proc.returncode, err)
+    assert "Traceback" not in err
+    assert len(err.splitlines()) == 1, err
+    assert needle in err, err
+    assert _snapshot(run) == before
+    assert not [p for p in empty.rglob("*") if p.is_file()]
