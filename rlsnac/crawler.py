@@ -13,8 +13,9 @@ Conventions and units
 * Joint angles in degrees at this module's interface (radians inside MuJoCo). ``shoulder`` =
   upper arm from the body's horizontal, ``elbow`` = forearm from the upper-arm axis; positive
   = up / counter-clockwise with +x right and +z up (the MJCF hinges turn about -y).
-* Observation ``joint_angles``: the *measured* joint angles normalized with
-  `rlsnac.spec.normalize_angles` and clipped to [-1, 1]. The clip only removes the servo's
+* Observation ``joint_angles``: the *measured* joint angles normalized as
+  `rlsnac.spec.normalize_angles` does (the hot path repeats its formula in float arithmetic;
+  tested bit-identical) and clipped to [-1, 1], float64 (2,). The clip only removes the servo's
   small excursions past a limit (< 1 deg, i.e. < 0.05 in normalized units; tested). At
   home the arm's weight sags the shoulder ~0.12 deg below mid-range, so s_0 is within 0.01 of
   [0, 0, 1], not exactly equal to it.
@@ -25,23 +26,30 @@ Actuation (one control step = one `CrawlerEnv.step`)
 Each joint has an ``intvelocity`` servo: its activation is the joint *target*, it integrates
 ``ctrl`` (rad/s) and MuJoCo clips it to the joint range (``actlimited`` + ``inheritrange``).
 A control step moves each target by ``a_i (12 deg + eps_i)``, ``eps_i ~ U[-4, 4] deg`` drawn
-from the task's own random state (``eps = 0`` with ``noise=False``), clipped to the range,
-along a trapezoidal speed profile over `RAMP_TIME` (accelerate over the first quarter,
-cruise, decelerate over the last quarter), then holds for `HOLD_TIME` so the joint settles
-on its target. That is four C-level ``mj_step`` calls with constant ctrl each (80 substeps
-of 5 ms in all); no Python runs per substep. A sudden 12 deg set-point jump makes the tip
-skate, so the target is moved smoothly.
+from the task's own random state (``eps = 0`` with ``noise=False``), clipped to the range:
+at constant speed over `RAMP_TIME` (ctrl = turn / RAMP_TIME), then it holds for `HOLD_TIME`
+(ctrl = 0) so the joint settles on its target. That is two C-level ``mj_step`` runs with
+constant ctrl (60 + 20 substeps of 5 ms); no Python runs per substep. The target is moved
+smoothly because a sudden 12 deg set-point jump makes the tip skate.
 
 Failures
-After every control step the MuJoCo warning counters (every `mujoco.mjtWarning`) and the
-simulation time are checked; a new warning (MuJoCo then silently resets the state) raises
-`PhysicsFailure`, so a reset is never reported as motion. `PhysicsFailure` is a
-`RuntimeError` (and a `dm_control.rl.control.PhysicsError`). After one, call ``reset()``.
+After every control step (and the settling in ``reset``) the MuJoCo warning counters (every
+`mujoco.mjtWarning`) and the simulation clock are checked. A new warning, or a clock that did
+not advance by exactly the substeps run (MuJoCo silently resets the state on bad
+qpos/qvel/qacc), raises `PhysicsFailure` naming the warning and the sim time, so a reset is
+never reported as motion. `PhysicsFailure` is a `RuntimeError` (and a
+`dm_control.rl.control.PhysicsError`); catch ``rlsnac.crawler.PhysicsFailure``. The step's
+reward and observation are lost; the env's next ``step`` starts a new episode (a FIRST
+TimeStep), or call ``reset()``.
+
+Model parameters (timestep, integrator, gains, masses, friction) and the reasons for them
+are commented in ``models/crawler.xml``.
 """
 
 from __future__ import annotations
 
 import collections
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -65,13 +73,12 @@ HOLD_TIME = 0.1
 CONTROL_TIMESTEP = RAMP_TIME + HOLD_TIME
 #: Seconds the robot settles at the home keyframe when an episode starts.
 SETTLE_TIME = 0.5
-#: The ramp's phases as (fraction of RAMP_TIME, speed relative to the peak): a trapezoid.
-_RAMP_PHASES = ((0.25, 0.5), (0.5, 1.0), (0.25, 0.5))
 
 #: A gait that crawls in this model, as (a_shoulder, a_elbow) per control step: the tip
 #: reaches forward and down (3 x (-, +)), drags the body while the elbow folds with the
-#: shoulder pressed down (5 x (-, -)), lifts (+, -) and swings back (2 x (+, +)). From
-#: Kimura & Kobayashi's crawler gait; it moves the body ~1.7 cm per step here (tested).
+#: shoulder pressed down (5 x (-, -)), lifts (+, -) and swings back (2 x (+, +)). The
+#: project's reference gait, unchanged: it moves the body ~1.6-1.7 cm per control step in this
+#: model, with or without eps (tested: >= 1 cm, tip slip <= 3 % of the travel).
 CRAWL_GAIT: list[tuple[int, int]] = [(-1, -1)] * 5 + [(1, -1)] + [(1, 1)] * 2 + [(-1, 1)] * 3
 
 _JOINTS = list(spec.JOINT_NAMES)
@@ -82,9 +89,10 @@ _FLOOR = "floor"
 _HOME = "home"
 _OBS_KEY = "joint_angles"
 _TURN_BLOCK = 256
+_TimeStep, _MID, _LAST = dm_env.TimeStep, dm_env.StepType.MID, dm_env.StepType.LAST
 _WARNING_NAMES = [
     name
-    for name, value in sorted(mj.mjtWarning.__members__.items(), key=lambda kv: int(kv[1]))
+    for name, _ in sorted(mj.mjtWarning.__members__.items(), key=lambda kv: int(kv[1]))
     if name != "mjNWARNING"
 ]
 
@@ -92,7 +100,8 @@ _WARNING_NAMES = [
 class PhysicsFailure(control.PhysicsError):
     """The simulation went invalid (a MuJoCo warning, e.g. bad accelerations).
 
-    A `RuntimeError`; the control step's result is discarded and the env must be reset.
+    A `RuntimeError`. The control step's result is discarded; the env's next `step` starts
+    a new episode (as after ``reset()``).
     """
 
 
@@ -105,24 +114,45 @@ class Physics(mujoco.Physics):
         model = self.model
         self._tip_id = model.name2id(_TIP, "geom")
         self._floor_id = model.name2id(_FLOOR, "geom")
-        self._torso_id = model.name2id(_TORSO, "body")
         self._arm_qadr = np.array(
             [model.jnt_qposadr[model.name2id(n, "joint")] for n in _JOINTS], dtype=np.intp
         )
         self._root_x_qadr = int(model.jnt_qposadr[model.name2id(_ROOT_X, "joint")])
+        # (qpos address, lower limit deg, span deg) per arm joint, as spec.normalize_angles.
+        span = spec.JOINT_UPPER_DEG - spec.JOINT_LOWER_DEG
+        self._obs_terms = tuple(
+            (int(adr), float(lo), float(sp))
+            for adr, lo, sp in zip(self._arm_qadr, spec.JOINT_LOWER_DEG, span, strict=True)
+        )
         self._warning_numbers = self.data.warning.number  # a live view of the counters
-        # Counters already reported in a PhysicsFailure (mj_resetData zeroes all).
+        # Counters already reported in a PhysicsFailure (mj_resetData zeroes all), also as
+        # bytes: comparing bytes is a 0.1 us test per control step, numpy's any() 0.8 us.
         self._warnings_reported = np.zeros_like(self._warning_numbers)
-        self._ctrl = self.data.ptr.ctrl  # a live view
-        self._qpos = self.data.ptr.qpos  # a live view
+        self._reported_bytes = self._warnings_reported.tobytes()
+        # The raw mujoco structs and live views of their arrays (refreshed on every reload).
+        self._raw_model, self._raw_data = model.ptr, self.data.ptr
+        self._ctrl = self.data.ptr.ctrl
+        self._timestep = float(model.opt.timestep)
+        self._qpos = self.data.ptr.qpos
 
-    # Hot-path twins of `joint_angles_deg` / `body_x` via ids resolved by name at load
-    # (dm_control's named indexing costs ~1-3 us a call; tested equal to the named ones).
+    # Hot-path twins of `joint_angles_deg` / `body_x` / the observation, via ids resolved by
+    # name at load and plain float arithmetic: right after a long C loop every numpy call is
+    # cache-cold (~1-2 us each), and dm_control's named indexing costs ~1-3 us a call. Tested
+    # bit-identical to the named accessors and to `spec.normalize_angles`.
     def _arm_angles_deg_fast(self) -> np.ndarray:
         return np.rad2deg(self._qpos[self._arm_qadr])
 
     def _body_x_fast(self) -> float:
-        return float(self._qpos[self._root_x_qadr])
+        return self._qpos.item(self._root_x_qadr)
+
+    def _observation_fast(self) -> np.ndarray:
+        """`spec.normalize_angles(joint_angles_deg())` clipped to [-1, 1], (2,)."""
+        qpos = self._qpos
+        (i0, lo0, span0), (i1, lo1, span1) = self._obs_terms
+        x0 = 2.0 * (math.degrees(qpos.item(i0)) - lo0) / span0 - 1.0
+        x1 = 2.0 * (math.degrees(qpos.item(i1)) - lo1) / span1 - 1.0
+        # Clip the servo's small excursions past a limit (< 1 deg; tested).
+        return np.array((min(max(x0, -1.0), 1.0), min(max(x1, -1.0), 1.0)))
 
     # --- accessors -------------------------------------------------------------------
     def joint_angles_deg(self) -> np.ndarray:
@@ -169,6 +199,27 @@ class Physics(mujoco.Physics):
         """MuJoCo warning counters by name (mjWARN_...)."""
         return {name: int(n) for name, n in zip(_WARNING_NAMES, self._warning_numbers, strict=True)}
 
+    def get_sim_state(self) -> np.ndarray:
+        """The full integration state (mjSTATE_INTEGRATION: time, qpos, qvel, act, warm start,
+        ctrl, ...), enough to continue bit for bit after `set_sim_state`."""
+        m, d = self._raw_model, self._raw_data
+        spec_ = mj.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mj.mj_stateSize(m, spec_))
+        mj.mj_getState(m, d, state, spec_)
+        return state
+
+    def set_sim_state(self, state: np.ndarray) -> None:
+        m, d = self._raw_model, self._raw_data
+        spec_ = mj.mjtState.mjSTATE_INTEGRATION
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != (mj.mj_stateSize(m, spec_),):
+            raise ValueError(
+                f"sim state has shape {state.shape}; this model needs "
+                f"({mj.mj_stateSize(m, spec_)},)"
+            )
+        mj.mj_setState(m, d, state, spec_)
+        mj.mj_forward(m, d)  # step_segments assumes mj_step1 was done for this state
+
     # --- stepping ----------------------------------------------------------------------
     def reset_to_home(self, settle_steps: int) -> None:
         """Home keyframe, ctrl = 0, then `settle_steps` substeps so the body rests on the floor.
@@ -178,6 +229,7 @@ class Physics(mujoco.Physics):
         m, d = self.model.ptr, self.data.ptr
         mj.mj_resetDataKeyframe(m, d, self.model.name2id(_HOME, "key"))
         self._warnings_reported[:] = 0  # the reset zeroed MuJoCo's counters
+        self._reported_bytes = self._warnings_reported.tobytes()
         d.ctrl[:] = 0.0
         mj.mj_forward(m, d)  # step_segments assumes mj_step1 was done for this state
         self.step_segments(
@@ -193,11 +245,10 @@ class Physics(mujoco.Physics):
 
         Keeps dm_control's "legacy step" invariant (mj_step1 already done for the current
         state, as after `forward`), so every derived quantity (contacts, xpos, ...) matches
-        the final state, at the cost of exactly sum(counts) substeps in six C calls.
+        the final state, at the cost of exactly sum(counts) substeps.
         Raises `PhysicsFailure` on any new MuJoCo warning or a clock that did not advance.
         """
-        m, d = self.model.ptr, self.data.ptr
-        ctrl = self._ctrl
+        m, d, ctrl = self._raw_model, self._raw_data, self._ctrl
         t0 = d.time
         ctrl[:] = ctrls[0]
         mj.mj_step2(m, d)  # completes the substep whose mj_step1 is already done
@@ -207,16 +258,19 @@ class Physics(mujoco.Physics):
             ctrl[:] = ctrls[k]
             mj.mj_step(m, d, counts[k])
         mj.mj_step1(m, d)  # positions, velocities, contacts of the final state
-        expected = t0 + sum(counts) * m.opt.timestep
-        # Fast test: any warning counter set (they start at 0) or a clock that jumped.
-        if self._warning_numbers.any() or abs(d.time - expected) > 1e-9 * max(1.0, expected):
+        # Fast test: a warning counter changed, or the clock did not advance by exactly the
+        # substeps run (MuJoCo's automatic reset sets it back to 0).
+        expected = t0 + sum(counts) * self._timestep
+        if self._warning_numbers.tobytes() != self._reported_bytes or abs(
+            d.time - expected
+        ) > 1e-9 * (1.0 + expected):
             self._check_failure(what, t0, expected)
 
     def _check_failure(self, what: str, t0: float, expected: float) -> None:
         """Raises PhysicsFailure for warnings newer than the last failure or a clock jump."""
         d = self.data.ptr
         new = self._warning_numbers > self._warnings_reported
-        clock_ok = abs(d.time - expected) <= 1e-9 * max(1.0, abs(expected))
+        clock_ok = abs(d.time - expected) <= 1e-9 * (1.0 + abs(expected))
         if not new.any() and clock_ok:
             return
         if new.any():
@@ -229,6 +283,7 @@ class Physics(mujoco.Physics):
         else:
             cause = f"simulation clock at {d.time:.6g} s instead of {expected:.6g} s"
         np.copyto(self._warnings_reported, self._warning_numbers)
+        self._reported_bytes = self._warnings_reported.tobytes()
         raise PhysicsFailure(
             f"physics failure in {what} from t={t0:.4f} s to t={expected:.4f} s: {cause}; "
             "MuJoCo may have reset the state, so this step's result is void; call reset()"
@@ -245,13 +300,14 @@ class CrawlerTask(base.Task):
         super().__init__(random=random)
         self._noise = bool(noise)
         self._x_before = 0.0
-        # ctrl (rad/s) per degree of target move for each phase, (4, 1); set by `configure`.
-        self._rate = np.zeros((len(_RAMP_PHASES) + 1, 1))
-        self._ctrls = np.zeros((len(_RAMP_PHASES) + 1, spec.NUM_JOINTS))
-        self._phase_steps: tuple[int, ...] = ()
+        # ctrl (rad/s) of the ramp and of the hold, (2, 2); the ramp row is set per step.
+        self._ctrls = np.zeros((2, spec.NUM_JOINTS))
+        self._ramp_ctrl = self._ctrls[0]
+        self._phase_steps: tuple[int, int] = (0, 0)
         self._settle_steps = 0
-        # Turn sizes 12 deg + eps, drawn in blocks (see `_turn_sizes_deg`).
-        self._turns = np.empty((0, spec.NUM_JOINTS))
+        self._rate_per_deg = 0.0  # ramp ctrl (rad/s) per degree of turn; set by `configure`
+        # Ramp ctrl of unsigned turns 12 deg + eps, drawn in blocks (see `_refill_turns`).
+        self._turn_rates = np.empty((0, spec.NUM_JOINTS))
         self._turn_i = 0
 
     @property
@@ -261,14 +317,14 @@ class CrawlerTask(base.Task):
     def reseed(self, seed: int | np.random.SeedSequence) -> None:
         """A fresh noise stream from `seed` (an int >= 0 or a SeedSequence)."""
         self._random = np.random.RandomState(np.random.MT19937(spec.as_seed_sequence(seed)))
-        self._turns = self._turns[:0]  # drop turns drawn from the old stream
+        self._turn_rates = self._turn_rates[:0]  # drop turns drawn from the old stream
         self._turn_i = 0
 
     def _refill_turns(self) -> None:
-        """Draws the next `_TURN_BLOCK` turn sizes 12 deg + eps, (block, 2), degrees.
+        """Draws the next `_TURN_BLOCK` turns 12 deg + eps and stores their ramp ctrl, rad/s.
 
-        A block is exactly the concatenation of single (2,) draws: RandomState.uniform uses
-        the MT19937 words in order (tested), so blocks are a speed measure only.
+        A block of eps is exactly the concatenation of single (2,) draws (RandomState.uniform
+        uses the MT19937 words in order; tested), so blocks are a speed measure only.
         """
         if self._noise:
             eps = self._random.uniform(
@@ -276,27 +332,40 @@ class CrawlerTask(base.Task):
             )
         else:
             eps = np.zeros((_TURN_BLOCK, spec.NUM_JOINTS))
-        self._turns = spec.STEP_DEG + eps
+        self._turn_rates = (spec.STEP_DEG + eps) * self._rate_per_deg
         self._turn_i = 0
 
+    def get_state(self) -> dict:
+        """The noise stream and the step's bookkeeping, to continue bit for bit."""
+        return {
+            "random": self._random.get_state(legacy=False),
+            "turn_rates": self._turn_rates.copy(),
+            "turn_i": self._turn_i,
+            "x_before": self._x_before,
+        }
+
+    def set_state(self, state: dict) -> None:
+        self._random.set_state(state["random"])
+        self._turn_rates = np.array(state["turn_rates"], dtype=np.float64)
+        self._turn_i = int(state["turn_i"])
+        self._x_before = float(state["x_before"])
+
     def configure(self, timestep: float) -> None:
-        """Substep counts of the ramp phases and the hold for the model's timestep."""
-        phases = [frac * RAMP_TIME for frac, _ in _RAMP_PHASES] + [HOLD_TIME, SETTLE_TIME]
-        counts = [round(t / timestep) for t in phases]
-        if any(n < 1 or abs(n * timestep - t) > 1e-9 for n, t in zip(counts, phases, strict=True)):
+        """Substep counts of the ramp, the hold and the settling for the model's timestep."""
+        times = (RAMP_TIME, HOLD_TIME, SETTLE_TIME)
+        counts = [round(t / timestep) for t in times]
+        if any(n < 1 or abs(n * timestep - t) > 1e-9 for n, t in zip(counts, times, strict=True)):
             raise ValueError(
-                f"timestep {timestep} s does not divide the ramp phases {phases[:3]} s, "
-                f"the hold {HOLD_TIME} s and the settling {SETTLE_TIME} s"
+                f"timestep {timestep} s does not divide the ramp {RAMP_TIME} s, the hold "
+                f"{HOLD_TIME} s and the settling {SETTLE_TIME} s into whole substeps"
             )
-        *ramp_counts, hold, self._settle_steps = counts
-        self._phase_steps = (*ramp_counts, hold)
-        # act integrates ctrl: a turn of D rad moves the target by D exactly when the peak
-        # ctrl is D / sum_k(dt * n_k * rel_k) (a trapezoid, then 0 in the hold).
-        moved = sum(
-            timestep * n * rel for n, (_, rel) in zip(ramp_counts, _RAMP_PHASES, strict=True)
-        )
-        rel = np.array([r for _, r in _RAMP_PHASES] + [0.0])
-        self._rate[:, 0] = rel * (np.deg2rad(1.0) / moved)
+        ramp, hold, self._settle_steps = counts
+        self._phase_steps = (ramp, hold)
+        # act integrates ctrl (act += dt ctrl per substep): ctrl = turn / (ramp dt) moves the
+        # target by exactly the turn over the ramp, then 0 holds it.
+        self._rate_per_deg = float(np.deg2rad(1.0)) / (ramp * timestep)
+        self._turn_rates = self._turn_rates[:0]
+        self._turn_i = 0
 
     @property
     def substeps(self) -> int:
@@ -305,12 +374,12 @@ class CrawlerTask(base.Task):
 
     @property
     def phase_ctrls(self) -> np.ndarray:
-        """ctrl (rad/s) of each phase of the current control step, (4, 2); see `before_step`."""
+        """ctrl (rad/s) of the ramp and the hold of the current control step, (2, 2)."""
         return self._ctrls
 
     @property
-    def phase_steps(self) -> tuple[int, ...]:
-        """Substeps of each phase (accelerate, cruise, decelerate, hold)."""
+    def phase_steps(self) -> tuple[int, int]:
+        """Substeps of the ramp and of the hold."""
         return self._phase_steps
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
@@ -338,20 +407,19 @@ class CrawlerTask(base.Task):
 
     def before_step(self, action: object, physics: Physics) -> None:
         """Validates `action`, draws eps, and sets the ramp that moves the targets."""
-        a = spec.validate_action(action)
+        a = _validate_action(action)
         i = self._turn_i
-        if i >= len(self._turns):
+        if i >= len(self._turn_rates):
             self._refill_turns()
             i = 0
         self._turn_i = i + 1
-        # ctrl of each phase = rate per degree x signed turn a_i (12 deg + eps_i).
-        np.multiply(self._rate, a * self._turns[i], out=self._ctrls)
+        # Ramp ctrl = a_i (12 deg + eps_i) / RAMP_TIME, in rad/s.
+        np.multiply(a, self._turn_rates[i], out=self._ramp_ctrl)
         self._x_before = physics._body_x_fast()
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
-        x = spec.normalize_angles(physics._arm_angles_deg_fast())
-        np.minimum(np.maximum(x, -1.0, out=x), 1.0, out=x)  # servo excursions past a limit
-        return collections.OrderedDict([(_OBS_KEY, x)])
+        # = clip(spec.normalize_angles(physics.joint_angles_deg()), -1, 1), bit for bit.
+        return collections.OrderedDict([(_OBS_KEY, physics._observation_fast())])
 
     def get_reward(self, physics: Physics) -> float:
         return (physics._body_x_fast() - self._x_before) * 100.0
@@ -380,9 +448,29 @@ class CrawlerEnv(control.Environment):
         try:
             return super().reset()
         except PhysicsFailure:
+            self._reset_next_step = True
             raise
         except control.PhysicsError as err:
+            self._reset_next_step = True
             raise PhysicsFailure(f"physics failure while resetting: {err}") from err
+
+    def get_state(self) -> dict:
+        """Everything needed to continue this env bit for bit (for checkpoints).
+
+        Restore with `set_state` on an env loaded from the same model and options.
+        """
+        return {
+            "sim": self._physics.get_sim_state(),
+            "task": self._task.get_state(),
+            "step_count": self._step_count,
+            "reset_next_step": self._reset_next_step,
+        }
+
+    def set_state(self, state: dict) -> None:
+        self._physics.set_sim_state(state["sim"])
+        self._task.set_state(state["task"])
+        self._step_count = int(state["step_count"])
+        self._reset_next_step = bool(state["reset_next_step"])
 
     def step(self, action: object) -> dm_env.TimeStep:
         """One control step (see the module docstring)."""
@@ -400,8 +488,22 @@ class CrawlerEnv(control.Environment):
         self._step_count += 1
         if self._step_count >= self._step_limit:
             self._reset_next_step = True
-            return dm_env.TimeStep(dm_env.StepType.LAST, reward, 1.0, observation)
-        return dm_env.TimeStep(dm_env.StepType.MID, reward, 1.0, observation)
+            return _TimeStep(_LAST, reward, 1.0, observation)
+        return _TimeStep(_MID, reward, 1.0, observation)
+
+
+def _validate_action(action: object) -> np.ndarray:
+    """`spec.validate_action`, with a shortcut for the usual float64 (2,) array of +-1.
+
+    The shortcut accepts only what `spec.validate_action` accepts and returns the same
+    values (tested); everything else, and every error, goes through `spec.validate_action`.
+    It saves ~3 us of the ~15 us Python overhead per control step.
+    """
+    if type(action) is np.ndarray and action.shape == (2,) and action.dtype == np.float64:
+        a0, a1 = action.tolist()
+        if (a0 == 1.0 or a0 == -1.0) and (a1 == 1.0 or a1 == -1.0):
+            return action
+    return spec.validate_action(action)
 
 
 def load(

@@ -110,6 +110,23 @@ class MujocoBatch:
             self._obs[k] = ts.observation["joint_angles"]
         return rewards
 
+    def get_state(self) -> dict:
+        return {
+            "envs": [env.get_state() for env in self.envs],
+            "obs": self._obs.copy(),
+            "alive": self.alive.copy(),
+        }
+
+    def set_state(self, state: dict) -> None:
+        if len(state["envs"]) != self.num_trials:
+            raise ValueError(
+                f"state holds {len(state['envs'])} trials; this batch has {self.num_trials}"
+            )
+        for env, s in zip(self.envs, state["envs"], strict=True):
+            env.set_state(s)
+        self._obs = np.array(state["obs"], dtype=np.float64)
+        self.alive = np.array(state["alive"], dtype=bool)
+
 
 def make_batch(sim: str, seeds: list[np.random.SeedSequence], noise: bool = True):
     """The batch simulator for `sim` with one env seed per trial."""

@@ -29,17 +29,37 @@ Kinematic simulator (`rlsnac.kinematic`), three numbers:
   `KinematicCrawler` for many trials and steps (mean +- standard error).
 * ``limit_logistic``: the best velocity of the paper's policy class,
   pi(a_i = +1 | s) = sigmoid(theta_i^T [x1, x2, 1]), theta in [-100, 100]^6, by
-  the cross-entropy method: each candidate is run as the stochastic policy in
-  the vectorized `KinematicCrawler` (common random numbers: all candidates of a
-  generation share the env and policy seeds), and the best theta is re-run
-  with fresh seeds (mean +- s.e. over trials).
+  the cross-entropy method: each candidate is run as the stochastic policy (with
+  motor noise) in the vectorized `KinematicCrawler`, with common random numbers
+  (every candidate sees the same env and policy streams). The objective is very
+  multimodal, so many independent CEM runs with a cheap evaluation come first,
+  then one run polishes the best with a longer evaluation; each generation also
+  tries its mean scaled out to the box (the near-deterministic policies, which
+  do best, lie on its boundary). The best theta is re-run with fresh seeds
+  (mean +- s.e. over trials).
 
-MuJoCo simulator (`rlsnac.crawler`): every primitive binary action cycle up to
-a length L (a cycle of joint-action pairs, counted once up to rotation and not
-a repetition of a shorter cycle) is stepped open loop in the env, in a
-process pool, and measured after a warm-up of a few periods; the best cycles
-are re-measured with motor noise, and the kinematic-optimal cycle, the noisy
-kinematic VI policy and the best logistic theta are replayed in MuJoCo.
+MuJoCo simulator (`rlsnac.crawler`; its env advances the joint targets inside
+`env.step`, so everything here steps envs, one per worker of a process pool):
+
+* ``best_cycle``: every primitive binary action cycle up to a length L (a
+  Lyndon word over the four actions: each cycle once up to rotation, none a
+  repetition of a shorter one) is run open loop from the home pose, noise-free,
+  and measured over whole periods after a warm-up of the targets' transient
+  (computed exactly from the clipped motor) plus a few periods; seeded with the
+  kinematic-optimal cycle, `crawler.CRAWL_GAIT` and the cycles that the
+  deterministic replayed policies settle into, then improved by a best-first
+  local search over one-step edits (substitute, insert or delete one step).
+* ``best_cycle_noisy``: the best noise-free cycles re-run with motor noise over
+  several seeds; the winner is re-measured with fresh seeds (mean +- s.e.).
+* Replays (noise-free and noisy): the kinematic-optimal cycle open loop, the
+  greedy policy of the noisy kinematic value iteration (on the measured joint
+  angles), the kinematic best theta and its deterministic threshold limit.
+* ``best_logistic``: the kinematic best theta refined by a short CEM in MuJoCo
+  (with noise), re-measured with fresh seeds.
+
+Deterministic replays are measured over whole periods of the cycle they settle
+into: a gait's reward changes sign within a period, so a partial period biases
+a mean by up to a few hundredths of a cm/step.
 
 `known_limit(sim)` reads the committed values in `rlsnac/data/limits.json`
 (written by `scripts/limit.py`), so plots can show fractions of the limit.
@@ -48,7 +68,6 @@ kinematic VI policy and the best logistic theta are replayed in MuJoCo.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import json
 import math
 import os
@@ -181,17 +200,31 @@ def max_mean_cycle(succ: np.ndarray, reward: np.ndarray) -> MeanCycle:
 
 
 def _tight_cycle(succ: np.ndarray, reward: np.ndarray, value: float) -> MeanCycle:
-    """Fallback: a cycle of edges that are tight for the potentials of reward - value."""
+    """A cycle of mean `value` (the maximum cycle mean): with potentials h satisfying
+    h(v) >= h(u) + reward - value on every edge, a cycle of tight edges (equality) has
+    exactly that mean. Used only as a fallback to reading the cycle off Karp's walk."""
     n, _ = succ.shape
-    h = np.zeros(n)
     shifted = reward - value
-    for _ in range(n):
+    h = np.zeros(n)
+    for _ in range(n + 1):  # Bellman-Ford for longest paths (no positive cycle exists)
         cand = np.full(n, -np.inf)
         np.maximum.at(cand, succ.ravel(), (h[:, None] + shifted).ravel())
-        h = np.maximum(h, cand)
-    tight = np.isclose(h[:, None] + shifted, h[succ], atol=1e-9, rtol=0)
-    choice = np.argmax(tight, axis=1)
-    u, seen = 0, {}
+        new = np.maximum(h, cand)
+        if np.array_equal(new, h):
+            break
+        h = new
+    scale = max(1.0, float(np.abs(shifted).max()), float(np.abs(h).max()))
+    tight = np.abs(h[:, None] + shifted - h[succ]) <= 1e-9 * scale
+    alive = np.ones(n, dtype=bool)
+    while True:  # drop nodes with no tight edge into the remaining nodes
+        keep = (tight & alive[succ]).any(axis=1) & alive
+        if np.array_equal(keep, alive):
+            break
+        alive = keep
+    if not alive.any():  # pragma: no cover - impossible for the true maximum mean
+        raise ArithmeticError(f"no cycle of mean {value!r} found")
+    choice = np.argmax(tight & alive[succ], axis=1)
+    u, seen = int(np.argmax(alive)), {}
     while u not in seen:
         seen[u] = len(seen)
         u = int(succ[u, choice[u]])
@@ -262,7 +295,7 @@ def relative_value_iteration(
     it = 0
     q = reward
     d = np.zeros_like(v)
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 - `it` is reported
         q = reward + expect(v)
         new = tau * q.max(axis=1) + (1.0 - tau) * v
         d = (new - v) / tau
@@ -386,7 +419,10 @@ def noise_free_limit(substeps: int = DEFAULT_SUBSTEPS) -> dict:
 def replay_cycle(
     cycle: list[dict], periods: int = 10, noise: bool = False, seed: int = 0, trials: int = 1
 ) -> np.ndarray:
-    """Runs a cycle open loop in `KinematicCrawler` from its first state; rewards (trials, steps)."""
+    """Runs a cycle open loop in `KinematicCrawler` from its first state.
+
+    Returns the rewards, (trials, periods * len(cycle)).
+    """
     start = np.array(cycle[0]["angles_deg"], dtype=np.float64)
     acts = np.array([row["action"] for row in cycle], dtype=np.float64)
     sim = KinematicCrawler([s for s, _ in trial_seeds(seed, trials)], noise=noise)
@@ -411,12 +447,6 @@ def joint_grid(resolution_deg: float) -> tuple[np.ndarray, np.ndarray]:
         cells = max(1, math.ceil((hi - lo) / resolution_deg - 1e-9))
         out.append(np.linspace(lo, hi, cells + 1))
     return out[0], out[1]
-
-
-def _hat_cdf(t: np.ndarray) -> np.ndarray:
-    """Integral of the unit hat max(0, 1 - |t|) from -inf to t."""
-    t = np.clip(t, -1.0, 1.0)
-    return np.where(t <= 0.0, 0.5 * (t + 1.0) ** 2, 1.0 - 0.5 * (1.0 - t) ** 2)
 
 
 def interp_weights(points: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -725,8 +755,10 @@ def _cem(
     for it in range(iterations):
         noise = rng.standard_normal((runs, population, dim))
         cand = np.clip(means[:, None, :] + stds[:, None, :] * noise, -THETA_BOUND, THETA_BOUND)
-        cand = np.concatenate([cand, means[:, None, :]], axis=1)  # each run's mean too
-        scores = score(cand.reshape(-1, dim)).reshape(runs, population + 1)
+        # Each run's mean, and the mean with each joint's unit scaled out to the box (the
+        # deterministic limit, where the best policies of this class tend to lie).
+        cand = np.concatenate([cand, means[:, None, :], _scale_to_box(means)[:, None, :]], axis=1)
+        scores = score(cand.reshape(-1, dim)).reshape(runs, population + 2)
         order = np.argsort(scores, axis=1)[:, ::-1][:, :elite]
         elites = np.take_along_axis(cand, order[:, :, None], axis=1)
         top = np.take_along_axis(scores, order, axis=1)
@@ -751,6 +783,14 @@ def _cem(
                 f"best so far {best_score:.4f} cm/step"
             )
     return best_theta, best_score, means, stds
+
+
+def _scale_to_box(theta: np.ndarray) -> np.ndarray:
+    """theta (..., 6) with each joint's three parameters scaled so the largest is +-100."""
+    t = np.asarray(theta, dtype=np.float64).reshape(*np.shape(theta)[:-1], spec.NUM_JOINTS, -1)
+    peak = np.abs(t).max(axis=-1, keepdims=True)
+    scaled = np.where(peak > 0, t * (THETA_BOUND / np.where(peak > 0, peak, 1.0)), t)
+    return scaled.reshape(np.shape(theta))
 
 
 def logistic_cem(
@@ -805,8 +845,13 @@ def logistic_cem(
 
     def polish_score(cand: np.ndarray) -> np.ndarray:
         return _evaluate_parallel(
-            cand, workers, seed=polish_ss, trials=polish_trials, steps=polish_steps,
-            noise=noise, warmup=warmup,
+            cand,
+            workers,
+            seed=polish_ss,
+            trials=polish_trials,
+            steps=polish_steps,
+            noise=noise,
+            warmup=warmup,
         ).mean(axis=1)
 
     explore_theta, explore_score_best, _, _ = _cem(
@@ -838,11 +883,20 @@ def logistic_cem(
             log=log,
         )
     fresh = _evaluate_parallel(
-        np.stack([best_theta] * 2), workers, seed=fresh_ss, trials=final_trials // 2,
-        steps=final_steps, noise=noise, warmup=warmup,
+        np.stack([best_theta] * 2),
+        workers,
+        seed=fresh_ss,
+        trials=final_trials // 2,
+        steps=final_steps,
+        noise=noise,
+        warmup=warmup,
     ).ravel()
     fresh_nf = evaluate_thetas(
-        best_theta[None, :], seed=fresh_nf_ss, trials=8, steps=final_steps, noise=False,
+        best_theta[None, :],
+        seed=fresh_nf_ss,
+        trials=8,
+        steps=final_steps,
+        noise=False,
         warmup=warmup,
     ).ravel()
     final = _mean_se(fresh)
@@ -898,18 +952,29 @@ class KinematicSettings:
     check_trials: int = 128
     check_steps: int = 20_000
     check_warmup: int = 100
-    cem_iterations: int = 25
-    cem_population: int = 48
-    cem_elite: int = 8
-    cem_trials: int = 32
-    cem_steps: int = 2000
+    # Logistic CEM (see `logistic_cem`).
+    cem_restarts: int = 24
+    cem_iterations: int = 10
+    cem_population: int = 24
+    cem_elite: int = 5
+    cem_trials: int = 8
+    cem_steps: int = 500
+    cem_polish_iterations: int = 15
+    cem_polish_population: int = 32
+    cem_polish_elite: int = 6
+    cem_polish_trials: int = 32
+    cem_polish_steps: int = 2000
     cem_final_trials: int = 128
     cem_final_steps: int = 5000
     cem_warmup: int = 100
     workers: int = 2
 
+    def cem_kwargs(self) -> dict:
+        names = [f.name for f in dataclasses.fields(self) if f.name.startswith("cem_")]
+        return {n[len("cem_") :]: getattr(self, n) for n in names} | {"workers": self.workers}
 
-#: `--quick`: coarser grids and a short search, for tests (< 20 s).
+
+#: `--quick`: coarser grids and a short search, for tests (a few seconds).
 QUICK_KINEMATIC = KinematicSettings(
     resolutions_deg=(2.0, 1.0),
     quad_nodes=6,
@@ -917,11 +982,17 @@ QUICK_KINEMATIC = KinematicSettings(
     vi_tol=1e-6,
     check_trials=32,
     check_steps=2000,
-    cem_iterations=5,
-    cem_population=16,
-    cem_elite=4,
-    cem_trials=8,
-    cem_steps=400,
+    cem_restarts=4,
+    cem_iterations=4,
+    cem_population=12,
+    cem_elite=3,
+    cem_trials=4,
+    cem_steps=200,
+    cem_polish_iterations=3,
+    cem_polish_population=12,
+    cem_polish_elite=3,
+    cem_polish_trials=8,
+    cem_polish_steps=400,
     cem_final_trials=16,
     cem_final_steps=1000,
     cem_warmup=20,
@@ -1013,19 +1084,7 @@ def kinematic_limits(
     if log is not None:
         log(f"  noise-free: {nf['n_states']} reachable states, best cycle {nf['value']:.6f}")
     noisy, _ = noisy_limit(settings, seeds["vi_check"], log)
-    cem = logistic_cem(
-        seed=seeds["cem"],
-        iterations=settings.cem_iterations,
-        population=settings.cem_population,
-        elite=settings.cem_elite,
-        trials=settings.cem_trials,
-        steps=settings.cem_steps,
-        final_trials=settings.cem_final_trials,
-        final_steps=settings.cem_final_steps,
-        warmup=settings.cem_warmup,
-        workers=settings.workers,
-        log=log,
-    )
+    cem = logistic_cem(seed=seeds["cem"], log=log, **settings.cem_kwargs())
     return {
         "sim": "kinematic",
         "units": "cm per control step",
@@ -1105,39 +1164,16 @@ def target_transient(words: Sequence[Sequence[int]], max_periods: int = 64) -> n
     return out
 
 
-def kinematic_cycle_values(words: Sequence[Sequence[int]], periods: int = 2) -> np.ndarray:
-    """Noise-free kinematic mean reward of each open-loop cycle after its target transient."""
-    warm = target_transient(words)
-    out = np.zeros(len(words))
-    by_len: dict[int, list[int]] = {}
-    for k, w in enumerate(words):
-        by_len.setdefault(len(w), []).append(k)
-    for length, idx in by_len.items():
-        idx_arr = np.array(idx)
-        acts = ACTIONS[np.array([words[k] for k in idx])]
-        x = np.tile(spec.JOINT_HOME_DEG, (len(idx), 1))
-        zeros = np.zeros_like(x)
-        total = np.zeros(len(idx))
-        w_idx = warm[idx_arr]
-        for p in range(int(w_idx.max()) + periods):
-            counted = (p >= w_idx) & (p < w_idx + periods)
-            for t in range(length):
-                new = next_angles(x, acts[:, t], zeros)
-                r = body_displacement(x, new)
-                total += np.where(counted, r, 0.0)
-                x = new
-        out[idx_arr] = total / (periods * length)
-    return out
-
-
 @dataclasses.dataclass(frozen=True)
 class MujocoJob:
     """One evaluation in MuJoCo, run by a pool worker.
 
     kind: "cycle" (open loop: `prefix` once, then `actions` repeated), "grid" (the
-    greedy policy of a `GridSolution`, given as g1, g2, q) or "logistic" (theta,
-    stochastic, policy uniforms from the job's seed). Returns the mean reward of
-    steps warmup .. warmup + steps - 1.
+    greedy policy of a `GridSolution`, given as g1, g2, q), "logistic" (theta,
+    stochastic, policy uniforms from the job's seed) or "threshold" (theta's
+    deterministic limit: a_i = +1 iff theta_i^T s > 0). The job returns the mean
+    reward of steps warmup .. warmup + steps - 1 and, with `record`, every action
+    taken (as indices into `ACTIONS`) and every step's reward.
     """
 
     kind: str
@@ -1149,6 +1185,7 @@ class MujocoJob:
     prefix: tuple[int, ...] = ()
     theta: tuple[float, ...] = ()
     grid: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    record: bool = False
 
 
 _WORKER_ENVS: dict = {}
@@ -1172,42 +1209,67 @@ def _angles_from_obs(x: np.ndarray) -> np.ndarray:
 
 
 def run_mujoco_job(job: MujocoJob) -> dict:
-    """Runs one `MujocoJob`; {"mean": ..., "error": None or the failure message}."""
+    """Runs one `MujocoJob`; {"mean", "error" (None or the failure message), "actions",
+    "rewards"} (the last two empty unless `job.record`)."""
+    if job.kind not in ("cycle", "grid", "logistic", "threshold"):
+        raise ValueError(f"job kind {job.kind!r} is not cycle, grid, logistic or threshold")
     env = _worker_env(job.noise)
     env_ss, pol_ss = trial_seeds(job.seed, 1)[0]
     obs = env.reset(seed=env_ss).observation["joint_angles"]
     total = 0.0
-    n_total = job.warmup + job.steps
-    uniforms = None
-    theta = None
-    if job.kind == "logistic":
-        uniforms = BlockUniform([pol_ss], (spec.NUM_JOINTS,))
-        theta = np.asarray(job.theta, dtype=np.float64).reshape(1, spec.NUM_JOINTS, -1)
-    elif job.kind not in ("cycle", "grid"):
-        raise ValueError(f"job kind {job.kind!r} is not cycle, grid or logistic")
+    uniforms = BlockUniform([pol_ss], (spec.NUM_JOINTS,))
+    theta = np.asarray(job.theta, dtype=np.float64).reshape(1, spec.NUM_JOINTS, -1)
+    taken: list[int] = []
+    rewards: list[float] = []
     try:
-        for t in range(n_total):
+        for t in range(job.warmup + job.steps):
             if job.kind == "cycle":
                 if t < len(job.prefix):
-                    a = ACTIONS[job.prefix[t]]
+                    k = job.prefix[t]
                 else:
-                    a = ACTIONS[job.actions[(t - len(job.prefix)) % len(job.actions)]]
+                    k = job.actions[(t - len(job.prefix)) % len(job.actions)]
+                a = ACTIONS[k]
             elif job.kind == "grid":
                 assert job.grid is not None
                 g1, g2, q = job.grid
                 qa = interp_grid(g1, g2, q, _angles_from_obs(obs)[None, :])
                 a = ACTIONS[int(np.argmax(qa[0]))]
             else:
-                assert theta is not None and uniforms is not None
                 s = spec.features(obs[None, :])
-                a = policy.sample(theta, s, uniforms.next())[0]
+                if job.kind == "logistic":
+                    a = policy.sample(theta, s, uniforms.next())[0]
+                else:
+                    a = np.where((theta * s[:, None, :]).sum(axis=-1)[0] > 0, 1.0, -1.0)
+            if job.record:
+                taken.append(_action_index(a))
             ts = env.step(a)
             obs = ts.observation["joint_angles"]
+            if job.record:
+                rewards.append(float(ts.reward))
             if t >= job.warmup:
                 total += float(ts.reward)
     except RuntimeError as err:  # crawler.PhysicsFailure is a RuntimeError
-        return {"mean": float("nan"), "error": str(err).splitlines()[0]}
-    return {"mean": total / job.steps, "error": None}
+        return {
+            "mean": float("nan"),
+            "error": str(err).splitlines()[0],
+            "actions": taken,
+            "rewards": rewards,
+        }
+    return {"mean": total / job.steps, "error": None, "actions": taken, "rewards": rewards}
+
+
+def settled_cycle(actions: Sequence[int], max_period: int = 40) -> tuple[int, ...] | None:
+    """The cycle an action sequence has settled into: the shortest period p <= max_period
+    with which its last max(3 p, 24) actions repeat (canonical), or None."""
+    acts = list(actions)
+    for p in range(1, max_period + 1):
+        n = max(3 * p, 24)
+        if n > len(acts):
+            break
+        tail = acts[-n:]
+        if all(tail[i] == tail[i - p] for i in range(p, n)):
+            return canonical_cycle(tail[:p])
+    return None
 
 
 def run_mujoco_jobs(jobs: Sequence[MujocoJob], workers: int = 2, chunksize: int = 8) -> list[dict]:
@@ -1219,3 +1281,694 @@ def run_mujoco_jobs(jobs: Sequence[MujocoJob], workers: int = 2, chunksize: int 
     ctx = multiprocessing.get_context("fork" if os.name == "posix" else "spawn")
     with ctx.Pool(workers) as pool:
         return list(pool.imap(run_mujoco_job, jobs, chunksize=chunksize))
+
+
+def _int_seed(ss: np.random.SeedSequence) -> int:
+    return int(ss.generate_state(1, np.uint32)[0])
+
+
+def _cycle_jobs(
+    words: Sequence[Sequence[int]],
+    *,
+    noise: bool,
+    seeds: Sequence[int],
+    extra_warmup_periods: int,
+    min_measure_steps: int,
+) -> list[MujocoJob]:
+    """One job per (cycle, seed): warm up for the targets' transient plus a few periods,
+    then measure whole periods (at least two, at least `min_measure_steps` steps)."""
+    trans = target_transient(words)
+    jobs = []
+    for w, tr in zip(words, trans, strict=True):
+        length = len(w)
+        warm = (int(tr) + extra_warmup_periods) * length
+        periods = max(2, math.ceil(min_measure_steps / length))
+        for sd in seeds:
+            jobs.append(
+                MujocoJob("cycle", int(sd), noise, warm, periods * length, actions=tuple(w))
+            )
+    return jobs
+
+
+def _neighbours(word: tuple[int, ...], max_len: int) -> set[tuple[int, ...]]:
+    """Cycles one edit away (substitute, insert or delete one step), canonical."""
+    out = set()
+    n = len(word)
+    for i in range(n):
+        for a in range(len(ACTIONS)):
+            if a != word[i]:
+                out.add(canonical_cycle(word[:i] + (a,) + word[i + 1 :]))
+        if n > 1:
+            out.add(canonical_cycle(word[:i] + word[i + 1 :]))
+    if n < max_len:
+        for i in range(n + 1):
+            for a in range(len(ACTIONS)):
+                out.add(canonical_cycle(word[:i] + (a,) + word[i:]))
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class MujocoSettings:
+    max_len: int = 8
+    """Every primitive cycle up to this length is run (noise-free)."""
+    extra_warmup_periods: int = 2
+    min_measure_steps: int = 24
+    local_search_rounds: int = 12
+    local_search_top: int = 6
+    """Each round expands (all one-step edits of) the best cycles not expanded yet."""
+    local_search_max_len: int = 20
+    noisy_top: int = 24
+    noisy_trials: int = 16
+    noisy_steps: int = 400
+    noisy_warmup: int = 50
+    replay_trials: int = 8
+    replay_steps: int = 500
+    replay_warmup: int = 50
+    vi_resolution_deg: float = 0.5
+    cem_iterations: int = 10
+    cem_population: int = 16
+    cem_elite: int = 4
+    cem_trials: int = 4
+    cem_steps: int = 300
+    cem_std: float = 10.0
+    workers: int = 2
+
+
+QUICK_MUJOCO = MujocoSettings(
+    max_len=4,
+    extra_warmup_periods=1,
+    min_measure_steps=12,
+    local_search_rounds=1,
+    local_search_top=1,
+    local_search_max_len=13,
+    noisy_top=3,
+    noisy_trials=2,
+    noisy_steps=60,
+    noisy_warmup=20,
+    replay_trials=2,
+    replay_steps=60,
+    replay_warmup=20,
+    vi_resolution_deg=2.0,
+    cem_iterations=0,
+)
+
+
+def _cycle_row(word: Sequence[int], value: float, **extra) -> dict:
+    return {
+        "value": value,
+        "length": len(word),
+        "actions": [[int(a) for a in ACTIONS[k]] for k in word],
+        "action_indices": [int(k) for k in word],
+    } | extra
+
+
+def _load_kinematic_theta(path: str | os.PathLike | None) -> tuple[list | None, str]:
+    """The best logistic theta of a kinematic run: from `path` (a `--json` of
+    `--sim kinematic`), else from the committed limits, else None."""
+    if path is not None:
+        with open(path) as f:
+            data = json.load(f)
+        return data["logistic"]["theta"], str(path)
+    try:
+        with open(LIMITS_FILE) as f:
+            entry = json.load(f).get("kinematic", {})
+    except (OSError, json.JSONDecodeError):
+        return None, ""
+    theta = entry.get("logistic_theta")
+    return theta, (str(LIMITS_FILE) if theta is not None else "")
+
+
+def mujoco_limits(
+    settings: MujocoSettings = MujocoSettings(),
+    seed: int = 0,
+    kinematic_json: str | os.PathLike | None = None,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """Best open-loop cycles in MuJoCo, with and without noise, the kinematic policies
+    replayed, and the best logistic theta (see the module docstring), as a JSON-ready dict.
+
+    Steps: (1) every primitive cycle up to `max_len` plus seeded ones (the kinematic
+    optimum, `crawler.CRAWL_GAIT`), noise-free; (2) the kinematic policies replayed
+    (open-loop kinematic cycle, greedy noisy-VI policy, logistic theta and its
+    deterministic threshold limit); (3) a short CEM over theta in MuJoCo from the
+    kinematic theta; (4) the cycles the deterministic replayed policies settle into are
+    added; (5) best-first local search by one-step edits; (6) the best cycles with noise.
+    """
+    t0 = time.perf_counter()
+    names = ["noisy_search", "noisy_fresh", "replay", "cem_crn", "cem_sample", "cem_fresh"]
+    seeds = _child_seeds(seed, names)
+    workers = settings.workers
+
+    def say(msg: str) -> None:
+        if log is not None:
+            log(msg)
+
+    evaluated: dict[tuple[int, ...], float] = {}
+    sources: dict[tuple[int, ...], str] = {}
+
+    def run_words(ws) -> None:
+        ws = sorted({w for w in ws if w not in evaluated})
+        if not ws:
+            return
+        jobs = _cycle_jobs(
+            ws,
+            noise=False,
+            seeds=[0],
+            extra_warmup_periods=settings.extra_warmup_periods,
+            min_measure_steps=settings.min_measure_steps,
+        )
+        for w, res in zip(ws, run_mujoco_jobs(jobs, workers), strict=True):
+            evaluated[w] = res["mean"] if res["error"] is None else -math.inf
+
+    # 1. Every primitive cycle up to max_len, noise-free (MuJoCo is deterministic).
+    t_step = time.perf_counter()
+    nf_kin = noise_free_limit()
+    kin_word = canonical_cycle([_action_index(row["action"]) for row in nf_kin["cycle"]])
+    sources[kin_word] = "kinematic-optimal cycle"
+    try:
+        from rlsnac.crawler import CRAWL_GAIT
+
+        sources[canonical_cycle([_action_index(a) for a in CRAWL_GAIT])] = "crawler.CRAWL_GAIT"
+    except ImportError:  # pragma: no cover - the constant is optional
+        pass
+    words = lyndon_words(len(ACTIONS), settings.max_len)
+    run_words(words + list(sources))
+    say(
+        f"  {len(words)} primitive cycles of length <= {settings.max_len} (+ {len(sources)} "
+        f"seeded) in {time.perf_counter() - t_step:.0f} s; best "
+        f"{max(evaluated.values()):.4f} cm/step"
+    )
+
+    # 2. Replays of the kinematic policies.
+    replay_ints = [_int_seed(s) for s in seeds["replay"].spawn(settings.replay_trials)]
+    sol = solve_grid(settings.vi_resolution_deg)
+    theta, theta_source = _load_kinematic_theta(kinematic_json)
+    if theta is None:
+        say("  no kinematic logistic theta on file: running a short kinematic CEM")
+        cem = logistic_cem(
+            seed=seeds["cem_sample"],
+            restarts=8,
+            iterations=6,
+            polish_iterations=4,
+            final_trials=8,
+            final_steps=500,
+            workers=workers,
+        )
+        theta, theta_source = cem["theta"], "short kinematic CEM (no kinematic run on file)"
+    kin_theta = tuple(float(x) for x in np.ravel(theta))
+    prefix = tuple(_action_index(row["action"]) for row in nf_kin["prefix"])
+    kin_actions = tuple(_action_index(row["action"]) for row in nf_kin["cycle"])
+    policies = {
+        "kinematic_cycle": dict(kind="cycle", actions=kin_actions, prefix=prefix),
+        "vi_policy": dict(kind="grid", grid=(sol.g1, sol.g2, sol.q)),
+        "kinematic_logistic": dict(kind="logistic", theta=kin_theta),
+        "kinematic_threshold": dict(kind="threshold", theta=kin_theta),
+    }
+    replays: dict[str, dict] = {}
+    settled: dict[str, tuple[int, ...] | None] = {}
+
+    def replay(name: str, kw: dict, sds_noisy: list[int]) -> dict:
+        row = {}
+        for noise in (False, True):
+            stochastic = noise or kw["kind"] == "logistic"
+            sds = sds_noisy if stochastic else sds_noisy[:1]
+            warm, steps = settings.replay_warmup, settings.replay_steps
+            if kw["kind"] == "cycle":  # whole periods, from the cycle's first step
+                length = len(kw["actions"])
+                warm = len(kw["prefix"]) + max(2, math.ceil(warm / length)) * length
+                steps = max(1, steps // length) * length
+            jobs = [
+                MujocoJob(
+                    seed=sd,
+                    noise=noise,
+                    warmup=warm,
+                    steps=steps,
+                    record=not stochastic,
+                    **kw,
+                )
+                for sd in sds
+            ]
+            out = run_mujoco_jobs(jobs, workers, chunksize=1)
+            st = _mean_se([r["mean"] for r in out]) | {"trials": len(sds)}
+            st["errors"] = [r["error"] for r in out if r["error"] is not None]
+            if not stochastic and kw["kind"] != "cycle":
+                cyc = settled_cycle(out[0]["actions"])
+                settled[name] = cyc
+                if cyc is not None and out[0]["error"] is None:
+                    # Whole periods only: the reward varies a lot within a gait cycle.
+                    n = (settings.replay_steps // len(cyc)) * len(cyc)
+                    st["mean"] = float(np.mean(out[0]["rewards"][-n:]))
+                    st["whole_periods"] = n // len(cyc)
+                st["settled_cycle"] = None if cyc is None else _cycle_row(cyc, st["mean"])
+            row["noisy" if noise else "noise_free"] = st
+        say(
+            f"  replay {name}: noise-free {row['noise_free']['mean']:.4f}, with noise "
+            f"{_fmt_pm(row['noisy'])} cm/step"
+        )
+        return row
+
+    for name, kw in policies.items():
+        replays[name] = replay(name, kw, replay_ints)
+
+    # 3. Logistic: the kinematic theta, refined by a short CEM in MuJoCo.
+    best_theta = np.array(kin_theta)
+    cem_info: dict = {"iterations": settings.cem_iterations}
+    if settings.cem_iterations > 0:
+        crn = [_int_seed(s) for s in seeds["cem_crn"].spawn(settings.cem_trials)]
+
+        def score(cand: np.ndarray) -> np.ndarray:
+            jobs = [
+                MujocoJob(
+                    "logistic",
+                    sd,
+                    True,
+                    settings.replay_warmup,
+                    settings.cem_steps,
+                    theta=tuple(float(x) for x in c),
+                )
+                for c in cand
+                for sd in crn
+            ]
+            out = run_mujoco_jobs(jobs, workers, chunksize=1)
+            means = np.array([r["mean"] for r in out]).reshape(len(cand), -1).mean(axis=1)
+            return np.nan_to_num(means, nan=-np.inf)
+
+        history: list[dict] = []
+        rng = np.random.Generator(np.random.PCG64(seeds["cem_sample"]))
+        start_score = float(score(best_theta[None, :])[0])
+        cem_theta, cem_score, _, _ = _cem(
+            best_theta[None, :],
+            np.full((1, best_theta.size), settings.cem_std),
+            score,
+            rng,
+            iterations=settings.cem_iterations,
+            population=settings.cem_population,
+            elite=settings.cem_elite,
+            min_std=1.0,
+            stage="mujoco",
+            history=history,
+            log=log,
+        )
+        if cem_score > start_score:
+            best_theta = cem_theta
+        cem_info |= {"score": cem_score, "start_score": start_score, "history": history}
+    fresh_ints = [_int_seed(s) for s in seeds["cem_fresh"].spawn(settings.replay_trials)]
+    best_theta_t = tuple(float(x) for x in best_theta)
+    logistic_row = replay("best_logistic", dict(kind="logistic", theta=best_theta_t), fresh_ints)
+    threshold_row = replay("best_threshold", dict(kind="threshold", theta=best_theta_t), fresh_ints)
+
+    # 4. The cycles the deterministic policies settle into, as open-loop candidates.
+    for name, cyc in settled.items():
+        if cyc is not None:
+            sources.setdefault(cyc, f"settled cycle of {name} (noise-free)")
+    run_words(list(sources))
+
+    # 5. Best-first local search: one-step edits of the best cycles not expanded yet.
+    t_step = time.perf_counter()
+    expanded: set[tuple[int, ...]] = set()
+    for rnd in range(settings.local_search_rounds):
+        ranked = sorted(evaluated, key=evaluated.get, reverse=True)
+        todo = [w for w in ranked[: settings.local_search_top] if w not in expanded]
+        if not todo:
+            break
+        expanded |= set(todo)
+        cand: set[tuple[int, ...]] = set()
+        for w in todo:
+            cand |= _neighbours(w, settings.local_search_max_len)
+        n_new = len(cand - set(evaluated))
+        run_words(cand)
+        say(
+            f"  local search round {rnd + 1}: {n_new} new cycles, best "
+            f"{max(evaluated.values()):.4f} cm/step"
+        )
+    ranked = sorted(evaluated, key=evaluated.get, reverse=True)
+    best_word = ranked[0]
+    say(f"  local search {time.perf_counter() - t_step:.0f} s; {len(evaluated)} cycles in all")
+
+    # 6. With noise: the best noise-free cycles and the kinematic one, several seeds each.
+    noisy_words = list(dict.fromkeys(ranked[: settings.noisy_top] + [kin_word]))
+    noisy_ints = [_int_seed(s) for s in seeds["noisy_search"].spawn(settings.noisy_trials)]
+
+    def noisy_jobs(w: tuple[int, ...], sds: list[int]) -> list[MujocoJob]:
+        # Whole periods: open loop, every trial is at the same phase of the gait.
+        warm = math.ceil(settings.noisy_warmup / len(w)) * len(w)
+        steps = max(1, settings.noisy_steps // len(w)) * len(w)
+        return [MujocoJob("cycle", sd, True, warm, steps, actions=w) for sd in sds]
+
+    res = run_mujoco_jobs([j for w in noisy_words for j in noisy_jobs(w, noisy_ints)], workers)
+    noisy_means = np.array([r["mean"] for r in res]).reshape(len(noisy_words), -1)
+    noisy_rank = np.argsort(-np.nan_to_num(noisy_means.mean(axis=1), nan=-np.inf))
+    best_noisy_word = noisy_words[int(noisy_rank[0])]
+    fresh_ints = [_int_seed(s) for s in seeds["noisy_fresh"].spawn(settings.noisy_trials)]
+    fresh = run_mujoco_jobs(noisy_jobs(best_noisy_word, fresh_ints), workers)
+    fresh_stats = _mean_se([r["mean"] for r in fresh])
+    say(
+        f"  best cycle with noise: {_fmt_pm(fresh_stats)} cm/step (fresh seeds; "
+        f"length {len(best_noisy_word)})"
+    )
+
+    best_cycle_value = evaluated[best_word]
+    noisy_rows = [
+        _cycle_row(
+            noisy_words[int(k)],
+            float(np.nanmean(noisy_means[k])),
+            se=_mean_se(noisy_means[k])["se"],
+            noise_free=evaluated[noisy_words[int(k)]],
+        )
+        for k in noisy_rank
+    ]
+    return {
+        "sim": "mujoco",
+        "units": "cm per control step",
+        "best_cycle": best_cycle_value,
+        "best_cycle_noisy": fresh_stats["mean"],
+        "best_logistic": logistic_row["noisy"]["mean"],
+        "cycle": _cycle_row(best_word, best_cycle_value, source=sources.get(best_word, "search")),
+        "cycle_noisy": _cycle_row(
+            best_noisy_word,
+            fresh_stats["mean"],
+            se=fresh_stats["se"],
+            trials=settings.noisy_trials,
+            steps=settings.noisy_steps,
+            noise_free=evaluated[best_noisy_word],
+        ),
+        "logistic": {
+            "theta": np.reshape(best_theta_t, (spec.NUM_JOINTS, -1)).tolist(),
+            "kinematic_theta": np.reshape(kin_theta, (spec.NUM_JOINTS, -1)).tolist(),
+            "kinematic_theta_source": theta_source,
+            "noisy": logistic_row["noisy"],
+            "noise_free": logistic_row["noise_free"],
+            "threshold": threshold_row,
+            "cem": cem_info,
+        },
+        "top_cycles": [_cycle_row(w, evaluated[w], source=sources.get(w)) for w in ranked[:20]],
+        "noisy_cycles": noisy_rows,
+        "replays": replays,
+        "cycles_evaluated": len(evaluated),
+        "model_sha256": mujoco_model_hash(),
+        "seeded_cycles": {str(list(w)): why for w, why in sources.items()},
+        "seed": seed,
+        "seeds": {name: list(ss.spawn_key) for name, ss in seeds.items()},
+        "settings": dataclasses.asdict(settings),
+        "wall_time_s": time.perf_counter() - t0,
+    }
+
+
+def mujoco_model_hash() -> dict[str, str]:
+    """sha256 of the MuJoCo model and task files, so stored MuJoCo limits can be traced
+    to (and checked against) the model they were computed for."""
+    import hashlib
+
+    from rlsnac import crawler
+
+    out = {}
+    for path in (Path(crawler.MODEL_PATH), Path(crawler.__file__)):
+        out[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return out
+
+
+def _action_index(action: Sequence[float]) -> int:
+    a = np.asarray(action, dtype=np.float64)
+    hit = np.nonzero((ACTIONS == a).all(axis=1))[0]
+    if hit.size != 1:
+        raise ValueError(f"action {list(action)} is not one of {ACTIONS.tolist()}")
+    return int(hit[0])
+
+
+# --------------------------------------------------------------------------------------------
+# Committed limits.
+
+
+def known_limit(sim: str, noise: bool = True) -> float | None:
+    """The best achievable velocity (cm/step) found for `sim`, from `rlsnac/data/limits.json`.
+
+    With `noise` (the paper's setting): the kinematic noisy limit, or for MuJoCo the best
+    of the noisy cycle, logistic and replayed policies. Without: the noise-free limit
+    (kinematic, exact) or best noise-free cycle (MuJoCo). None if nothing is on file.
+    """
+    if sim not in SIMS:
+        raise ValueError(f"sim={sim!r} is not one of {', '.join(SIMS)}")
+    try:
+        with open(LIMITS_FILE) as f:
+            entry = json.load(f).get(sim)
+    except (OSError, json.JSONDecodeError):
+        return None
+    if not entry:
+        return None
+    value = entry.get("limit" if noise else "limit_noise_free")
+    return None if value is None else float(value)
+
+
+def limits_entry(result: dict) -> dict:
+    """The summary of a `kinematic_limits` / `mujoco_limits` result kept in limits.json."""
+    if result["sim"] == "kinematic":
+        return {
+            "limit": result["limit_noisy"],
+            "limit_noise_free": result["limit_noise_free"],
+            "limit_noisy": result["limit_noisy"],
+            "limit_noisy_simulated": result["limit_noisy_simulated"],
+            "limit_logistic": result["limit_logistic"],
+            "logistic_theta": result["logistic"]["theta"],
+            "noise_free_cycle": result["noise_free"]["cycle"],
+            "seed": result["seed"],
+            "settings": result["settings"],
+        }
+    policies = list(result["replays"].values()) + [
+        result["logistic"]["threshold"],
+        {k: result["logistic"][k] for k in ("noisy", "noise_free")},
+    ]
+    noisy_candidates = [result["best_cycle_noisy"]] + [r["noisy"]["mean"] for r in policies]
+    noise_free_candidates = [result["best_cycle"]] + [r["noise_free"]["mean"] for r in policies]
+    return {
+        "limit": float(np.nanmax(noisy_candidates)),
+        "limit_noise_free": float(np.nanmax(noise_free_candidates)),
+        "best_cycle": result["best_cycle"],
+        "best_cycle_noisy": result["best_cycle_noisy"],
+        "best_logistic": result["best_logistic"],
+        "cycle": result["cycle"]["actions"],
+        "cycle_noisy": result["cycle_noisy"]["actions"],
+        "best_logistic_noise_free": result["logistic"]["noise_free"]["mean"],
+        "model_sha256": result["model_sha256"],
+        "best_logistic_theta": result["logistic"]["theta"],
+        "replays": {
+            k: {"noise_free": v["noise_free"]["mean"], "noisy": v["noisy"]["mean"]}
+            for k, v in result["replays"].items()
+        }
+        | {
+            "best_threshold": {
+                "noise_free": result["logistic"]["threshold"]["noise_free"]["mean"],
+                "noisy": result["logistic"]["threshold"]["noisy"]["mean"],
+            }
+        },
+        "seed": result["seed"],
+        "settings": result["settings"],
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Command line (`scripts/limit.py`).
+
+
+class _UsageError(Exception):
+    pass
+
+
+def _parser():
+    import argparse
+
+    class Parser(argparse.ArgumentParser):
+        def error(self, message: str):  # one line, exit 2 (see `main`)
+            raise _UsageError(message)
+
+    def nonneg_int(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < 0:
+            raise argparse.ArgumentTypeError(f"{text!r} is negative; expected an integer >= 0")
+        return value
+
+    def positive_int(text: str) -> int:
+        value = nonneg_int(text)
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
+        return value
+
+    p = Parser(
+        prog="limit.py",
+        description="The best achievable average forward velocity (cm per control step) of "
+        "the crawler in each simulator; see rlsnac/limit.py for the methods.",
+    )
+    p.add_argument("--sim", choices=SIMS, required=True, help="simulator")
+    p.add_argument("--json", type=Path, default=None, help="write the full result here")
+    p.add_argument("--quick", action="store_true", help="coarse settings (a few seconds)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="root seed (0)")
+    p.add_argument("--workers", type=positive_int, default=2, help="processes (2)")
+    p.add_argument(
+        "--max-len",
+        type=positive_int,
+        default=None,
+        help="mujoco: run every primitive cycle up to this length (8; 4 with --quick)",
+    )
+    p.add_argument(
+        "--kinematic-json",
+        type=Path,
+        default=None,
+        help="mujoco: take the logistic theta from this --sim kinematic --json file "
+        "(default: the committed rlsnac/data/limits.json)",
+    )
+    p.add_argument(
+        "--update-limits",
+        action="store_true",
+        help=f"store the result's summary under the sim's key in {LIMITS_FILE.name}",
+    )
+    return p
+
+
+def _fmt_pm(stats: dict, digits: int = 4) -> str:
+    return f"{stats['mean']:.{digits}f} ± {stats['se']:.{digits}f}"
+
+
+def format_kinematic(r: dict) -> str:
+    """A readable table of a `kinematic_limits` result."""
+    nf, noisy, lg = r["noise_free"], r["noisy"], r["logistic"]
+    lines = [
+        "Kinematic crawler: best average forward velocity, cm per control step",
+        "",
+        f"noise-free, exact (Karp max mean cycle, {nf['n_states']} reachable states): "
+        f"{nf['value']:.6f}",
+        f"  cycle, {len(nf['cycle'])} steps (reached from (15.5, -55) by "
+        f"{len(nf['prefix'])} steps):",
+        "    shoulder  elbow    action    reward",
+    ]
+    for row, rew in zip(nf["cycle"], nf["cycle_rewards"], strict=True):
+        (j1, j2), (a1, a2) = row["angles_deg"], row["action"]
+        lines.append(f"    {j1:7.1f} {j2:7.1f}   ({a1:+d}, {a2:+d})  {rew:8.4f}")
+    lines += [
+        "",
+        f"with noise eps ~ U[-{noisy['noise_deg']:g}, {noisy['noise_deg']:g}] deg "
+        f"(relative value iteration): {noisy['value']:.5f}",
+        "    grid deg   points    quad   gain at start   bounds               iters   time",
+    ]
+    for row in noisy["grid_convergence"] + [noisy["quadrature_check"]]:
+        shape = "x".join(str(n) for n in row["grid_shape"])
+        lines.append(
+            f"    {row['resolution_deg']:8.3g}   {shape:>8s}  {row['quad_nodes']:2d}^2  "
+            f"{row['gain_start']:13.5f}   [{row['gain_lower']:.5f}, {row['gain_upper']:.5f}]"
+            f"  {row['iterations']:5d}  {row['time_s']:5.1f} s"
+        )
+    sim = noisy["simulated"]
+    lines += [
+        f"  greedy policy of the finest grid in KinematicCrawler: {_fmt_pm(sim, 5)} "
+        f"({sim['trials']} trials x {sim['steps']} steps after {sim['warmup']})",
+        "",
+        f"logistic policy class, theta in [-100, 100]^6 (CEM): {lg['value']:.4f} ± "
+        f"{lg['se']:.4f} with noise, {_fmt_pm(lg['noise_free'])} without",
+        "  theta = " + json.dumps(np.round(np.array(lg["theta"]), 2).tolist()),
+        "",
+        f"seed {r['seed']}, wall time {r['wall_time_s']:.1f} s",
+    ]
+    return "\n".join(lines)
+
+
+def _actions_str(actions: list) -> str:
+    return " ".join(f"({a1:+d},{a2:+d})" for a1, a2 in actions)
+
+
+def format_mujoco(r: dict) -> str:
+    """A readable table of a `mujoco_limits` result."""
+    c, cn, lg = r["cycle"], r["cycle_noisy"], r["logistic"]
+    lines = [
+        "MuJoCo crawler: best average forward velocity, cm per control step",
+        "",
+        f"open-loop cycles: {r['cycles_evaluated']} evaluated (all primitive cycles up to "
+        f"length {r['settings']['max_len']}, then one-step edits)",
+        f"  best noise-free: {c['value']:.4f}  ({c['length']} steps) {_actions_str(c['actions'])}",
+        f"  best with noise: {cn['value']:.4f} ± {cn['se']:.4f} ({cn['length']} steps, "
+        f"{cn['noise_free']:.4f} noise-free) {_actions_str(cn['actions'])}",
+        "  top cycles without noise:",
+    ]
+    for row in r["top_cycles"][:8]:
+        lines.append(f"    {row['value']:.4f}  {_actions_str(row['actions'])}")
+    lines += ["", "replayed policies          noise-free      with noise"]
+    for name, row in r["replays"].items():
+        nf = row["noise_free"]
+        nf_txt = f"{nf['mean']:.4f}" if nf["trials"] == 1 else _fmt_pm(nf)
+        lines.append(f"  {name:22s}  {nf_txt:>15s}  {_fmt_pm(row['noisy']):>15s}")
+    lines.append(
+        f"  {'best logistic theta':22s}  {_fmt_pm(lg['noise_free']):>15s}  "
+        f"{_fmt_pm(lg['noisy']):>15s}"
+    )
+    th = lg["threshold"]
+    lines.append(
+        f"  {'  its threshold limit':22s}  {th['noise_free']['mean']:>15.4f}  "
+        f"{_fmt_pm(th['noisy']):>15s}"
+    )
+    lines += [
+        "  theta = " + json.dumps(np.round(np.array(lg["theta"]), 2).tolist()),
+        "",
+        f"seed {r['seed']}, wall time {r['wall_time_s']:.1f} s",
+    ]
+    return "\n".join(lines)
+
+
+def update_limits_file(result: dict, path: str | os.PathLike = LIMITS_FILE) -> None:
+    """Stores `limits_entry(result)` under the result's sim in `path` (atomically)."""
+    from rlsnac.io import write_json_atomic
+
+    try:
+        with open(path) as f:
+            data = json.load(f)
+    except FileNotFoundError:
+        data = {}
+    data[result["sim"]] = limits_entry(result) | {"units": "cm per control step"}
+    write_json_atomic(path, data)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`scripts/limit.py`; returns the exit status."""
+    import sys
+
+    from rlsnac.io import write_json_atomic
+
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.json is not None and args.json.is_dir():
+            raise _UsageError(f"--json {args.json} is a directory; expected a file path")
+        if args.update_limits and args.quick:
+            raise _UsageError("--update-limits with --quick would store coarse values; drop one")
+        if args.sim == "kinematic" and (args.max_len is not None or args.kinematic_json):
+            bad = "--max-len" if args.max_len is not None else "--kinematic-json"
+            raise _UsageError(f"{bad} applies to --sim mujoco, not kinematic")
+        if args.kinematic_json is not None and not args.kinematic_json.is_file():
+            raise _UsageError(f"--kinematic-json {args.kinematic_json} is not a file")
+    except _UsageError as err:
+        print(f"{parser.prog}: error: {err}", file=sys.stderr)
+        return 2
+
+    def log(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    if args.sim == "kinematic":
+        settings = QUICK_KINEMATIC if args.quick else KinematicSettings()
+        settings = dataclasses.replace(settings, workers=args.workers)
+        result = kinematic_limits(settings, seed=args.seed, log=log)
+        text = format_kinematic(result)
+    else:
+        settings_m = QUICK_MUJOCO if args.quick else MujocoSettings()
+        settings_m = dataclasses.replace(settings_m, workers=args.workers)
+        if args.max_len is not None:
+            settings_m = dataclasses.replace(settings_m, max_len=args.max_len)
+        result = mujoco_limits(
+            settings_m, seed=args.seed, kinematic_json=args.kinematic_json, log=log
+        )
+        text = format_mujoco(result)
+    result["quick"] = bool(args.quick)
+    print(text)
+    if args.json is not None:
+        write_json_atomic(args.json, result)
+    if args.update_limits:
+        update_limits_file(result)
+    return 0

@@ -34,7 +34,9 @@ def _start(args):
 
 
 CASES = {
-    "kinematic": ["--sim", "kinematic", "--trials", "4", "--steps", "6000", "--checkpoint-every", "500"],
+    "kinematic": [
+        "--sim", "kinematic", "--trials", "4", "--steps", "6000", "--checkpoint-every", "500",
+    ],
     "mujoco": [
         "--sim", "mujoco", "--trials", "2", "--steps", "600", "--workers", "2",
         "--checkpoint-every", "100",

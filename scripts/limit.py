@@ -1,0 +1,9 @@
+#!/usr/bin/env python
+"""The crawler's physical limit per simulator: `python scripts/limit.py --help`."""
+
+import sys
+
+from rlsnac.limit import main
+
+if __name__ == "__main__":
+    sys.exit(main())
