@@ -260,8 +260,8 @@ def _clear_run(out: Path) -> None:
         (out / name).unlink(missing_ok=True)
     ck = out / CHECKPOINT_DIR
     if ck.is_dir():
-        for f in ck.glob("unit-*.pkl"):
-            f.unlink()
+        for f in [*ck.glob("unit-*.pkl"), ck / "units.json"]:
+            f.unlink(missing_ok=True)
 
 
 def fig1_main(argv: list[str] | None = None) -> int:

@@ -1134,20 +1134,30 @@ def canonical_cycle(word: Sequence[int]) -> tuple[int, ...]:
     return min(word[k:] + word[:k] for k in range(len(word)))
 
 
-def target_transient(words: Sequence[Sequence[int]], max_periods: int = 64) -> np.ndarray:
+def target_transient(
+    words: Sequence[Sequence[int]],
+    prefixes: Sequence[Sequence[int]] | None = None,
+    max_periods: int = 64,
+) -> np.ndarray:
     """Whole periods after which the noise-free joint targets of each open-loop cycle
-    (started at mid-range) repeat period to period; (len(words),) ints.
+    (started at mid-range, after its prefix if given) repeat period to period; ints.
 
     The period map of one joint is monotone (shifts and clips), so its orbit reaches a
     fixed point; MuJoCo's servo targets follow exactly this clipped motor.
     """
     out = np.zeros(len(words), dtype=np.int64)
+    start = np.tile(spec.JOINT_HOME_DEG, (len(words), 1))
+    if prefixes is not None:
+        for k, pre in enumerate(prefixes):
+            for a in pre:
+                start[k] = next_angles(start[k], ACTIONS[a], np.zeros(2))
     by_len: dict[int, list[int]] = {}
     for k, w in enumerate(words):
         by_len.setdefault(len(w), []).append(k)
     for length, idx in by_len.items():
+        idx_arr = np.array(idx)
         acts = ACTIONS[np.array([words[k] for k in idx])]  # (n, L, 2)
-        x = np.tile(spec.JOINT_HOME_DEG, (len(idx), 1))
+        x = start[idx_arr]
         done = np.zeros(len(idx), dtype=bool)
         zeros = np.zeros_like(x)
         for p in range(1, max_periods + 1):
@@ -1155,12 +1165,11 @@ def target_transient(words: Sequence[Sequence[int]], max_periods: int = 64) -> n
             for t in range(length):
                 x = next_angles(x, acts[:, t], zeros)
             same = np.all(x == prev, axis=1)
-            newly = same & ~done
-            out[np.array(idx)[newly]] = p - 1
+            out[idx_arr[same & ~done]] = p - 1
             done |= same
             if done.all():
                 break
-        out[np.array(idx)[~done]] = max_periods
+        out[idx_arr[~done]] = max_periods
     return out
 
 
@@ -1258,20 +1267,6 @@ def run_mujoco_job(job: MujocoJob) -> dict:
     return {"mean": total / job.steps, "error": None, "actions": taken, "rewards": rewards}
 
 
-def settled_cycle(actions: Sequence[int], max_period: int = 40) -> tuple[int, ...] | None:
-    """The cycle an action sequence has settled into: the shortest period p <= max_period
-    with which its last max(3 p, 24) actions repeat (canonical), or None."""
-    acts = list(actions)
-    for p in range(1, max_period + 1):
-        n = max(3 * p, 24)
-        if n > len(acts):
-            break
-        tail = acts[-n:]
-        if all(tail[i] == tail[i - p] for i in range(p, n)):
-            return canonical_cycle(tail[:p])
-    return None
-
-
 def run_mujoco_jobs(jobs: Sequence[MujocoJob], workers: int = 2, chunksize: int = 8) -> list[dict]:
     """`run_mujoco_job` over a process pool (in order)."""
     if workers <= 1 or len(jobs) <= 1:
@@ -1287,44 +1282,79 @@ def _int_seed(ss: np.random.SeedSequence) -> int:
     return int(ss.generate_state(1, np.uint32)[0])
 
 
+#: An open-loop gait: (prefix, cycle), as action indices; the prefix is run once from the
+#: home pose, then the cycle repeats. Without a prefix the cycle is canonical (its
+#: smallest rotation); with one, its rotation matters and is kept.
+Gait = tuple[tuple[int, ...], tuple[int, ...]]
+
+
 def _cycle_jobs(
-    words: Sequence[Sequence[int]],
+    gaits: Sequence[Gait],
     *,
     noise: bool,
     seeds: Sequence[int],
     extra_warmup_periods: int,
     min_measure_steps: int,
 ) -> list[MujocoJob]:
-    """One job per (cycle, seed): warm up for the targets' transient plus a few periods,
-    then measure whole periods (at least two, at least `min_measure_steps` steps)."""
-    trans = target_transient(words)
+    """One job per (gait, seed): the prefix, the targets' transient plus a few periods as
+    warm-up, then whole periods measured (at least two, at least `min_measure_steps`)."""
+    trans = target_transient([w for _, w in gaits], [pre for pre, _ in gaits])
     jobs = []
-    for w, tr in zip(words, trans, strict=True):
+    for (pre, w), tr in zip(gaits, trans, strict=True):
         length = len(w)
-        warm = (int(tr) + extra_warmup_periods) * length
+        warm = len(pre) + (int(tr) + extra_warmup_periods) * length
         periods = max(2, math.ceil(min_measure_steps / length))
         for sd in seeds:
             jobs.append(
-                MujocoJob("cycle", int(sd), noise, warm, periods * length, actions=tuple(w))
+                MujocoJob(
+                    "cycle",
+                    int(sd),
+                    noise,
+                    warm,
+                    periods * length,
+                    actions=tuple(w),
+                    prefix=tuple(pre),
+                )
             )
     return jobs
 
 
-def _neighbours(word: tuple[int, ...], max_len: int) -> set[tuple[int, ...]]:
-    """Cycles one edit away (substitute, insert or delete one step), canonical."""
-    out = set()
+def _neighbours(gait: Gait, max_len: int) -> set[Gait]:
+    """Gaits one edit of the cycle away (substitute, insert or delete one step)."""
+    pre, word = gait
     n = len(word)
+    edits = set()
     for i in range(n):
         for a in range(len(ACTIONS)):
             if a != word[i]:
-                out.add(canonical_cycle(word[:i] + (a,) + word[i + 1 :]))
+                edits.add(word[:i] + (a,) + word[i + 1 :])
         if n > 1:
-            out.add(canonical_cycle(word[:i] + word[i + 1 :]))
+            edits.add(word[:i] + word[i + 1 :])
     if n < max_len:
         for i in range(n + 1):
             for a in range(len(ACTIONS)):
-                out.add(canonical_cycle(word[:i] + (a,) + word[i:]))
-    return out
+                edits.add(word[:i] + (a,) + word[i:])
+    if not pre:
+        return {((), canonical_cycle(w)) for w in edits}
+    return {(pre, w) for w in edits}
+
+
+def settled_gait(actions: Sequence[int], max_period: int = 40) -> Gait | None:
+    """The gait an action sequence settled into: its shortest period p <= max_period with
+    which the last max(3 p, 24) actions repeat, the periodic part pushed back as far as
+    it goes; returns (the actions before it, one period), or None."""
+    acts = [int(a) for a in actions]
+    for p in range(1, max_period + 1):
+        n = max(3 * p, 24)
+        if n > len(acts):
+            return None
+        tail = acts[-n:]
+        if all(tail[i] == tail[i - p] for i in range(p, n)):
+            start = len(acts) - n
+            while start > 0 and acts[start - 1] == acts[start - 1 + p]:
+                start -= 1
+            return tuple(acts[:start]), tuple(acts[start : start + p])
+    return None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -1373,12 +1403,15 @@ QUICK_MUJOCO = MujocoSettings(
 )
 
 
-def _cycle_row(word: Sequence[int], value: float, **extra) -> dict:
+def _cycle_row(gait: Gait, value: float, **extra) -> dict:
+    pre, word = gait
     return {
         "value": value,
         "length": len(word),
         "actions": [[int(a) for a in ACTIONS[k]] for k in word],
+        "prefix": [[int(a) for a in ACTIONS[k]] for k in pre],
         "action_indices": [int(k) for k in word],
+        "prefix_indices": [int(k) for k in pre],
     } | extra
 
 
@@ -1423,10 +1456,10 @@ def mujoco_limits(
         if log is not None:
             log(msg)
 
-    evaluated: dict[tuple[int, ...], float] = {}
-    sources: dict[tuple[int, ...], str] = {}
+    evaluated: dict[Gait, float] = {}
+    sources: dict[Gait, str] = {}
 
-    def run_words(ws) -> None:
+    def run_gaits(ws) -> None:
         ws = sorted({w for w in ws if w not in evaluated})
         if not ws:
             return
@@ -1443,16 +1476,20 @@ def mujoco_limits(
     # 1. Every primitive cycle up to max_len, noise-free (MuJoCo is deterministic).
     t_step = time.perf_counter()
     nf_kin = noise_free_limit()
-    kin_word = canonical_cycle([_action_index(row["action"]) for row in nf_kin["cycle"]])
-    sources[kin_word] = "kinematic-optimal cycle"
+    kin_gait: Gait = (
+        (),
+        canonical_cycle([_action_index(row["action"]) for row in nf_kin["cycle"]]),
+    )
+    sources[kin_gait] = "kinematic-optimal cycle"
     try:
         from rlsnac.crawler import CRAWL_GAIT
 
-        sources[canonical_cycle([_action_index(a) for a in CRAWL_GAIT])] = "crawler.CRAWL_GAIT"
+        crawl = canonical_cycle([_action_index(a) for a in CRAWL_GAIT])
+        sources[((), crawl)] = "crawler.CRAWL_GAIT"
     except ImportError:  # pragma: no cover - the constant is optional
         pass
     words = lyndon_words(len(ACTIONS), settings.max_len)
-    run_words(words + list(sources))
+    run_gaits([((), w) for w in words] + list(sources))
     say(
         f"  {len(words)} primitive cycles of length <= {settings.max_len} (+ {len(sources)} "
         f"seeded) in {time.perf_counter() - t_step:.0f} s; best "
@@ -1485,7 +1522,7 @@ def mujoco_limits(
         "kinematic_threshold": dict(kind="threshold", theta=kin_theta),
     }
     replays: dict[str, dict] = {}
-    settled: dict[str, tuple[int, ...] | None] = {}
+    settled: dict[str, Gait | None] = {}
 
     def replay(name: str, kw: dict, sds_noisy: list[int]) -> dict:
         row = {}
@@ -1512,14 +1549,14 @@ def mujoco_limits(
             st = _mean_se([r["mean"] for r in out]) | {"trials": len(sds)}
             st["errors"] = [r["error"] for r in out if r["error"] is not None]
             if not stochastic and kw["kind"] != "cycle":
-                cyc = settled_cycle(out[0]["actions"])
-                settled[name] = cyc
-                if cyc is not None and out[0]["error"] is None:
+                gait = settled_gait(out[0]["actions"])
+                settled[name] = gait
+                if gait is not None and out[0]["error"] is None:
                     # Whole periods only: the reward varies a lot within a gait cycle.
-                    n = (settings.replay_steps // len(cyc)) * len(cyc)
+                    n = (steps // len(gait[1])) * len(gait[1])
                     st["mean"] = float(np.mean(out[0]["rewards"][-n:]))
-                    st["whole_periods"] = n // len(cyc)
-                st["settled_cycle"] = None if cyc is None else _cycle_row(cyc, st["mean"])
+                    st["whole_periods"] = n // len(gait[1])
+                st["settled_cycle"] = None if gait is None else _cycle_row(gait, st["mean"])
             row["noisy" if noise else "noise_free"] = st
         say(
             f"  replay {name}: noise-free {row['noise_free']['mean']:.4f}, with noise "
@@ -1577,63 +1614,67 @@ def mujoco_limits(
     logistic_row = replay("best_logistic", dict(kind="logistic", theta=best_theta_t), fresh_ints)
     threshold_row = replay("best_threshold", dict(kind="threshold", theta=best_theta_t), fresh_ints)
 
-    # 4. The cycles the deterministic policies settle into, as open-loop candidates.
-    for name, cyc in settled.items():
-        if cyc is not None:
-            sources.setdefault(cyc, f"settled cycle of {name} (noise-free)")
-    run_words(list(sources))
+    # 4. The gaits the deterministic policies settle into, as open-loop candidates: their
+    # transient as the prefix (it sets where a joint without net drift oscillates), and
+    # also without it.
+    for name, gait in settled.items():
+        if gait is not None:
+            sources.setdefault(gait, f"settled gait of {name} (noise-free), with its transient")
+            sources.setdefault(((), canonical_cycle(gait[1])), f"settled cycle of {name}")
+    run_gaits(list(sources))
 
     # 5. Best-first local search: one-step edits of the best cycles not expanded yet.
     t_step = time.perf_counter()
-    expanded: set[tuple[int, ...]] = set()
+    expanded: set[Gait] = set()
     for rnd in range(settings.local_search_rounds):
         ranked = sorted(evaluated, key=evaluated.get, reverse=True)
         todo = [w for w in ranked[: settings.local_search_top] if w not in expanded]
         if not todo:
             break
         expanded |= set(todo)
-        cand: set[tuple[int, ...]] = set()
+        cand: set[Gait] = set()
         for w in todo:
             cand |= _neighbours(w, settings.local_search_max_len)
         n_new = len(cand - set(evaluated))
-        run_words(cand)
+        run_gaits(cand)
         say(
             f"  local search round {rnd + 1}: {n_new} new cycles, best "
             f"{max(evaluated.values()):.4f} cm/step"
         )
     ranked = sorted(evaluated, key=evaluated.get, reverse=True)
-    best_word = ranked[0]
+    best_gait = ranked[0]
     say(f"  local search {time.perf_counter() - t_step:.0f} s; {len(evaluated)} cycles in all")
 
     # 6. With noise: the best noise-free cycles and the kinematic one, several seeds each.
-    noisy_words = list(dict.fromkeys(ranked[: settings.noisy_top] + [kin_word]))
+    noisy_gaits = list(dict.fromkeys(ranked[: settings.noisy_top] + [kin_gait]))
     noisy_ints = [_int_seed(s) for s in seeds["noisy_search"].spawn(settings.noisy_trials)]
 
-    def noisy_jobs(w: tuple[int, ...], sds: list[int]) -> list[MujocoJob]:
+    def noisy_jobs(g: Gait, sds: list[int]) -> list[MujocoJob]:
         # Whole periods: open loop, every trial is at the same phase of the gait.
-        warm = math.ceil(settings.noisy_warmup / len(w)) * len(w)
+        pre, w = g
+        warm = len(pre) + math.ceil(settings.noisy_warmup / len(w)) * len(w)
         steps = max(1, settings.noisy_steps // len(w)) * len(w)
-        return [MujocoJob("cycle", sd, True, warm, steps, actions=w) for sd in sds]
+        return [MujocoJob("cycle", sd, True, warm, steps, actions=w, prefix=pre) for sd in sds]
 
-    res = run_mujoco_jobs([j for w in noisy_words for j in noisy_jobs(w, noisy_ints)], workers)
-    noisy_means = np.array([r["mean"] for r in res]).reshape(len(noisy_words), -1)
+    res = run_mujoco_jobs([j for g in noisy_gaits for j in noisy_jobs(g, noisy_ints)], workers)
+    noisy_means = np.array([r["mean"] for r in res]).reshape(len(noisy_gaits), -1)
     noisy_rank = np.argsort(-np.nan_to_num(noisy_means.mean(axis=1), nan=-np.inf))
-    best_noisy_word = noisy_words[int(noisy_rank[0])]
+    best_noisy_gait = noisy_gaits[int(noisy_rank[0])]
     fresh_ints = [_int_seed(s) for s in seeds["noisy_fresh"].spawn(settings.noisy_trials)]
-    fresh = run_mujoco_jobs(noisy_jobs(best_noisy_word, fresh_ints), workers)
+    fresh = run_mujoco_jobs(noisy_jobs(best_noisy_gait, fresh_ints), workers)
     fresh_stats = _mean_se([r["mean"] for r in fresh])
     say(
         f"  best cycle with noise: {_fmt_pm(fresh_stats)} cm/step (fresh seeds; "
-        f"length {len(best_noisy_word)})"
+        f"length {len(best_noisy_gait[1])})"
     )
 
-    best_cycle_value = evaluated[best_word]
+    best_cycle_value = evaluated[best_gait]
     noisy_rows = [
         _cycle_row(
-            noisy_words[int(k)],
+            noisy_gaits[int(k)],
             float(np.nanmean(noisy_means[k])),
             se=_mean_se(noisy_means[k])["se"],
-            noise_free=evaluated[noisy_words[int(k)]],
+            noise_free=evaluated[noisy_gaits[int(k)]],
         )
         for k in noisy_rank
     ]
@@ -1643,14 +1684,14 @@ def mujoco_limits(
         "best_cycle": best_cycle_value,
         "best_cycle_noisy": fresh_stats["mean"],
         "best_logistic": logistic_row["noisy"]["mean"],
-        "cycle": _cycle_row(best_word, best_cycle_value, source=sources.get(best_word, "search")),
+        "cycle": _cycle_row(best_gait, best_cycle_value, source=sources.get(best_gait, "search")),
         "cycle_noisy": _cycle_row(
-            best_noisy_word,
+            best_noisy_gait,
             fresh_stats["mean"],
             se=fresh_stats["se"],
             trials=settings.noisy_trials,
             steps=settings.noisy_steps,
-            noise_free=evaluated[best_noisy_word],
+            noise_free=evaluated[best_noisy_gait],
         ),
         "logistic": {
             "theta": np.reshape(best_theta_t, (spec.NUM_JOINTS, -1)).tolist(),
@@ -1666,7 +1707,10 @@ def mujoco_limits(
         "replays": replays,
         "cycles_evaluated": len(evaluated),
         "model_sha256": mujoco_model_hash(),
-        "seeded_cycles": {str(list(w)): why for w, why in sources.items()},
+        "seeded_cycles": [
+            {"prefix": list(pre), "cycle": list(w), "source": why}
+            for (pre, w), why in sources.items()
+        ],
         "seed": seed,
         "seeds": {name: list(ss.spawn_key) for name, ss in seeds.items()},
         "settings": dataclasses.asdict(settings),
@@ -1879,18 +1923,23 @@ def _actions_str(actions: list) -> str:
 def format_mujoco(r: dict) -> str:
     """A readable table of a `mujoco_limits` result."""
     c, cn, lg = r["cycle"], r["cycle_noisy"], r["logistic"]
+
+    def pre(row: dict) -> str:
+        return f" after a {len(row['prefix'])}-step prefix" if row["prefix"] else ""
+
     lines = [
         "MuJoCo crawler: best average forward velocity, cm per control step",
         "",
         f"open-loop cycles: {r['cycles_evaluated']} evaluated (all primitive cycles up to "
-        f"length {r['settings']['max_len']}, then one-step edits)",
-        f"  best noise-free: {c['value']:.4f}  ({c['length']} steps) {_actions_str(c['actions'])}",
-        f"  best with noise: {cn['value']:.4f} ± {cn['se']:.4f} ({cn['length']} steps, "
+        f"length {r['settings']['max_len']}, seeded ones, then one-step edits)",
+        f"  best noise-free: {c['value']:.4f}  ({c['length']} steps{pre(c)}) "
+        f"{_actions_str(c['actions'])}",
+        f"  best with noise: {cn['value']:.4f} ± {cn['se']:.4f} ({cn['length']} steps{pre(cn)}, "
         f"{cn['noise_free']:.4f} noise-free) {_actions_str(cn['actions'])}",
         "  top cycles without noise:",
     ]
     for row in r["top_cycles"][:8]:
-        lines.append(f"    {row['value']:.4f}  {_actions_str(row['actions'])}")
+        lines.append(f"    {row['value']:.4f}  {_actions_str(row['actions'])}{pre(row)}")
     lines += ["", "replayed policies          noise-free      with noise"]
     for name, row in r["replays"].items():
         nf = row["noise_free"]

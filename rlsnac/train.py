@@ -89,11 +89,28 @@ def make_learner(config: TrainConfig, num_trials: int | None = None) -> RLSNAC |
     return SGA(config.learner, n)
 
 
-def units_for(config: TrainConfig) -> list[list[int]]:
-    """How trials are grouped: one vectorized unit (kinematic) or one per trial (MuJoCo)."""
+def units_for(config: TrainConfig, workers: int) -> list[list[int]]:
+    """How trials are grouped into units that step in lock-step.
+
+    Kinematic: one vectorized unit. MuJoCo: `workers` balanced groups of
+    consecutive trials, so that each process batches its learners (one RLS-NAC
+    update for 5 trials costs about what one for 1 trial costs). Results do not
+    depend on the grouping; a resumed run keeps the grouping it started with.
+    """
     if config.sim == "kinematic":
         return [list(range(config.trials))]
-    return [[k] for k in range(config.trials)]
+    groups = np.array_split(np.arange(config.trials), min(workers, config.trials))
+    return [[int(k) for k in g] for g in groups]
+
+
+def _saved_units(run_dir: Path | None, config: TrainConfig) -> list[list[int]] | None:
+    path = None if run_dir is None else run_dir / CHECKPOINT_DIR / "units.json"
+    if path is None or not path.is_file():
+        return None
+    units = json.loads(path.read_text())["units"]
+    if sorted(k for u in units for k in u) != list(range(config.trials)):
+        raise ValueError(f"{path} does not cover trials 0..{config.trials - 1}")
+    return units
 
 
 @dataclasses.dataclass
@@ -279,9 +296,12 @@ def train(
         raise ValueError(f"workers={workers!r} is not a positive integer")
     if isinstance(checkpoint_every, bool) or int(checkpoint_every) < 0:
         raise ValueError(f"checkpoint_every={checkpoint_every!r} is not an integer >= 0")
-    units = units_for(config)
-    workers = min(workers or os.cpu_count() or 1, len(units))
+    workers = int(workers or os.cpu_count() or 1)
     run_dir = Path(run_dir) if run_dir is not None else None
+    units = (_saved_units(run_dir, config) if resume else None) or units_for(config, workers)
+    if run_dir is not None:
+        write_json_atomic(run_dir / CHECKPOINT_DIR / "units.json", {"units": units})
+    workers = min(workers, len(units))
     jobs = [
         _Job(config, ids, _checkpoint_path(run_dir, i), int(checkpoint_every), resume)
         for i, ids in enumerate(units)

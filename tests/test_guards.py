@@ -73,7 +73,7 @@ def test_physics_failure_stops_only_its_trial(monkeypatch):
     clean = train(TrainConfig(**{**cfg.__dict__, "trials": 3}), workers=1)
     monkeypatch.setattr(train_mod, "make_batch", lambda sim, seeds, noise: _Sabotaged(seeds, noise))
     # One unit of three trials, so the sabotage hits trial 1 of this batch.
-    monkeypatch.setattr(train_mod, "units_for", lambda c: [[0, 1, 2]])
+    monkeypatch.setattr(train_mod, "units_for", lambda c, w: [[0, 1, 2]])
     res = train(TrainConfig(**{**cfg.__dict__, "trials": 3}), workers=1)
     assert len(res.events) == 1
     ev = res.events[0]

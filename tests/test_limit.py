@@ -250,6 +250,17 @@ def test_lyndon_words_are_all_primitive_cycles_once():
     assert limit.lyndon_words(2, 3, min_len=2) == [(0, 0, 1), (0, 1), (0, 1, 1)]
 
 
+def test_settled_gait_finds_the_transient_and_the_period():
+    acts = [3, 2, 1] + [0, 0, 2, 1] * 10
+    assert limit.settled_gait(acts) == ((3, 2, 1), (0, 0, 2, 1))
+    assert limit.settled_gait([1] * 30) == ((), (1,))
+    assert limit.settled_gait(list(range(4)) * 3) is None  # too short to tell
+    # A prefix changes where the targets start, and the transient is counted after it.
+    words = [(0, 1), (0, 1)]
+    trans = limit.target_transient(words, [(), (3, 3, 3)])
+    assert trans.shape == (2,) and (trans >= 0).all()
+
+
 def test_target_transient_reaches_the_periodic_targets():
     words = limit.lyndon_words(4, 5)
     trans = limit.target_transient(words)
