@@ -44,7 +44,7 @@ _L1, _L2 = spec.UPPER_ARM_CM, spec.FOREARM_CM
 #: Samples of one move; crossings are refined by Newton, so 32 is already exact
 #: (a move is at most 16 deg, and the tip height is smooth along it).
 DEFAULT_SUBSTEPS = 32
-_NEWTON_ITERS = 3
+_NEWTON_ITERS = 2
 
 
 def tip_position(angles_deg: np.ndarray) -> np.ndarray:

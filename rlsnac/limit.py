@@ -115,7 +115,9 @@ def _check_graph(succ: np.ndarray, reward: np.ndarray) -> tuple[np.ndarray, np.n
     return succ.astype(np.int64), reward
 
 
-def cycle_mean(succ: np.ndarray, reward: np.ndarray, nodes: Sequence[int], actions: Sequence[int]):
+def cycle_mean(
+    succ: np.ndarray, reward: np.ndarray, nodes: Sequence[int], actions: Sequence[int]
+) -> float:
     """Mean reward of a cycle, after checking that it is one."""
     if len(nodes) == 0 or len(nodes) != len(actions):
         raise ValueError("a cycle needs as many actions as nodes, at least one")

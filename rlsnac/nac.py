@@ -104,7 +104,16 @@ class RLSNAC:
 
     def act(self, s_t: np.ndarray, u_t: np.ndarray) -> np.ndarray:
         """Actions (N, 2) for states (N, 3), from uniforms (N, 2)."""
-        return policy.sample(self.theta, s_t, u_t)
+        a_t, p_t = policy.sample_with_prob(self.theta, s_t, u_t)
+        # update() of this very transition reuses the probabilities (same theta, same s).
+        self._acted = (s_t, self.theta, p_t)
+        return a_t
+
+    def _probs_for(self, s_t: np.ndarray) -> np.ndarray | None:
+        acted = getattr(self, "_acted", None)
+        if acted is not None and acted[0] is s_t and acted[1] is self.theta:
+            return acted[2]
+        return None
 
     def update(
         self,
@@ -119,7 +128,7 @@ class RLSNAC:
         `active` (N,) bool: rows that are False keep their state (stopped trials).
         """
         cfg = self.config
-        g_t = policy.grad_log_prob(self.theta, s_t, a_t)
+        g_t = policy.grad_log_prob(self.theta, s_t, a_t, self._probs_for(s_t))
         x_t = np.concatenate([s_t, g_t], axis=1)
         d_t = np.concatenate([s_t - cfg.gamma * s_tp1, g_t], axis=1)
         if self.t == 0:
@@ -146,8 +155,13 @@ class RLSNAC:
         self.t += 1
 
     def healthy(self, limit: float) -> np.ndarray:
-        """(N,) bool: every entry of the trial's learner state is finite and <= limit in size."""
-        return rows_within(limit, self.theta, self.p, self.vw, self.z)
+        """(N,) bool: the trial's learner state is finite and <= limit in size.
+
+        P and [v; w] are checked: z is bounded by construction (|features| <= 1, so
+        |z| <= 1 / (1 - gamma lambda)), and theta = clip(theta + alpha w) is non-finite
+        only if w is.
+        """
+        return rows_within(limit, self.p, self.vw)
 
     def get_state(self) -> dict[str, np.ndarray]:
         return {

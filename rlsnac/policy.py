@@ -45,18 +45,30 @@ def prob_plus(theta: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 def sample(theta: np.ndarray, s: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Actions (N, 2) in {-1, +1} from uniforms u ~ U[0, 1) of shape (N, 2)."""
+    return sample_with_prob(theta, s, u)[0]
+
+
+def sample_with_prob(
+    theta: np.ndarray, s: np.ndarray, u: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(actions, pi(a_i = +1 | s)), both (N, 2)."""
     p = prob_plus(theta, s)
     if u.shape != p.shape:
         raise ValueError(f"uniforms have shape {u.shape}; expected {p.shape}")
-    return np.where(u < p, 1.0, -1.0)
+    return np.where(u < p, 1.0, -1.0), p
 
 
-def grad_log_prob(theta: np.ndarray, s: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """grad_theta log pi(a | s), flattened to (N, 6) in theta's (joint, feature) order."""
+def grad_log_prob(
+    theta: np.ndarray, s: np.ndarray, a: np.ndarray, p: np.ndarray | None = None
+) -> np.ndarray:
+    """grad_theta log pi(a | s), flattened to (N, 6) in theta's (joint, feature) order.
+
+    `p` = prob_plus(theta, s) if the caller has it already (it saves a recomputation).
+    """
     n = _check(theta, s)
     if a.shape != (n, NUM_JOINTS):
         raise ValueError(f"actions have shape {a.shape}; expected ({n}, 2)")
-    coef = 0.5 * (a + 1.0) - prob_plus(theta, s)  # (N, 2)
+    coef = 0.5 * (a + 1.0) - (prob_plus(theta, s) if p is None else p)  # (N, 2)
     return (coef[:, :, None] * s[:, None, :]).reshape(n, THETA_DIM)
 
 

@@ -38,7 +38,17 @@ class SGA:
         self.t = 0
 
     def act(self, s_t: np.ndarray, u_t: np.ndarray) -> np.ndarray:
-        return policy.sample(self.theta, s_t, u_t)
+        """Actions (N, 2) for states (N, 3), from uniforms (N, 2)."""
+        a_t, p_t = policy.sample_with_prob(self.theta, s_t, u_t)
+        # update() of this very transition reuses the probabilities (same theta, same s).
+        self._acted = (s_t, self.theta, p_t)
+        return a_t
+
+    def _probs_for(self, s_t: np.ndarray) -> np.ndarray | None:
+        acted = getattr(self, "_acted", None)
+        if acted is not None and acted[0] is s_t and acted[1] is self.theta:
+            return acted[2]
+        return None
 
     def update(
         self,
@@ -54,7 +64,7 @@ class SGA:
         r_t = np.asarray(r_t, dtype=np.float64)
         if r_t.shape != (self.num_trials,):
             raise ValueError(f"rewards have shape {r_t.shape}; expected ({self.num_trials},)")
-        e_t = policy.grad_log_prob(self.theta, s_t, a_t)
+        e_t = policy.grad_log_prob(self.theta, s_t, a_t, self._probs_for(s_t))
         trace_t = e_t + cfg.trace * self.trace
         reinforcement = r_t - self.baseline
         step = (cfg.alpha * reinforcement)[:, None] * trace_t
@@ -75,8 +85,13 @@ class SGA:
         self.t += 1
 
     def healthy(self, limit: float) -> np.ndarray:
-        """(N,) bool: every entry of the trial's learner state is finite and <= limit in size."""
-        return rows_within(limit, self.theta, self.trace, self.baseline)
+        """(N,) bool: the trial's learner state is finite and <= limit in size.
+
+        theta and the baseline are checked: the trace is bounded by construction
+        (|e_t| <= |s| <= sqrt(3), so |D| <= sqrt(3) / (1 - gamma_e)), and a non-finite
+        reward or baseline reaches theta in the same step.
+        """
+        return rows_within(limit, self.theta, self.baseline)
 
     def get_state(self) -> dict[str, np.ndarray]:
         return {
