@@ -107,6 +107,14 @@ def train_parser() -> argparse.ArgumentParser:
         help="steps between checkpoints (1000; 0 = only at the end and on Ctrl-C)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="at the end, render trial 0's final policy to <out>/video.mp4 (MuJoCo: EGL)",
+    )
+    p.add_argument(
+        "--video-steps", type=_positive_int, default=100, help="control steps filmed (100)"
+    )
     nac = NACConfig()
     sga = SGAConfig()
     g = p.add_argument_group("RLS-NAC (paper's symbols; defaults are the paper's)")
@@ -249,6 +257,17 @@ def train_main(argv: list[str] | None = None) -> int:
     if summary["trials_ok"] == 0:
         print(f"{parser.prog}: error: all {config.trials} trials failed", file=sys.stderr)
         return 1
+    if args.video:
+        video = argparse.Namespace(
+            policy=out, gait=None, trial=0, sim=config.sim, steps=args.video_steps,
+            out=out / "video.mp4", camera="tracking", width=640, height=480, fps=20,
+            frames_per_step=8, seed=config.seed, no_noise=not config.noise, quiet=args.quiet,
+        )  # fmt: skip
+        try:
+            print(render_video(video))
+        except (RuntimeError, ValueError) as err:  # the training results are kept
+            print(f"{parser.prog}: error: video not written: {err}", file=sys.stderr)
+            return 1
     return 0
 
 

@@ -88,3 +88,15 @@ def test_render_cli_errors(tmp_path, capsys):
     assert render_main(["--policy", str(tmp_path), "--out", str(tmp_path / "v.mp4")]) == 2
     assert "policy.npz" in capsys.readouterr().err
     assert not (tmp_path / "v.mp4").exists()
+
+
+def test_train_video_renders_final_policy(gl, tmp_path):
+    from rlsnac.cli import train_main
+
+    out = tmp_path / "run"
+    argv = ["--sim", "mujoco", "--trials", "1", "--steps", "20", "--out", str(out), "--video",
+            "--video-steps", "2", "--quiet", "--workers", "1"]  # fmt: skip
+    assert train_main(argv) == 0
+    frames = iio.imread(out / "video.mp4")
+    assert frames.shape == (1 + 2 * 8, 480, 640, 3)
+    assert (out / "rewards.npy").exists()  # training results are there too
