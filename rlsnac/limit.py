@@ -1779,20 +1779,32 @@ def limits_entry(result: dict) -> dict:
             "seed": result["seed"],
             "settings": result["settings"],
         }
-    policies = list(result["replays"].values()) + [
-        result["logistic"]["threshold"],
-        {k: result["logistic"][k] for k in ("noisy", "noise_free")},
-    ]
-    noisy_candidates = [result["best_cycle_noisy"]] + [r["noisy"]["mean"] for r in policies]
-    noise_free_candidates = [result["best_cycle"]] + [r["noise_free"]["mean"] for r in policies]
+    policies = dict(result["replays"]) | {
+        "best_threshold": result["logistic"]["threshold"],
+        "best_logistic": {k: result["logistic"][k] for k in ("noisy", "noise_free")},
+    }
+    noisy = {"best_cycle_noisy": result["best_cycle_noisy"]} | {
+        k: r["noisy"]["mean"] for k, r in policies.items()
+    }
+    noise_free = {"best_cycle": result["best_cycle"]} | {
+        k: r["noise_free"]["mean"] for k, r in policies.items()
+    }
+    best_noisy = max(noisy, key=lambda k: -math.inf if math.isnan(noisy[k]) else noisy[k])
+    best_nf = max(
+        noise_free, key=lambda k: -math.inf if math.isnan(noise_free[k]) else noise_free[k]
+    )
     return {
-        "limit": float(np.nanmax(noisy_candidates)),
-        "limit_noise_free": float(np.nanmax(noise_free_candidates)),
+        "limit": noisy[best_noisy],
+        "limit_source": best_noisy,
+        "limit_noise_free": noise_free[best_nf],
+        "limit_noise_free_source": best_nf,
         "best_cycle": result["best_cycle"],
         "best_cycle_noisy": result["best_cycle_noisy"],
         "best_logistic": result["best_logistic"],
         "cycle": result["cycle"]["actions"],
+        "cycle_prefix": result["cycle"]["prefix"],
         "cycle_noisy": result["cycle_noisy"]["actions"],
+        "cycle_noisy_prefix": result["cycle_noisy"]["prefix"],
         "best_logistic_noise_free": result["logistic"]["noise_free"]["mean"],
         "model_sha256": result["model_sha256"],
         "best_logistic_theta": result["logistic"]["theta"],

@@ -251,8 +251,11 @@ def test_lyndon_words_are_all_primitive_cycles_once():
 
 
 def test_settled_gait_finds_the_transient_and_the_period():
+    acts = [3, 3, 3] + [0, 0, 2, 1] * 10
+    assert limit.settled_gait(acts) == ((3, 3, 3), (0, 0, 2, 1))
+    # The periodic part starts as early as it can: here 2, 1 already belong to it.
     acts = [3, 2, 1] + [0, 0, 2, 1] * 10
-    assert limit.settled_gait(acts) == ((3, 2, 1), (0, 0, 2, 1))
+    assert limit.settled_gait(acts) == ((3,), (2, 1, 0, 0))
     assert limit.settled_gait([1] * 30) == ((), (1,))
     assert limit.settled_gait(list(range(4)) * 3) is None  # too short to tell
     # A prefix changes where the targets start, and the transient is counted after it.
