@@ -156,4 +156,25 @@ def sensitivity(
     return rows
 
 
-__all__ = ["reproduce_fig1", "draw_fig1", "sensitivity", "curve_stats"]
+def grid_sweep(
+    stem: str | Path,
+    *,
+    algo: str,
+    grid: dict[str, list[float]],
+    sim: str = "kinematic",
+    trials: int = 10,
+    steps: int = 20_000,
+    seed: int = 0,
+    workers: int | None = None,
+) -> list[dict]:
+    """Any learner's grid (e.g. SGA's defaults); writes `stem`.{csv,md,json}."""
+    learner = NACConfig() if algo == "nac" else SGAConfig()
+    base = TrainConfig(sim=sim, algo=algo, trials=trials, steps=steps, seed=seed, learner=learner)
+    t0 = time.perf_counter()
+    rows = sweep(base, grid, workers=workers)
+    meta = {"base": resolved_config(base), "grid": grid, "wall_time_s": time.perf_counter() - t0}
+    write_table(rows, Path(stem), meta)
+    return rows
+
+
+__all__ = ["grid_sweep", "reproduce_fig1", "draw_fig1", "sensitivity", "curve_stats"]

@@ -64,3 +64,12 @@ def test_sweep_table(tmp_path):
 def test_sweep_rejects_bad_grid_value(tmp_path, capsys):
     assert sweep_main(["--lams", "1.5", "--out", str(tmp_path)]) == 2
     assert "lam=1.5" in capsys.readouterr().err
+
+
+def test_sweep_generic_grid_for_sga(tmp_path):
+    argv = ["--algo", "sga", "--grid", "alpha=0.01,0.02", "trace=0.9", "--trials", "2",
+            "--steps", "200", "--out", str(tmp_path), "--workers", "1"]  # fmt: skip
+    assert sweep_main(argv) == 0
+    rows = list(csv.DictReader(open(tmp_path / "sweep_sga_kinematic_alpha_trace.csv")))
+    assert [(float(r["alpha"]), float(r["trace"])) for r in rows] == [(0.01, 0.9), (0.02, 0.9)]
+    assert sweep_main(["--algo", "sga", "--grid", "lam=0.5", "--out", str(tmp_path)]) == 2
