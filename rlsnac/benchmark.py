@@ -87,21 +87,22 @@ def mujoco_raw_rate(steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def learner_update_time(algo: str, steps: int = 5000) -> float:
-    """Seconds per act + update of one trial's learner."""
+def learner_update_time(algo: str, steps: int = 5000, trials: int = 1) -> float:
+    """Seconds per trial-step of act + update + health check, `trials` learners batched."""
     from rlsnac.train import make_learner
 
-    learner = make_learner(TrainConfig(algo=algo, trials=1, learner=_learner(algo)))
+    learner = make_learner(TrainConfig(algo=algo, trials=trials, learner=_learner(algo)))
     rng = np.random.default_rng(0)
-    s = np.concatenate([rng.uniform(-1, 1, (steps + 1, 1, 2)), np.ones((steps + 1, 1, 1))], -1)
-    u = rng.random((steps, 1, 2))
-    r = rng.normal(size=(steps, 1))
+    n = trials
+    s = np.concatenate([rng.uniform(-1, 1, (steps + 1, n, 2)), np.ones((steps + 1, n, 1))], -1)
+    u = rng.random((steps, n, 2))
+    r = rng.normal(size=(steps, n))
     t0 = time.perf_counter()
     for t in range(steps):
         a = learner.act(s[t], u[t])
         learner.update(s[t], a, r[t], s[t + 1])
         learner.healthy(1e100)
-    return (time.perf_counter() - t0) / steps
+    return (time.perf_counter() - t0) / steps / trials
 
 
 def _learner(algo: str):
@@ -166,17 +167,25 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
         "mujoco raw mj_step loop", _repeat(lambda: mujoco_raw_rate(env_steps), repeats), "steps/s"
     )
     derived("env / raw rate", env_rate / raw_rate, "ratio", ">= 0.95", env_rate / raw_rate >= 0.95)
+    # Training batches the learners of a worker's trials (Fig. 1: 10 trials on `cores`
+    # workers); the target applies to that. One trial alone is shown for reference.
+    per_unit = -(-10 // cores)
     for algo in ("nac", "sga"):
-        upd = _repeat(lambda a=algo: learner_update_time(a, 500 if quick else 5000), repeats)
-        frac = upd["median"] * env_rate
-        row(
-            f"{algo} act+update, 1 trial",
-            {k: (v * 1e6 if isinstance(v, float) else v) for k, v in upd.items()},
-            "us/step",
-            "<= 5 % of a control step",
-            f"{100 * frac:.1f} % of a control step: {'PASS' if frac <= 0.05 else 'MISS'}",
-        )
-    mj_steps = 100 if quick else 1000
+        for n in sorted({1, per_unit}):
+            upd = _repeat(
+                lambda a=algo, n=n: learner_update_time(a, 500 if quick else 5000, n), repeats
+            )
+            frac = upd["median"] * env_rate
+            row(
+                f"{algo} act+update, {n} trial(s) batched",
+                {k: (v * 1e6 if isinstance(v, float) else v) for k, v in upd.items()},
+                "us/trial-step",
+                "<= 5 % of a control step" if n == per_unit else "",
+                f"{100 * frac:.1f} % of a control step"
+                + (f": {'PASS' if frac <= 0.05 else 'MISS'}" if n == per_unit else ""),
+            )
+    # Long enough that starting the worker processes (~1-2 s: spawn + imports) is small.
+    mj_steps = 100 if quick else 4000
     rates = {
         w: row(
             f"mujoco training, {w} worker(s)",

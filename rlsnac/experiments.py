@@ -11,7 +11,10 @@ resolved configs (`.json`), so it can be redrawn without re-running
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +48,12 @@ def _limit(sim: str) -> float | None:
     return known_limit(sim)
 
 
+def _timed_train(config: TrainConfig, progress: bool = False, workers: int | None = None):
+    t0 = time.perf_counter()
+    rewards = train(config, progress=progress, workers=workers).rewards
+    return rewards, time.perf_counter() - t0
+
+
 def reproduce_fig1(
     sim: str,
     out_dir: str | Path,
@@ -62,10 +71,17 @@ def reproduce_fig1(
     out_dir = Path(out_dir)
     configs = fig1_configs(sim, trials, steps, seed, nac)
     rewards, wall = {}, {}
-    for algo, cfg in configs.items():
-        t0 = time.perf_counter()
-        rewards[algo] = train(cfg, progress=progress, workers=workers).rewards
-        wall[algo] = time.perf_counter() - t0
+    if sim == "kinematic" and (workers or os.cpu_count() or 1) > 1:
+        # Each kinematic learner is one vectorized unit in one process: run the two
+        # learners side by side on two cores (MuJoCo runs spread their trials instead).
+        ctx = mp.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=len(configs), mp_context=ctx) as pool:
+            futures = {algo: pool.submit(_timed_train, cfg) for algo, cfg in configs.items()}
+            for algo, fut in futures.items():
+                rewards[algo], wall[algo] = fut.result()
+    else:
+        for algo, cfg in configs.items():
+            rewards[algo], wall[algo] = _timed_train(cfg, progress=progress, workers=workers)
     stem = out_dir / f"fig1_{sim}{tag}"
     meta = {
         "sim": sim,
