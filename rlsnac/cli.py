@@ -360,8 +360,11 @@ def sweep_main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--workers", type=_positive_int, help="processes (default: all cores)")
     p.add_argument("--out", type=Path, default=Path("renders"), help="output folder (renders/)")
+    p.add_argument("--name", help="file stem (default: sweep_<algo>_<sim>[_<params>])")
     try:
         args = p.parse_args(argv)
+        if args.name is not None and (not args.name or "/" in args.name):
+            raise UsageError(f"--name {args.name!r} must be a plain file stem")
         if args.grid:
             grid = dict(args.grid)
             for name, values in grid.items():
@@ -379,12 +382,12 @@ def sweep_main(argv: list[str] | None = None) -> int:
         return 2
     common = dict(sim=args.sim, trials=args.trials, steps=args.steps, seed=args.seed)
     if args.grid:
-        stem = args.out / (f"sweep_{args.algo}_{args.sim}_" + "_".join(grid))
+        stem = args.out / (args.name or f"sweep_{args.algo}_{args.sim}_" + "_".join(grid))
         rows = grid_sweep(stem, algo=args.algo, grid=grid, workers=args.workers, **common)
     else:
-        stem = args.out / f"sweep_nac_{args.sim}"
+        stem = args.out / (args.name or f"sweep_nac_{args.sim}")
         rows = sensitivity(
-            args.out, lambdas=args.lams, alphas=args.alphas, workers=args.workers, **common
+            stem, lambdas=args.lams, alphas=args.alphas, workers=args.workers, **common
         )
     print(Path(f"{stem}.md").read_text(), end="")
     print(f"({len(rows)} grid points) wrote {stem}.{{md,csv,json}}")

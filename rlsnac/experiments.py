@@ -130,7 +130,7 @@ ALPHAS = [1e-4, 3e-4, 1e-3]
 
 
 def sensitivity(
-    out_dir: str | Path,
+    stem: str | Path,
     *,
     sim: str = "kinematic",
     trials: int = 10,
@@ -140,11 +140,11 @@ def sensitivity(
     alphas: list[float] = ALPHAS,
     workers: int | None = None,
 ) -> list[dict]:
-    """RLS-NAC over lambda x alpha; writes sweep_nac_<sim>.{csv,md,json,png}."""
+    """RLS-NAC over lambda x alpha; writes `stem`.{csv,md,json,png}."""
     base = TrainConfig(sim=sim, algo="nac", trials=trials, steps=steps, seed=seed)
     t0 = time.perf_counter()
     rows = sweep(base, {"lam": lambdas, "alpha": alphas}, workers=workers)
-    stem = Path(out_dir) / f"sweep_nac_{sim}"
+    stem = Path(stem)
     meta = {"base": resolved_config(base), "wall_time_s": time.perf_counter() - t0}
     write_table(rows, stem, meta)
     grid = np.array(
