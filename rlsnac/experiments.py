@@ -99,9 +99,9 @@ def reproduce_fig1(
         },
         "limit": _limit(sim),
     }
-    write_npz_atomic(stem.with_suffix(".npz"), **{f"rewards_{a}": r for a, r in rewards.items()})
-    write_json_atomic(stem.with_suffix(".json"), meta)
-    draw_fig1(stem.with_suffix(".npz"))
+    write_npz_atomic(Path(f"{stem}.npz"), **{f"rewards_{a}": r for a, r in rewards.items()})
+    write_json_atomic(Path(f"{stem}.json"), meta)
+    draw_fig1(Path(f"{stem}.npz"))
     return meta
 
 
@@ -163,7 +163,7 @@ def sensitivity(
         grid,
         alphas,
         lambdas,
-        stem.with_suffix(".png"),
+        Path(f"{stem}.png"),
         xlabel="α (actor learning rate)",
         ylabel="λ (trace decay)",
         title=f"RLS-NAC final velocity, {sim}, {trials} trials × {steps} steps (mean ± std)",

@@ -74,7 +74,10 @@ def sweep(base: TrainConfig, grid: dict[str, list], workers: int | None = None) 
 
 
 def write_table(rows: list[dict], stem: str | Path, meta: dict | None = None) -> None:
-    """Writes `stem`.csv, `stem`.md (mean ± std) and `stem`.json (rows + meta)."""
+    """Writes `stem`.csv, `stem`.md (mean ± std) and `stem`.json (rows + meta).
+
+    The extensions are appended (a stem may contain dots, e.g. `lam0.9`).
+    """
     stem = Path(stem)
     if not rows:
         raise ValueError("no rows to write")
@@ -82,7 +85,7 @@ def write_table(rows: list[dict], stem: str | Path, meta: dict | None = None) ->
     writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
     writer.writeheader()
     writer.writerows(rows)
-    write_bytes_atomic(stem.with_suffix(".csv"), buf.getvalue().encode())
+    write_bytes_atomic(Path(f"{stem}.csv"), buf.getvalue().encode())
     params = [
         k
         for k in rows[0]
@@ -104,5 +107,5 @@ def write_table(rows: list[dict], stem: str | Path, meta: dict | None = None) ->
         cells = [f"{r[p]:g}" if isinstance(r[p], float) else str(r[p]) for p in params]
         vel = f"{r['final_velocity_mean']:.3f} ± {r['final_velocity_std']:.3f}"
         lines.append("| " + " | ".join(cells) + f" | {vel} | {r['trials_ok']}/{r['trials']} |")
-    write_bytes_atomic(stem.with_suffix(".md"), ("\n".join(lines) + "\n").encode())
-    write_json_atomic(stem.with_suffix(".json"), {"meta": meta or {}, "rows": rows})
+    write_bytes_atomic(Path(f"{stem}.md"), ("\n".join(lines) + "\n").encode())
+    write_json_atomic(Path(f"{stem}.json"), {"meta": meta or {}, "rows": rows})

@@ -73,3 +73,11 @@ def test_sweep_generic_grid_for_sga(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "sweep_sga_kinematic_alpha_trace.csv")))
     assert [(float(r["alpha"]), float(r["trace"])) for r in rows] == [(0.01, 0.9), (0.02, 0.9)]
     assert sweep_main(["--algo", "sga", "--grid", "lam=0.5", "--out", str(tmp_path)]) == 2
+
+
+def test_fig1_tag_with_a_dot_keeps_the_whole_name(tmp_path):
+    argv = ["--trials", "2", "--steps", "100", "--smooth", "10", "--lam", "0.9",
+            "--tag", "_lam0.9", "--out", str(tmp_path), "--quiet", "--workers", "1"]  # fmt: skip
+    assert fig1_main(argv) == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == [f"fig1_kinematic_lam0.9.{e}" for e in ("json", "npz", "png")]
