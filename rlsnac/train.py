@@ -133,7 +133,21 @@ def _init_worker(progress, stop) -> None:
     # The parent turns Ctrl-C into the stop flag; a worker must not die half-way
     # through a step (its last checkpoint would still be fine, but this is cleaner).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent()
     _progress, _stop = progress, stop
+
+
+def _die_with_parent() -> None:
+    """A worker whose parent was killed (SIGKILL) must not live on: it would keep
+    writing checkpoints into a run that is being resumed. Linux: PR_SET_PDEATHSIG;
+    elsewhere `_run_unit` notices the new parent pid within a few steps."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
 
 
 class _LocalStop:
@@ -208,7 +222,11 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
         uniforms.set_state(ck["uniforms"])
     sim.alive &= active
 
+    parent = os.getppid()
+
     def report(t: int) -> None:
+        if _progress is not None and os.getppid() != parent:
+            raise SystemExit(f"worker for trials {ids}: the training process died; stopping")
         if on_progress is not None:
             on_progress(unit_index, t)
         elif _progress is not None:
@@ -301,6 +319,8 @@ def train(
     units = (_saved_units(run_dir, config) if resume else None) or units_for(config, workers)
     if run_dir is not None:
         write_json_atomic(run_dir / CHECKPOINT_DIR / "units.json", {"units": units})
+        for stale in (run_dir / CHECKPOINT_DIR).glob(".*.tmp"):  # from a killed writer
+            stale.unlink(missing_ok=True)
     workers = min(workers, len(units))
     jobs = [
         _Job(config, ids, _checkpoint_path(run_dir, i), int(checkpoint_every), resume)

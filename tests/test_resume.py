@@ -27,6 +27,19 @@ def _wait_for(path: Path, proc: subprocess.Popen, timeout: float = 120.0) -> Non
         time.sleep(0.05)
 
 
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
+    return [int(x) for x in out.stdout.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"  # a zombie is dead
+    except FileNotFoundError:
+        return False
+
+
 def _start(args):
     return subprocess.Popen(
         TRAIN + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
@@ -52,10 +65,18 @@ def test_sigkill_then_resume_is_bit_identical(sim, tmp_path):
 
     proc = _start([*args, "--out", str(run)])
     _wait_for(run / "checkpoints" / "unit-000.pkl", proc)
+    workers = _children(proc.pid)
+    if sim == "mujoco":
+        assert len(workers) >= 2  # the pool's processes (and its resource tracker)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert proc.returncode == -signal.SIGKILL
     assert not (run / "summary.json").exists()  # it really died mid-run
+    # Worker processes die with it (they would otherwise write into the resumed run).
+    deadline = time.time() + 10
+    while any(_alive(pid) for pid in workers) and time.time() < deadline:
+        time.sleep(0.05)
+    assert not [pid for pid in workers if _alive(pid)]
 
     assert train_main(["--resume", str(run), "--quiet"]) == 0
     assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
