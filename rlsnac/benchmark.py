@@ -41,8 +41,11 @@ def machine() -> dict:
 
 def _repeat(fn: Callable[[], float], repeats: int) -> dict:
     """fn returns a rate (or a time); the median and the spread (min, max) over repeats."""
-    vals = [fn() for _ in range(repeats)]
-    return {"median": statistics.median(vals), "min": min(vals), "max": max(vals), "n": repeats}
+    return _stats([fn() for _ in range(repeats)])
+
+
+def _stats(vals: list[float]) -> dict:
+    return {"median": statistics.median(vals), "min": min(vals), "max": max(vals), "n": len(vals)}
 
 
 def _actions(n: int, seed: int = 0) -> np.ndarray:
@@ -159,14 +162,19 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
         single = {"median": value, "min": None, "max": None, "n": 0}
         row(name, single, unit, target, f"{note} ({verdict})" if note else verdict)
 
-    env_steps = 100 if quick else 1000
-    env_rate = row(
-        "mujoco env.step", _repeat(lambda: mujoco_env_rate(env_steps), repeats), "steps/s"
-    )
-    raw_rate = row(
-        "mujoco raw mj_step loop", _repeat(lambda: mujoco_raw_rate(env_steps), repeats), "steps/s"
-    )
-    derived("env / raw rate", env_rate / raw_rate, "ratio", ">= 0.95", env_rate / raw_rate >= 0.95)
+    # env and raw loop measured in alternation, and the ratio taken per pair: this VM's
+    # speed drifts by tens of percent over a minute, which separate medians would mix in.
+    env_steps = 100 if quick else 2000
+    pairs = []
+    for _ in range(repeats):
+        pairs.append((mujoco_env_rate(env_steps), mujoco_raw_rate(env_steps)))
+    env_rate = row("mujoco env.step", _stats([e for e, _ in pairs]), "steps/s")
+    row("mujoco raw mj_step loop", _stats([r for _, r in pairs]), "steps/s")
+    ratio = _stats([e / r for e, r in pairs])
+    row(
+        "env / raw rate (per pair)", ratio, "ratio", ">= 0.95",
+        "PASS" if ratio["median"] >= 0.95 else "MISS",
+    )  # fmt: skip
     # Training batches the learners of a worker's trials (Fig. 1: 10 trials on `cores`
     # workers); the target applies to that. One trial alone is shown for reference.
     per_unit = -(-10 // cores)
@@ -184,18 +192,23 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
                 f"{100 * frac:.1f} % of a control step"
                 + (f": {'PASS' if frac <= 0.05 else 'MISS'}" if n == per_unit else ""),
             )
-    # Long enough that starting the worker processes (~1-2 s: spawn + imports) is small.
-    mj_steps = 100 if quick else 4000
-    rates = {
-        w: row(
-            f"mujoco training, {w} worker(s)",
-            _repeat(lambda w=w: train_rate("mujoco", 2 * cores, mj_steps, w), repeats),
-            "trial-steps/s",
-        )
-        for w in sorted({1, cores})
-    }
-    speedup = rates[cores] / rates[1]
-    derived(f"speed-up with {cores} workers", speedup, "x", ">= 1.8", speedup >= 1.8)
+    # Whole runs, process start-up included (spawn + imports + model load, ~1.5 s per
+    # run): --full uses Fig. 1-sized trials (20,000 steps) where that is negligible.
+    mj_steps = 100 if quick else (20_000 if full else 4000)
+    mj_trials = cores
+    pairs = []
+    for _ in range(1 if full else repeats):
+        one = train_rate("mujoco", mj_trials, mj_steps, 1)
+        pairs.append((one, train_rate("mujoco", mj_trials, mj_steps, cores)))
+    row(f"mujoco training, 1 worker ({mj_trials}x{mj_steps})", _stats([a for a, _ in pairs]),
+        "trial-steps/s")  # fmt: skip
+    rates = {cores: row(f"mujoco training, {cores} workers", _stats([b for _, b in pairs]),
+                        "trial-steps/s")}  # fmt: skip
+    speedup = _stats([b / a for a, b in pairs])
+    row(
+        f"speed-up with {cores} workers (per pair)", speedup, "x", ">= 1.8",
+        ("PASS" if speedup["median"] >= 1.8 else "MISS") + ", start-up included",
+    )  # fmt: skip
     frames = 10 if quick else 40
     for w, h in ((320, 240), (640, 480)):
         rate = _repeat(lambda w=w, h=h: render_rate(w, h, frames), repeats)
@@ -210,7 +223,9 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
         for n in (1, 10, 100)
     }
     total = 2 * 10 * 20_000
-    for sim, rate, target in (("kinematic", kin[10], 2.0), ("mujoco", rates[cores], 120.0)):
+    # The kinematic Fig. 1 runs its two learners side by side (one process each).
+    kin_rate = kin[10] * min(2, cores)
+    for sim, rate, target in (("kinematic", kin_rate, 2.0), ("mujoco", rates[cores], 120.0)):
         if full:
             t = fig1_wall_time(sim)
             derived(f"Fig. 1 full ({sim})", t, "s", f"<= {target:g} s", t <= target, "timed")

@@ -1,0 +1,17 @@
+"""The benchmark script runs and prints its table (a smoke test: no timing is asserted)."""
+
+import json
+
+from rlsnac.cli import benchmark_main
+
+
+def test_benchmark_quick_prints_table_and_json(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert benchmark_main(["--quick", "--repeats", "1", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("machine: ") and "env / raw rate" in text
+    rows = json.loads(out.read_text())["rows"]
+    names = [r["name"] for r in rows]
+    for needle in ("mujoco env.step", "speed-up", "render 320x240", "kinematic + RLS-NAC, N=100"):
+        assert any(needle in n for n in names), needle
+    assert all(r["median"] > 0 for r in rows)
