@@ -1827,31 +1827,11 @@ def limits_entry(result: dict) -> dict:
 # Command line (`scripts/limit.py`).
 
 
-class _UsageError(Exception):
-    pass
-
-
 def _parser():
-    import argparse
-
-    class Parser(argparse.ArgumentParser):
-        def error(self, message: str):  # one line, exit 2 (see `main`)
-            raise _UsageError(message)
-
-    def nonneg_int(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-        if value < 0:
-            raise argparse.ArgumentTypeError(f"{text!r} is negative; expected an integer >= 0")
-        return value
-
-    def positive_int(text: str) -> int:
-        value = nonneg_int(text)
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
-        return value
+    # The project's one-line, exit-2 argparse and its integer checks (rlsnac.cli).
+    from rlsnac.cli import _nonneg_int as nonneg_int
+    from rlsnac.cli import _Parser as Parser
+    from rlsnac.cli import _positive_int as positive_int
 
     p = Parser(
         prog="limit.py",
@@ -1993,21 +1973,22 @@ def main(argv: list[str] | None = None) -> int:
     """`scripts/limit.py`; returns the exit status."""
     import sys
 
+    from rlsnac.cli import UsageError
     from rlsnac.io import write_json_atomic
 
     parser = _parser()
     try:
         args = parser.parse_args(argv)
         if args.json is not None and args.json.is_dir():
-            raise _UsageError(f"--json {args.json} is a directory; expected a file path")
+            raise UsageError(f"--json {args.json} is a directory; expected a file path")
         if args.update_limits and args.quick:
-            raise _UsageError("--update-limits with --quick would store coarse values; drop one")
+            raise UsageError("--update-limits with --quick would store coarse values; drop one")
         if args.sim == "kinematic" and (args.max_len is not None or args.kinematic_json):
             bad = "--max-len" if args.max_len is not None else "--kinematic-json"
-            raise _UsageError(f"{bad} applies to --sim mujoco, not kinematic")
+            raise UsageError(f"{bad} applies to --sim mujoco, not kinematic")
         if args.kinematic_json is not None and not args.kinematic_json.is_file():
-            raise _UsageError(f"--kinematic-json {args.kinematic_json} is not a file")
-    except _UsageError as err:
+            raise UsageError(f"--kinematic-json {args.kinematic_json} is not a file")
+    except UsageError as err:
         print(f"{parser.prog}: error: {err}", file=sys.stderr)
         return 2
 

@@ -87,7 +87,7 @@ def rows_within(limit: float, *arrays: np.ndarray) -> np.ndarray:
     return ok
 
 
-class RLSNAC:
+class RLSNAC(policy.LogisticActor):
     """N independent RLS-NAC learners (see the module docstring)."""
 
     def __init__(self, config: NACConfig, num_trials: int):
@@ -102,19 +102,6 @@ class RLSNAC:
         self.z = np.zeros((n, CRITIC_DIM))
         self.t = 0
 
-    def act(self, s_t: np.ndarray, u_t: np.ndarray) -> np.ndarray:
-        """Actions (N, 2) for states (N, 3), from uniforms (N, 2)."""
-        a_t, p_t = policy.sample_with_prob(self.theta, s_t, u_t)
-        # update() of this very transition reuses the probabilities (same theta, same s).
-        self._acted = (s_t, self.theta, p_t)
-        return a_t
-
-    def _probs_for(self, s_t: np.ndarray) -> np.ndarray | None:
-        acted = getattr(self, "_acted", None)
-        if acted is not None and acted[0] is s_t and acted[1] is self.theta:
-            return acted[2]
-        return None
-
     def update(
         self,
         s_t: np.ndarray,
@@ -128,7 +115,7 @@ class RLSNAC:
         `active` (N,) bool: rows that are False keep their state (stopped trials).
         """
         cfg = self.config
-        g_t = policy.grad_log_prob(self.theta, s_t, a_t, self._probs_for(s_t))
+        g_t = self.grad_log_prob_t(s_t, a_t)
         x_t = np.concatenate([s_t, g_t], axis=1)
         d_t = np.concatenate([s_t - cfg.gamma * s_tp1, g_t], axis=1)
         if self.t == 0:

@@ -77,3 +77,25 @@ def log_prob(theta: np.ndarray, s: np.ndarray, a: np.ndarray) -> np.ndarray:
     logits = (theta * s[:, None, :]).sum(axis=-1)
     # log sigmoid(a * logit), computed as -log(1 + exp(-a * logit)).
     return -np.logaddexp(0.0, -a * logits).sum(axis=-1)
+
+
+class LogisticActor:
+    """The actor both learners share: theta (N, 2, 3) and action sampling.
+
+    `act` remembers the probabilities it used, so that the learner's update of the
+    same transition (same theta, same s) does not compute them again.
+    """
+
+    theta: np.ndarray
+
+    def act(self, s_t: np.ndarray, u_t: np.ndarray) -> np.ndarray:
+        """Actions (N, 2) for states (N, 3), from uniforms (N, 2)."""
+        a_t, p_t = sample_with_prob(self.theta, s_t, u_t)
+        self._acted = (s_t, self.theta, p_t)
+        return a_t
+
+    def grad_log_prob_t(self, s_t: np.ndarray, a_t: np.ndarray) -> np.ndarray:
+        """grad log pi(a_t | s_t) at the current theta, (N, 6)."""
+        acted = getattr(self, "_acted", None)
+        p = acted[2] if acted is not None and acted[0] is s_t and acted[1] is self.theta else None
+        return grad_log_prob(self.theta, s_t, a_t, p)

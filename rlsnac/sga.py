@@ -23,7 +23,7 @@ from rlsnac.nac import rows_within
 from rlsnac.spec import NUM_JOINTS, STATE_DIM
 
 
-class SGA:
+class SGA(policy.LogisticActor):
     """N independent SGA learners."""
 
     def __init__(self, config: SGAConfig, num_trials: int):
@@ -36,19 +36,6 @@ class SGA:
         self.trace = np.zeros((n, policy.THETA_DIM))
         self.baseline = np.zeros(n)
         self.t = 0
-
-    def act(self, s_t: np.ndarray, u_t: np.ndarray) -> np.ndarray:
-        """Actions (N, 2) for states (N, 3), from uniforms (N, 2)."""
-        a_t, p_t = policy.sample_with_prob(self.theta, s_t, u_t)
-        # update() of this very transition reuses the probabilities (same theta, same s).
-        self._acted = (s_t, self.theta, p_t)
-        return a_t
-
-    def _probs_for(self, s_t: np.ndarray) -> np.ndarray | None:
-        acted = getattr(self, "_acted", None)
-        if acted is not None and acted[0] is s_t and acted[1] is self.theta:
-            return acted[2]
-        return None
 
     def update(
         self,
@@ -64,7 +51,7 @@ class SGA:
         r_t = np.asarray(r_t, dtype=np.float64)
         if r_t.shape != (self.num_trials,):
             raise ValueError(f"rewards have shape {r_t.shape}; expected ({self.num_trials},)")
-        e_t = policy.grad_log_prob(self.theta, s_t, a_t, self._probs_for(s_t))
+        e_t = self.grad_log_prob_t(s_t, a_t)
         trace_t = e_t + cfg.trace * self.trace
         reinforcement = r_t - self.baseline
         step = (cfg.alpha * reinforcement)[:, None] * trace_t

@@ -5,6 +5,7 @@ import unittest
 import dm_env
 import numpy as np
 import pytest
+from _helpers import rollout
 from dm_env import test_utils
 
 import rlsnac
@@ -14,16 +15,6 @@ SIMS = ["kinematic", "mujoco"]
 
 def _actions(n, seed=0):
     return np.random.default_rng(seed).choice([-1.0, 1.0], size=(n, 2))
-
-
-def _rollout(env, actions, seed=None):
-    ts = env.reset() if seed is None else env.reset(seed=seed)
-    obs, rewards = [ts.observation["joint_angles"]], []
-    for a in actions:
-        ts = env.step(a)
-        obs.append(ts.observation["joint_angles"])
-        rewards.append(ts.reward)
-    return np.array(obs), np.array(rewards)
 
 
 @pytest.fixture(params=SIMS)
@@ -45,27 +36,27 @@ def test_specs_and_first_observation(sim):
 
 def test_observations_stay_in_range_and_rewards_finite(sim):
     env = rlsnac.make_env(sim, seed=1)
-    obs, rewards = _rollout(env, _actions(60, 1))
+    obs, rewards = rollout(env, _actions(60, 1))
     assert np.all(np.isfinite(obs)) and np.all(np.abs(obs) <= 1.0)
     assert np.all(np.isfinite(rewards))
 
 
 def test_same_seed_bit_identical_different_seed_differs(sim):
     actions = _actions(40, 2)
-    o1, r1 = _rollout(rlsnac.make_env(sim, seed=3), actions)
-    o2, r2 = _rollout(rlsnac.make_env(sim, seed=3), actions)
+    o1, r1 = rollout(rlsnac.make_env(sim, seed=3), actions)
+    o2, r2 = rollout(rlsnac.make_env(sim, seed=3), actions)
     np.testing.assert_array_equal(o1, o2)
     np.testing.assert_array_equal(r1, r2)
-    o3, _ = _rollout(rlsnac.make_env(sim, seed=4), actions)
+    o3, _ = rollout(rlsnac.make_env(sim, seed=4), actions)
     assert not np.array_equal(o1, o3)
 
 
 def test_reset_with_seed_reseeds_noise(sim):
     actions = _actions(30, 3)
     env = rlsnac.make_env(sim, seed=0)
-    fresh, _ = _rollout(rlsnac.make_env(sim, seed=9), actions)
-    _rollout(env, actions)  # advance the seed-0 stream
-    reseeded, _ = _rollout(env, actions, seed=9)
+    fresh, _ = rollout(rlsnac.make_env(sim, seed=9), actions)
+    rollout(env, actions)  # advance the seed-0 stream
+    reseeded, _ = rollout(env, actions, seed=9)
     np.testing.assert_array_equal(reseeded, fresh)
 
 
@@ -90,8 +81,8 @@ def test_unknown_sim_and_option():
 
 def test_noise_free_option(sim):
     env = rlsnac.make_env(sim, seed=0, noise=False)
-    o1, _ = _rollout(env, _actions(5, 4))
-    o2, _ = _rollout(rlsnac.make_env(sim, seed=1, noise=False), _actions(5, 4))
+    o1, _ = rollout(env, _actions(5, 4))
+    o2, _ = rollout(rlsnac.make_env(sim, seed=1, noise=False), _actions(5, 4))
     np.testing.assert_array_equal(o1, o2)  # no noise: the seed does not matter
 
 

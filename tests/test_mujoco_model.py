@@ -15,6 +15,7 @@ import dm_env
 import mujoco
 import numpy as np
 import pytest
+from _helpers import rollout
 
 from rlsnac import crawler, spec
 
@@ -339,38 +340,28 @@ def test_accessors_agree_with_mujoco():
 # --- determinism, seeds, actions ----------------------------------------------------------
 
 
-def _rollout(env, actions, seed=None):
-    ts = env.reset() if seed is None else env.reset(seed=seed)
-    obs, rewards = [ts.observation["joint_angles"]], []
-    for a in actions:
-        ts = env.step(a)
-        obs.append(ts.observation["joint_angles"])
-        rewards.append(ts.reward)
-    return np.array(obs), np.array(rewards)
-
-
 def test_same_seed_bit_identical_different_seed_differs():
     actions = _random_actions(60, 5)
-    o1, r1 = _rollout(crawler.load(21), actions)
-    o2, r2 = _rollout(crawler.load(np.random.SeedSequence(21)), actions)
+    o1, r1 = rollout(crawler.load(21), actions)
+    o2, r2 = rollout(crawler.load(np.random.SeedSequence(21)), actions)
     np.testing.assert_array_equal(o1, o2)
     np.testing.assert_array_equal(r1, r2)
-    o3, r3 = _rollout(crawler.load(22), actions)
+    o3, r3 = rollout(crawler.load(22), actions)
     assert not np.array_equal(o1, o3) and not np.array_equal(r1, r3)
 
 
 def test_reset_seed_reseeds_and_plain_reset_continues_the_stream():
     actions = _random_actions(40, 6)
-    fresh = _rollout(crawler.load(9), actions)
+    fresh = rollout(crawler.load(9), actions)
     env = crawler.load(0)
-    first = _rollout(env, actions)
-    second = _rollout(env, actions)  # plain reset: same start, new noise
+    first = rollout(env, actions)
+    second = rollout(env, actions)  # plain reset: same start, new noise
     assert not np.array_equal(first[0], second[0])
     np.testing.assert_array_equal(first[0][0], second[0][0])
-    reseeded = _rollout(env, actions, seed=9)
+    reseeded = rollout(env, actions, seed=9)
     np.testing.assert_array_equal(reseeded[0], fresh[0])
     np.testing.assert_array_equal(reseeded[1], fresh[1])
-    again = _rollout(env, actions, seed=np.random.SeedSequence(9))
+    again = rollout(env, actions, seed=np.random.SeedSequence(9))
     np.testing.assert_array_equal(again[0], fresh[0])
 
 
@@ -395,8 +386,8 @@ def test_get_state_set_state_continues_bit_for_bit():
 
 def test_noise_free_does_not_depend_on_seed():
     actions = _random_actions(30, 7)
-    o1, r1 = _rollout(crawler.load(1, noise=False), actions)
-    o2, r2 = _rollout(crawler.load(2, noise=False), actions)
+    o1, r1 = rollout(crawler.load(1, noise=False), actions)
+    o2, r2 = rollout(crawler.load(2, noise=False), actions)
     np.testing.assert_array_equal(o1, o2)
     np.testing.assert_array_equal(r1, r2)
 
