@@ -192,10 +192,11 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
                 f"{100 * frac:.1f} % of a control step"
                 + (f": {'PASS' if frac <= 0.05 else 'MISS'}" if n == per_unit else ""),
             )
-    # Whole runs, process start-up included (spawn + imports + model load, ~1.5 s per
-    # run): --full uses Fig. 1-sized trials (20,000 steps) where that is negligible.
-    mj_steps = 100 if quick else (20_000 if full else 4000)
-    mj_trials = cores
+    # Whole runs of Fig. 1's shape (10 trials: one batched unit on 1 worker, one unit per
+    # worker otherwise), process start-up included (spawn + imports + model loads,
+    # ~1.5 s a run): --full uses Fig. 1's 20,000 steps, where start-up is ~2 %.
+    mj_steps = 100 if quick else (20_000 if full else 2000)
+    mj_trials = 2 if quick else 10
     pairs = []
     for _ in range(1 if full else repeats):
         one = train_rate("mujoco", mj_trials, mj_steps, 1)
