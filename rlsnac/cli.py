@@ -215,6 +215,12 @@ def train_main(argv: list[str] | None = None) -> int:
     except UsageError as err:
         print(f"{parser.prog}: error: {err}", file=sys.stderr)
         return 2
+    if config.sim == "mujoco":
+        try:  # fail before anything is written if MuJoCo cannot work here
+            import rlsnac.crawler  # noqa: F401
+        except ImportError as err:
+            print(f"{parser.prog}: error: {err}", file=sys.stderr)
+            return 1
     if args.resume is not None and (out / "summary.json").exists():
         print(f"{out}: the run is already complete (summary.json exists); nothing to do")
         return 0
@@ -232,6 +238,9 @@ def train_main(argv: list[str] | None = None) -> int:
             checkpoint_every=args.checkpoint_every,
             resume=args.resume is not None,
         )
+    except ImportError as err:  # MuJoCo unusable here (e.g. MUJOCO_GL names a missing backend)
+        print(f"{parser.prog}: error: {err}", file=sys.stderr)
+        return 1
     except Interrupted as stop:
         print(
             f"{parser.prog}: interrupted at step {stop.step} of {config.steps}; checkpoints are in "
@@ -420,7 +429,7 @@ def render_main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError) as err:
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
-    except RuntimeError as err:  # RenderError, PhysicsFailure: not a usage problem
+    except (RuntimeError, ImportError) as err:  # RenderError, PhysicsFailure, no GL backend
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 1
     print(summary)

@@ -50,18 +50,36 @@ from __future__ import annotations
 
 import collections
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
 import dm_env
-import mujoco as mj
 import numpy as np
-from dm_control import mujoco
-from dm_control.rl import control
-from dm_control.suite import base
 from dm_env import specs
 
 from rlsnac import spec
+
+
+class MujocoImportError(ImportError):
+    """MuJoCo or dm_control cannot be imported (most often: a GL backend that does not work)."""
+
+
+try:
+    # `import mujoco` already loads the OpenGL backend named by MUJOCO_GL, so a backend
+    # that is not installed breaks every use of MuJoCo, not only rendering.
+    import mujoco as mj
+    from dm_control import mujoco
+    from dm_control.rl import control
+    from dm_control.suite import base
+except Exception as _err:  # AttributeError/ImportError/OSError from PyOpenGL or MuJoCo
+    _backend = os.environ.get("MUJOCO_GL", "(unset)")
+    raise MujocoImportError(
+        f"cannot import MuJoCo/dm_control with MUJOCO_GL={_backend} "
+        f"({type(_err).__name__}: {str(_err).splitlines()[0] if str(_err) else ''}); "
+        f"tried MUJOCO_GL={_backend}. Use MUJOCO_GL=egl (headless, needs libEGL, e.g. Mesa), "
+        "or another backend that works on this machine"
+    ) from _err
 
 #: The MJCF model, resolved relative to the repository.
 MODEL_PATH = Path(__file__).resolve().parents[1] / "models" / "crawler.xml"

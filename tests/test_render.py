@@ -100,3 +100,33 @@ def test_train_video_renders_final_policy(gl, tmp_path):
     frames = iio.imread(out / "video.mp4")
     assert frames.shape == (1 + 2 * 8, 480, 640, 3)
     assert (out / "rewards.npy").exists()  # training results are there too
+
+
+@pytest.mark.parametrize("script", ["render", "train"])
+def test_no_gl_backend_is_a_clear_one_line_error(tmp_path, script):
+    """osmesa is not installed on this kind of machine: the failure must be explained."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / ("v.mp4" if script == "render" else "run")
+    argv = {
+        "render": ["--gait", "crawl", "--steps", "1", "--out", str(out)],
+        "train": ["--sim", "mujoco", "--trials", "1", "--steps", "5", "--out", str(out)],
+    }[script]
+    proc = subprocess.run(
+        [sys.executable, str(root / "scripts" / f"{script}.py"), *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"},
+    )
+    if proc.returncode == 0:
+        pytest.skip("OSMesa works on this machine; nothing to check")
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "MUJOCO_GL=osmesa" in lines[0] and "egl" in lines[0], lines
+    assert not out.exists()  # nothing written
