@@ -90,7 +90,14 @@ def plot_fig1(
     ax.grid(alpha=0.3)
     ax.set_xlim(0, max(r.shape[1] for r in curves.values()))
     handles, labels = ax.get_legend_handles_labels()
-    ax.legend(handles, labels, loc="lower right", fontsize=8, title="band: ±1 std, dark: 95% CI")
+    ax.legend(
+        handles,
+        labels,
+        loc="lower right",
+        fontsize=8,
+        title="light band: ±1 std over trials\ndark band: 95 % CI of the mean",
+        title_fontsize=8,
+    )
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
