@@ -17,6 +17,7 @@ Output by extension: `.mp4` (imageio-ffmpeg, H.264) or `.gif` (Pillow).
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -107,9 +108,8 @@ def gait_actions(name: str, seed: int = 0) -> Callable[[np.ndarray], np.ndarray]
     if name == "crawl":
         from rlsnac.crawler import CRAWL_GAIT
 
-        gait = [np.array(a, dtype=np.float64) for a in CRAWL_GAIT]
-        counter = iter(range(10**12))
-        return lambda obs: gait[next(counter) % len(gait)]
+        gait = itertools.cycle([np.array(a, dtype=np.float64) for a in CRAWL_GAIT])
+        return lambda obs: next(gait)
     if name == "random":
         rng = np.random.default_rng(np.random.SeedSequence(seed))
         return lambda obs: rng.choice([-1.0, 1.0], size=spec.NUM_JOINTS)
