@@ -21,9 +21,10 @@ import numpy as np
 
 from rlsnac.config import NACConfig, SGAConfig, TrainConfig
 from rlsnac.io import write_json_atomic, write_npz_atomic
+from rlsnac.limit import known_limit
 from rlsnac.plots import curve_stats, plot_fig1, plot_heatmap
 from rlsnac.sweep import sweep, write_table
-from rlsnac.train import final_velocity, resolved_config, train
+from rlsnac.train import resolved_config, train, velocity_stats
 
 
 def fig1_configs(
@@ -40,12 +41,15 @@ def fig1_configs(
     }
 
 
-def _limit(sim: str) -> float | None:
-    try:
-        from rlsnac.limit import known_limit
-    except ImportError:
-        return None
-    return known_limit(sim)
+def _fig1_velocity(rewards: np.ndarray) -> dict:
+    st = velocity_stats(rewards, 1000)
+    nan = float("nan")
+    return {
+        "per_trial": st["per_trial"],
+        "mean": nan if st["mean"] is None else st["mean"],
+        "std": 0.0 if st["std"] is None else st["std"],
+        "window": st["window"],
+    }
 
 
 def _timed_train(config: TrainConfig, progress: bool = False, workers: int | None = None):
@@ -88,16 +92,8 @@ def reproduce_fig1(
         "smooth": smooth,
         "configs": {a: resolved_config(c) for a, c in configs.items()},
         "wall_time_s": wall,
-        "final_velocity": {
-            a: {
-                "per_trial": final_velocity(r, 1000).tolist(),
-                "mean": float(np.nanmean(final_velocity(r, 1000))),
-                "std": float(np.nanstd(final_velocity(r, 1000), ddof=1)) if trials > 1 else 0.0,
-                "window": min(1000, steps),
-            }
-            for a, r in rewards.items()
-        },
-        "limit": _limit(sim),
+        "final_velocity": {a: _fig1_velocity(r) for a, r in rewards.items()},
+        "limit": known_limit(sim),
     }
     write_npz_atomic(Path(f"{stem}.npz"), **{f"rewards_{a}": r for a, r in rewards.items()})
     write_json_atomic(Path(f"{stem}.json"), meta)
@@ -119,7 +115,7 @@ def draw_fig1(data_path: str | Path, png_path: str | Path | None = None) -> Path
     title = f"{meta['sim']} crawler: mean of {n} trials (RLS-NAC λ={lam:g})"
     png = Path(png_path) if png_path else data_path.with_suffix(".png")
     limit = meta.get("limit")
-    limit = _limit(meta["sim"]) if limit is None else limit
+    limit = known_limit(meta["sim"]) if limit is None else limit
     plot_fig1(curves, png, smooth=int(meta["smooth"]), title=title, limit=limit)
     return png
 

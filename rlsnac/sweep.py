@@ -22,7 +22,7 @@ import numpy as np
 
 from rlsnac.config import TrainConfig
 from rlsnac.io import write_bytes_atomic, write_json_atomic
-from rlsnac.train import final_velocity, train
+from rlsnac.train import train, velocity_stats
 
 
 def grid_configs(base: TrainConfig, grid: dict[str, list]) -> list[TrainConfig]:
@@ -45,16 +45,14 @@ def grid_configs(base: TrainConfig, grid: dict[str, list]) -> list[TrainConfig]:
 def _run_one(args: tuple[TrainConfig, tuple[str, ...]]) -> dict:
     config, names = args
     res = train(config)
-    v = final_velocity(res.rewards, config.window)
-    ok = v[np.isfinite(v)]
+    st = velocity_stats(res.rewards, config.window)
+    nan = float("nan")
     row = {n: getattr(config.learner, n) for n in names}
     row.update(
-        final_velocity_mean=float(ok.mean()) if ok.size else float("nan"),
-        final_velocity_std=float(ok.std(ddof=1)) if ok.size > 1 else float("nan"),
-        final_velocity_sem=float(ok.std(ddof=1) / np.sqrt(ok.size))
-        if ok.size > 1
-        else float("nan"),
-        trials_ok=int(ok.size),
+        final_velocity_mean=nan if st["mean"] is None else st["mean"],
+        final_velocity_std=nan if st["std"] is None else st["std"],
+        final_velocity_sem=nan if st["sem"] is None else st["sem"],
+        trials_ok=st["trials_ok"],
         trials=config.trials,
         mean_velocity=float(np.nanmean(res.rewards)),
     )

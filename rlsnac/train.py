@@ -30,6 +30,7 @@ message) goes into `summary.json`, and the other trials go on.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import multiprocessing as mp
@@ -39,7 +40,9 @@ import platform
 import signal
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
@@ -49,6 +52,7 @@ from rlsnac import spec
 from rlsnac.config import NACConfig, TrainConfig
 from rlsnac.envs import make_batch
 from rlsnac.io import write_bytes_atomic, write_json_atomic, write_npy_atomic, write_npz_atomic
+from rlsnac.limit import known_limit
 from rlsnac.nac import RLSNAC
 from rlsnac.rng import BlockUniform, trial_seeds
 from rlsnac.sga import SGA
@@ -150,14 +154,23 @@ def _die_with_parent() -> None:
             pass
 
 
-class _LocalStop:
-    """Stop flag for units run in this process: set by a SIGINT handler."""
+@contextlib.contextmanager
+def _sigint_sets(stop) -> Iterator[None]:
+    """While inside, Ctrl-C sets `stop` (honoured at a step boundary) instead of raising.
 
-    def __init__(self):
-        self.flag = False
-
-    def is_set(self) -> bool:
-        return self.flag
+    Only the main thread of the main process may install a handler; elsewhere (a train()
+    run inside a pool worker) the parent's flag is the way to stop.
+    """
+    if mp.current_process().name != "MainProcess" or (
+        threading.current_thread() is not threading.main_thread()
+    ):
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: stop.set())
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _save_unit(path: str, state: dict) -> None:
@@ -362,36 +375,22 @@ def train(
 
 
 def _run_inline(jobs: list[_Job], bar, config: TrainConfig) -> list[dict]:
-    stop = _LocalStop()
+    stop = threading.Event()
     done_trials = 0
 
     def on_progress(i: int, t: int) -> None:
         if bar is not None and (t % 1024 == 0 or t == config.steps):
             bar.update(done_trials * config.steps + t * len(jobs[i].trial_ids) - bar.n)
 
-    def on_sigint(signum, frame):
-        stop.flag = True
-
-    use_handler = mp.current_process().name == "MainProcess" and _is_main_thread()
-    previous = signal.signal(signal.SIGINT, on_sigint) if use_handler else None
     outs = []
-    try:
+    with _sigint_sets(stop):
         for i, job in enumerate(jobs):
             out = _run_unit(job, unit_index=i, stop=stop, on_progress=on_progress)
             outs.append(out)
             done_trials += len(job.trial_ids)
             if out["interrupted"]:
                 break
-    finally:
-        if use_handler:
-            signal.signal(signal.SIGINT, previous)
     return outs
-
-
-def _is_main_thread() -> bool:
-    import threading
-
-    return threading.current_thread() is threading.main_thread()
 
 
 def _run_pool(jobs: list[_Job], workers: int, bar, config: TrainConfig) -> list[dict]:
@@ -402,12 +401,7 @@ def _run_pool(jobs: list[_Job], workers: int, bar, config: TrainConfig) -> list[
     stop = ctx.Event()
     sizes = [len(j.trial_ids) for j in jobs]
 
-    def on_sigint(signum, frame):
-        stop.set()
-
-    use_handler = _is_main_thread()
-    previous = signal.signal(signal.SIGINT, on_sigint) if use_handler else None
-    try:
+    with _sigint_sets(stop):
         with ProcessPoolExecutor(
             max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(progress, stop)
         ) as pool:
@@ -418,9 +412,6 @@ def _run_pool(jobs: list[_Job], workers: int, bar, config: TrainConfig) -> list[
                 if bar is not None:
                     bar.update(sum(p * s for p, s in zip(progress, sizes, strict=True)) - bar.n)
             outs = [f.result() for f in futures]
-    finally:
-        if use_handler:
-            signal.signal(signal.SIGINT, previous)
     return outs
 
 
@@ -429,19 +420,33 @@ def final_velocity(rewards: np.ndarray, window: int) -> np.ndarray:
     return rewards[:, -min(window, rewards.shape[1]) :].mean(axis=1)
 
 
+def velocity_stats(rewards: np.ndarray, window: int) -> dict:
+    """Final velocity per trial and over the trials that did not stop (None where undefined)."""
+    v = final_velocity(rewards, window)
+    ok = v[np.isfinite(v)]
+    std = float(ok.std(ddof=1)) if ok.size > 1 else None
+    return {
+        "per_trial": [float(x) if np.isfinite(x) else None for x in v],
+        "mean": float(ok.mean()) if ok.size else None,
+        "std": std,
+        "sem": None if std is None else std / float(np.sqrt(ok.size)),
+        "trials_ok": int(ok.size),
+        "window": min(window, rewards.shape[1]),
+    }
+
+
 def summarize(result: TrainResult) -> dict:
-    v = final_velocity(result.rewards, result.config.window)
-    ok = np.isfinite(v)
+    st = velocity_stats(result.rewards, result.config.window)
     summary = {
         "sim": result.config.sim,
         "algo": result.config.algo,
         "trials": result.config.trials,
         "steps": result.config.steps,
-        "window": min(result.config.window, result.config.steps),
-        "final_velocity": [float(x) if np.isfinite(x) else None for x in v],
-        "final_velocity_mean": float(v[ok].mean()) if ok.any() else None,
-        "final_velocity_std": float(v[ok].std(ddof=1)) if ok.sum() > 1 else None,
-        "trials_ok": int(ok.sum()),
+        "window": st["window"],
+        "final_velocity": st["per_trial"],
+        "final_velocity_mean": st["mean"],
+        "final_velocity_std": st["std"],
+        "trials_ok": st["trials_ok"],
         "events": result.events,
         "wall_time_s": result.wall_time_s,
         "workers": result.workers,
@@ -453,24 +458,12 @@ def summarize(result: TrainResult) -> dict:
             "rewards.npy holds NaN for a stopped trial from the step after its event on; "
             "final_velocity is null for such trials and the mean/std are over the others"
         )
-    limit = _known_limit(result.config.sim, result.config.noise)
+    limit = known_limit(result.config.sim, noise=result.config.noise)
     if limit is not None:
         summary["velocity_limit"] = limit
         if summary["final_velocity_mean"] is not None:
             summary["final_velocity_fraction_of_limit"] = summary["final_velocity_mean"] / limit
     return summary
-
-
-def _known_limit(sim: str, noise: bool) -> float | None:
-    """The best achievable velocity from `rlsnac.limit`, when it is known."""
-    try:
-        from rlsnac.limit import known_limit
-    except ImportError:
-        return None
-    try:
-        return known_limit(sim, noise=noise)
-    except TypeError:  # an older signature without `noise`
-        return known_limit(sim) if noise else None
 
 
 def _git_commit() -> str | None:
