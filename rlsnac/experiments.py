@@ -11,10 +11,7 @@ resolved configs (`.json`), so it can be redrawn without re-running
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -75,17 +72,12 @@ def reproduce_fig1(
     out_dir = Path(out_dir)
     configs = fig1_configs(sim, trials, steps, seed, nac)
     rewards, wall = {}, {}
-    if sim == "kinematic" and (workers or os.cpu_count() or 1) > 1:
-        # Each kinematic learner is one vectorized unit in one process: run the two
-        # learners side by side on two cores (MuJoCo runs spread their trials instead).
-        ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=len(configs), mp_context=ctx) as pool:
-            futures = {algo: pool.submit(_timed_train, cfg) for algo, cfg in configs.items()}
-            for algo, fut in futures.items():
-                rewards[algo], wall[algo] = fut.result()
-    else:
-        for algo, cfg in configs.items():
-            rewards[algo], wall[algo] = _timed_train(cfg, progress=progress, workers=workers)
+    # One learner after the other, in this process: a kinematic learner takes a
+    # fraction of a second in the compiled loop of `rlsnac.fused`, less than a
+    # process start (two threads were measured no faster: the fixed start-up
+    # costs hold the GIL). MuJoCo runs spread their trials over `workers` processes.
+    for algo, cfg in configs.items():
+        rewards[algo], wall[algo] = _timed_train(cfg, progress=progress, workers=workers)
     stem = out_dir / f"fig1_{sim}{tag}"
     meta = {
         "sim": sim,

@@ -32,9 +32,12 @@ same per-trial streams, so a batch of N equals N single envs bit for bit.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import dm_env
 import numpy as np
 from dm_env import specs
+from numba import njit
 
 from rlsnac import spec
 from rlsnac.rng import BlockUniform
@@ -57,80 +60,169 @@ def tip_position(angles_deg: np.ndarray) -> np.ndarray:
     return np.stack([x, z], axis=-1)
 
 
+class Geometry(NamedTuple):
+    """The numbers the compiled kernels need, passed in as an argument rather than
+    read from globals: numba's on-disk cache is keyed by this file only, so frozen
+    globals from `rlsnac.spec` would go stale when spec.py changes."""
+
+    z0: float
+    l1: float
+    l2: float
+    touch_j1_rad: float
+    """Below this shoulder angle the tip can reach the ground: z >= 18 + 34 sin j1 - 20,
+    so a move whose shoulder stays above asin(2/34) never touches (a cheap early out)."""
+    step_deg: float
+    noise_deg: float
+    lo1: float
+    lo2: float
+    hi1: float
+    hi2: float
+    substeps: int
+
+
+GEOMETRY = Geometry(
+    z0=_Z0,
+    l1=_L1,
+    l2=_L2,
+    touch_j1_rad=float(np.arcsin((_L2 - _Z0) / _L1)),
+    step_deg=spec.STEP_DEG,
+    noise_deg=spec.NOISE_DEG,
+    lo1=float(spec.JOINT_LOWER_DEG[0]),
+    lo2=float(spec.JOINT_LOWER_DEG[1]),
+    hi1=float(spec.JOINT_UPPER_DEG[0]),
+    hi2=float(spec.JOINT_UPPER_DEG[1]),
+    substeps=DEFAULT_SUBSTEPS,
+)
+_DEG = np.pi / 180.0
+
+
+@njit(cache=True, error_model="numpy")
+def _clip(x: float, lo: float, hi: float) -> float:
+    return min(max(x, lo), hi)
+
+
+@njit(cache=True, error_model="numpy")
+def move_row(g: Geometry, j1: float, j2: float, a1: float, a2: float, e1: float, e2: float):
+    """The motor for one trial (degrees): clip(j + a (12 + eps)) per joint."""
+    n1 = _clip(j1 + a1 * (g.step_deg + e1), g.lo1, g.hi1)
+    n2 = _clip(j2 + a2 * (g.step_deg + e2), g.lo2, g.hi2)
+    return n1, n2
+
+
+@njit(cache=True, error_model="numpy")
+def displacement_row(g: Geometry, s1: float, s2: float, e1: float, e2: float) -> float:
+    """Forward body displacement (cm) for one move (s1, s2) -> (e1, e2), degrees.
+
+    Integrates -d(tip x) over the parts of the straight joint-space move where
+    the tip is at or below the ground: each contact interval [u_a, u_b] moves the
+    body by -(x(u_b) - x(u_a)), so only the tip's x at the intervals' ends is
+    needed, at the move's ends (if touching there) and at each ground crossing.
+    """
+    b1, b2 = s1 * _DEG, s2 * _DEG
+    f1, f2 = e1 * _DEG, e2 * _DEG
+    # The shoulder moves monotonically, so its lowest angle is at an end of the move.
+    if min(b1, f1) >= g.touch_j1_rad:
+        return 0.0
+    # Along the move u in [0, 1]: th1 = b1 + u d1, th1 + th2 = b12 + u d12.
+    d1 = f1 - b1
+    b12 = b1 + b2
+    d12 = d1 + (f2 - b2)
+    # Both th1 and th1 + th2 move monotonically and stay below 90 deg, so while the
+    # forearm angle stays above -90 deg each sine is smallest at an end of the move:
+    # a lower bound on the tip height that settles most moves without sampling
+    # (the 1e-9 cm margin keeps rounding on the safe side).
+    th12_min = min(b12, b12 + d12)
+    if th12_min >= -0.5 * np.pi:
+        z_min = g.z0 + g.l1 * np.sin(min(b1, f1)) + g.l2 * np.sin(th12_min)
+        if z_min > 1e-9:
+            return 0.0
+    out = 0.0
+    z_prev = g.z0 + g.l1 * np.sin(b1) + g.l2 * np.sin(b12)
+    c_prev = z_prev <= 0.0
+    if c_prev:
+        out += g.l1 * np.cos(b1) + g.l2 * np.cos(b12)
+    n = g.substeps
+    for k in range(1, n + 1):
+        u = k / n
+        z = g.z0 + g.l1 * np.sin(b1 + u * d1) + g.l2 * np.sin(b12 + u * d12)
+        c = z <= 0.0
+        if c != c_prev:
+            lo = (k - 1) / n
+            # Start from the chord's root, then Newton (quadratic: the chord is already
+            # within ~1e-5 of the root on a segment this short), kept inside the segment.
+            us = lo + (u - lo) * z_prev / (z_prev - z)
+            for _ in range(_NEWTON_ITERS):
+                f = g.z0 + g.l1 * np.sin(b1 + us * d1) + g.l2 * np.sin(b12 + us * d12)
+                df = g.l1 * d1 * np.cos(b1 + us * d1) + g.l2 * d12 * np.cos(b12 + us * d12)
+                if df != 0.0:
+                    us = _clip(us - f / df, lo, u)
+            xs = g.l1 * np.cos(b1 + us * d1) + g.l2 * np.cos(b12 + us * d12)
+            # Entering the ground starts an interval (+x), leaving ends one (-x).
+            out += xs if c else -xs
+        z_prev, c_prev = z, c
+    if c_prev:
+        out -= g.l1 * np.cos(f1) + g.l2 * np.cos(f1 + f2)
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _next_angles_batch(g, angles, actions, eps, out):
+    for k in range(angles.shape[0]):
+        out[k, 0], out[k, 1] = move_row(
+            g, angles[k, 0], angles[k, 1], actions[k, 0], actions[k, 1], eps[k, 0], eps[k, 1]
+        )
+
+
+@njit(cache=True, error_model="numpy")
+def _displacement_batch(g, start, end, out):
+    for k in range(start.shape[0]):
+        out[k] = displacement_row(g, start[k, 0], start[k, 1], end[k, 0], end[k, 1])
+
+
+@njit(cache=True, error_model="numpy")
+def _step_batch(g, angles, actions, eps, new, reward):
+    for k in range(angles.shape[0]):
+        new[k, 0], new[k, 1] = move_row(
+            g, angles[k, 0], angles[k, 1], actions[k, 0], actions[k, 1], eps[k, 0], eps[k, 1]
+        )
+        reward[k] = displacement_row(g, angles[k, 0], angles[k, 1], new[k, 0], new[k, 1])
+
+
+def _rows(name: str, x) -> np.ndarray:
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != spec.NUM_JOINTS:
+        raise ValueError(f"{name} has shape {x.shape}; expected (N, 2)")
+    return x
+
+
 def next_angles(angles_deg: np.ndarray, actions: np.ndarray, eps_deg: np.ndarray) -> np.ndarray:
-    """The paper's motor: turn 12 deg + eps in the commanded direction, clip at the range."""
-    return np.clip(
-        angles_deg + actions * (spec.STEP_DEG + eps_deg), spec.JOINT_LOWER_DEG, spec.JOINT_UPPER_DEG
-    )
+    """The paper's motor: turn 12 deg + eps in the commanded direction, clip at the range.
 
-
-#: Below this shoulder angle the tip can reach the ground: z >= 18 + 34 sin j1 - 20,
-#: so a move whose shoulder stays above asin(2/34) never touches (a cheap early out).
-_TOUCH_MAX_J1_RAD = float(np.arcsin((_L2 - _Z0) / _L1))
+    Shapes (N, 2) (or (2,) for one trial) -> the same shape, degrees."""
+    a = np.asarray(angles_deg, dtype=np.float64)
+    shape = np.broadcast_shapes(a.shape, np.shape(actions), np.shape(eps_deg))
+    flat = [
+        _rows(n, np.broadcast_to(x, shape).reshape(-1, spec.NUM_JOINTS))
+        for n, x in (("angles", a), ("actions", actions), ("eps", eps_deg))
+    ]
+    out = np.empty_like(flat[0])
+    _next_angles_batch(GEOMETRY, *flat, out)
+    return out.reshape(shape)
 
 
 def body_displacement(
     start_deg: np.ndarray, end_deg: np.ndarray, substeps: int = DEFAULT_SUBSTEPS
 ) -> np.ndarray:
-    """Forward body displacement (cm) for moves start -> end, shapes (N, 2) -> (N,).
-
-    Integrates -d(tip x) over the parts of the straight joint-space move where
-    the tip is at or below the ground.
-    """
-    start_all = np.deg2rad(np.asarray(start_deg, dtype=np.float64))
-    end_all = np.deg2rad(np.asarray(end_deg, dtype=np.float64))
-    out = np.zeros(start_all.shape[0])
-    # The shoulder moves monotonically, so its lowest angle is at an end of the move.
-    rows = np.flatnonzero(np.minimum(start_all[:, 0], end_all[:, 0]) < _TOUCH_MAX_J1_RAD)
-    if rows.size == 0:
-        return out
-    start = start_all[rows]
-    delta = end_all[rows] - start
-    u = _unit_grid(substeps)
-    th1 = start[:, 0:1] + u * delta[:, 0:1]  # (n, K+1)
-    th12 = th1 + start[:, 1:2] + u * delta[:, 1:2]
-    z = _Z0 + _L1 * np.sin(th1) + _L2 * np.sin(th12)
-    contact = z <= 0.0
-    if not contact.any():
-        return out
-    # Each contact interval [u_a, u_b] moves the body by -(x(u_b) - x(u_a)); so only
-    # the tip's x at the intervals' ends is needed: at the move's ends (if touching
-    # there) and at each crossing of the ground.
-    end = np.deg2rad(np.asarray(end_deg, dtype=np.float64))[rows]
-    x0 = _L1 * np.cos(start[:, 0]) + _L2 * np.cos(start[:, 0] + start[:, 1])
-    x1 = _L1 * np.cos(end[:, 0]) + _L2 * np.cos(end[:, 0] + end[:, 1])
-    sub = np.where(contact[:, 0], x0, 0.0) - np.where(contact[:, -1], x1, 0.0)
-
-    n, k = np.nonzero(contact[:, :-1] != contact[:, 1:])
-    if n.size:
-        d1, d2 = delta[n, 0], delta[n, 0] + delta[n, 1]
-        a1, a2 = start[n, 0], start[n, 0] + start[n, 1]
-        z_lo, z_hi = z[n, k], z[n, k + 1]
-        lo, hi = u[k], u[k + 1]
-        # Start from the chord's root, then Newton (quadratic: the chord is already
-        # within ~1e-5 of the root on a segment this short), kept inside the segment.
-        us = lo + (hi - lo) * z_lo / (z_lo - z_hi)
-        for _ in range(_NEWTON_ITERS):
-            f = _Z0 + _L1 * np.sin(a1 + us * d1) + _L2 * np.sin(a2 + us * d2)
-            df = _L1 * d1 * np.cos(a1 + us * d1) + _L2 * d2 * np.cos(a2 + us * d2)
-            step = np.divide(f, df, out=np.zeros_like(f), where=df != 0.0)
-            us = np.clip(us - step, lo, hi)
-        xs = _L1 * np.cos(a1 + us * d1) + _L2 * np.cos(a2 + us * d2)
-        # Entering the ground starts an interval (+x), leaving ends one (-x).
-        np.add.at(sub, n, np.where(contact[n, k + 1], xs, -xs))
-    out[rows] = sub
+    """Forward body displacement (cm) for moves start -> end, shapes (N, 2) -> (N,)
+    (see `displacement_row`)."""
+    start, end = _rows("start", start_deg), _rows("end", end_deg)
+    if start.shape != end.shape:
+        raise ValueError(f"start {start.shape} and end {end.shape} differ in shape")
+    out = np.empty(start.shape[0])
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise ValueError(f"substeps={substeps!r}; expected a positive integer")
+    _displacement_batch(GEOMETRY._replace(substeps=int(substeps)), start, end, out)
     return out
-
-
-_GRIDS: dict[int, np.ndarray] = {}
-
-
-def _unit_grid(substeps: int) -> np.ndarray:
-    grid = _GRIDS.get(substeps)
-    if grid is None:
-        grid = _GRIDS[substeps] = np.linspace(0.0, 1.0, substeps + 1)
-        grid.setflags(write=False)
-    return grid
 
 
 class KinematicCrawler:
@@ -155,6 +247,7 @@ class KinematicCrawler:
         self.num_trials = len(seeds)
         self.noise = bool(noise)
         self.substeps = int(substeps)
+        self.geometry = GEOMETRY._replace(substeps=self.substeps)
         self._eps = BlockUniform(seeds, (spec.NUM_JOINTS,))
         self.angles_deg = np.tile(spec.JOINT_HOME_DEG, (self.num_trials, 1))
         self.body_x_cm = np.zeros(self.num_trials)
@@ -171,15 +264,21 @@ class KinematicCrawler:
             return np.zeros_like(u)
         return spec.NOISE_DEG * (2.0 * u - 1.0)
 
+    def take_uniforms(self, m: int) -> np.ndarray:
+        """The raw U[0, 1) draws behind the next m steps' eps, (N, m, 2), for a compiled
+        loop that applies them itself (the stream advances exactly as m `draw_eps`)."""
+        return self._eps.take(m)
+
     def step(self, actions: np.ndarray) -> np.ndarray:
         """Applies actions (N, 2) of +-1; returns the rewards (N,), cm."""
-        actions = np.asarray(actions, dtype=np.float64)
+        actions = np.ascontiguousarray(actions, dtype=np.float64)
         if actions.shape != (self.num_trials, spec.NUM_JOINTS):
             raise ValueError(
                 f"actions have shape {actions.shape}; expected ({self.num_trials}, 2) of -1/+1"
             )
-        new = next_angles(self.angles_deg, actions, self.draw_eps())
-        reward = body_displacement(self.angles_deg, new, self.substeps)
+        new = np.empty_like(self.angles_deg)
+        reward = np.empty(self.num_trials)
+        _step_batch(self.geometry, self.angles_deg, actions, self.draw_eps(), new, reward)
         self.angles_deg = new
         self.body_x_cm = self.body_x_cm + reward
         return reward

@@ -36,6 +36,7 @@ Shapes: N trials at once; theta (N, 2, 3), P (N, 9, 9), vw and z (N, 9).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from rlsnac import policy
 from rlsnac.config import NACConfig
@@ -43,6 +44,106 @@ from rlsnac.spec import NUM_JOINTS, STATE_DIM
 
 #: Critic parameters: v (3, state value) then w (6, natural gradient).
 CRITIC_DIM = STATE_DIM + policy.THETA_DIM
+
+
+@njit(cache=True, error_model="numpy")
+def rls_row(
+    p: np.ndarray, vw: np.ndarray, z_t: np.ndarray, d_t: np.ndarray, r_t: float, beta: float
+) -> None:
+    """Eqs. (5) and (6) for one trial, in place: (P_{t-1}, [v;w]_{t-1}) -> (P_t, [v;w]_t)."""
+    k = z_t.shape[0]
+    pz = np.empty(k)  # P_{t-1} z_t
+    dp = np.zeros(k)  # d_t^T P_{t-1}
+    denom = beta  # beta + d_t^T P_{t-1} z_t
+    td = r_t  # r_t - d_t^T [v;w]_{t-1}
+    for i in range(k):
+        acc = 0.0
+        for j in range(k):
+            acc += p[i, j] * z_t[j]
+            dp[j] += d_t[i] * p[i, j]
+        pz[i] = acc
+    for i in range(k):
+        denom += d_t[i] * pz[i]
+        td -= d_t[i] * vw[i]
+    for i in range(k):
+        gain = pz[i] / denom  # K_t
+        for j in range(k):
+            p[i, j] = (p[i, j] - gain * dp[j]) / beta
+        vw[i] += gain * td
+
+
+@njit(cache=True, error_model="numpy")
+def nac_row(
+    theta: np.ndarray,
+    p: np.ndarray,
+    vw: np.ndarray,
+    z: np.ndarray,
+    s_t: np.ndarray,
+    a_t: np.ndarray,
+    prob_t: np.ndarray,
+    r_t: float,
+    s_tp1: np.ndarray,
+    first: bool,
+    gamma: float,
+    lam: float,
+    beta: float,
+    alpha: float,
+    bound: float,
+) -> None:
+    """One RLS-NAC step for one trial, in place: critic (5, 6), then actor (3).
+
+    theta (2, 3), p (9, 9), vw (9,), z (9,); prob_t = pi(a_i = +1 | s_t) under the
+    theta that chose a_t.
+    """
+    m = s_t.shape[0]
+    x_t = np.empty(z.shape[0])
+    d_t = np.empty(z.shape[0])
+    for j in range(m):
+        x_t[j] = s_t[j]
+        d_t[j] = s_t[j] - gamma * s_tp1[j]
+    policy.grad_row(s_t, a_t, prob_t, x_t[m:])
+    d_t[m:] = x_t[m:]
+    if first:
+        z[:] = x_t
+        b = 1.0
+    else:
+        for j in range(z.shape[0]):
+            z[j] = gamma * lam * z[j] + x_t[j]
+        b = beta
+    rls_row(p, vw, z, d_t, r_t, b)
+    for i in range(theta.shape[0]):
+        for j in range(m):
+            theta[i, j] = min(max(theta[i, j] + alpha * vw[m + i * m + j], -bound), bound)
+
+
+@njit(cache=True, error_model="numpy")
+def _nac_batch(theta, p, vw, z, s_t, a_t, prob_t, r_t, s_tp1, active, first, cfg):
+    gamma, lam, beta, alpha, bound = cfg
+    for k in range(theta.shape[0]):
+        if active[k]:
+            nac_row(
+                theta[k],
+                p[k],
+                vw[k],
+                z[k],
+                s_t[k],
+                a_t[k],
+                prob_t[k],
+                r_t[k],
+                s_tp1[k],
+                first,
+                gamma,
+                lam,
+                beta,
+                alpha,
+                bound,
+            )
+
+
+@njit(cache=True, error_model="numpy")
+def _rls_batch(p, vw, z, d, r, beta):
+    for k in range(p.shape[0]):
+        rls_row(p[k], vw[k], z[k], d[k], r[k], beta)
 
 
 def rls_update(
@@ -53,28 +154,32 @@ def rls_update(
     r_t: np.ndarray,
     beta: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One step of eqs. (5) and (6): (P_{t-1}, [v;w]_{t-1}) -> (P_t, [v;w]_t).
+    """One step of eqs. (5) and (6): (P_{t-1}, [v;w]_{t-1}) -> (P_t, [v;w]_t), new arrays.
 
-    Shapes: p (N, 9, 9), vw, z, d (N, 9), r (N,). Products are written as
-    broadcasts and last-axis sums so that each trial's numbers do not depend
-    on how many trials are batched.
+    Shapes: p (N, K, K), vw, z, d (N, K), r (N,).
     """
-    n, k = z_t.shape
-    if p_tm1.shape != (n, k, k) or vw_tm1.shape != (n, k) or d_t.shape != (n, k):
+    n, k = np.shape(z_t)
+    if np.shape(p_tm1) != (n, k, k) or np.shape(vw_tm1) != (n, k) or np.shape(d_t) != (n, k):
         raise ValueError(
-            f"rls_update shapes P{p_tm1.shape} vw{vw_tm1.shape} z{z_t.shape} d{d_t.shape}"
-            " do not agree; expected P (N, K, K), vw/z/d (N, K)"
+            f"rls_update shapes P{np.shape(p_tm1)} vw{np.shape(vw_tm1)} z{np.shape(z_t)} "
+            f"d{np.shape(d_t)} do not agree; expected P (N, K, K), vw/z/d (N, K)"
         )
-    if r_t.shape != (n,):
-        raise ValueError(f"rewards have shape {r_t.shape}; expected ({n},)")
-    pz = (p_tm1 * z_t[:, None, :]).sum(axis=-1)  # P_{t-1} z_t
-    dp = (d_t[:, :, None] * p_tm1).sum(axis=1)  # d_t^T P_{t-1}
-    denom = beta + (d_t * pz).sum(axis=-1)  # beta + d_t^T P_{t-1} z_t
-    gain = pz / denom[:, None]  # K_t
-    p_t = (p_tm1 - gain[:, :, None] * dp[:, None, :]) / beta
-    td = r_t - (d_t * vw_tm1).sum(axis=-1)
-    vw_t = vw_tm1 + gain * td[:, None]
+    if np.shape(r_t) != (n,):
+        raise ValueError(f"rewards have shape {np.shape(r_t)}; expected ({n},)")
+    p_t = np.array(p_tm1, dtype=np.float64)
+    vw_t = np.array(vw_tm1, dtype=np.float64)
+    f64 = policy._f64
+    _rls_batch(p_t, vw_t, f64(z_t), f64(d_t), f64(r_t), float(beta))
     return p_t, vw_t
+
+
+@njit(cache=True, error_model="numpy")
+def row_within(x: np.ndarray, limit: float) -> bool:
+    """Every entry of x is finite and <= limit in magnitude (NaN compares False)."""
+    for v in x.ravel():
+        if not abs(v) <= limit:
+            return False
+    return True
 
 
 def rows_within(limit: float, *arrays: np.ndarray) -> np.ndarray:
@@ -102,6 +207,12 @@ class RLSNAC(policy.LogisticActor):
         self.z = np.zeros((n, CRITIC_DIM))
         self.t = 0
 
+    @property
+    def kernel_config(self) -> tuple[float, float, float, float, float]:
+        """(gamma, lambda, beta, alpha, M), the constants of `nac_row`."""
+        c = self.config
+        return (c.gamma, c.lam, c.beta, c.alpha, c.bound)
+
     def update(
         self,
         s_t: np.ndarray,
@@ -113,32 +224,26 @@ class RLSNAC(policy.LogisticActor):
         """Critic (5, 6) then actor (3) after the transition (s_t, a_t, r_t, s_{t+1}).
 
         `active` (N,) bool: rows that are False keep their state (stopped trials).
+        Overflow (covariance wind-up) gives inf/NaN silently; the trainer's
+        healthy() check catches it at this very step and records it.
         """
-        cfg = self.config
-        g_t = self.grad_log_prob_t(s_t, a_t)
-        x_t = np.concatenate([s_t, g_t], axis=1)
-        d_t = np.concatenate([s_t - cfg.gamma * s_tp1, g_t], axis=1)
-        if self.t == 0:
-            z_t = x_t
-            beta = 1.0
-        else:
-            z_t = cfg.gamma * cfg.lam * self.z + x_t
-            beta = cfg.beta
-        # Overflow here is caught by the trainer's healthy() check at this very
-        # step and recorded; numpy's own warning would only be noise.
-        with np.errstate(over="ignore", invalid="ignore"):
-            p_t, vw_t = rls_update(self.p, self.vw, z_t, d_t, np.asarray(r_t, np.float64), beta)
-        w_t = vw_t[:, STATE_DIM:].reshape(self.num_trials, NUM_JOINTS, STATE_DIM)
-        theta = np.clip(self.theta + cfg.alpha * w_t, -cfg.bound, cfg.bound)
-        if active is not None and not active.all():
-            keep = ~active
-            z_t[keep], p_t[keep], vw_t[keep], theta[keep] = (
-                self.z[keep],
-                self.p[keep],
-                self.vw[keep],
-                self.theta[keep],
-            )
-        self.z, self.p, self.vw, self.theta = z_t, p_t, vw_t, theta
+        prob_t = self.prob_t(s_t)
+        s_t, a_t, r_t, s_tp1, active = self._check_transition(s_t, a_t, r_t, s_tp1, active)
+        _nac_batch(
+            self.theta,
+            self.p,
+            self.vw,
+            self.z,
+            s_t,
+            a_t,
+            prob_t,
+            r_t,
+            s_tp1,
+            active,
+            self.t == 0,
+            self.kernel_config,
+        )
+        self._theta_version += 1
         self.t += 1
 
     def healthy(self, limit: float) -> np.ndarray:
@@ -165,3 +270,4 @@ class RLSNAC(policy.LogisticActor):
         self.vw = np.array(state["vw"], dtype=np.float64)
         self.z = np.array(state["z"], dtype=np.float64)
         self.t = int(state["t"])
+        self._theta_version += 1

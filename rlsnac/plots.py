@@ -3,8 +3,8 @@
 Fig. 1 curve: for each trial, the trailing moving average of its per-step
 reward over `smooth` steps (cm/step); the line is the mean over trials, the
 dark band +-1 standard deviation over trials, the light band the 95 %
-confidence interval of the mean (Student t). Matplotlib's Agg backend is used,
-so no display is needed.
+confidence interval of the mean (Student t). Figures are drawn on matplotlib's
+Agg canvas without pyplot, so no display is needed.
 """
 
 from __future__ import annotations
@@ -53,7 +53,9 @@ def curve_stats(rewards: np.ndarray, window: int) -> dict[str, np.ndarray]:
     n = np.isfinite(sm).sum(axis=0)
     mean = np.nanmean(sm, axis=0) if sm.shape[0] else sm
     std = np.nanstd(sm, axis=0, ddof=1) if sm.shape[0] > 1 else np.zeros_like(mean)
-    half = np.array([t95(int(k) - 1) for k in n]) * std / np.sqrt(np.maximum(n, 1))
+    counts, where = np.unique(n, return_inverse=True)  # one t quantile per trial count
+    quantile = np.array([t95(int(k) - 1) for k in counts])[where.reshape(n.shape)]
+    half = quantile * std / np.sqrt(np.maximum(n, 1))
     return {"mean": mean, "std": std, "ci95": half, "n": n}
 
 
@@ -68,12 +70,7 @@ def plot_fig1(
     every: int = 10,
 ) -> None:
     """Draws Fig. 1 from per-learner rewards (trials, steps) and writes a PNG atomically."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=120)
+    fig, ax = new_figure(figsize=(7.0, 4.2), dpi=120)
     for algo, rewards in curves.items():
         st = curve_stats(rewards, smooth)
         steps = np.arange(1, rewards.shape[1] + 1)[::every]
@@ -100,7 +97,6 @@ def plot_fig1(
     )
     fig.tight_layout()
     _save(fig, path)
-    plt.close(fig)
 
 
 def plot_heatmap(
@@ -115,12 +111,7 @@ def plot_heatmap(
     annotations: list[list[str]] | None = None,
 ) -> None:
     """A grid of final velocities, values[i, j] for ys[i], xs[j], annotated in each cell."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(xs), 1.2 + 0.55 * len(ys)), dpi=120)
+    fig, ax = new_figure(figsize=(1.6 + 1.3 * len(xs), 1.2 + 0.55 * len(ys)), dpi=120)
     im = ax.imshow(values, cmap="viridis", aspect="auto", origin="lower")
     ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
     ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
@@ -137,7 +128,17 @@ def plot_heatmap(
     fig.colorbar(im, ax=ax, label="final velocity, cm/step")
     fig.tight_layout()
     _save(fig, path)
-    plt.close(fig)
+
+
+def new_figure(figsize: tuple[float, float], dpi: int):
+    """A figure and its axes on the Agg canvas, without pyplot: no global figure
+    registry to close, no backend selection, and ~0.4 s less import time."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig, fig.add_subplot()
 
 
 def _save(fig, path: str | Path) -> None:

@@ -14,6 +14,7 @@ Shapes: theta (N, 2, 3), s (N, 3), a (N, 2), for N trials at once.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from rlsnac.spec import NUM_JOINTS, STATE_DIM
 
@@ -35,12 +36,69 @@ def sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * x))
 
 
+# Row kernels: one trial's numbers, written as plain loops so that they do not
+# depend on how many trials are batched (and so the compiled kinematic loop in
+# `rlsnac.fused` computes exactly what the step-by-step trainer computes).
+
+
+@njit(cache=True, error_model="numpy")
+def prob_row(theta_k: np.ndarray, s: np.ndarray, p: np.ndarray) -> None:
+    """p[i] = pi(a_i = +1 | s) for theta_k (2, 3), s (3,); written into p (2,)."""
+    for i in range(theta_k.shape[0]):
+        logit = 0.0
+        for j in range(s.shape[0]):
+            logit += theta_k[i, j] * s[j]
+        # The tanh form of the logistic cannot overflow.
+        p[i] = 0.5 * (1.0 + np.tanh(0.5 * logit))
+
+
+@njit(cache=True, error_model="numpy")
+def act_row(theta_k: np.ndarray, s: np.ndarray, u: np.ndarray, a: np.ndarray, p: np.ndarray):
+    """a[i] = +1 if u[i] < pi(a_i = +1 | s) else -1; p gets the probabilities."""
+    prob_row(theta_k, s, p)
+    for i in range(p.shape[0]):
+        a[i] = 1.0 if u[i] < p[i] else -1.0
+
+
+@njit(cache=True, error_model="numpy")
+def grad_row(s: np.ndarray, a: np.ndarray, p: np.ndarray, g: np.ndarray) -> None:
+    """g = grad_theta log pi(a | s), (6,) in (joint, feature) order, from p = prob_row."""
+    m = s.shape[0]
+    for i in range(a.shape[0]):
+        coef = 0.5 * (a[i] + 1.0) - p[i]
+        for j in range(m):
+            g[i * m + j] = coef * s[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _prob_batch(theta, s, p):
+    for k in range(theta.shape[0]):
+        prob_row(theta[k], s[k], p[k])
+
+
+@njit(cache=True, error_model="numpy")
+def _act_batch(theta, s, u, a, p):
+    for k in range(theta.shape[0]):
+        act_row(theta[k], s[k], u[k], a[k], p[k])
+
+
+@njit(cache=True, error_model="numpy")
+def _grad_batch(s, a, p, g):
+    for k in range(s.shape[0]):
+        grad_row(s[k], a[k], p[k], g[k])
+
+
+def _f64(x) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
 def prob_plus(theta: np.ndarray, s: np.ndarray) -> np.ndarray:
     """pi(a_i = +1 | s) for each joint, (N, 2)."""
-    _check(theta, s)
-    # Written as a product and a sum over the last axis (not einsum/matmul) so
-    # that the result for one row does not depend on how many rows there are.
-    return sigmoid((theta * s[:, None, :]).sum(axis=-1))
+    theta, s = _f64(theta), _f64(s)
+    n = _check(theta, s)
+    p = np.empty((n, NUM_JOINTS))
+    _prob_batch(theta, s, p)
+    return p
 
 
 def sample(theta: np.ndarray, s: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -52,10 +110,13 @@ def sample_with_prob(
     theta: np.ndarray, s: np.ndarray, u: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """(actions, pi(a_i = +1 | s)), both (N, 2)."""
-    p = prob_plus(theta, s)
-    if u.shape != p.shape:
-        raise ValueError(f"uniforms have shape {u.shape}; expected {p.shape}")
-    return np.where(u < p, 1.0, -1.0), p
+    theta, s, u = _f64(theta), _f64(s), _f64(u)
+    n = _check(theta, s)
+    if u.shape != (n, NUM_JOINTS):
+        raise ValueError(f"uniforms have shape {u.shape}; expected {(n, NUM_JOINTS)}")
+    a, p = np.empty((n, NUM_JOINTS)), np.empty((n, NUM_JOINTS))
+    _act_batch(theta, s, u, a, p)
+    return a, p
 
 
 def grad_log_prob(
@@ -65,11 +126,14 @@ def grad_log_prob(
 
     `p` = prob_plus(theta, s) if the caller has it already (it saves a recomputation).
     """
+    theta, s, a = _f64(theta), _f64(s), _f64(a)
     n = _check(theta, s)
     if a.shape != (n, NUM_JOINTS):
         raise ValueError(f"actions have shape {a.shape}; expected ({n}, 2)")
-    coef = 0.5 * (a + 1.0) - (prob_plus(theta, s) if p is None else p)  # (N, 2)
-    return (coef[:, :, None] * s[:, None, :]).reshape(n, THETA_DIM)
+    p = prob_plus(theta, s) if p is None else _f64(p)
+    g = np.empty((n, THETA_DIM))
+    _grad_batch(s, a, p, g)
+    return g
 
 
 def log_prob(theta: np.ndarray, s: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -83,19 +147,43 @@ class LogisticActor:
     """The actor both learners share: theta (N, 2, 3) and action sampling.
 
     `act` remembers the probabilities it used, so that the learner's update of the
-    same transition (same theta, same s) does not compute them again.
+    same transition (same theta, same s) does not compute them again. Learners
+    update theta in place and bump `_theta_version`, which invalidates that memory.
     """
 
     theta: np.ndarray
+    _theta_version: int = 0
 
     def act(self, s_t: np.ndarray, u_t: np.ndarray) -> np.ndarray:
         """Actions (N, 2) for states (N, 3), from uniforms (N, 2)."""
         a_t, p_t = sample_with_prob(self.theta, s_t, u_t)
-        self._acted = (s_t, self.theta, p_t)
+        self._acted = (s_t, self._theta_version, p_t)
         return a_t
+
+    def prob_t(self, s_t: np.ndarray) -> np.ndarray:
+        """pi(a_i = +1 | s_t) at the current theta, (N, 2) (from `act` if it was for s_t)."""
+        acted = getattr(self, "_acted", None)
+        if acted is not None and acted[0] is s_t and acted[1] == self._theta_version:
+            return acted[2]
+        return prob_plus(self.theta, s_t)
 
     def grad_log_prob_t(self, s_t: np.ndarray, a_t: np.ndarray) -> np.ndarray:
         """grad log pi(a_t | s_t) at the current theta, (N, 6)."""
-        acted = getattr(self, "_acted", None)
-        p = acted[2] if acted is not None and acted[0] is s_t and acted[1] is self.theta else None
-        return grad_log_prob(self.theta, s_t, a_t, p)
+        return grad_log_prob(self.theta, s_t, a_t, self.prob_t(s_t))
+
+    def _check_transition(self, s_t, a_t, r_t, s_tp1, active) -> tuple[np.ndarray, ...]:
+        """The update's inputs as contiguous float64 (bool for `active`), shapes checked."""
+        n = self.num_trials
+        s_t, a_t, r_t, s_tp1 = _f64(s_t), _f64(a_t), _f64(r_t), _f64(s_tp1)
+        for name, x, shape in (
+            ("s_t", s_t, (n, STATE_DIM)),
+            ("a_t", a_t, (n, NUM_JOINTS)),
+            ("r_t", r_t, (n,)),
+            ("s_tp1", s_tp1, (n, STATE_DIM)),
+        ):
+            if x.shape != shape:
+                raise ValueError(f"{name} has shape {x.shape}; expected {shape}")
+        active = np.ones(n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        if active.shape != (n,):
+            raise ValueError(f"active has shape {active.shape}; expected ({n},)")
+        return s_t, a_t, r_t, s_tp1, active

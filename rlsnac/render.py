@@ -235,18 +235,16 @@ def kinematic_frames(
     Within a step both joints move linearly (the model's own rule), and the body's
     position at each frame is the contact integral up to that fraction of the move.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
 
     from rlsnac.kinematic import KinematicEnv, body_displacement, tip_position
+    from rlsnac.plots import new_figure
 
     env = KinematicEnv(seed, noise=noise)
     ts = env.reset()
     obs = ts.observation["joint_angles"]
     dpi = 100
-    fig, ax = plt.subplots(figsize=(width / dpi, height / dpi), dpi=dpi)
+    fig, ax = new_figure((width / dpi, height / dpi), dpi)
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.12, top=0.86)
 
     def draw(angles: np.ndarray, body_x: float, t: int, a, k: int) -> np.ndarray:
@@ -258,7 +256,7 @@ def kinematic_frames(
         )  # fmt: skip
         tip = tip_position(angles)
         bx = body_x
-        ax.add_patch(plt.Rectangle((bx, 0), spec.BODY_LENGTH_CM, 20.0, color="#4a6fa5"))
+        ax.add_patch(Rectangle((bx, 0), spec.BODY_LENGTH_CM, 20.0, color="#4a6fa5"))
         ax.plot([bx + sx, bx + elbow[0], bx + tip[0]], [sz, elbow[1], max(tip[1], 0.0)],
                 "-o", color="#d08c2f", lw=4, ms=5)  # fmt: skip
         for k in range(-20, 60):  # ground marks every 10 cm: the motion is visible
@@ -276,19 +274,16 @@ def kinematic_frames(
         fig.canvas.draw()
         return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
 
-    try:
-        yield draw(env.angles_deg, env.body_x_cm, 0, None, 0)
-        for t in range(1, steps + 1):
-            a = spec.validate_action(act(obs))
-            start, x_start = env.angles_deg, env.body_x_cm
-            ts = env.step(a)
-            end = env.angles_deg
-            for f in np.arange(1, frames_per_step + 1) / frames_per_step:
-                mid = start + f * (end - start)
-                x = x_start + float(body_displacement(start[None], mid[None])[0])
-                yield draw(mid, x, t, a, (t - 1) * frames_per_step + round(f * frames_per_step))
-            obs = ts.observation["joint_angles"]
-            if on_step is not None:
-                on_step(t, float(ts.reward))
-    finally:
-        plt.close(fig)
+    yield draw(env.angles_deg, env.body_x_cm, 0, None, 0)
+    for t in range(1, steps + 1):
+        a = spec.validate_action(act(obs))
+        start, x_start = env.angles_deg, env.body_x_cm
+        ts = env.step(a)
+        end = env.angles_deg
+        for f in np.arange(1, frames_per_step + 1) / frames_per_step:
+            mid = start + f * (end - start)
+            x = x_start + float(body_displacement(start[None], mid[None])[0])
+            yield draw(mid, x, t, a, (t - 1) * frames_per_step + round(f * frames_per_step))
+        obs = ts.observation["joint_angles"]
+        if on_step is not None:
+            on_step(t, float(ts.reward))

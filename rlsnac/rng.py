@@ -49,12 +49,28 @@ class BlockUniform:
         self._buf = np.empty((len(seeds), 0) + self._shape)
         self._i = 0
 
+    def _refill(self) -> None:
+        self._buf = np.stack([g.random((BLOCK,) + self._shape) for g in self._gens])
+        self._i = 0
+
     def next(self) -> np.ndarray:
         if self._i >= self._buf.shape[1]:
-            self._buf = np.stack([g.random((BLOCK,) + self._shape) for g in self._gens])
-            self._i = 0
+            self._refill()
         out = self._buf[:, self._i]
         self._i += 1
+        return out
+
+    def take(self, m: int) -> np.ndarray:
+        """The next m draws at once, (N, m, *shape): equal to stacking m `next()` calls."""
+        out = np.empty((len(self._gens), m) + self._shape)
+        filled = 0
+        while filled < m:
+            if self._i >= self._buf.shape[1]:
+                self._refill()
+            c = min(m - filled, self._buf.shape[1] - self._i)
+            out[:, filled : filled + c] = self._buf[:, self._i : self._i + c]
+            self._i += c
+            filled += c
         return out
 
     def get_state(self) -> dict:

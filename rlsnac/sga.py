@@ -16,11 +16,60 @@ Shapes: theta (N, 2, 3), trace (N, 6), baseline (N,).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from rlsnac import policy
 from rlsnac.config import SGAConfig
 from rlsnac.nac import rows_within
 from rlsnac.spec import NUM_JOINTS, STATE_DIM
+
+
+@njit(cache=True, error_model="numpy")
+def sga_row(
+    theta: np.ndarray,
+    trace: np.ndarray,
+    baseline: np.ndarray,
+    s_t: np.ndarray,
+    a_t: np.ndarray,
+    prob_t: np.ndarray,
+    r_t: float,
+    gamma_e: float,
+    alpha: float,
+    rho: float,
+    bound: float,
+) -> None:
+    """One SGA step for one trial, in place: theta (2, 3), trace (6,), baseline (1,)."""
+    e_t = np.empty(trace.shape[0])
+    policy.grad_row(s_t, a_t, prob_t, e_t)
+    reinforcement = r_t - baseline[0]
+    step = alpha * reinforcement
+    m = s_t.shape[0]
+    for i in range(theta.shape[0]):
+        for j in range(m):
+            q = i * m + j
+            trace[q] = e_t[q] + gamma_e * trace[q]
+            theta[i, j] = min(max(theta[i, j] + step * trace[q], -bound), bound)
+    baseline[0] += rho * reinforcement
+
+
+@njit(cache=True, error_model="numpy")
+def _sga_batch(theta, trace, baseline, s_t, a_t, prob_t, r_t, active, cfg):
+    gamma_e, alpha, rho, bound = cfg
+    for k in range(theta.shape[0]):
+        if active[k]:
+            sga_row(
+                theta[k],
+                trace[k],
+                baseline[k : k + 1],
+                s_t[k],
+                a_t[k],
+                prob_t[k],
+                r_t[k],
+                gamma_e,
+                alpha,
+                rho,
+                bound,
+            )
 
 
 class SGA(policy.LogisticActor):
@@ -37,6 +86,12 @@ class SGA(policy.LogisticActor):
         self.baseline = np.zeros(n)
         self.t = 0
 
+    @property
+    def kernel_config(self) -> tuple[float, float, float, float]:
+        """(gamma_e, alpha_s, rho, M), the constants of `sga_row`."""
+        c = self.config
+        return (c.trace, c.alpha, c.baseline_rate, c.bound)
+
     def update(
         self,
         s_t: np.ndarray,
@@ -46,29 +101,12 @@ class SGA(policy.LogisticActor):
         active: np.ndarray | None = None,
     ) -> None:
         """One SGA step; `s_tp1` is unused (kept so both learners share one signature)."""
-        del s_tp1
-        cfg = self.config
-        r_t = np.asarray(r_t, dtype=np.float64)
-        if r_t.shape != (self.num_trials,):
-            raise ValueError(f"rewards have shape {r_t.shape}; expected ({self.num_trials},)")
-        e_t = self.grad_log_prob_t(s_t, a_t)
-        trace_t = e_t + cfg.trace * self.trace
-        reinforcement = r_t - self.baseline
-        step = (cfg.alpha * reinforcement)[:, None] * trace_t
-        theta = np.clip(
-            self.theta + step.reshape(self.num_trials, NUM_JOINTS, STATE_DIM),
-            -cfg.bound,
-            cfg.bound,
+        prob_t = self.prob_t(s_t)
+        s_t, a_t, r_t, s_tp1, active = self._check_transition(s_t, a_t, r_t, s_tp1, active)
+        _sga_batch(
+            self.theta, self.trace, self.baseline, s_t, a_t, prob_t, r_t, active, self.kernel_config
         )
-        baseline = self.baseline + cfg.baseline_rate * reinforcement
-        if active is not None and not active.all():
-            keep = ~active
-            trace_t[keep], theta[keep], baseline[keep] = (
-                self.trace[keep],
-                self.theta[keep],
-                self.baseline[keep],
-            )
-        self.trace, self.theta, self.baseline = trace_t, theta, baseline
+        self._theta_version += 1
         self.t += 1
 
     def healthy(self, limit: float) -> np.ndarray:
@@ -93,3 +131,4 @@ class SGA(policy.LogisticActor):
         self.trace = np.array(state["trace"], dtype=np.float64)
         self.baseline = np.array(state["baseline"], dtype=np.float64)
         self.t = int(state["t"])
+        self._theta_version += 1

@@ -48,9 +48,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rlsnac import spec
+from rlsnac import fused, spec
 from rlsnac.config import NACConfig, TrainConfig
-from rlsnac.envs import make_batch
+from rlsnac.envs import KinematicBatch, make_batch
 from rlsnac.io import write_bytes_atomic, write_json_atomic, write_npy_atomic, write_npz_atomic
 from rlsnac.limit import known_limit
 from rlsnac.nac import RLSNAC
@@ -124,6 +124,7 @@ class _Job:
     checkpoint: str | None
     checkpoint_every: int
     resume: bool
+    compiled: bool = True
 
 
 # Per-process plumbing for units run in a pool: a shared progress counter per
@@ -245,43 +246,74 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
         elif _progress is not None:
             _progress[unit_index] = t
 
-    interrupted = False
+    def stop_trials(broken: dict[int, int]) -> None:
+        for k, step in broken.items():
+            events.append(
+                {
+                    "trial": ids[k],
+                    "step": step,
+                    "what": "learner",
+                    "message": (
+                        f"learner state of trial {ids[k]} became non-finite or exceeded "
+                        f"{config.max_abs_state:g} in magnitude at step {step}; trial stopped"
+                    ),
+                }
+            )
+
+    compiled = job.compiled and isinstance(sim, KinematicBatch)
     s_t = spec.features(sim.observe())
-    for t in range(t0, steps):
+
+    def advance(t_a: int, t_b: int) -> None:
+        """Steps t_a <= t < t_b of this unit; rewards, events and `active` are updated."""
+        nonlocal s_t, active
+        if compiled:
+            stop_trials(
+                fused.advance(
+                    learner,
+                    sim.sim,
+                    uniforms,
+                    t_a,
+                    t_b,
+                    config.max_abs_state,
+                    active,
+                    rewards[:, t_a:t_b],
+                )
+            )
+            return
+        for t in range(t_a, t_b):
+            a_t = learner.act(s_t, uniforms.next())
+            r_t = sim.step(a_t, t)
+            s_tp1 = spec.features(sim.observe())
+            for ev in sim.events:
+                events.append({**ev, "trial": ids[ev["trial"]]})
+            sim.events.clear()
+            active &= sim.alive
+            learner.update(s_t, a_t, np.where(active, r_t, 0.0), s_tp1, active=active)
+            broken = active & ~learner.healthy(config.max_abs_state)
+            stop_trials({int(k): t for k in np.flatnonzero(broken)})
+            rewards[:, t] = np.where(active, r_t, np.nan)
+            active &= ~broken
+            sim.alive &= active
+            s_t = s_tp1
+
+    # Steps run in chunks that end at every multiple of _POLL and of checkpoint_every,
+    # so the stop flag and the checkpoints are seen at the same steps on either path.
+    every = job.checkpoint_every if job.checkpoint else 0
+    interrupted = False
+    t = t0
+    while t < steps:
         if t % _POLL == 0:
             report(t)
             if stop is not None and stop.is_set() and t > t0:
                 interrupted = True
                 break
-        if job.checkpoint and job.checkpoint_every and t > t0 and t % job.checkpoint_every == 0:
+        if every and t > t0 and t % every == 0:
             _save_unit(job.checkpoint, state_at(t))
-        a_t = learner.act(s_t, uniforms.next())
-        r_t = sim.step(a_t, t)
-        s_tp1 = spec.features(sim.observe())
-        for ev in sim.events:
-            events.append({**ev, "trial": ids[ev["trial"]]})
-        sim.events.clear()
-        active &= sim.alive
-        learner.update(s_t, a_t, np.where(active, r_t, 0.0), s_tp1, active=active)
-        broken = active & ~learner.healthy(config.max_abs_state)
-        for k in np.flatnonzero(broken):
-            events.append(
-                {
-                    "trial": ids[k],
-                    "step": t,
-                    "what": "learner",
-                    "message": (
-                        f"learner state of trial {ids[k]} became non-finite or exceeded "
-                        f"{config.max_abs_state:g} in magnitude at step {t}; trial stopped"
-                    ),
-                }
-            )
-        rewards[:, t] = np.where(active, r_t, np.nan)
-        active &= ~broken
-        sim.alive &= active
-        s_t = s_tp1
-    else:
-        t = steps
+        t_next = min(steps, (t // _POLL + 1) * _POLL)
+        if every:
+            t_next = min(t_next, (t // every + 1) * every)
+        advance(t, t_next)
+        t = t_next
     report(t)
     if job.checkpoint:
         _save_unit(job.checkpoint, state_at(t))
@@ -309,6 +341,7 @@ def train(
     run_dir: str | Path | None = None,
     checkpoint_every: int = 0,
     resume: bool = False,
+    compiled: bool = True,
 ) -> TrainResult:
     """Runs the experiment `config` and returns its rewards and final state.
 
@@ -318,6 +351,8 @@ def train(
       run_dir: where checkpoints go (`<run_dir>/checkpoints/`); None = no checkpoints.
       checkpoint_every: steps between checkpoints (0 = only at the end or on a stop).
       resume: continue each unit from its checkpoint in `run_dir`, if there is one.
+      compiled: run kinematic units through the compiled loop of `rlsnac.fused`
+        (False: the step-by-step loop MuJoCo units use; same rewards bit for bit).
 
     Raises:
       Interrupted: on SIGINT, after every unit wrote a checkpoint (needs `run_dir`
@@ -336,7 +371,7 @@ def train(
             stale.unlink(missing_ok=True)
     workers = min(workers, len(units))
     jobs = [
-        _Job(config, ids, _checkpoint_path(run_dir, i), int(checkpoint_every), resume)
+        _Job(config, ids, _checkpoint_path(run_dir, i), int(checkpoint_every), resume, compiled)
         for i, ids in enumerate(units)
     ]
     bar = None

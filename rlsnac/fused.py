@@ -1,0 +1,228 @@
+"""The kinematic trainer's inner loop, compiled: many steps of one unit in one call.
+
+Why: with numpy on (N, .) arrays one lock-step of the kinematic simulator and a
+learner is some 70 calls of 1-2 us each, so 20,000 steps of 10 trials took
+about 4 s whatever the arithmetic cost (profiled with cProfile; the floating
+point work itself is a few hundred ns per trial-step). Here, for each trial
+of the unit and each step t0 <= t < t1:
+
+    s_t   = [x(angles), 1]                          (spec.normalize_angles)
+    a_t   ~ pi_theta(. | s_t)                       (policy.act_row, uniforms u_pol)
+    eps_t = 4 deg (2 u_env - 1)  (0 without noise)  (KinematicCrawler.draw_eps)
+    angles, r_t = move_row, displacement_row        (the kinematic motor and contact)
+    learner row update                              (nac.nac_row / sga.sga_row)
+    stop the trial if its learner state is not finite or exceeds `limit`
+
+These are the very row kernels the step-by-step trainer calls through the
+learner classes and `KinematicCrawler.step`, with the same arithmetic in the
+same order, so both paths give identical rewards bit for bit (tested). Trials
+are independent, so looping trial-outer and step-inner changes nothing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from rlsnac.kinematic import Geometry, KinematicCrawler, displacement_row, move_row
+from rlsnac.nac import RLSNAC, nac_row, row_within
+from rlsnac.policy import act_row
+from rlsnac.rng import BlockUniform
+from rlsnac.sga import SGA, sga_row
+
+
+@njit(cache=True, error_model="numpy")
+def _features(g: Geometry, angles: np.ndarray, s: np.ndarray) -> None:
+    s[0] = 2.0 * (angles[0] - g.lo1) / (g.hi1 - g.lo1) - 1.0
+    s[1] = 2.0 * (angles[1] - g.lo2) / (g.hi2 - g.lo2) - 1.0
+    s[2] = 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def _sim_row(g: Geometry, noise: bool, angles: np.ndarray, a: np.ndarray, u: np.ndarray):
+    """One kinematic step of one trial, in place on angles (2,); returns the reward."""
+    e1 = g.noise_deg * (2.0 * u[0] - 1.0) if noise else 0.0
+    e2 = g.noise_deg * (2.0 * u[1] - 1.0) if noise else 0.0
+    n1, n2 = move_row(g, angles[0], angles[1], a[0], a[1], e1, e2)
+    r = displacement_row(g, angles[0], angles[1], n1, n2)
+    angles[0], angles[1] = n1, n2
+    return r
+
+
+@njit(cache=True, error_model="numpy")
+def _nac_chunk(
+    g,
+    noise,
+    t0,
+    angles,
+    body_x,
+    u_env,
+    u_pol,
+    theta,
+    p,
+    vw,
+    z,
+    cfg,
+    limit,
+    active,
+    rewards,
+    broken_at,
+):
+    gamma, lam, beta, alpha, bound = cfg
+    s_t, s_tp1, a_t, prob_t = np.empty(3), np.empty(3), np.empty(2), np.empty(2)
+    for k in range(angles.shape[0]):
+        if not active[k]:
+            continue
+        _features(g, angles[k], s_t)
+        for j in range(u_env.shape[1]):
+            act_row(theta[k], s_t, u_pol[k, j], a_t, prob_t)
+            r_t = _sim_row(g, noise, angles[k], a_t, u_env[k, j])
+            body_x[k] += r_t
+            _features(g, angles[k], s_tp1)
+            nac_row(
+                theta[k],
+                p[k],
+                vw[k],
+                z[k],
+                s_t,
+                a_t,
+                prob_t,
+                r_t,
+                s_tp1,
+                t0 + j == 0,
+                gamma,
+                lam,
+                beta,
+                alpha,
+                bound,
+            )
+            rewards[k, j] = r_t
+            if not (row_within(p[k], limit) and row_within(vw[k], limit)):
+                active[k] = False
+                broken_at[k] = t0 + j
+                break
+            s_t[:] = s_tp1
+
+
+@njit(cache=True, error_model="numpy")
+def _sga_chunk(
+    g,
+    noise,
+    t0,
+    angles,
+    body_x,
+    u_env,
+    u_pol,
+    theta,
+    trace,
+    baseline,
+    cfg,
+    limit,
+    active,
+    rewards,
+    broken_at,
+):
+    gamma_e, alpha, rho, bound = cfg
+    s_t, a_t, prob_t = np.empty(3), np.empty(2), np.empty(2)
+    for k in range(angles.shape[0]):
+        if not active[k]:
+            continue
+        _features(g, angles[k], s_t)
+        for j in range(u_env.shape[1]):
+            act_row(theta[k], s_t, u_pol[k, j], a_t, prob_t)
+            r_t = _sim_row(g, noise, angles[k], a_t, u_env[k, j])
+            body_x[k] += r_t
+            sga_row(
+                theta[k],
+                trace[k],
+                baseline[k : k + 1],
+                s_t,
+                a_t,
+                prob_t,
+                r_t,
+                gamma_e,
+                alpha,
+                rho,
+                bound,
+            )
+            rewards[k, j] = r_t
+            if not (row_within(theta[k], limit) and row_within(baseline[k : k + 1], limit)):
+                active[k] = False
+                broken_at[k] = t0 + j
+                break
+            _features(g, angles[k], s_t)
+
+
+def advance(
+    learner: RLSNAC | SGA,
+    sim: KinematicCrawler,
+    uniforms: BlockUniform,
+    t0: int,
+    t1: int,
+    limit: float,
+    active: np.ndarray,
+    rewards: np.ndarray,
+) -> dict[int, int]:
+    """Runs steps t0 <= t < t1 of one kinematic unit in place.
+
+    `rewards` (N, t1 - t0) receives the rewards (NaN for trials not active);
+    `active` (N,) bool is cleared for trials whose learner state broke. Returns
+    {trial index: step} for those trials. The simulator's and the policy's
+    uniform streams advance by t1 - t0 draws for every trial, as step by step.
+    """
+    m = t1 - t0
+    if m <= 0:
+        return {}
+    if rewards.shape != (sim.num_trials, m) or active.shape != (sim.num_trials,):
+        raise ValueError(f"rewards {rewards.shape} / active {active.shape} do not fit the unit")
+    if learner.t != t0:
+        raise ValueError(f"learner is at step {learner.t}, not {t0}")
+    u_env = np.ascontiguousarray(sim.take_uniforms(m))
+    u_pol = np.ascontiguousarray(uniforms.take(m))
+    rewards[:] = np.nan
+    broken_at = np.full(sim.num_trials, -1, dtype=np.int64)
+    angles = np.ascontiguousarray(sim.angles_deg, dtype=np.float64)
+    body_x = np.ascontiguousarray(sim.body_x_cm, dtype=np.float64)
+    if isinstance(learner, RLSNAC):
+        _nac_chunk(
+            sim.geometry,
+            sim.noise,
+            t0,
+            angles,
+            body_x,
+            u_env,
+            u_pol,
+            learner.theta,
+            learner.p,
+            learner.vw,
+            learner.z,
+            learner.kernel_config,
+            float(limit),
+            active,
+            rewards,
+            broken_at,
+        )
+    elif isinstance(learner, SGA):
+        _sga_chunk(
+            sim.geometry,
+            sim.noise,
+            t0,
+            angles,
+            body_x,
+            u_env,
+            u_pol,
+            learner.theta,
+            learner.trace,
+            learner.baseline,
+            learner.kernel_config,
+            float(limit),
+            active,
+            rewards,
+            broken_at,
+        )
+    else:
+        raise ValueError(f"no compiled loop for learner {type(learner).__name__}")
+    sim.angles_deg, sim.body_x_cm = angles, body_x
+    learner.t = t1
+    learner._theta_version += 1
+    return {int(k): int(broken_at[k]) for k in np.flatnonzero(broken_at >= 0)}
