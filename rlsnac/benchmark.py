@@ -10,6 +10,7 @@ Targets (issue "Fast and measured", on the project's 2-core machine):
 
 from __future__ import annotations
 
+import importlib.metadata
 import os
 import platform
 import statistics
@@ -36,6 +37,7 @@ def machine() -> dict:
         "cores": os.cpu_count(),
         "python": platform.python_version(),
         "numpy": np.__version__,
+        "numba": importlib.metadata.version("numba"),
     }
 
 
@@ -52,42 +54,40 @@ def _actions(n: int, seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).choice([-1.0, 1.0], size=(n, 2))
 
 
-def mujoco_env_rate(steps: int) -> float:
-    """Control steps/s through the dm_env `step` (random actions)."""
-    from rlsnac.crawler import load
+def mujoco_env_vs_raw(steps: int, seed: int = 0) -> tuple[float, float]:
+    """(env, raw) control steps/s, measured in alternation on one physics.
 
-    env = load(0)
-    env.reset()
-    acts = _actions(steps)
-    t0 = time.perf_counter()
-    for a in acts:
-        env.step(a)
-    return steps / (time.perf_counter() - t0)
-
-
-def mujoco_raw_rate(steps: int) -> float:
-    """Control steps/s of a bare mj_step loop: same model, phases, substeps and ctrl values."""
+    Each control step is timed twice in a row: once through the dm_env `step`,
+    once as the bare `mj_step` calls of a control step (same model, same phases
+    and substeps, the ctrl schedule of the same action prepared untimed). This
+    VM's speed drifts by tens of percent within a second; timing the two side by
+    side, step by step, cancels that out of the ratio (separate runs of each did
+    not: their ratio ranged 0.70-1.0 over one minute).
+    """
     import mujoco
 
     from rlsnac.crawler import load
 
-    env = load(0)
+    env = load(seed)
     env.reset()
     task, physics = env.task, env.physics
     m, d = physics.model.ptr, physics.data.ptr
-    # The ctrl schedule the env would use for these actions, computed beforehand so the
-    # loop below is nothing but C calls.
-    schedule = []
-    for a in _actions(steps):
-        task.before_step(a, physics)
-        schedule.append(task.phase_ctrls.copy())
     counts = task.phase_steps
-    t0 = time.perf_counter()
-    for ctrls in schedule:
+    clock = time.perf_counter_ns
+    t_env = t_raw = 0
+    for a in _actions(steps, seed):
+        t0 = clock()
+        env.step(a)
+        t1 = clock()
+        task.before_step(a, physics)  # the same action's ctrl schedule (untimed)
+        ctrls = task.phase_ctrls
+        t2 = clock()
         for ctrl, n in zip(ctrls, counts, strict=True):
             d.ctrl[:] = ctrl
             mujoco.mj_step(m, d, n)
-    return steps / (time.perf_counter() - t0)
+        t_raw += clock() - t2
+        t_env += t1 - t0
+    return steps / t_env * 1e9, steps / t_raw * 1e9
 
 
 def learner_update_time(algo: str, steps: int = 5000, trials: int = 1) -> float:
@@ -148,6 +148,21 @@ def fig1_wall_time(sim: str, trials: int = 10, steps: int = 20_000) -> float:
         return time.perf_counter() - t0
 
 
+def fig1_cli_time(sim: str, steps: int) -> float:
+    """Seconds of `python scripts/reproduce_fig1.py --sim SIM --steps N` in a fresh process."""
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "reproduce_fig1.py"
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, str(script), "--sim", sim, "--steps", str(steps), "--out", tmp]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        return time.perf_counter() - t0
+
+
 def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
     """All measurements; `quick` shortens them (for tests), `full` times real Fig. 1 runs."""
     cores = os.cpu_count() or 1
@@ -162,17 +177,13 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
         single = {"median": value, "min": None, "max": None, "n": 0}
         row(name, single, unit, target, f"{note} ({verdict})" if note else verdict)
 
-    # env and raw loop measured in alternation, and the ratio taken per pair: this VM's
-    # speed drifts by tens of percent over a minute, which separate medians would mix in.
     env_steps = 100 if quick else 2000
-    pairs = []
-    for _ in range(repeats):
-        pairs.append((mujoco_env_rate(env_steps), mujoco_raw_rate(env_steps)))
+    pairs = [mujoco_env_vs_raw(env_steps, seed) for seed in range(repeats)]
     env_rate = row("mujoco env.step", _stats([e for e, _ in pairs]), "steps/s")
     row("mujoco raw mj_step loop", _stats([r for _, r in pairs]), "steps/s")
     ratio = _stats([e / r for e, r in pairs])
     row(
-        "env / raw rate (per pair)", ratio, "ratio", ">= 0.95",
+        "env / raw rate (interleaved)", ratio, "ratio", ">= 0.95",
         "PASS" if ratio["median"] >= 0.95 else "MISS",
     )  # fmt: skip
     # Training batches the learners of a worker's trials (Fig. 1: 10 trials on `cores`
@@ -224,25 +235,34 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
         for n in (1, 10, 100)
     }
     total = 2 * 10 * 20_000
-    # The kinematic Fig. 1 runs its two learners side by side (one process each).
-    kin_rate = kin[10] * min(2, cores)
-    for sim, rate, target in (("kinematic", kin_rate, 2.0), ("mujoco", rates[cores], 120.0)):
+    # The kinematic Fig. 1 runs its two learners one after the other in one process.
+    for sim, rate, target in (("kinematic", kin[10], 2.0), ("mujoco", rates[cores], 120.0)):
         if full:
-            t = fig1_wall_time(sim)
-            derived(f"Fig. 1 full ({sim})", t, "s", f"<= {target:g} s", t <= target, "timed")
+            t = _repeat(lambda s=sim: fig1_wall_time(s), repeats if sim == "kinematic" else 1)
+            row(f"Fig. 1 full ({sim}), reproduce_fig1()", t, "s", f"<= {target:g} s",
+                "timed: " + ("PASS" if t["median"] <= target else "MISS"))  # fmt: skip
         else:
             est = total / rate
             derived(
                 f"Fig. 1 full ({sim}), estimated", est, "s", f"<= {target:g} s", est <= target,
                 "from the rate above; --full times it",
             )  # fmt: skip
+    if not quick:
+        # What a user waits for at the shell: the script in a fresh process, and the same
+        # script for 1 step, i.e. its fixed cost (interpreter, numpy, numba's first use,
+        # matplotlib), which no training speed-up can remove.
+        for steps in (20_000, 1):
+            t = _repeat(lambda n=steps: fig1_cli_time("kinematic", n), repeats)
+            label = "Fig. 1 kinematic, CLI" + (" (fixed cost: 1 step)" if steps == 1 else "")
+            row(label, t, "s", "", "python scripts/reproduce_fig1.py, fresh process")
     return out
 
 
 def format_table(result: dict) -> str:
     m = result["machine"]
     lines = [
-        f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}",
+        f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}, "
+        f"numba {m.get('numba', '?')}",
         f"{'measurement':38s} {'median':>12s} {'min':>10s} {'max':>10s}  {'unit':14s} "
         "target / note",
     ]
