@@ -1,4 +1,4 @@
-"""Kinematic crawler: the paper's robot as a geometric model (fast, numpy).
+"""Kinematic crawler: the paper's robot as a geometric model (fast: compiled row kernels).
 
 Conventions (shared with the MuJoCo model; see `rlsnac.spec`):
 
@@ -23,6 +23,11 @@ Conventions (shared with the MuJoCo model; see `rlsnac.spec`):
 * Reward = forward displacement of the body during the step, in centimetres.
 * Observation x_i = 2 (j_i - lo_i) / (hi_i - lo_i) - 1; episodes start at
   mid-range (x = 0).
+
+The motor and the contact integral are per-trial kernels (`move_row`,
+`displacement_row`) compiled with numba: plain loops over one trial's numbers,
+so a trial's result does not depend on how many are batched, and the compiled
+training loop (`rlsnac.fused`) calls the very same code.
 
 `KinematicCrawler` steps N independent trials at once ((N, .) arrays);
 `KinematicEnv` is the single-trial `dm_env.Environment` with the same

@@ -31,6 +31,10 @@ g_t is evaluated with theta_t, the parameters that chose a_t. The regressors
 of earlier steps are not recomputed after theta changes (the paper does not).
 
 Shapes: N trials at once; theta (N, 2, 3), P (N, 9, 9), vw and z (N, 9).
+
+The maths is written once, for one trial, in `rls_row` (5, 6) and `nac_row`
+(the whole step), compiled with numba; `RLSNAC.update` runs them over the
+batch, and the compiled kinematic loop (`rlsnac.fused`) calls them directly.
 """
 
 from __future__ import annotations

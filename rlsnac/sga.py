@@ -10,7 +10,8 @@ The same logistic policy as RLS-NAC (see `rlsnac.policy`). Per step:
 b_t is a running average of the rewards *before* r_t, so the reinforcement
 r_t - b_t does not include the reward it judges.
 
-Shapes: theta (N, 2, 3), trace (N, 6), baseline (N,).
+Shapes: theta (N, 2, 3), trace (N, 6), baseline (N,). The step is written once,
+for one trial, in `sga_row` (compiled with numba), as in `rlsnac.nac`.
 """
 
 from __future__ import annotations
