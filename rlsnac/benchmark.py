@@ -209,7 +209,9 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
     mj_steps = 100 if quick else (20_000 if full else 2000)
     mj_trials = 2 if quick else 10
     pairs = []
-    for _ in range(1 if full else repeats):
+    # --full: two pairs of 20,000-step runs (~4 min): one pair is at the mercy of this VM's
+    # drift over two minutes (a single pair read 1.81x once, 1.99x another time).
+    for _ in range(2 if full else repeats):
         one = train_rate("mujoco", mj_trials, mj_steps, 1)
         pairs.append((one, train_rate("mujoco", mj_trials, mj_steps, cores)))
     row(f"mujoco training, 1 worker ({mj_trials}x{mj_steps})", _stats([a for a, _ in pairs]),
