@@ -84,6 +84,8 @@ class TrainResult:
     events: list[dict]
     wall_time_s: float
     workers: int = 1
+    trial_steps_run: int | None = None
+    """Trial-steps computed by this call (fewer than trials x steps after a resume)."""
 
 
 def make_learner(config: TrainConfig, num_trials: int | None = None) -> RLSNAC | SGA:
@@ -320,6 +322,7 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
     return {
         "trial_ids": list(ids),
         "t": t,
+        "t_start": t0,
         "interrupted": interrupted,
         "rewards": rewards,
         "theta": learner.theta.copy(),
@@ -406,6 +409,7 @@ def train(
         events=events,
         wall_time_s=time.perf_counter() - start,
         workers=workers,
+        trial_steps_run=sum((o["t"] - o["t_start"]) * len(o["trial_ids"]) for o in outs),
     )
 
 
@@ -485,7 +489,13 @@ def summarize(result: TrainResult) -> dict:
         "events": result.events,
         "wall_time_s": result.wall_time_s,
         "workers": result.workers,
-        "steps_per_s": result.config.trials * result.config.steps / max(result.wall_time_s, 1e-9),
+        # This call's own work over its own time: a resumed run counts only what it ran.
+        "steps_per_s": (
+            result.config.trials * result.config.steps
+            if result.trial_steps_run is None
+            else result.trial_steps_run
+        )
+        / max(result.wall_time_s, 1e-9),
         "units": {"final_velocity": "cm per control step"},
     }
     if result.events:

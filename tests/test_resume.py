@@ -1,6 +1,8 @@
 """Never lose a run: SIGKILL + resume and SIGINT + resume give bit-identical rewards."""
 
+import json
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -46,9 +48,13 @@ def _start(args):
     )
 
 
+# The compiled kinematic loop runs ~700k trial-steps/s: the kinematic case must be long
+# enough (~1 s) that the signal, sent once the first checkpoint exists, lands mid-run.
+# lambda = 0.9: with the paper's 0.5, P winds up and overflows after ~35k-60k steps.
 CASES = {
     "kinematic": [
-        "--sim", "kinematic", "--trials", "4", "--steps", "6000", "--checkpoint-every", "500",
+        "--sim", "kinematic", "--trials", "8", "--steps", "100000", "--checkpoint-every", "10000",
+        "--lam", "0.9",
     ],
     "mujoco": [
         "--sim", "mujoco", "--trials", "2", "--steps", "600", "--workers", "2",
@@ -86,7 +92,7 @@ def test_sigkill_then_resume_is_bit_identical(sim, tmp_path):
 
 
 def test_sigint_checkpoints_and_resumes(tmp_path):
-    args = [*CASES["kinematic"], "--quiet", "--seed", "4", "--steps", "40000"]
+    args = [*CASES["kinematic"], "--quiet", "--seed", "4"]
     ref, run = tmp_path / "ref", tmp_path / "int"
     assert train_main([*args, "--out", str(ref)]) == 0
     proc = _start([*args, "--out", str(run)])
@@ -97,8 +103,14 @@ def test_sigint_checkpoints_and_resumes(tmp_path):
     assert "Traceback" not in err
     assert f"--resume {run}" in err and "interrupted at step" in err
     assert not (run / "summary.json").exists()
+    done = pickle.loads((run / "checkpoints" / "unit-000.pkl").read_bytes())["t"]
+    assert 0 < done < 100_000
     assert train_main(["--resume", str(run), "--quiet"]) == 0
     assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
+    # The resumed call's speed counts only the steps it ran itself.
+    summary = json.loads((run / "summary.json").read_text())
+    ran = 8 * (100_000 - done)
+    assert summary["steps_per_s"] == pytest.approx(ran / summary["wall_time_s"], rel=1e-9)
 
 
 def test_resume_refuses_experiment_flags_and_completed_run(tmp_path, capsys):
