@@ -39,14 +39,16 @@ def _features(g: Geometry, angles: np.ndarray, s: np.ndarray) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def _sim_row(g: Geometry, noise: bool, angles: np.ndarray, a: np.ndarray, u: np.ndarray):
-    """One kinematic step of one trial, in place on angles (2,); returns the reward."""
-    e1 = g.noise_deg * (2.0 * u[0] - 1.0) if noise else 0.0
-    e2 = g.noise_deg * (2.0 * u[1] - 1.0) if noise else 0.0
-    n1, n2 = move_row(g, angles[0], angles[1], a[0], a[1], e1, e2)
-    r = displacement_row(g, angles[0], angles[1], n1, n2)
+def _act_and_move(g: Geometry, noise: bool, theta_k, angles, s_t, u_pol, u_env, a_t, prob_t):
+    """a_t ~ pi(. | s_t) into a_t (prob_t gets the probabilities), then one kinematic step
+    of one trial, in place on angles (2,); returns the reward r_t."""
+    act_row(theta_k, s_t, u_pol, a_t, prob_t)
+    e1 = g.noise_deg * (2.0 * u_env[0] - 1.0) if noise else 0.0
+    e2 = g.noise_deg * (2.0 * u_env[1] - 1.0) if noise else 0.0
+    n1, n2 = move_row(g, angles[0], angles[1], a_t[0], a_t[1], e1, e2)
+    r_t = displacement_row(g, angles[0], angles[1], n1, n2)
     angles[0], angles[1] = n1, n2
-    return r
+    return r_t
 
 
 @njit(cache=True, error_model="numpy")
@@ -75,9 +77,11 @@ def _nac_chunk(
             continue
         _features(g, angles[k], s_t)
         for j in range(u_env.shape[1]):
-            act_row(theta[k], s_t, u_pol[k, j], a_t, prob_t)
-            r_t = _sim_row(g, noise, angles[k], a_t, u_env[k, j])
+            r_t = _act_and_move(
+                g, noise, theta[k], angles[k], s_t, u_pol[k, j], u_env[k, j], a_t, prob_t
+            )
             body_x[k] += r_t
+            rewards[k, j] = r_t
             _features(g, angles[k], s_tp1)
             nac_row(
                 theta[k],
@@ -96,7 +100,6 @@ def _nac_chunk(
                 alpha,
                 bound,
             )
-            rewards[k, j] = r_t
             if not (row_within(p[k], limit) and row_within(vw[k], limit)):
                 active[k] = False
                 broken_at[k] = t0 + j
@@ -129,9 +132,11 @@ def _sga_chunk(
             continue
         _features(g, angles[k], s_t)
         for j in range(u_env.shape[1]):
-            act_row(theta[k], s_t, u_pol[k, j], a_t, prob_t)
-            r_t = _sim_row(g, noise, angles[k], a_t, u_env[k, j])
+            r_t = _act_and_move(
+                g, noise, theta[k], angles[k], s_t, u_pol[k, j], u_env[k, j], a_t, prob_t
+            )
             body_x[k] += r_t
+            rewards[k, j] = r_t
             sga_row(
                 theta[k],
                 trace[k],
@@ -145,7 +150,6 @@ def _sga_chunk(
                 rho,
                 bound,
             )
-            rewards[k, j] = r_t
             if not (row_within(theta[k], limit) and row_within(baseline[k : k + 1], limit)):
                 active[k] = False
                 broken_at[k] = t0 + j
