@@ -227,6 +227,5 @@ def advance(
     else:
         raise ValueError(f"no compiled loop for learner {type(learner).__name__}")
     sim.angles_deg, sim.body_x_cm = angles, body_x
-    learner.t = t1
-    learner._theta_version += 1
+    learner.stepped(t1)
     return {int(k): int(broken_at[k]) for k in np.flatnonzero(broken_at >= 0)}

@@ -186,13 +186,19 @@ def row_within(x: np.ndarray, limit: float) -> bool:
     return True
 
 
+@njit(cache=True, error_model="numpy")
+def _rows_within_batch(x: np.ndarray, limit: float, ok: np.ndarray) -> None:
+    for k in range(x.shape[0]):
+        ok[k] &= row_within(x[k], limit)
+
+
 def rows_within(limit: float, *arrays: np.ndarray) -> np.ndarray:
-    """(N,) bool: row n of every array is finite and bounded by `limit` in magnitude."""
-    ok = None
+    """(N,) bool: row n of every array is finite and bounded by `limit` in magnitude
+    (the same `row_within` test the compiled kinematic loop applies)."""
+    ok = np.ones(np.shape(arrays[0])[0], dtype=bool)
     for x in arrays:
-        # NaN compares False and inf exceeds any finite limit: one test covers both.
-        row = (np.abs(x) <= limit).reshape(x.shape[0], -1).all(axis=1)
-        ok = row if ok is None else ok & row
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        _rows_within_batch(x.reshape(x.shape[0], -1), float(limit), ok)
     return ok
 
 
@@ -247,8 +253,7 @@ class RLSNAC(policy.LogisticActor):
             self.t == 0,
             self.kernel_config,
         )
-        self._theta_version += 1
-        self.t += 1
+        self.stepped(self.t + 1)
 
     def healthy(self, limit: float) -> np.ndarray:
         """(N,) bool: the trial's learner state is finite and <= limit in size.
@@ -273,5 +278,4 @@ class RLSNAC(policy.LogisticActor):
         self.p = np.array(state["p"], dtype=np.float64)
         self.vw = np.array(state["vw"], dtype=np.float64)
         self.z = np.array(state["z"], dtype=np.float64)
-        self.t = int(state["t"])
-        self._theta_version += 1
+        self.stepped(int(state["t"]))

@@ -148,7 +148,7 @@ class LogisticActor:
 
     `act` remembers the probabilities it used, so that the learner's update of the
     same transition (same theta, same s) does not compute them again. Learners
-    update theta in place and bump `_theta_version`, which invalidates that memory.
+    update theta in place and call `stepped`, which invalidates that memory.
     """
 
     theta: np.ndarray
@@ -166,6 +166,11 @@ class LogisticActor:
         if acted is not None and acted[0] is s_t and acted[1] == self._theta_version:
             return acted[2]
         return prob_plus(self.theta, s_t)
+
+    def stepped(self, t: int) -> None:
+        """Records an in-place update of the state, now at step t (forgets `act`'s memory)."""
+        self.t = t
+        self._theta_version += 1
 
     def grad_log_prob_t(self, s_t: np.ndarray, a_t: np.ndarray) -> np.ndarray:
         """grad log pi(a_t | s_t) at the current theta, (N, 6)."""

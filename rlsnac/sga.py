@@ -107,8 +107,7 @@ class SGA(policy.LogisticActor):
         _sga_batch(
             self.theta, self.trace, self.baseline, s_t, a_t, prob_t, r_t, active, self.kernel_config
         )
-        self._theta_version += 1
-        self.t += 1
+        self.stepped(self.t + 1)
 
     def healthy(self, limit: float) -> np.ndarray:
         """(N,) bool: the trial's learner state is finite and <= limit in size.
@@ -131,5 +130,4 @@ class SGA(policy.LogisticActor):
         self.theta = np.array(state["theta"], dtype=np.float64)
         self.trace = np.array(state["trace"], dtype=np.float64)
         self.baseline = np.array(state["baseline"], dtype=np.float64)
-        self.t = int(state["t"])
-        self._theta_version += 1
+        self.stepped(int(state["t"]))
