@@ -96,7 +96,7 @@ class TrainConfig:
     """One training run: `trials` independent learners on `sim`, `steps` steps each."""
 
     sim: str = "kinematic"
-    """Simulator: "kinematic" (numpy geometric model) or "mujoco" (models/crawler.xml)."""
+    """Simulator: "kinematic" (compiled geometric model) or "mujoco" (models/crawler.xml)."""
     algo: str = "nac"
     """Learner: "nac" (RLS-NAC) or "sga" (stochastic gradient ascent)."""
     trials: int = 10

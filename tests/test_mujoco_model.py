@@ -503,3 +503,16 @@ def test_bad_model_file_raises_value_error_naming_the_path(tmp_path, kind):
     message = str(info.value)
     assert path in message
     assert "\n" not in message
+
+
+def test_packaged_model_is_the_repository_model():
+    """A wheel carries rlsnac/models/crawler.xml (a symlink in git, package data in
+    pyproject), so a non-editable install finds the very model the repository holds."""
+    import tomllib
+
+    root = Path(__file__).resolve().parents[1]
+    repo_model = (root / "models" / "crawler.xml").read_bytes()
+    assert (root / "rlsnac" / "models" / "crawler.xml").read_bytes() == repo_model
+    assert crawler.MODEL_PATH.read_bytes() == repo_model
+    data = tomllib.loads((root / "pyproject.toml").read_text())
+    assert "models/*.xml" in data["tool"]["setuptools"]["package-data"]["rlsnac"]
