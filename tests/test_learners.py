@@ -165,3 +165,27 @@ def test_inactive_rows_are_frozen():
     np.testing.assert_array_equal(learner.theta[1], frozen["theta"][1])
     np.testing.assert_array_equal(learner.p[1], frozen["p"][1])
     assert not np.array_equal(learner.theta[0], frozen["theta"][0])
+
+
+def test_rls_update_is_sherman_morrison_of_the_direct_update():
+    """rls_update (eqs. 5, 6) on a batch: P_t = (beta M + z d^T)^-1 and
+    [v;w]_t = P_t (beta b + z r) when P_{t-1} = M^-1 and [v;w]_{t-1} = M^-1 b."""
+    from rlsnac.nac import rls_update
+
+    rng = np.random.default_rng(5)
+    n, k, beta = 4, CRITIC_DIM, 0.97
+    m = rng.normal(size=(n, k, k)) + 5 * np.eye(k)
+    b = rng.normal(size=(n, k))
+    z, d, r = rng.normal(size=(n, k)), rng.normal(size=(n, k)), rng.normal(size=n)
+    p_tm1 = np.linalg.inv(m)
+    vw_tm1 = np.linalg.solve(m, b[..., None])[..., 0]
+    p_t, vw_t = rls_update(p_tm1, vw_tm1, z, d, r, beta)
+    m_t = beta * m + z[:, :, None] * d[:, None, :]
+    np.testing.assert_allclose(p_t, np.linalg.inv(m_t), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        vw_t, np.linalg.solve(m_t, (beta * b + z * r[:, None])[..., None])[..., 0], rtol=1e-9
+    )
+    # Inputs are left alone (it returns new arrays), and bad shapes are refused.
+    np.testing.assert_array_equal(p_tm1, np.linalg.inv(m))
+    with pytest.raises(ValueError, match="do not agree"):
+        rls_update(p_tm1[:, :3], vw_tm1, z, d, r, beta)
