@@ -20,6 +20,7 @@ from collections.abc import Callable
 import numpy as np
 
 from rlsnac.config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.spec import STEP_DEG
 
 
 def machine() -> dict:
@@ -88,6 +89,38 @@ def mujoco_env_vs_raw(steps: int, seed: int = 0) -> tuple[float, float]:
         t_raw += clock() - t2
         t_env += t1 - t0
     return steps / t_env * 1e9, steps / t_raw * 1e9
+
+
+def mujoco_rollout_rate(trials: int, steps: int, nthread: int, seed: int = 0) -> float:
+    """Trial-steps/s of the alternative to worker processes: all trials in lock-step,
+    each control step one `mujoco.rollout` call over `nthread` threads (physics only:
+    random actions, no learner, no warning checks, so an upper bound for that design)."""
+    import mujoco
+    from mujoco import rollout
+
+    from rlsnac.crawler import load
+
+    env = load(seed)
+    env.reset()
+    m, task = env.physics.model.ptr, env.task
+    ramp, hold = task.phase_steps
+    kind = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    x0 = np.empty(mujoco.mj_stateSize(m, kind))
+    mujoco.mj_getState(m, env.physics.data.ptr, x0, kind)
+    states = np.tile(x0, (trials, 1))
+    datas = [mujoco.MjData(m) for _ in range(nthread)]
+    ctrl = np.zeros((trials, ramp + hold, m.nu))
+    out = np.empty((trials, ramp + hold, x0.size))
+    sens = np.empty((trials, ramp + hold, m.nsensordata))
+    rate = np.deg2rad(STEP_DEG) / (ramp * m.opt.timestep)
+    acts = np.random.default_rng(seed).choice([-1.0, 1.0], size=(steps, trials, 2))
+    t0 = time.perf_counter()
+    for a in acts:
+        ctrl[:, :ramp, :] = (a * rate)[:, None, :]
+        rollout.rollout([m] * trials, datas, states, ctrl, nstep=ramp + hold, state=out,
+                        sensordata=sens, persistent_pool=True)  # fmt: skip
+        states[:] = out[:, -1]
+    return trials * steps / (time.perf_counter() - t0)
 
 
 def learner_update_time(algo: str, steps: int = 5000, trials: int = 1) -> float:
@@ -218,6 +251,12 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
         "trial-steps/s")  # fmt: skip
     rates = {cores: row(f"mujoco training, {cores} workers", _stats([b for _, b in pairs]),
                         "trial-steps/s")}  # fmt: skip
+    # The issue's alternative to processes, measured rather than assumed.
+    roll_steps = 50 if quick else 1000
+    for nthread in sorted({1, cores}):
+        row(f"mujoco.rollout lock-step, {nthread} thread(s)",
+            _repeat(lambda k=nthread: mujoco_rollout_rate(mj_trials, roll_steps, k), repeats),
+            "trial-steps/s", "", "physics only: an upper bound for that design")  # fmt: skip
     speedup = _stats([b / a for a, b in pairs])
     row(
         f"speed-up with {cores} workers (per pair)", speedup, "x", ">= 1.8",

@@ -12,6 +12,12 @@ def test_benchmark_quick_prints_table_and_json(tmp_path, capsys):
     assert text.startswith("machine: ") and "env / raw rate" in text
     rows = json.loads(out.read_text())["rows"]
     names = [r["name"] for r in rows]
-    for needle in ("mujoco env.step", "speed-up", "render 320x240", "kinematic + RLS-NAC, N=100"):
+    for needle in (
+        "mujoco env.step",
+        "speed-up",
+        "render 320x240",
+        "kinematic + RLS-NAC, N=100",
+        "mujoco.rollout lock-step",
+    ):
         assert any(needle in n for n in names), needle
     assert all(r["median"] > 0 for r in rows)
