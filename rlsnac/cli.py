@@ -250,6 +250,12 @@ def train_main(argv: list[str] | None = None) -> int:
         )
         return 130
     summary = write_run(result, out)
+    if summary.get("kernels_compiled"):
+        print(
+            f"note: numba compiled {summary['kernels_compiled']} kernels for this machine in "
+            f"{summary['kernel_warmup_s']:.1f} s (once: later runs load them from its cache)",
+            file=sys.stderr,
+        )
     mean, std = summary["final_velocity_mean"], summary["final_velocity_std"]
     vel = "n/a" if mean is None else f"{mean:.3f}" + ("" if std is None else f" ± {std:.3f}")
     frac = summary.get("final_velocity_fraction_of_limit")

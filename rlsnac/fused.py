@@ -21,6 +21,8 @@ are independent, so looping trial-outer and step-inner changes nothing.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numba import njit
 
@@ -229,3 +231,49 @@ def advance(
     sim.angles_deg, sim.body_x_cm = angles, body_x
     learner.stepped(t1)
     return {int(k): int(broken_at[k]) for k in np.flatnonzero(broken_at >= 0)}
+
+
+def _dispatchers() -> list:
+    """Every compiled kernel of the package (for the cache statistics)."""
+    from numba.core.registry import CPUDispatcher
+
+    from rlsnac import fused, kinematic, nac, policy, sga
+
+    return [
+        obj
+        for mod in (policy, nac, sga, kinematic, fused)
+        for obj in vars(mod).values()
+        if isinstance(obj, CPUDispatcher)
+    ]
+
+
+def warm_up(sim: str, algo: str, learner_config) -> dict:
+    """Compiles, or loads from numba's on-disk cache, every kernel a (sim, algo) run calls,
+    with the argument types the run will use; returns {"seconds", "compiled"}.
+
+    The trainer calls this before it starts its clock, so a run's speed does not include
+    the one-time compile of a new machine (or the ~0.5 s cache load of each process),
+    and MuJoCo workers, spawned afterwards, find the kernels in the cache instead of
+    compiling them twice at once. "compiled" counts the kernels that missed the cache.
+    """
+    t0 = time.perf_counter()
+    misses = sum(len(d.stats.cache_misses) for d in _dispatchers())
+    cls = RLSNAC if algo == "nac" else SGA
+    # Two trials, and the rewards as a column slice of a (trials, steps) array, as in a
+    # run: numba compiles by layout, and a one-row slice would be C-contiguous.
+    n = 2
+    seeds = [np.random.SeedSequence(0, spawn_key=(k,)) for k in range(n)]
+    learner = cls(learner_config, n)
+    uniforms = BlockUniform(seeds, (2,))
+    if sim == "kinematic":
+        rewards = np.full((n, 4), np.nan)
+        advance(learner, KinematicCrawler(seeds), uniforms, 0, 1, 1e100, np.ones(n, bool),
+                rewards[:, 0:1])  # fmt: skip
+    else:
+        s = np.tile([0.0, 0.0, 1.0], (n, 1))
+        a = learner.act(s, uniforms.next())
+        learner.update(s, a, np.where(np.ones(n, bool), np.zeros(n), 0.0), s,
+                       active=np.ones(n, bool))  # fmt: skip
+        learner.healthy(1e100)
+    compiled = sum(len(d.stats.cache_misses) for d in _dispatchers()) - misses
+    return {"seconds": time.perf_counter() - t0, "compiled": compiled}

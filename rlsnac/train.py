@@ -86,6 +86,8 @@ class TrainResult:
     workers: int = 1
     trial_steps_run: int | None = None
     """Trial-steps computed by this call (fewer than trials x steps after a resume)."""
+    jit: dict | None = None
+    """`fused.warm_up`'s {"seconds", "compiled"}: kernel compile/load time, not in wall_time_s."""
 
 
 def make_learner(config: TrainConfig, num_trials: int | None = None) -> RLSNAC | SGA:
@@ -377,6 +379,8 @@ def train(
         _Job(config, ids, _checkpoint_path(run_dir, i), int(checkpoint_every), resume, compiled)
         for i, ids in enumerate(units)
     ]
+    # Compile or load the kernels before the clock starts (see `fused.warm_up`).
+    jit = fused.warm_up(config.sim, config.algo, config.learner)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -410,6 +414,7 @@ def train(
         wall_time_s=time.perf_counter() - start,
         workers=workers,
         trial_steps_run=sum((o["t"] - o["t_start"]) * len(o["trial_ids"]) for o in outs),
+        jit=jit,
     )
 
 
@@ -498,6 +503,9 @@ def summarize(result: TrainResult) -> dict:
         / max(result.wall_time_s, 1e-9),
         "units": {"final_velocity": "cm per control step"},
     }
+    if result.jit is not None:
+        summary["kernel_warmup_s"] = result.jit["seconds"]
+        summary["kernels_compiled"] = result.jit["compiled"]
     if result.events:
         summary["note"] = (
             "rewards.npy holds NaN for a stopped trial from the step after its event on; "

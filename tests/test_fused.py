@@ -81,3 +81,25 @@ def test_kernel_geometry_is_the_spec():
     assert (GEOMETRY.step_deg, GEOMETRY.noise_deg) == (spec.STEP_DEG, spec.NOISE_DEG)
     sim = KinematicCrawler([np.random.SeedSequence(0)], substeps=64)
     assert sim.geometry.substeps == 64 and sim.geometry._replace(substeps=32) == GEOMETRY
+
+
+@pytest.mark.parametrize("sim", ["kinematic", "mujoco"])
+@pytest.mark.parametrize("algo", ["nac", "sga"])
+def test_warm_up_compiles_what_a_run_calls(sim, algo):
+    """After `warm_up`, a run compiles nothing more: the argument types (layouts
+    included) are the run's, so compile time stays out of the run's timing."""
+    from rlsnac import fused
+
+    cfg = TrainConfig(sim=sim, algo=algo, trials=3, steps=70, learner=CASES[algo].learner)
+    jit = fused.warm_up(sim, algo, cfg.learner)
+    assert jit["seconds"] >= 0 and jit["compiled"] >= 0
+
+    def misses():
+        return sum(len(d.stats.cache_misses) for d in fused._dispatchers())
+
+    assert len(fused._dispatchers()) >= 15  # the count covers the package's kernels
+    before = misses()
+    res = train(cfg, workers=1)
+    assert misses() == before
+    assert res.jit is not None and res.jit["compiled"] == 0
+    assert np.isfinite(res.rewards).all()
