@@ -123,6 +123,23 @@ def mujoco_rollout_rate(trials: int, steps: int, nthread: int, seed: int = 0) ->
     return trials * steps / (time.perf_counter() - t0)
 
 
+def _raw_loop_rate(steps: int) -> float:
+    return mujoco_env_vs_raw(steps)[1]
+
+
+def machine_scaling(procs: int, steps: int) -> float:
+    """Aggregate rate of `procs` processes each running the bare mj_step loop, over the
+    rate of one: what this machine's cores give at this moment, whatever our code does."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(procs) as pool:
+        single = [pool.apply(_raw_loop_rate, (steps,))]  # one process busy, the rest idle
+        many = sum(pool.map(_raw_loop_rate, [steps] * procs, chunksize=1))
+        single.append(pool.apply(_raw_loop_rate, (steps,)))  # 1, N, 1: drift averages out
+    return many / statistics.fmean(single)
+
+
 def learner_update_time(algo: str, steps: int = 5000, trials: int = 1) -> float:
     """Seconds per trial-step of act + update + health check, `trials` learners batched."""
     from rlsnac.train import make_learner
@@ -241,12 +258,15 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
     # ~1.5 s a run): --full uses Fig. 1's 20,000 steps, where start-up is ~2 %.
     mj_steps = 100 if quick else (20_000 if full else 2000)
     mj_trials = 2 if quick else 10
-    pairs = []
-    # --full: two pairs of 20,000-step runs (~4 min): one pair is at the mercy of this VM's
-    # drift over two minutes (a single pair read 1.81x once, 1.99x another time).
+    pairs, ceilings = [], []
+    # --full: two pairs of 20,000-step runs (~4 min). Each pair is followed by the machine's
+    # own scaling, the same bare mj_step loop in 1 and in `cores` processes: on this VM it
+    # moves between ~1.7x and 2.0x from one minute to the next, so the speed-up is only
+    # readable next to it.
     for _ in range(2 if full else repeats):
         one = train_rate("mujoco", mj_trials, mj_steps, 1)
         pairs.append((one, train_rate("mujoco", mj_trials, mj_steps, cores)))
+        ceilings.append(machine_scaling(cores, 100 if quick else 3000))
     row(f"mujoco training, 1 worker ({mj_trials}x{mj_steps})", _stats([a for a, _ in pairs]),
         "trial-steps/s")  # fmt: skip
     rates = {cores: row(f"mujoco training, {cores} workers", _stats([b for _, b in pairs]),
@@ -262,6 +282,10 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
         f"speed-up with {cores} workers (per pair)", speedup, "x", ">= 1.8",
         ("PASS" if speedup["median"] >= 1.8 else "MISS") + ", start-up included",
     )  # fmt: skip
+    row(f"machine: bare mj_step loop, {cores} procs / 1", _stats(ceilings), "x", "",
+        "the ceiling for the speed-up, measured after each pair")  # fmt: skip
+    efficiency = [(b / a) / c for (a, b), c in zip(pairs, ceilings, strict=True)]
+    row("speed-up / machine scaling (per pair)", _stats(efficiency), "ratio")
     frames = 10 if quick else 40
     for w, h in ((320, 240), (640, 480)):
         rate = _repeat(lambda w=w, h=h: render_rate(w, h, frames), repeats)

@@ -2,9 +2,10 @@
 
 Why: with numpy on (N, .) arrays one lock-step of the kinematic simulator and a
 learner is some 70 calls of 1-2 us each, so 20,000 steps of 10 trials took
-about 4 s whatever the arithmetic cost (profiled with cProfile; the floating
-point work itself is a few hundred ns per trial-step). Here, for each trial
-of the unit and each step t0 <= t < t1:
+about 4 s, almost all of it interpreter overhead (profiled with cProfile).
+Compiled, a trial-step of RLS-NAC costs about 1.2 us and of SGA 0.8 us
+(10 x 20,000 steps in 0.24 s / 0.16 s). Here, for each trial of the unit and
+each step t0 <= t < t1:
 
     s_t   = [x(angles), 1]                          (spec.normalize_angles)
     a_t   ~ pi_theta(. | s_t)                       (policy.act_row, uniforms u_pol)
