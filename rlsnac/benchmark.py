@@ -124,6 +124,8 @@ def mujoco_rollout_rate(trials: int, steps: int, nthread: int, seed: int = 0) ->
 
 
 def _raw_loop_rate(steps: int) -> float:
+    # The raw half of the side-by-side measurement: its process is busy throughout
+    # (env steps in between), so N of them load N cores as N bare loops would.
     return mujoco_env_vs_raw(steps)[1]
 
 

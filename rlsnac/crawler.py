@@ -85,11 +85,9 @@ except Exception as _err:  # AttributeError/ImportError/OSError from PyOpenGL or
 #: holds a symlink to it (rlsnac/models/crawler.xml), which a wheel turns into a copy,
 #: so a non-editable install finds the model too. Where symlinks are not checked out
 #: (Windows), the repository's file is used directly.
-_PACKAGED_MODEL = Path(__file__).resolve().parent / "models" / "crawler.xml"
-_REPO_MODEL = Path(__file__).resolve().parents[1] / "models" / "crawler.xml"
-MODEL_PATH = _PACKAGED_MODEL.resolve() if _PACKAGED_MODEL.is_symlink() else _PACKAGED_MODEL
-if not (MODEL_PATH.is_file() and MODEL_PATH.stat().st_size > 100) and _REPO_MODEL.is_file():
-    MODEL_PATH = _REPO_MODEL
+MODEL_PATH = (Path(__file__).parent / "models" / "crawler.xml").resolve()
+if not (MODEL_PATH.is_file() and MODEL_PATH.stat().st_size > 100):  # the link as a text file
+    MODEL_PATH = Path(__file__).resolve().parents[1] / "models" / "crawler.xml"
 
 #: Seconds over which a control step moves the joint targets, then holds them.
 RAMP_TIME = 0.3
