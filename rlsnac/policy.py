@@ -172,10 +172,6 @@ class LogisticActor:
         self.t = t
         self._theta_version += 1
 
-    def grad_log_prob_t(self, s_t: np.ndarray, a_t: np.ndarray) -> np.ndarray:
-        """grad log pi(a_t | s_t) at the current theta, (N, 6)."""
-        return grad_log_prob(self.theta, s_t, a_t, self.prob_t(s_t))
-
     def _check_transition(self, s_t, a_t, r_t, s_tp1, active) -> tuple[np.ndarray, ...]:
         """The update's inputs as contiguous float64 (bool for `active`), shapes checked."""
         n = self.num_trials
