@@ -537,7 +537,7 @@ def versions() -> dict:
     import importlib.metadata as md
 
     out = {"python": platform.python_version()}
-    for pkg in ("numpy", "mujoco", "dm-control", "dm-env"):
+    for pkg in ("numpy", "numba", "mujoco", "dm-control", "dm-env"):
         try:
             out[pkg] = md.version(pkg)
         except md.PackageNotFoundError:
