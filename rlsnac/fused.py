@@ -184,8 +184,8 @@ def advance(
         raise ValueError(f"rewards {rewards.shape} / active {active.shape} do not fit the unit")
     if learner.t != t0:
         raise ValueError(f"learner is at step {learner.t}, not {t0}")
-    u_env = np.ascontiguousarray(sim.take_uniforms(m))
-    u_pol = np.ascontiguousarray(uniforms.take(m))
+    u_env = sim.take_uniforms(m)  # fresh C-contiguous arrays
+    u_pol = uniforms.take(m)
     rewards[:] = np.nan
     broken_at = np.full(sim.num_trials, -1, dtype=np.int64)
     angles = np.ascontiguousarray(sim.angles_deg, dtype=np.float64)

@@ -172,7 +172,7 @@ def rls_update(
         raise ValueError(f"rewards have shape {np.shape(r_t)}; expected ({n},)")
     p_t = np.array(p_tm1, dtype=np.float64)
     vw_t = np.array(vw_tm1, dtype=np.float64)
-    f64 = policy._f64
+    f64 = policy.as_f64
     _rls_batch(p_t, vw_t, f64(z_t), f64(d_t), f64(r_t), float(beta))
     return p_t, vw_t
 
@@ -262,6 +262,7 @@ class RLSNAC(policy.LogisticActor):
         |z| <= 1 / (1 - gamma lambda)), and theta = clip(theta + alpha w) is non-finite
         only if w is.
         """
+        # The compiled kinematic loop (`rlsnac.fused._nac_chunk`) checks the same two.
         return rows_within(limit, self.p, self.vw)
 
     def get_state(self) -> dict[str, np.ndarray]:

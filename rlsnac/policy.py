@@ -88,13 +88,14 @@ def _grad_batch(s, a, p, g):
         grad_row(s[k], a[k], p[k], g[k])
 
 
-def _f64(x) -> np.ndarray:
+def as_f64(x) -> np.ndarray:
+    """x as a C-contiguous float64 array, the layout the kernels are compiled for."""
     return np.ascontiguousarray(x, dtype=np.float64)
 
 
 def prob_plus(theta: np.ndarray, s: np.ndarray) -> np.ndarray:
     """pi(a_i = +1 | s) for each joint, (N, 2)."""
-    theta, s = _f64(theta), _f64(s)
+    theta, s = as_f64(theta), as_f64(s)
     n = _check(theta, s)
     p = np.empty((n, NUM_JOINTS))
     _prob_batch(theta, s, p)
@@ -110,7 +111,7 @@ def sample_with_prob(
     theta: np.ndarray, s: np.ndarray, u: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """(actions, pi(a_i = +1 | s)), both (N, 2)."""
-    theta, s, u = _f64(theta), _f64(s), _f64(u)
+    theta, s, u = as_f64(theta), as_f64(s), as_f64(u)
     n = _check(theta, s)
     if u.shape != (n, NUM_JOINTS):
         raise ValueError(f"uniforms have shape {u.shape}; expected {(n, NUM_JOINTS)}")
@@ -126,11 +127,11 @@ def grad_log_prob(
 
     `p` = prob_plus(theta, s) if the caller has it already (it saves a recomputation).
     """
-    theta, s, a = _f64(theta), _f64(s), _f64(a)
+    theta, s, a = as_f64(theta), as_f64(s), as_f64(a)
     n = _check(theta, s)
     if a.shape != (n, NUM_JOINTS):
         raise ValueError(f"actions have shape {a.shape}; expected ({n}, 2)")
-    p = prob_plus(theta, s) if p is None else _f64(p)
+    p = prob_plus(theta, s) if p is None else as_f64(p)
     g = np.empty((n, THETA_DIM))
     _grad_batch(s, a, p, g)
     return g
@@ -175,7 +176,7 @@ class LogisticActor:
     def _check_transition(self, s_t, a_t, r_t, s_tp1, active) -> tuple[np.ndarray, ...]:
         """The update's inputs as contiguous float64 (bool for `active`), shapes checked."""
         n = self.num_trials
-        s_t, a_t, r_t, s_tp1 = _f64(s_t), _f64(a_t), _f64(r_t), _f64(s_tp1)
+        s_t, a_t, r_t, s_tp1 = as_f64(s_t), as_f64(a_t), as_f64(r_t), as_f64(s_tp1)
         for name, x, shape in (
             ("s_t", s_t, (n, STATE_DIM)),
             ("a_t", a_t, (n, NUM_JOINTS)),

@@ -116,6 +116,7 @@ class SGA(policy.LogisticActor):
         (|e_t| <= |s| <= sqrt(3), so |D| <= sqrt(3) / (1 - gamma_e)), and a non-finite
         reward or baseline reaches theta in the same step.
         """
+        # The compiled kinematic loop (`rlsnac.fused._sga_chunk`) checks the same two.
         return rows_within(limit, self.theta, self.baseline)
 
     def get_state(self) -> dict[str, np.ndarray]:
