@@ -1829,9 +1829,7 @@ def limits_entry(result: dict) -> dict:
 
 def _parser():
     # The project's one-line, exit-2 argparse and its integer checks (rlsnac.cli).
-    from rlsnac.cli import _nonneg_int as nonneg_int
-    from rlsnac.cli import _Parser as Parser
-    from rlsnac.cli import _positive_int as positive_int
+    from rlsnac.cli._args import Parser, nonneg_int, positive_int
 
     p = Parser(
         prog="limit.py",
@@ -1973,7 +1971,7 @@ def main(argv: list[str] | None = None) -> int:
     """`scripts/limit.py`; returns the exit status."""
     import sys
 
-    from rlsnac.cli import UsageError
+    from rlsnac.errors import UsageError
     from rlsnac.io import write_json_atomic
 
     parser = _parser()

@@ -3,7 +3,7 @@
 
 import sys
 
-from rlsnac.limit import main
+from rlsnac.cli import limit_main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(limit_main())

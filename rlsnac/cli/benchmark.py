@@ -1,0 +1,30 @@
+"""`scripts/benchmark.py`: the speed table."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from rlsnac.cli._args import Parser, UsageError, positive_int
+
+
+def benchmark_main(argv: list[str] | None = None) -> int:
+    """`scripts/benchmark.py`: the speed table (and --json)."""
+    from rlsnac.benchmark import format_table, run
+    from rlsnac.io import write_json_atomic
+
+    p = Parser(prog="benchmark.py", description="Speed of the simulators, learners and renderer.")
+    p.add_argument("--quick", action="store_true", help="short measurements (a smoke test)")
+    p.add_argument("--full", action="store_true", help="also time full Fig. 1 reproductions")
+    p.add_argument("--repeats", type=positive_int, default=3, help="repeats per figure (3)")
+    p.add_argument("--json", type=Path, help="also write the results here")
+    try:
+        args = p.parse_args(argv)
+    except UsageError as err:
+        print(f"{p.prog}: error: {err}", file=sys.stderr)
+        return 2
+    result = run(quick=args.quick, full=args.full, repeats=args.repeats)
+    print(format_table(result))
+    if args.json is not None:
+        write_json_atomic(args.json, result)
+    return 0

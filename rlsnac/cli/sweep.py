@@ -1,0 +1,75 @@
+"""`scripts/sweep.py`: final velocity over a grid of learner parameters."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rlsnac.cli._args import Parser, UsageError, finite_float, nonneg_int, positive_int
+from rlsnac.config import ALGOS, SIMS, NACConfig, learner_config
+
+
+def _grid_item(text: str) -> tuple[str, list[float]]:
+    name, sep, values = text.partition("=")
+    if not sep or not name or not values:
+        raise argparse.ArgumentTypeError(f"{text!r} is not NAME=V1,V2,...")
+    return name, [finite_float(v) for v in values.split(",")]
+
+
+def sweep_main(argv: list[str] | None = None) -> int:
+    """`scripts/sweep.py`: RLS-NAC sensitivity to lambda and alpha, or any learner grid."""
+    from rlsnac.experiments import ALPHAS, LAMBDAS, grid_sweep, sensitivity
+
+    p = Parser(
+        prog="sweep.py",
+        description="Final velocity over a grid: RLS-NAC lambda x alpha by default, or --grid.",
+    )
+    p.add_argument("--sim", choices=SIMS, default="kinematic", help="simulator (kinematic)")
+    p.add_argument("--algo", choices=ALGOS, default="nac", help="learner (nac)")
+    p.add_argument("--trials", type=positive_int, default=10, help="trials per grid point (10)")
+    p.add_argument("--steps", type=positive_int, default=20_000, help="steps per trial (20000)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="root seed (0)")
+    p.add_argument("--lams", type=finite_float, nargs="+", default=LAMBDAS, help="lambda values")
+    p.add_argument("--alphas", type=finite_float, nargs="+", default=ALPHAS, help="alpha values")
+    p.add_argument(
+        "--grid",
+        type=_grid_item,
+        nargs="+",
+        metavar="NAME=V1,V2",
+        help="a grid over learner fields instead, e.g. alpha=0.01,0.02 trace=0.9,0.95",
+    )
+    p.add_argument("--workers", type=positive_int, help="processes (default: all cores)")
+    p.add_argument("--out", type=Path, default=Path("renders"), help="output folder (renders/)")
+    p.add_argument("--name", help="file stem (default: sweep_<algo>_<sim>[_<params>])")
+    try:
+        args = p.parse_args(argv)
+        if args.name is not None and (not args.name or "/" in args.name):
+            raise UsageError(f"--name {args.name!r} must be a plain file stem")
+        if args.grid:
+            grid = dict(args.grid)
+            for name, values in grid.items():
+                for v in values:
+                    learner_config(args.algo, **{name: v})
+        else:
+            if args.algo != "nac":
+                raise UsageError("the default lambda x alpha grid is for --algo nac; use --grid")
+            for lam in args.lams:
+                NACConfig(lam=lam)
+            for alpha in args.alphas:
+                NACConfig(alpha=alpha)
+    except (UsageError, ValueError) as err:
+        print(f"{p.prog}: error: {err}", file=sys.stderr)
+        return 2
+    common = dict(sim=args.sim, trials=args.trials, steps=args.steps, seed=args.seed)
+    if args.grid:
+        stem = args.out / (args.name or f"sweep_{args.algo}_{args.sim}_" + "_".join(grid))
+        rows = grid_sweep(stem, algo=args.algo, grid=grid, workers=args.workers, **common)
+    else:
+        stem = args.out / (args.name or f"sweep_nac_{args.sim}")
+        rows = sensitivity(
+            stem, lambdas=args.lams, alphas=args.alphas, workers=args.workers, **common
+        )
+    print(Path(f"{stem}.md").read_text(), end="")
+    print(f"({len(rows)} grid points) wrote {stem}.{{md,csv,json}}")
+    return 0
