@@ -7,7 +7,7 @@ import os
 # (Mesa llvmpipe); a backend the user chose is kept.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from rlsnac.envs import make_env  # noqa: E402
+from rlsnac.registry import make_env  # noqa: E402
 
 __all__ = ["make_env"]
 __version__ = "0.1.0"

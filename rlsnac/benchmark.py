@@ -19,7 +19,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from rlsnac.config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.config import TrainConfig
+from rlsnac.registry import LEARNERS
 from rlsnac.spec import STEP_DEG
 
 
@@ -161,7 +162,7 @@ def learner_update_time(algo: str, steps: int = 5000, trials: int = 1) -> float:
 
 
 def _learner(algo: str):
-    return NACConfig() if algo == "nac" else SGAConfig()
+    return LEARNERS[algo].config()
 
 
 def train_rate(sim: str, trials: int, steps: int, workers: int, algo: str = "nac") -> float:
@@ -241,7 +242,7 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
     # Training batches the learners of a worker's trials (Fig. 1: 10 trials on `cores`
     # workers); the target applies to that. One trial alone is shown for reference.
     per_unit = -(-10 // cores)
-    for algo in ("nac", "sga"):
+    for algo in LEARNERS:
         for n in sorted({1, per_unit}):
             upd = _repeat(
                 lambda a=algo, n=n: learner_update_time(a, 500 if quick else 5000, n), repeats

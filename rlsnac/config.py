@@ -1,94 +1,26 @@
-"""Configuration: one frozen dataclass per learner, and one for a training run.
+"""The run config (`TrainConfig`), and each learner's config re-exported.
 
-Every field is validated at construction; a bad value raises `ValueError`
-with a one-line message naming the field, the value and what is allowed.
+Every field is validated at construction; a bad value raises
+`rlsnac.errors.UsageError` (a ValueError) with a one-line message naming the
+field, the value and what is allowed. Each learner's frozen dataclass lives
+in its own module (`rlsnac.nac.NACConfig`, `rlsnac.sga.SGAConfig`) and is
+found through `rlsnac.registry.LEARNERS`.
+
+Layer: with the registry, above the simulators and learners.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 
-SIMS = ("kinematic", "mujoco")
-ALGOS = ("nac", "sga")
+from rlsnac import validate
+from rlsnac.errors import UsageError
+from rlsnac.nac import NACConfig
+from rlsnac.registry import LEARNERS, SIMULATORS, learner_config, learner_entry, simulator_entry
+from rlsnac.sga import SGAConfig
 
-
-def _finite(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{name}={value!r} is not a number")
-    if not math.isfinite(value):
-        raise ValueError(f"{name}={value!r} is not finite; expected a finite number")
-    return float(value)
-
-
-def _check_range(name: str, value: float, lo: float, hi: float, lo_open: bool, hi_open: bool):
-    value = _finite(name, value)
-    ok_lo = value > lo if lo_open else value >= lo
-    ok_hi = value < hi if hi_open else value <= hi
-    if not (ok_lo and ok_hi):
-        interval = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-        raise ValueError(f"{name}={value!r} is outside {interval}")
-
-
-def _positive(name: str, value: float) -> None:
-    _check_range(name, value, 0.0, math.inf, True, True)
-
-
-def _positive_int(name: str, value: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name}={value!r} is not a positive integer")
-
-
-@dataclass(frozen=True)
-class NACConfig:
-    """RLS-based natural actor-critic; defaults are the paper's (Section 3)."""
-
-    alpha: float = 3e-4
-    """Actor learning rate: theta <- theta + alpha w  (eq. 3). Must be > 0."""
-    beta: float = 0.99
-    """RLS forgetting factor, in (0, 1]; 1 = no forgetting."""
-    gamma: float = 0.99
-    """Discount rate, in (0, 1)."""
-    lam: float = 0.5
-    """Eligibility trace decay lambda, in [0, 1]."""
-    delta: float = 10.0
-    """M_0 = delta I + z_0 d_0^T initialisation constant, > 0."""
-    bound: float = 100.0
-    """Bound M on the magnitude of each actor parameter, > 0."""
-
-    def __post_init__(self):
-        _positive("alpha", self.alpha)
-        _check_range("beta", self.beta, 0.0, 1.0, True, False)
-        _check_range("gamma", self.gamma, 0.0, 1.0, True, True)
-        _check_range("lam", self.lam, 0.0, 1.0, False, False)
-        _positive("delta", self.delta)
-        _positive("bound", self.bound)
-
-
-@dataclass(frozen=True)
-class SGAConfig:
-    """Kimura's stochastic gradient ascent with an eligibility trace and a
-    reinforcement baseline. Defaults chosen by the sweep in README.md
-    ("Choosing SGA's defaults")."""
-
-    alpha: float = 0.02
-    """Learning rate alpha_s: theta <- theta + alpha_s (r_t - b_t) D_t. Must be > 0."""
-    trace: float = 0.95
-    """Eligibility-trace discount gamma_e in D_t = e_t + gamma_e D_{t-1}, in [0, 1)."""
-    baseline_rate: float = 0.003
-    """Step size rho of the baseline b_t <- b_{t-1} + rho (r_t - b_{t-1}), in (0, 1]."""
-    bound: float = 100.0
-    """Bound M on the magnitude of each actor parameter, > 0 (as for RLS-NAC)."""
-
-    def __post_init__(self):
-        _positive("alpha", self.alpha)
-        _check_range("trace", self.trace, 0.0, 1.0, False, True)
-        _check_range("baseline_rate", self.baseline_rate, 0.0, 1.0, True, False)
-        _positive("bound", self.bound)
-
-
-LearnerConfig = NACConfig | SGAConfig
+__all__ = ["NACConfig", "SGAConfig", "TrainConfig", "learner_config", "LEARNERS", "SIMULATORS"]
 
 
 @dataclass(frozen=True)
@@ -96,9 +28,9 @@ class TrainConfig:
     """One training run: `trials` independent learners on `sim`, `steps` steps each."""
 
     sim: str = "kinematic"
-    """Simulator: "kinematic" (compiled geometric model) or "mujoco" (models/crawler.xml)."""
+    """Simulator, a name in `rlsnac.registry.SIMULATORS` ("kinematic", "mujoco")."""
     algo: str = "nac"
-    """Learner: "nac" (RLS-NAC) or "sga" (stochastic gradient ascent)."""
+    """Learner, a name in `rlsnac.registry.LEARNERS` ("nac" = RLS-NAC, "sga")."""
     trials: int = 10
     """Independent trials (the paper averages 10)."""
     steps: int = 20_000
@@ -113,23 +45,19 @@ class TrainConfig:
     """Numerical guard: a trial whose learner state (theta, critic, P or trace) has an
     entry larger than this in magnitude, or a non-finite one, stops at that step and
     the event is recorded. With the paper's parameters |P| stays below ~1e6."""
-    learner: LearnerConfig = field(default_factory=NACConfig)
-    """The learner's hyperparameters; its type must match `algo`."""
+    learner: object = field(default_factory=NACConfig)
+    """The learner's hyperparameters: an instance of LEARNERS[algo].config."""
 
     def __post_init__(self):
-        if self.sim not in SIMS:
-            raise ValueError(f"sim={self.sim!r} is not one of {', '.join(SIMS)}")
-        if self.algo not in ALGOS:
-            raise ValueError(f"algo={self.algo!r} is not one of {', '.join(ALGOS)}")
-        _positive_int("trials", self.trials)
-        _positive_int("steps", self.steps)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed={self.seed!r} is not a non-negative integer")
-        _positive_int("window", self.window)
-        _positive("max_abs_state", self.max_abs_state)
-        expected = NACConfig if self.algo == "nac" else SGAConfig
+        simulator_entry(self.sim)
+        expected = learner_entry(self.algo).config
+        validate.positive_int("trials", self.trials)
+        validate.positive_int("steps", self.steps)
+        validate.nonneg_int("seed", self.seed)
+        validate.positive_int("window", self.window)
+        validate.positive("max_abs_state", self.max_abs_state)
         if not isinstance(self.learner, expected):
-            raise ValueError(
+            raise UsageError(
                 f"learner config {type(self.learner).__name__} does not match "
                 f"algo={self.algo!r}; expected {expected.__name__}"
             )
@@ -140,21 +68,5 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, d: dict) -> TrainConfig:
         d = dict(d)
-        algo = d.get("algo", "nac")
-        learner_cls = NACConfig if algo == "nac" else SGAConfig
-        d["learner"] = learner_cls(**d.get("learner", {}))
+        d["learner"] = learner_entry(d.get("algo", "nac")).config(**d.get("learner", {}))
         return cls(**d)
-
-
-def learner_config(algo: str, **overrides) -> LearnerConfig:
-    """The learner config for `algo` with the given fields changed (None = default)."""
-    if algo not in ALGOS:
-        raise ValueError(f"algo={algo!r} is not one of {', '.join(ALGOS)}")
-    cls = NACConfig if algo == "nac" else SGAConfig
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(k for k, v in overrides.items() if v is not None and k not in names)
-    if unknown:
-        raise ValueError(
-            f"{', '.join(unknown)} not a parameter of {algo}; allowed: {', '.join(sorted(names))}"
-        )
-    return cls(**{k: v for k, v in overrides.items() if v is not None})

@@ -1,8 +1,6 @@
-"""The one public env factory, and the batched simulators the trainer steps.
-
-`make_env(sim, seed, **options)` returns a single-trial `dm_env.Environment`
-(kinematic or MuJoCo) with observation {"joint_angles": (2,)} and actions of
-shape (2,) in {-1, +1}.
+"""The batched simulators the trainer steps (the single-trial envs are
+`rlsnac.kinematic.KinematicEnv` and `rlsnac.crawler.load`; the one factory over
+both is `rlsnac.make_env`, in `rlsnac.registry`).
 
 The trainer steps N trials at once through a *batch simulator*: an object
 with `num_trials`, `observe() -> (N, 2)`, `step(actions (N, 2), t) -> (N,)`,
@@ -14,46 +12,32 @@ event recorded), so the other trials go on and no result is lost.
 
 from __future__ import annotations
 
-import inspect
+from typing import Protocol, runtime_checkable
 
-import dm_env
 import numpy as np
 
-from rlsnac.config import SIMS
-from rlsnac.kinematic import KinematicCrawler, KinematicEnv
-from rlsnac.spec import as_seed_sequence
+from rlsnac.kinematic import KinematicCrawler
 
 
-def _mujoco_loader():
-    from rlsnac import crawler  # MuJoCo is imported only when asked for.
+@runtime_checkable
+class BatchSimulator(Protocol):
+    """N trials of one simulator, stepped together by the trainer."""
 
-    return crawler.load
+    num_trials: int
+    alive: np.ndarray
+    """(N,) bool: False once a trial's simulation failed (it is not stepped again)."""
+    events: list[dict]
+    """One dict per stopped trial: trial, step, what, message (the trainer drains it)."""
 
+    def observe(self) -> np.ndarray:
+        """(N, 2) normalized joint angles."""
 
-def make_env(sim: str, seed: int | np.random.SeedSequence = 0, **options) -> dm_env.Environment:
-    """A single-trial environment: `sim` is "kinematic" or "mujoco".
+    def step(self, actions: np.ndarray, t: int) -> np.ndarray:
+        """Applies actions (N, 2) in {-1, +1} at step t; (N,) rewards, NaN where not alive."""
 
-    Options are passed to `rlsnac.kinematic.KinematicEnv` or
-    `rlsnac.crawler.load` (for example `noise=False`).
-    """
-    if sim == "kinematic":
-        factory = KinematicEnv
-    elif sim == "mujoco":
-        factory = _mujoco_loader()
-    else:
-        raise ValueError(f"sim={sim!r} is not one of {', '.join(SIMS)}")
-    allowed = [
-        name
-        for name, p in inspect.signature(factory).parameters.items()
-        if p.kind is inspect.Parameter.KEYWORD_ONLY
-    ]
-    unknown = sorted(set(options) - set(allowed))
-    if unknown:
-        raise ValueError(
-            f"option(s) {', '.join(unknown)} not known for sim={sim!r}; "
-            f"allowed: {', '.join(allowed)}"
-        )
-    return factory(as_seed_sequence(seed), **options)
+    def get_state(self) -> dict: ...
+
+    def set_state(self, state: dict) -> None: ...
 
 
 class KinematicBatch:
@@ -126,12 +110,3 @@ class MujocoBatch:
             env.set_state(s)
         self._obs = np.array(state["obs"], dtype=np.float64)
         self.alive = np.array(state["alive"], dtype=bool)
-
-
-def make_batch(sim: str, seeds: list[np.random.SeedSequence], noise: bool = True):
-    """The batch simulator for `sim` with one env seed per trial."""
-    if sim == "kinematic":
-        return KinematicBatch(seeds, noise=noise)
-    if sim == "mujoco":
-        return MujocoBatch(seeds, noise=noise)
-    raise ValueError(f"sim={sim!r} is not one of {', '.join(SIMS)}")

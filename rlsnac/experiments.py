@@ -16,12 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from rlsnac.config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.config import NACConfig, SGAConfig, TrainConfig, learner_config
 from rlsnac.io import write_json_atomic, write_npz_atomic
 from rlsnac.limit import known_limit
 from rlsnac.plots import curve_stats, plot_fig1, plot_heatmap
+from rlsnac.rundir import resolved_config, velocity_stats
 from rlsnac.sweep import sweep, write_table
-from rlsnac.train import resolved_config, train, velocity_stats
+from rlsnac.train import train
 
 
 def fig1_configs(
@@ -172,7 +173,7 @@ def grid_sweep(
     workers: int | None = None,
 ) -> list[dict]:
     """Any learner's grid (e.g. SGA's defaults); writes `stem`.{csv,md,json}."""
-    learner = NACConfig() if algo == "nac" else SGAConfig()
+    learner = learner_config(algo)
     base = TrainConfig(sim=sim, algo=algo, trials=trials, steps=steps, seed=seed, learner=learner)
     t0 = time.perf_counter()
     rows = sweep(base, grid, workers=workers)

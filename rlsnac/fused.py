@@ -11,8 +11,8 @@ each step t0 <= t < t1:
     a_t   ~ pi_theta(. | s_t)                       (policy.act_row, uniforms u_pol)
     eps_t = 4 deg (2 u_env - 1)  (0 without noise)  (KinematicCrawler.draw_eps)
     angles, r_t = move_row, displacement_row        (the kinematic motor and contact)
-    learner row update                              (nac.nac_row / sga.sga_row)
-    stop the trial if its learner state is not finite or exceeds `limit`
+    learner row update                              (the learner's `step_kernel`)
+    stop the trial if its `healthy_kernel` says no (non-finite or beyond `limit`)
 
 These are the very row kernels the step-by-step trainer calls through the
 learner classes and `KinematicCrawler.step`, with the same arithmetic in the
@@ -23,15 +23,15 @@ are independent, so looping trial-outer and step-inner changes nothing.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 from numba import njit
 
 from rlsnac.kinematic import Geometry, KinematicCrawler, displacement_row, move_row
-from rlsnac.nac import RLSNAC, nac_row, row_within
+from rlsnac.learner import Learner, RowLearner
 from rlsnac.policy import act_row
 from rlsnac.rng import BlockUniform
-from rlsnac.sga import SGA, sga_row
 
 
 @njit(cache=True, error_model="numpy")
@@ -55,113 +55,39 @@ def _act_and_move(g: Geometry, noise: bool, theta_k, angles, s_t, u_pol, u_env, 
 
 
 @njit(cache=True, error_model="numpy")
-def _nac_chunk(
-    g,
-    noise,
-    t0,
-    angles,
-    body_x,
-    u_env,
-    u_pol,
-    theta,
-    p,
-    vw,
-    z,
-    cfg,
-    limit,
-    active,
-    rewards,
-    broken_at,
-):
-    gamma, lam, beta, alpha, bound = cfg
+def _chunk(g, noise, t0, angles, body_x, u_env, u_pol, step, healthy, state, cfg, limit, active,
+           rewards, broken_at):  # fmt: skip
+    """Steps t0 + j, 0 <= j < m, of every active trial; `step` / `healthy` are the learner's
+    row kernels (first-class functions, so this one loop serves every learner)."""
     s_t, s_tp1, a_t, prob_t = np.empty(3), np.empty(3), np.empty(2), np.empty(2)
     for k in range(angles.shape[0]):
         if not active[k]:
             continue
+        row = state[k]
+        theta_k = row[:6].reshape((2, 3))  # a learner's row starts with theta
         _features(g, angles[k], s_t)
         for j in range(u_env.shape[1]):
             r_t = _act_and_move(
-                g, noise, theta[k], angles[k], s_t, u_pol[k, j], u_env[k, j], a_t, prob_t
+                g, noise, theta_k, angles[k], s_t, u_pol[k, j], u_env[k, j], a_t, prob_t
             )
             body_x[k] += r_t
             rewards[k, j] = r_t
             _features(g, angles[k], s_tp1)
-            nac_row(
-                theta[k],
-                p[k],
-                vw[k],
-                z[k],
-                s_t,
-                a_t,
-                prob_t,
-                r_t,
-                s_tp1,
-                t0 + j == 0,
-                gamma,
-                lam,
-                beta,
-                alpha,
-                bound,
-            )
-            if not (row_within(p[k], limit) and row_within(vw[k], limit)):
+            step(row, cfg, s_t, a_t, prob_t, r_t, s_tp1, t0 + j == 0)
+            if not healthy(row, limit):
                 active[k] = False
                 broken_at[k] = t0 + j
                 break
             s_t[:] = s_tp1
 
 
-@njit(cache=True, error_model="numpy")
-def _sga_chunk(
-    g,
-    noise,
-    t0,
-    angles,
-    body_x,
-    u_env,
-    u_pol,
-    theta,
-    trace,
-    baseline,
-    cfg,
-    limit,
-    active,
-    rewards,
-    broken_at,
-):
-    gamma_e, alpha, rho, bound = cfg
-    s_t, a_t, prob_t = np.empty(3), np.empty(2), np.empty(2)
-    for k in range(angles.shape[0]):
-        if not active[k]:
-            continue
-        _features(g, angles[k], s_t)
-        for j in range(u_env.shape[1]):
-            r_t = _act_and_move(
-                g, noise, theta[k], angles[k], s_t, u_pol[k, j], u_env[k, j], a_t, prob_t
-            )
-            body_x[k] += r_t
-            rewards[k, j] = r_t
-            sga_row(
-                theta[k],
-                trace[k],
-                baseline[k : k + 1],
-                s_t,
-                a_t,
-                prob_t,
-                r_t,
-                gamma_e,
-                alpha,
-                rho,
-                bound,
-            )
-            if not (row_within(theta[k], limit) and row_within(baseline[k : k + 1], limit)):
-                active[k] = False
-                broken_at[k] = t0 + j
-                break
-            _features(g, angles[k], s_t)
+def supports(learner: object) -> bool:
+    """Whether `advance` can run this learner (it is a `RowLearner` with row kernels)."""
+    return isinstance(learner, RowLearner)
 
 
 def advance(
-    learner: RLSNAC | SGA,
+    learner: RowLearner,
     sim: KinematicCrawler,
     uniforms: BlockUniform,
     t0: int,
@@ -180,6 +106,8 @@ def advance(
     m = t1 - t0
     if m <= 0:
         return {}
+    if not supports(learner):
+        raise ValueError(f"no compiled loop for learner {type(learner).__name__}")
     if rewards.shape != (sim.num_trials, m) or active.shape != (sim.num_trials,):
         raise ValueError(f"rewards {rewards.shape} / active {active.shape} do not fit the unit")
     if learner.t != t0:
@@ -190,45 +118,11 @@ def advance(
     broken_at = np.full(sim.num_trials, -1, dtype=np.int64)
     angles = np.ascontiguousarray(sim.angles_deg, dtype=np.float64)
     body_x = np.ascontiguousarray(sim.body_x_cm, dtype=np.float64)
-    if isinstance(learner, RLSNAC):
-        _nac_chunk(
-            sim.geometry,
-            sim.noise,
-            t0,
-            angles,
-            body_x,
-            u_env,
-            u_pol,
-            learner.theta,
-            learner.p,
-            learner.vw,
-            learner.z,
-            learner.kernel_config,
-            float(limit),
-            active,
-            rewards,
-            broken_at,
-        )
-    elif isinstance(learner, SGA):
-        _sga_chunk(
-            sim.geometry,
-            sim.noise,
-            t0,
-            angles,
-            body_x,
-            u_env,
-            u_pol,
-            learner.theta,
-            learner.trace,
-            learner.baseline,
-            learner.kernel_config,
-            float(limit),
-            active,
-            rewards,
-            broken_at,
-        )
-    else:
-        raise ValueError(f"no compiled loop for learner {type(learner).__name__}")
+    _chunk(
+        sim.geometry, sim.noise, t0, angles, body_x, u_env, u_pol, learner.step_kernel,
+        learner.healthy_kernel, learner.state, learner.cfg, float(limit), active, rewards,
+        broken_at,
+    )  # fmt: skip
     sim.angles_deg, sim.body_x_cm = angles, body_x
     learner.stepped(t1)
     return {int(k): int(broken_at[k]) for k in np.flatnonzero(broken_at >= 0)}
@@ -238,20 +132,22 @@ def _dispatchers() -> list:
     """Every compiled kernel of the package (for the cache statistics)."""
     from numba.core.registry import CPUDispatcher
 
-    from rlsnac import fused, kinematic, nac, policy, sga
+    from rlsnac import fused, kinematic, learner, nac, policy, sga
 
     return [
         obj
-        for mod in (policy, nac, sga, kinematic, fused)
+        for mod in (policy, learner, nac, sga, kinematic, fused)
         for obj in vars(mod).values()
         if isinstance(obj, CPUDispatcher)
     ]
 
 
-def warm_up(sim: str, algo: str, learner_config) -> dict:
-    """Compiles, or loads from numba's on-disk cache, every kernel a (sim, algo) run calls,
-    with the argument types the run will use; returns {"seconds", "compiled"}.
+def warm_up(make_learner: Callable[[int], Learner], kinematic: bool) -> dict:
+    """Compiles, or loads from numba's on-disk cache, every kernel a run calls, with the
+    argument types the run will use; returns {"seconds", "compiled"}.
 
+    `make_learner(n)` builds the run's learner for n trials; `kinematic` says whether
+    the run goes through the compiled kinematic loop (`advance`) or step by step.
     The trainer calls this before it starts its clock, so a run's speed does not include
     the one-time compile of a new machine (or the ~0.5 s cache load of each process),
     and MuJoCo workers, spawned afterwards, find the kernels in the cache instead of
@@ -259,14 +155,13 @@ def warm_up(sim: str, algo: str, learner_config) -> dict:
     """
     t0 = time.perf_counter()
     misses = sum(len(d.stats.cache_misses) for d in _dispatchers())
-    cls = RLSNAC if algo == "nac" else SGA
     # Two trials, and the rewards as a column slice of a (trials, steps) array, as in a
     # run: numba compiles by layout, and a one-row slice would be C-contiguous.
     n = 2
     seeds = [np.random.SeedSequence(0, spawn_key=(k,)) for k in range(n)]
-    learner = cls(learner_config, n)
+    learner = make_learner(n)
     uniforms = BlockUniform(seeds, (2,))
-    if sim == "kinematic":
+    if kinematic and supports(learner):
         rewards = np.full((n, 4), np.nan)
         advance(learner, KinematicCrawler(seeds), uniforms, 0, 1, 1e100, np.ones(n, bool),
                 rewards[:, 0:1])  # fmt: skip

@@ -1,5 +1,9 @@
 r"""RLS-based natural actor-critic, exactly as Park, Kim & Kang (2005) state it.
 
+J. Park, J. Kim and D. Kang, "An RLS-Based Natural Actor-Critic Algorithm for
+Locomotion of a Two-Linked Robot Arm", Computational Intelligence and Security
+(CIS 2005), LNAI 3801, Springer, 2005, pp. 65-72. Section 2.2, eqs. (3), (5), (6).
+
 Critic features phi(s) = s = [x1, x2, 1] (value V_v(s) = phi(s)^T v) and the
 compatible features g_t = grad_theta log pi(a_t | s_t) (advantage
 A_w(s, a) = g^T w). With
@@ -30,21 +34,52 @@ direct solve). The actor follows the natural gradient (eq. 3):
 g_t is evaluated with theta_t, the parameters that chose a_t. The regressors
 of earlier steps are not recomputed after theta changes (the paper does not).
 
-Shapes: N trials at once; theta (N, 2, 3), P (N, 9, 9), vw and z (N, 9).
+Shapes: N trials at once; theta (N, 2, 3), P (N, 9, 9), vw and z (N, 9), all
+views into one state row per trial (`rlsnac.learner.RowLearner`).
 
 The maths is written once, for one trial, in `rls_row` (5, 6) and `nac_row`
-(the whole step), compiled with numba; `RLSNAC.update` runs them over the
-batch, and the compiled kinematic loop (`rlsnac.fused`) calls them directly.
+(the whole step), compiled with numba; `nac_step` / `nac_healthy` are its
+fixed-signature entry points, which `RLSNAC.update` runs over the batch and the
+compiled kinematic loop (`rlsnac.fused`) calls directly.
 """
 
 from __future__ import annotations
 
-import numpy as np
-from numba import njit
+from dataclasses import dataclass
 
-from rlsnac import policy
-from rlsnac.config import NACConfig
+import numpy as np
+from numba import cfunc, njit
+
+from rlsnac import policy, validate
+from rlsnac.learner import HEALTHY_SIGNATURE, STEP_SIGNATURE, RowLearner, row_within
 from rlsnac.spec import NUM_JOINTS, STATE_DIM
+
+
+@dataclass(frozen=True)
+class NACConfig:
+    """RLS-based natural actor-critic; defaults are the paper's (Section 3)."""
+
+    alpha: float = 3e-4
+    """Actor learning rate: theta <- theta + alpha w  (eq. 3). Must be > 0."""
+    beta: float = 0.99
+    """RLS forgetting factor, in (0, 1]; 1 = no forgetting."""
+    gamma: float = 0.99
+    """Discount rate, in (0, 1)."""
+    lam: float = 0.5
+    """Eligibility trace decay lambda, in [0, 1]."""
+    delta: float = 10.0
+    """M_0 = delta I + z_0 d_0^T initialisation constant, > 0."""
+    bound: float = 100.0
+    """Bound M on the magnitude of each actor parameter, > 0."""
+
+    def __post_init__(self):
+        validate.positive("alpha", self.alpha)
+        validate.in_range("beta", self.beta, 0.0, 1.0, True, False)
+        validate.in_range("gamma", self.gamma, 0.0, 1.0, True, True)
+        validate.in_range("lam", self.lam, 0.0, 1.0, False, False)
+        validate.positive("delta", self.delta)
+        validate.positive("bound", self.bound)
+
 
 #: Critic parameters: v (3, state value) then w (6, natural gradient).
 CRITIC_DIM = STATE_DIM + policy.THETA_DIM
@@ -121,30 +156,6 @@ def nac_row(
 
 
 @njit(cache=True, error_model="numpy")
-def _nac_batch(theta, p, vw, z, s_t, a_t, prob_t, r_t, s_tp1, active, first, cfg):
-    gamma, lam, beta, alpha, bound = cfg
-    for k in range(theta.shape[0]):
-        if active[k]:
-            nac_row(
-                theta[k],
-                p[k],
-                vw[k],
-                z[k],
-                s_t[k],
-                a_t[k],
-                prob_t[k],
-                r_t[k],
-                s_tp1[k],
-                first,
-                gamma,
-                lam,
-                beta,
-                alpha,
-                bound,
-            )
-
-
-@njit(cache=True, error_model="numpy")
 def _rls_batch(p, vw, z, d, r, beta):
     for k in range(p.shape[0]):
         rls_row(p[k], vw[k], z[k], d[k], r[k], beta)
@@ -177,106 +188,59 @@ def rls_update(
     return p_t, vw_t
 
 
-@njit(cache=True, error_model="numpy")
-def row_within(x: np.ndarray, limit: float) -> bool:
-    """Every entry of x is finite and <= limit in magnitude (NaN compares False)."""
-    for v in x.ravel():
-        if not abs(v) <= limit:
-            return False
-    return True
+#: Where each constant of `nac_row` sits in the learner's `cfg` array.
+GAMMA, LAM, BETA, ALPHA, BOUND = range(5)
+#: The trial's state row: theta (6), then P (81), [v; w] (9), z (9).
+_P0, _VW0, _Z0 = (
+    policy.THETA_DIM,
+    policy.THETA_DIM + CRITIC_DIM**2,
+    policy.THETA_DIM + CRITIC_DIM**2 + CRITIC_DIM,
+)
+_END = _Z0 + CRITIC_DIM
 
 
-@njit(cache=True, error_model="numpy")
-def _rows_within_batch(x: np.ndarray, limit: float, ok: np.ndarray) -> None:
-    for k in range(x.shape[0]):
-        ok[k] &= row_within(x[k], limit)
+@cfunc(STEP_SIGNATURE, cache=True, error_model="numpy")
+def nac_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
+    """`nac_row` on one trial's state row (the learner's fixed-signature step)."""
+    nac_row(
+        state[:_P0].reshape((NUM_JOINTS, STATE_DIM)),
+        state[_P0:_VW0].reshape((CRITIC_DIM, CRITIC_DIM)),
+        state[_VW0:_Z0],
+        state[_Z0:_END],
+        s_t, a_t, prob_t, r_t, s_tp1, first,
+        cfg[GAMMA], cfg[LAM], cfg[BETA], cfg[ALPHA], cfg[BOUND],
+    )  # fmt: skip
 
 
-def rows_within(limit: float, *arrays: np.ndarray) -> np.ndarray:
-    """(N,) bool: row n of every array is finite and bounded by `limit` in magnitude
-    (the same `row_within` test the compiled kinematic loop applies)."""
-    ok = np.ones(np.shape(arrays[0])[0], dtype=bool)
-    for x in arrays:
-        x = np.ascontiguousarray(x, dtype=np.float64)
-        _rows_within_batch(x.reshape(x.shape[0], -1), float(limit), ok)
-    return ok
+@cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
+def nac_healthy(state, limit):
+    """P and [v; w] are finite and <= limit: z is bounded by construction (|features|
+    <= 1, so |z| <= 1 / (1 - gamma lambda)), and theta = clip(theta + alpha w) is
+    non-finite only if w is."""
+    return row_within(state[_P0:_VW0], limit) and row_within(state[_VW0:_Z0], limit)
 
 
-class RLSNAC(policy.LogisticActor):
+class RLSNAC(RowLearner):
     """N independent RLS-NAC learners (see the module docstring)."""
 
-    def __init__(self, config: NACConfig, num_trials: int):
-        if not isinstance(config, NACConfig):
-            raise ValueError(f"RLSNAC needs an NACConfig, got {type(config).__name__}")
-        self.config = config
-        self.num_trials = int(num_trials)
-        n = self.num_trials
-        self.theta = np.zeros((n, NUM_JOINTS, STATE_DIM))
-        self.p = np.tile(np.eye(CRITIC_DIM) / config.delta, (n, 1, 1))  # P_{-1}
-        self.vw = np.zeros((n, CRITIC_DIM))
-        self.z = np.zeros((n, CRITIC_DIM))
-        self.t = 0
+    config_type = NACConfig
+    layout = {
+        "theta": (NUM_JOINTS, STATE_DIM),
+        "p": (CRITIC_DIM, CRITIC_DIM),
+        "vw": (CRITIC_DIM,),
+        "z": (CRITIC_DIM,),
+    }
+    step_kernel = nac_step
+    healthy_kernel = nac_healthy
 
     @property
     def kernel_config(self) -> tuple[float, float, float, float, float]:
-        """(gamma, lambda, beta, alpha, M), the constants of `nac_row`."""
+        """(gamma, lambda, beta, alpha, M), in the order GAMMA, LAM, BETA, ALPHA, BOUND."""
         c = self.config
         return (c.gamma, c.lam, c.beta, c.alpha, c.bound)
 
-    def update(
-        self,
-        s_t: np.ndarray,
-        a_t: np.ndarray,
-        r_t: np.ndarray,
-        s_tp1: np.ndarray,
-        active: np.ndarray | None = None,
-    ) -> None:
-        """Critic (5, 6) then actor (3) after the transition (s_t, a_t, r_t, s_{t+1}).
-
-        `active` (N,) bool: rows that are False keep their state (stopped trials).
-        Overflow (covariance wind-up) gives inf/NaN silently; the trainer's
-        healthy() check catches it at this very step and records it.
-        """
-        prob_t = self.prob_t(s_t)
-        s_t, a_t, r_t, s_tp1, active = self._check_transition(s_t, a_t, r_t, s_tp1, active)
-        _nac_batch(
-            self.theta,
-            self.p,
-            self.vw,
-            self.z,
-            s_t,
-            a_t,
-            prob_t,
-            r_t,
-            s_tp1,
-            active,
-            self.t == 0,
-            self.kernel_config,
-        )
-        self.stepped(self.t + 1)
-
-    def healthy(self, limit: float) -> np.ndarray:
-        """(N,) bool: the trial's learner state is finite and <= limit in size.
-
-        P and [v; w] are checked: z is bounded by construction (|features| <= 1, so
-        |z| <= 1 / (1 - gamma lambda)), and theta = clip(theta + alpha w) is non-finite
-        only if w is.
-        """
-        # The compiled kinematic loop (`rlsnac.fused._nac_chunk`) checks the same two.
-        return rows_within(limit, self.p, self.vw)
-
-    def get_state(self) -> dict[str, np.ndarray]:
-        return {
-            "theta": self.theta.copy(),
-            "p": self.p.copy(),
-            "vw": self.vw.copy(),
-            "z": self.z.copy(),
-            "t": np.array(self.t),
-        }
-
-    def set_state(self, state: dict[str, np.ndarray]) -> None:
-        self.theta = np.array(state["theta"], dtype=np.float64)
-        self.p = np.array(state["p"], dtype=np.float64)
-        self.vw = np.array(state["vw"], dtype=np.float64)
-        self.z = np.array(state["z"], dtype=np.float64)
-        self.stepped(int(state["t"]))
+    def initial_row(self) -> np.ndarray:
+        """theta_0 = 0, P_{-1} = I / delta, [v; w]_{-1} = 0, z = 0."""
+        row = np.zeros(_END)
+        row[_P0:_VW0] = (np.eye(CRITIC_DIM) / self.config.delta).ravel()
+        return row

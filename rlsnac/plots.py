@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from rlsnac.io import write_bytes_atomic
+from rlsnac.registry import LEARNERS
 
 # Two-sided 95 % Student-t quantiles by degrees of freedom (scipy is not a
 # dependency); past 30 the normal 1.96 is within 4 %.
@@ -23,7 +24,6 @@ _T95 = {
     9: 2.262, 10: 2.228, 12: 2.179, 15: 2.131, 20: 2.086, 25: 2.060, 30: 2.042,
 }  # fmt: skip
 
-LABELS = {"nac": "RLS-NAC", "sga": "SGA"}
 STYLES = {"nac": "-", "sga": "--"}  # the paper: solid RLS-NAC, dashed SGA
 
 
@@ -75,7 +75,8 @@ def plot_fig1(
         st = curve_stats(rewards, smooth)
         steps = np.arange(1, rewards.shape[1] + 1)[::every]
         m, s, h = st["mean"][::every], st["std"][::every], st["ci95"][::every]
-        label = f"{LABELS.get(algo, algo)} (mean of {rewards.shape[0]} trials)"
+        name = LEARNERS[algo].label if algo in LEARNERS else algo
+        label = f"{name} (mean of {rewards.shape[0]} trials)"
         (line,) = ax.plot(steps, m, STYLES.get(algo, "-"), lw=1.6, label=label)
         ax.fill_between(steps, m - s, m + s, color=line.get_color(), alpha=0.15, lw=0)
         ax.fill_between(steps, m - h, m + h, color=line.get_color(), alpha=0.35, lw=0)

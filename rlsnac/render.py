@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import sys
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
@@ -197,23 +198,56 @@ def mujoco_frames(
 
 def _gl_message(err: Exception) -> str:
     backend = os.environ.get("MUJOCO_GL", "(unset)")
+    first_line = str(err).splitlines()[0].rstrip(".") if str(err) else ""
     return (
         f"offscreen rendering failed with MUJOCO_GL={backend}: {type(err).__name__}: "
-        f"{str(err).splitlines()[0] if str(err) else ''}. Tried: {backend}. "
+        f"{first_line}. Tried: {backend}. "
         "Set MUJOCO_GL=egl (needs libEGL, e.g. Mesa's llvmpipe) or MUJOCO_GL=osmesa "
         "before starting Python."
     )
 
 
 def check_gl() -> None:
-    """Raises RenderError with a clear message when no GL context can be made."""
+    """Raises RenderError with a clear message when no GL context can be made.
+
+    A failed context still runs dm_control's `ContextBase.__del__` later, which
+    then fails too and prints a traceback from the finalizer at interpreter exit,
+    after our one-line message. So the half-made context is collected here, at
+    once, with that one expected finalizer error silenced (and nothing else).
+    """
     try:
         from dm_control import _render
 
         ctx = _render.Renderer(max_width=16, max_height=16)
         ctx.free()
     except Exception as err:
-        raise RenderError(_gl_message(err)) from err
+        message = _gl_message(err)
+        _collect_failed_context(err)
+        del err
+        raise RenderError(message) from None
+
+
+def _collect_failed_context(err: BaseException) -> None:
+    """Frees what a failed `_render.Renderer(...)` left behind, silencing its finalizer."""
+    import gc
+    import sys
+    import traceback
+
+    previous = sys.unraisablehook
+
+    def hook(unraisable) -> None:
+        owner = getattr(unraisable.object, "__qualname__", "")
+        module = getattr(unraisable.object, "__module__", "") or ""
+        if not (owner.endswith("__del__") and module.startswith("dm_control._render")):
+            previous(unraisable)
+
+    sys.unraisablehook = hook
+    try:
+        traceback.clear_frames(err.__traceback__)  # the frames hold the half-made context
+        err.__traceback__ = None
+        gc.collect()
+    finally:
+        sys.unraisablehook = previous
 
 
 # --- kinematic -------------------------------------------------------------------------
@@ -287,3 +321,82 @@ def kinematic_frames(
         obs = ts.observation["joint_angles"]
         if on_step is not None:
             on_step(t, float(ts.reward))
+
+
+# --- one call: a run's policy or a scripted gait, to a video file --------------------------
+
+
+def film(
+    out: str | Path,
+    *,
+    policy_run: str | Path | None = None,
+    trial: int = 0,
+    gait: str | None = None,
+    sim: str | None = None,
+    steps: int = 60,
+    camera: str = "tracking",
+    width: int = 640,
+    height: int = 480,
+    fps: int = 20,
+    frames_per_step: int = 8,
+    seed: int = 0,
+    noise: bool = True,
+    progress: bool = False,
+) -> str:
+    """Films trial `trial` of the run in `policy_run` (or the scripted `gait`) to `out`.
+
+    `sim` defaults to the run's simulator (MuJoCo for a gait). Returns a one-line
+    summary with the distance travelled. Raises UsageError for bad arguments (before
+    anything is rendered), RenderError when no GL backend works.
+    """
+    from rlsnac.errors import UsageError
+    from rlsnac.rundir import load_policy
+
+    out = check_video_path(out)
+    if out.suffix.lower() == ".mp4" and (width % 2 or height % 2):
+        raise UsageError(f"--width {width} --height {height}: H.264 needs even sizes")
+    if (policy_run is None) == (gait is None):
+        raise UsageError("film needs exactly one of a policy run or a gait")
+    if policy_run is not None:
+        policy_run = Path(policy_run)
+        theta = load_policy(policy_run, trial)
+        with np.load(policy_run / "policy.npz") as f:
+            run_sim = str(f["sim"])
+        act = policy_actions(theta, seed=seed)
+        sim = sim or run_sim
+        what = f"policy {policy_run} trial {trial} (trained on {run_sim})"
+    else:
+        act = gait_actions(gait, seed=seed)
+        sim = sim or "mujoco"
+        what = f"gait {gait}"
+    if sim == "mujoco":
+        check_gl()  # before anything is written
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=steps, desc=f"rendering {out.name}", unit="step", file=sys.stderr)
+    travelled = [0.0]
+
+    def on_step(t: int, reward: float) -> None:
+        travelled[0] += reward
+        if bar is not None:
+            bar.update(1)
+
+    common = dict(width=width, height=height, frames_per_step=frames_per_step, on_step=on_step)
+    try:
+        if sim == "mujoco":
+            from rlsnac.crawler import load
+
+            env = load(seed, noise=noise)
+            frames = mujoco_frames(env, act, steps, camera=camera, **common)
+        else:
+            frames = kinematic_frames(act, steps, seed=seed, noise=noise, **common)
+        n = write_video(frames, out, fps=fps)
+    finally:
+        if bar is not None:
+            bar.close()
+    return (
+        f"{what} on {sim}: {steps} steps, {n} frames {width}x{height} -> {out} "
+        f"(travelled {travelled[0]:.1f} cm, {travelled[0] / steps:.2f} cm/step)"
+    )

@@ -10,19 +10,46 @@ The same logistic policy as RLS-NAC (see `rlsnac.policy`). Per step:
 b_t is a running average of the rewards *before* r_t, so the reinforcement
 r_t - b_t does not include the reward it judges.
 
-Shapes: theta (N, 2, 3), trace (N, 6), baseline (N,). The step is written once,
-for one trial, in `sga_row` (compiled with numba), as in `rlsnac.nac`.
+H. Kimura and S. Kobayashi, "Reinforcement learning for continuous action
+using stochastic gradient ascent", Intelligent Autonomous Systems 5, 1998.
+
+Shapes: theta (N, 2, 3), trace (N, 6), baseline (N,), views into one state row
+per trial (`rlsnac.learner.RowLearner`). The step is written once, for one
+trial, in `sga_row` (compiled with numba), as in `rlsnac.nac`.
 """
 
 from __future__ import annotations
 
-import numpy as np
-from numba import njit
+from dataclasses import dataclass
 
-from rlsnac import policy
-from rlsnac.config import SGAConfig
-from rlsnac.nac import rows_within
+import numpy as np
+from numba import cfunc, njit
+
+from rlsnac import policy, validate
+from rlsnac.learner import HEALTHY_SIGNATURE, STEP_SIGNATURE, RowLearner, row_within
 from rlsnac.spec import NUM_JOINTS, STATE_DIM
+
+
+@dataclass(frozen=True)
+class SGAConfig:
+    """Kimura's stochastic gradient ascent with an eligibility trace and a
+    reinforcement baseline. Defaults chosen by the sweep in docs/reproduction.md
+    ("Choosing SGA's defaults")."""
+
+    alpha: float = 0.02
+    """Learning rate alpha_s: theta <- theta + alpha_s (r_t - b_t) D_t. Must be > 0."""
+    trace: float = 0.95
+    """Eligibility-trace discount gamma_e in D_t = e_t + gamma_e D_{t-1}, in [0, 1)."""
+    baseline_rate: float = 0.003
+    """Step size rho of the baseline b_t <- b_{t-1} + rho (r_t - b_{t-1}), in (0, 1]."""
+    bound: float = 100.0
+    """Bound M on the magnitude of each actor parameter, > 0 (as for RLS-NAC)."""
+
+    def __post_init__(self):
+        validate.positive("alpha", self.alpha)
+        validate.in_range("trace", self.trace, 0.0, 1.0, False, True)
+        validate.in_range("baseline_rate", self.baseline_rate, 0.0, 1.0, True, False)
+        validate.positive("bound", self.bound)
 
 
 @njit(cache=True, error_model="numpy")
@@ -53,82 +80,47 @@ def sga_row(
     baseline[0] += rho * reinforcement
 
 
-@njit(cache=True, error_model="numpy")
-def _sga_batch(theta, trace, baseline, s_t, a_t, prob_t, r_t, active, cfg):
-    gamma_e, alpha, rho, bound = cfg
-    for k in range(theta.shape[0]):
-        if active[k]:
-            sga_row(
-                theta[k],
-                trace[k],
-                baseline[k : k + 1],
-                s_t[k],
-                a_t[k],
-                prob_t[k],
-                r_t[k],
-                gamma_e,
-                alpha,
-                rho,
-                bound,
-            )
+#: Where each constant of `sga_row` sits in the learner's `cfg` array.
+TRACE, ALPHA, RHO, BOUND = range(4)
+#: The trial's state row: theta (6), then the trace D (6), then the baseline b (1).
+_D0 = policy.THETA_DIM
+_B0 = 2 * policy.THETA_DIM
 
 
-class SGA(policy.LogisticActor):
+@cfunc(STEP_SIGNATURE, cache=True, error_model="numpy")
+def sga_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
+    """`sga_row` on one trial's state row (s_tp1 and first are not needed by SGA)."""
+    sga_row(
+        state[:_D0].reshape((NUM_JOINTS, STATE_DIM)),
+        state[_D0:_B0],
+        state[_B0 : _B0 + 1],
+        s_t, a_t, prob_t, r_t,
+        cfg[TRACE], cfg[ALPHA], cfg[RHO], cfg[BOUND],
+    )  # fmt: skip
+
+
+@cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
+def sga_healthy(state, limit):
+    """theta and the baseline are finite and <= limit: the trace is bounded by
+    construction (|e_t| <= |s| <= sqrt(3), so |D| <= sqrt(3) / (1 - gamma_e)), and a
+    non-finite reward or baseline reaches theta in the same step."""
+    return row_within(state[:_D0], limit) and row_within(state[_B0 : _B0 + 1], limit)
+
+
+class SGA(RowLearner):
     """N independent SGA learners."""
 
-    def __init__(self, config: SGAConfig, num_trials: int):
-        if not isinstance(config, SGAConfig):
-            raise ValueError(f"SGA needs an SGAConfig, got {type(config).__name__}")
-        self.config = config
-        self.num_trials = int(num_trials)
-        n = self.num_trials
-        self.theta = np.zeros((n, NUM_JOINTS, STATE_DIM))
-        self.trace = np.zeros((n, policy.THETA_DIM))
-        self.baseline = np.zeros(n)
-        self.t = 0
+    config_type = SGAConfig
+    layout = {"theta": (NUM_JOINTS, STATE_DIM), "trace": (policy.THETA_DIM,), "baseline": ()}
+    step_kernel = sga_step
+    healthy_kernel = sga_healthy
 
     @property
     def kernel_config(self) -> tuple[float, float, float, float]:
-        """(gamma_e, alpha_s, rho, M), the constants of `sga_row`."""
+        """(gamma_e, alpha_s, rho, M), in the order TRACE, ALPHA, RHO, BOUND."""
         c = self.config
         return (c.trace, c.alpha, c.baseline_rate, c.bound)
 
-    def update(
-        self,
-        s_t: np.ndarray,
-        a_t: np.ndarray,
-        r_t: np.ndarray,
-        s_tp1: np.ndarray,
-        active: np.ndarray | None = None,
-    ) -> None:
-        """One SGA step; `s_tp1` is unused (kept so both learners share one signature)."""
-        prob_t = self.prob_t(s_t)
-        s_t, a_t, r_t, s_tp1, active = self._check_transition(s_t, a_t, r_t, s_tp1, active)
-        _sga_batch(
-            self.theta, self.trace, self.baseline, s_t, a_t, prob_t, r_t, active, self.kernel_config
-        )
-        self.stepped(self.t + 1)
-
-    def healthy(self, limit: float) -> np.ndarray:
-        """(N,) bool: the trial's learner state is finite and <= limit in size.
-
-        theta and the baseline are checked: the trace is bounded by construction
-        (|e_t| <= |s| <= sqrt(3), so |D| <= sqrt(3) / (1 - gamma_e)), and a non-finite
-        reward or baseline reaches theta in the same step.
-        """
-        # The compiled kinematic loop (`rlsnac.fused._sga_chunk`) checks the same two.
-        return rows_within(limit, self.theta, self.baseline)
-
-    def get_state(self) -> dict[str, np.ndarray]:
-        return {
-            "theta": self.theta.copy(),
-            "trace": self.trace.copy(),
-            "baseline": self.baseline.copy(),
-            "t": np.array(self.t),
-        }
-
-    def set_state(self, state: dict[str, np.ndarray]) -> None:
-        self.theta = np.array(state["theta"], dtype=np.float64)
-        self.trace = np.array(state["trace"], dtype=np.float64)
-        self.baseline = np.array(state["baseline"], dtype=np.float64)
-        self.stepped(int(state["t"]))
+    def initial_row(self) -> np.ndarray:
+        """theta_0 = 0, D_{-1} = 0, b_0 = 0."""
+        return np.zeros(_B0 + 1)

@@ -22,7 +22,8 @@ import numpy as np
 
 from rlsnac.config import TrainConfig
 from rlsnac.io import write_bytes_atomic, write_json_atomic
-from rlsnac.train import train, velocity_stats
+from rlsnac.rundir import velocity_stats
+from rlsnac.train import train
 
 
 def grid_configs(base: TrainConfig, grid: dict[str, list]) -> list[TrainConfig]:

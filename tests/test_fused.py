@@ -91,7 +91,9 @@ def test_warm_up_compiles_what_a_run_calls(sim, algo):
     from rlsnac import fused
 
     cfg = TrainConfig(sim=sim, algo=algo, trials=3, steps=70, learner=CASES[algo].learner)
-    jit = fused.warm_up(sim, algo, cfg.learner)
+    from rlsnac.train import make_learner
+
+    jit = fused.warm_up(lambda n: make_learner(cfg, n), kinematic=sim == "kinematic")
     assert jit["seconds"] >= 0 and jit["compiled"] >= 0
 
     def misses():

@@ -6,7 +6,8 @@ import sys
 from pathlib import Path
 
 from rlsnac.cli._args import Parser, UsageError, finite_float, nonneg_int, positive_int
-from rlsnac.config import SIMS, NACConfig
+from rlsnac.nac import NACConfig
+from rlsnac.registry import SIMULATORS
 
 
 def fig1_main(argv: list[str] | None = None) -> int:
@@ -14,7 +15,9 @@ def fig1_main(argv: list[str] | None = None) -> int:
     from rlsnac.experiments import draw_fig1, reproduce_fig1
 
     p = Parser(prog="reproduce_fig1.py", description="Reproduce the paper's Fig. 1.")
-    p.add_argument("--sim", choices=SIMS, default="kinematic", help="simulator (kinematic)")
+    p.add_argument(
+        "--sim", choices=list(SIMULATORS), default="kinematic", help="simulator (kinematic)"
+    )
     p.add_argument("--trials", type=positive_int, default=10, help="trials per learner (10)")
     p.add_argument("--steps", type=positive_int, default=20_000, help="steps per trial (20000)")
     p.add_argument("--seed", type=nonneg_int, default=0, help="root seed (0)")

@@ -7,7 +7,8 @@ import sys
 from pathlib import Path
 
 from rlsnac.cli._args import Parser, UsageError, finite_float, nonneg_int, positive_int
-from rlsnac.config import ALGOS, SIMS, NACConfig, learner_config
+from rlsnac.nac import NACConfig
+from rlsnac.registry import LEARNERS, SIMULATORS, learner_config
 
 
 def _grid_item(text: str) -> tuple[str, list[float]]:
@@ -25,8 +26,10 @@ def sweep_main(argv: list[str] | None = None) -> int:
         prog="sweep.py",
         description="Final velocity over a grid: RLS-NAC lambda x alpha by default, or --grid.",
     )
-    p.add_argument("--sim", choices=SIMS, default="kinematic", help="simulator (kinematic)")
-    p.add_argument("--algo", choices=ALGOS, default="nac", help="learner (nac)")
+    p.add_argument(
+        "--sim", choices=list(SIMULATORS), default="kinematic", help="simulator (kinematic)"
+    )
+    p.add_argument("--algo", choices=list(LEARNERS), default="nac", help="learner (nac)")
     p.add_argument("--trials", type=positive_int, default=10, help="trials per grid point (10)")
     p.add_argument("--steps", type=positive_int, default=20_000, help="steps per trial (20000)")
     p.add_argument("--seed", type=nonneg_int, default=0, help="root seed (0)")

@@ -1,40 +1,61 @@
-"""`scripts/train.py`: train a learner on the crawler, with checkpoints, resume and a video."""
+"""`scripts/train.py`: train a learner on the crawler, with checkpoints, resume and a video.
+
+Presets name whole experiments; any flag given explicitly overrides the preset's value:
+
+    --preset demo    RLS-NAC with lambda = 0.9 (the paper's other parameters) on MuJoCo,
+                     2 trials x 12,000 steps, then a video of the best trial's gait.
+                     lambda = 0.9 because the paper's 0.5 mostly freezes in MuJoCo
+                     (docs/reproduction.md); about a minute on 2 cores.
+    --preset paper   the paper's exact setting: RLS-NAC with its Section 3 parameters,
+                     10 trials x 20,000 steps (on --sim, kinematic by default).
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, finite_float, nonneg_int, positive_int
-from rlsnac.config import ALGOS, SIMS, NACConfig, SGAConfig, TrainConfig, learner_config
+from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
+from rlsnac.cli._fields import add_learner_flags, hyper_flags
+from rlsnac.config import TrainConfig
+from rlsnac.registry import LEARNERS, SIMULATORS, learner_config
 
-#: CLI flag -> (config field, the algos it belongs to).
-_HYPER_FLAGS = {
-    "alpha": ("alpha", ("nac", "sga")),
-    "beta": ("beta", ("nac",)),
-    "gamma": ("gamma", ("nac",)),
-    "lam": ("lam", ("nac",)),
-    "delta": ("delta", ("nac",)),
-    "bound": ("bound", ("nac", "sga")),
-    "trace": ("trace", ("sga",)),
-    "baseline_rate": ("baseline_rate", ("sga",)),
-}
-
+#: name -> (flag values it sets, one line saying what it is).
+PRESETS: dict[str, tuple[dict, str]] = {
+    "demo": (
+        {"sim": "mujoco", "algo": "nac", "lam": 0.9, "trials": 2, "steps": 12_000, "video": True,
+         "video_trial": "best", "video_steps": 40},
+        "RLS-NAC, lambda = 0.9, MuJoCo, 2 trials x 12,000 steps, then a video of the best trial",
+    ),
+    "paper": (
+        {"algo": "nac", "trials": 10, "steps": 20_000},
+        "RLS-NAC with the paper's parameters (alpha 3e-4, beta 0.99, gamma 0.99, lambda 0.5, "
+        "delta 10, M 100), 10 trials x 20,000 steps",
+    ),
+}  # fmt: skip
 
 #: Flags that define the experiment: refused together with --resume.
-_EXPERIMENT_FLAGS = ("sim", "algo", "trials", "steps", "seed", "no_noise", "window", *_HYPER_FLAGS)
+_RUN_FLAGS = ("sim", "algo", "trials", "steps", "seed", "no_noise", "window", "preset")
 
 
-def train_parser() -> argparse.ArgumentParser:
+def _experiment_flags() -> tuple[str, ...]:
+    return (*_RUN_FLAGS, *hyper_flags())
+
+
+def train_parser() -> Parser:
     p = Parser(
         prog="train.py",
-        description="Train RLS-NAC or SGA on the crawling two-link arm (Park, Kim & Kang 2005).",
+        description="Train a learner (RLS-NAC, SGA, ...) on the crawling two-link arm "
+        "(Park, Kim & Kang 2005).",
+        epilog="presets: " + "; ".join(f"{name}: {text}" for name, (_, text) in PRESETS.items()),
     )
-    # Experiment flags default to None so that --resume can tell which were given.
-    p.add_argument("--sim", choices=SIMS, help="simulator (default kinematic)")
-    p.add_argument("--algo", choices=ALGOS, help="learner (default nac = RLS-NAC)")
+    # Experiment flags default to None so that --resume and --preset can tell which were given.
+    p.add_argument("--preset", choices=list(PRESETS), help="a named experiment (see below)")
+    p.add_argument("--sim", choices=list(SIMULATORS), help="simulator (default kinematic)")
+    p.add_argument("--algo", choices=list(LEARNERS), help="learner (default nac = RLS-NAC)")
     p.add_argument("--trials", type=positive_int, help="independent trials (10)")
     p.add_argument("--steps", type=positive_int, help="steps per trial (20000)")
     p.add_argument("--seed", type=nonneg_int, help="root seed (0)")
@@ -62,35 +83,36 @@ def train_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--video",
         action="store_true",
-        help="at the end, render trial 0's final policy to <out>/video.mp4 (MuJoCo: EGL)",
+        default=None,
+        help="at the end, film a trial's final policy to <out>/video.mp4 (MuJoCo: EGL)",
     )
     p.add_argument(
-        "--video-steps", type=positive_int, default=100, help="control steps filmed (100)"
+        "--video-steps", type=positive_int, default=None, help="control steps filmed (100)"
     )
-    nac = NACConfig()
-    sga = SGAConfig()
-    g = p.add_argument_group("RLS-NAC (paper's symbols; defaults are the paper's)")
-    g.add_argument(
-        "--alpha", type=finite_float, help=f"learning rate (nac {nac.alpha}, sga {sga.alpha})"
+    p.add_argument(
+        "--video-trial",
+        default=None,
+        help="which trial to film: a number, or 'best' (highest final velocity); default 0",
     )
-    g.add_argument("--beta", type=finite_float, help=f"RLS forgetting factor ({nac.beta})")
-    g.add_argument("--gamma", type=finite_float, help=f"discount rate ({nac.gamma})")
-    g.add_argument("--lam", type=finite_float, help=f"trace decay lambda ({nac.lam})")
-    g.add_argument("--delta", type=finite_float, help=f"M_0 = delta I + ... ({nac.delta})")
-    g.add_argument("--bound", type=finite_float, help=f"bound M on |theta_i| ({nac.bound})")
-    g = p.add_argument_group("SGA")
-    g.add_argument("--trace", type=finite_float, help=f"eligibility trace discount ({sga.trace})")
-    g.add_argument(
-        "--baseline-rate", type=finite_float, help=f"baseline step size rho ({sga.baseline_rate})"
-    )
+    add_learner_flags(p)
     return p
+
+
+def _apply_preset(args: argparse.Namespace) -> None:
+    """Fills the flags the preset sets and the user did not give."""
+    if args.preset is None:
+        return
+    values, _ = PRESETS[args.preset]
+    for name, value in values.items():
+        if getattr(args, name) is None:
+            setattr(args, name, value)
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     default = TrainConfig()
     algo = args.algo or default.algo
     overrides = {}
-    for flag, (name, algos) in _HYPER_FLAGS.items():
+    for flag, algos in hyper_flags().items():
         value = getattr(args, flag)
         if value is None:
             continue
@@ -98,14 +120,13 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
             raise UsageError(
                 f"--{flag.replace('_', '-')} applies to --algo {'/'.join(algos)}, not {algo}"
             )
-        overrides[name] = value
+        overrides[flag] = value
 
     def pick(name):
         value = getattr(args, name)
         return getattr(default, name) if value is None else value
 
     try:
-        learner = learner_config(algo, **overrides)
         return TrainConfig(
             sim=pick("sim"),
             algo=algo,
@@ -114,20 +135,21 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
             seed=pick("seed"),
             noise=not args.no_noise,
             window=pick("window"),
-            learner=learner,
+            learner=learner_config(algo, **overrides),
         )
     except ValueError as err:
         raise UsageError(str(err)) from None
 
 
-def _default_out(config: TrainConfig) -> Path:
-    return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{config.algo}-{config.sim}"
+def _default_out(config: TrainConfig, preset: str | None) -> Path:
+    name = preset or f"{config.algo}-{config.sim}"
+    return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{name}"
 
 
 def _resume_target(args: argparse.Namespace):
-    from rlsnac.train import load_config
+    from rlsnac.rundir import load_config
 
-    given = [f for f in _EXPERIMENT_FLAGS if getattr(args, f) not in (None, False)]
+    given = [f for f in _experiment_flags() if getattr(args, f) not in (None, False)]
     if given:
         flags = ", ".join("--" + f.replace("_", "-") for f in given)
         raise UsageError(f"{flags} would change the experiment; --resume uses the saved config")
@@ -145,37 +167,99 @@ def _resume_target(args: argparse.Namespace):
         raise UsageError(f"--resume {args.resume}: {err}") from None
 
 
+def _video_trial(text: str | None, trials: int) -> int | str:
+    if text is None or text == "best":
+        return 0 if text is None else "best"
+    try:
+        k = int(text)
+    except ValueError:
+        raise UsageError(f"--video-trial {text!r} is not a trial number or 'best'") from None
+    if not 0 <= k < trials:
+        raise UsageError(f"--video-trial {k} is outside 0..{trials - 1}")
+    return k
+
+
+def _parse(parser: Parser, argv: list[str] | None):
+    """(args, config, out) or UsageError; nothing is written."""
+    from rlsnac.rundir import holds_run
+
+    args = parser.parse_args(argv)
+    if args.resume is not None:
+        config, out = _resume_target(args)
+    else:
+        _apply_preset(args)
+        config = config_from_args(args)
+        out = args.out if args.out is not None else _default_out(config, args.preset)
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"--out {out} exists and is not a directory")
+        if out.is_dir() and holds_run(out) and not args.overwrite:
+            raise UsageError(
+                f"--out {out} already holds a run; pass --overwrite, --resume {out}, "
+                "or choose another directory"
+            )
+    args.video_trial = _video_trial(args.video_trial, config.trials)
+    return args, config, out
+
+
+def _workers_note(args: argparse.Namespace, config: TrainConfig) -> None:
+    """Says so when the run will not use the --workers that was asked for."""
+    from rlsnac.train import units_for
+
+    if args.workers is None:
+        return
+    used = len(units_for(config, args.workers))
+    if used < args.workers:
+        why = (
+            f"{config.sim} runs all trials in one compiled process"
+            if SIMULATORS[config.sim].fused
+            else f"at most one process per trial, and there are {config.trials}"
+        )
+        print(f"note: --workers {args.workers} reduced to {used}: {why}", file=sys.stderr)
+    cores = os.cpu_count() or 1
+    if used > cores:
+        print(
+            f"note: --workers {used} is more than this machine's {cores} cores; "
+            "the processes will share them (results are the same)",
+            file=sys.stderr,
+        )
+
+
+def _preflight(prog: str, args, config: TrainConfig) -> int:
+    """Fails (exit 1) before anything is written if MuJoCo or the video cannot work here."""
+    if config.sim != "mujoco":
+        return 0
+    try:
+        import rlsnac.crawler  # noqa: F401
+
+        if args.video:
+            from rlsnac.render import check_gl
+
+            check_gl()
+    except (ImportError, RuntimeError) as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def train_main(argv: list[str] | None = None) -> int:
     """`scripts/train.py`; returns the exit status."""
-    from rlsnac.train import Interrupted, holds_run, start_run, train, write_run
+    from rlsnac.rundir import start_run
+    from rlsnac.train import Interrupted, train
 
     parser = train_parser()
     try:
-        args = parser.parse_args(argv)
-        if args.resume is not None:
-            config, out = _resume_target(args)
-        else:
-            config = config_from_args(args)
-            out = args.out if args.out is not None else _default_out(config)
-            if out.exists() and not out.is_dir():
-                raise UsageError(f"--out {out} exists and is not a directory")
-            if out.is_dir() and holds_run(out) and not args.overwrite:
-                raise UsageError(
-                    f"--out {out} already holds a run; pass --overwrite, --resume {out}, "
-                    "or choose another directory"
-                )
+        args, config, out = _parse(parser, argv)
     except UsageError as err:
         print(f"{parser.prog}: error: {err}", file=sys.stderr)
         return 2
-    if config.sim == "mujoco":
-        try:  # fail before anything is written if MuJoCo cannot work here
-            import rlsnac.crawler  # noqa: F401
-        except ImportError as err:
-            print(f"{parser.prog}: error: {err}", file=sys.stderr)
-            return 1
+    if _preflight(parser.prog, args, config):
+        return 1
     if args.resume is not None and (out / "summary.json").exists():
         print(f"{out}: the run is already complete (summary.json exists); nothing to do")
         return 0
+    if args.preset is not None:
+        print(f"preset {args.preset}: {PRESETS[args.preset][1]}", file=sys.stderr)
+    _workers_note(args, config)
     if args.resume is None:
         if args.overwrite and out.is_dir():
             _clear_run(out)
@@ -200,6 +284,13 @@ def train_main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 130
+    return _report(parser.prog, args, config, result, out)
+
+
+def _report(prog: str, args, config: TrainConfig, result, out: Path) -> int:
+    """Writes the run's files, prints the summary line, films the video if asked."""
+    from rlsnac.rundir import write_run
+
     summary = write_run(result, out)
     if summary.get("kernels_compiled"):
         print(
@@ -222,30 +313,41 @@ def train_main(argv: list[str] | None = None) -> int:
             f"  trial {ev['trial']} stopped at step {ev['step']}: {ev['message']}", file=sys.stderr
         )
     if summary["trials_ok"] == 0:
-        print(f"{parser.prog}: error: all {config.trials} trials failed", file=sys.stderr)
+        print(f"{prog}: error: all {config.trials} trials failed", file=sys.stderr)
         return 1
     if args.video:
-        video = argparse.Namespace(
-            policy=out, gait=None, trial=0, sim=config.sim, steps=args.video_steps,
-            out=out / "video.mp4", camera="tracking", width=640, height=480, fps=20,
-            frames_per_step=8, seed=config.seed, no_noise=not config.noise, quiet=args.quiet,
-        )  # fmt: skip
-        try:
-            from rlsnac.cli.render import render_video
+        return _film(prog, args, config, summary, out)
+    return 0
 
-            print(render_video(video))
-        except (RuntimeError, ValueError) as err:  # the training results are kept
-            print(f"{parser.prog}: error: video not written: {err}", file=sys.stderr)
-            return 1
+
+def _film(prog: str, args, config: TrainConfig, summary: dict, out: Path) -> int:
+    from rlsnac import render
+
+    trial = args.video_trial
+    if trial == "best":
+        finals = [(v, k) for k, v in enumerate(summary["final_velocity"]) if v is not None]
+        trial = max(finals)[1]
+    try:
+        line = render.film(
+            out / "video.mp4", policy_run=out, trial=trial, sim=config.sim,
+            steps=args.video_steps or 100, seed=config.seed, noise=config.noise,
+            progress=not args.quiet and sys.stderr.isatty(),
+        )  # fmt: skip
+    except (RuntimeError, ValueError) as err:  # the training results are kept
+        print(f"{prog}: error: video not written: {err}", file=sys.stderr)
+        return 1
+    print(f"video: {line}")
     return 0
 
 
 def _clear_run(out: Path) -> None:
     """--overwrite: remove the old run's files (only ours), so no stale checkpoint is resumed."""
-    from rlsnac.train import CHECKPOINT_DIR, RESULT_FILES
+    from rlsnac.rundir import CHECKPOINT_DIR, RESULT_FILES
 
     for name in RESULT_FILES:
         (out / name).unlink(missing_ok=True)
+    for f in (out / "video.mp4",):
+        f.unlink(missing_ok=True)
     ck = out / CHECKPOINT_DIR
     if ck.is_dir():
         for f in [*ck.glob("unit-*.pkl"), ck / "units.json"]:
