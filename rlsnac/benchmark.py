@@ -216,13 +216,55 @@ def fig1_cli_time(sim: str, steps: int) -> float:
         return time.perf_counter() - t0
 
 
-def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
-    """All measurements; `quick` shortens them (for tests), `full` times real Fig. 1 runs."""
+def _row_count(quick: bool, cores: int) -> int:
+    """How many rows `run` writes (for its time-left estimate)."""
+    per_unit = -(-10 // cores)
+    return (
+        3
+        + len(LEARNERS) * len({1, per_unit})
+        + 2
+        + len({1, cores})
+        + 3
+        + 2
+        + 3
+        + 2
+        + (0 if quick else 2)
+    )
+
+
+def run(
+    quick: bool = False,
+    full: bool = False,
+    repeats: int = 3,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """All measurements; `quick` shortens them (for tests), `full` times real Fig. 1 runs.
+
+    `log(line)` gets a line per measurement and before each long one, with the time
+    spent and an estimate of the time left (rows so far, averaged; the estimate is rough
+    because the rows differ in cost, and the Fig. 1 rows of --full are the longest).
+    """
     cores = os.cpu_count() or 1
     out: dict = {"machine": machine(), "quick": quick, "rows": []}
+    n_rows = _row_count(quick, cores)
+    started = time.perf_counter()
+
+    def say(msg: str) -> None:
+        if log is not None:
+            log(msg)
+
+    def eta() -> str:
+        done = len(out["rows"])
+        spent = time.perf_counter() - started
+        if done == 0:
+            return f"{spent:.0f} s so far"
+        left = spent / done * (n_rows - done)
+        return f"{spent:.0f} s so far, about {left / 60:.1f} min left"
 
     def row(name: str, value: dict, unit: str, target: str = "", note: str = "") -> float:
         out["rows"].append({"name": name, **value, "unit": unit, "target": target, "note": note})
+        say(f"benchmark: [{len(out['rows'])}/{n_rows}] {name}: {value['median']:.4g} {unit} "
+            f"({eta()})")  # fmt: skip
         return value["median"]
 
     def derived(name: str, value: float, unit: str, target: str, ok: bool, note: str = ""):
@@ -266,7 +308,9 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
     # own scaling, the same bare mj_step loop in 1 and in `cores` processes: on this VM it
     # moves between ~1.7x and 2.0x from one minute to the next, so the speed-up is only
     # readable next to it.
-    for _ in range(2 if full else repeats):
+    for k in range(2 if full else repeats):
+        say(f"benchmark: MuJoCo training {mj_trials}x{mj_steps}, 1 vs {cores} workers, "
+            f"pair {k + 1} of {2 if full else repeats} ({eta()})")  # fmt: skip
         one = train_rate("mujoco", mj_trials, mj_steps, 1)
         pairs.append((one, train_rate("mujoco", mj_trials, mj_steps, cores)))
         ceilings.append(machine_scaling(cores, 100 if quick else 3000))
@@ -306,6 +350,7 @@ def run(quick: bool = False, full: bool = False, repeats: int = 3) -> dict:
     # The kinematic Fig. 1 runs its two learners one after the other in one process.
     for sim, rate, target in (("kinematic", kin[10], 2.0), ("mujoco", rates[cores], 120.0)):
         if full:
+            say(f"benchmark: full Fig. 1 on {sim} ({eta()})")
             t = _repeat(lambda s=sim: fig1_wall_time(s), repeats if sim == "kinematic" else 1)
             row(f"Fig. 1 full ({sim}), reproduce_fig1()", t, "s", f"<= {target:g} s",
                 "timed: " + ("PASS" if t["median"] <= target else "MISS"))  # fmt: skip

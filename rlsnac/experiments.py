@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -68,6 +69,7 @@ def reproduce_fig1(
     nac: NACConfig | None = None,
     progress: bool = False,
     tag: str = "",
+    log: Callable[[str], None] | None = None,
 ) -> dict:
     """Trains both learners, writes fig1_<sim><tag>.{npz,json,png}; returns the summary."""
     out_dir = Path(out_dir)
@@ -77,7 +79,12 @@ def reproduce_fig1(
     # fraction of a second in the compiled loop of `rlsnac.fused`, less than a
     # process start (two threads were measured no faster: the fixed start-up
     # costs hold the GIL). MuJoCo runs spread their trials over `workers` processes.
-    for algo, cfg in configs.items():
+    for k, (algo, cfg) in enumerate(configs.items()):
+        if log is not None:
+            done = sum(wall.values())
+            left = "" if not wall else f", about {done / len(wall) * (len(configs) - k):.0f} s left"
+            log(f"fig1: training {algo}/{sim}, {trials} trials x {steps} steps "
+                f"({k + 1} of {len(configs)}{left})")  # fmt: skip
         rewards[algo], wall[algo] = _timed_train(cfg, progress=progress, workers=workers)
     stem = out_dir / f"fig1_{sim}{tag}"
     meta = {
@@ -128,11 +135,12 @@ def sensitivity(
     lambdas: list[float] = LAMBDAS,
     alphas: list[float] = ALPHAS,
     workers: int | None = None,
+    progress: bool = False,
 ) -> list[dict]:
     """RLS-NAC over lambda x alpha; writes `stem`.{csv,md,json,png}."""
     base = TrainConfig(sim=sim, algo="nac", trials=trials, steps=steps, seed=seed)
     t0 = time.perf_counter()
-    rows = sweep(base, {"lam": lambdas, "alpha": alphas}, workers=workers)
+    rows = sweep(base, {"lam": lambdas, "alpha": alphas}, workers=workers, progress=progress)
     stem = Path(stem)
     meta = {"base": resolved_config(base), "wall_time_s": time.perf_counter() - t0}
     write_table(rows, stem, meta)
@@ -171,12 +179,13 @@ def grid_sweep(
     steps: int = 20_000,
     seed: int = 0,
     workers: int | None = None,
+    progress: bool = False,
 ) -> list[dict]:
     """Any learner's grid (e.g. SGA's defaults); writes `stem`.{csv,md,json}."""
     learner = learner_config(algo)
     base = TrainConfig(sim=sim, algo=algo, trials=trials, steps=steps, seed=seed, learner=learner)
     t0 = time.perf_counter()
-    rows = sweep(base, grid, workers=workers)
+    rows = sweep(base, grid, workers=workers, progress=progress)
     meta = {"base": resolved_config(base), "grid": grid, "wall_time_s": time.perf_counter() - t0}
     write_table(rows, Path(stem), meta)
     return rows

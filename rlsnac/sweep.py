@@ -15,6 +15,7 @@ import dataclasses
 import io
 import itertools
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -60,16 +61,39 @@ def _run_one(args: tuple[TrainConfig, tuple[str, ...]]) -> dict:
     return row
 
 
-def sweep(base: TrainConfig, grid: dict[str, list], workers: int | None = None) -> list[dict]:
-    """Trains every grid point of `grid` on top of `base`; returns one row per point."""
+def sweep(
+    base: TrainConfig, grid: dict[str, list], workers: int | None = None, progress: bool = False
+) -> list[dict]:
+    """Trains every grid point of `grid` on top of `base`; returns one row per point.
+
+    `progress`: a bar over the grid's cells on stderr, with the time left.
+    """
     configs = grid_configs(base, grid)
     names = tuple(grid)
-    workers = workers or os.cpu_count() or 1
+    workers = min(workers or os.cpu_count() or 1, len(configs))
     jobs = [(c, names) for c in configs]
-    if workers == 1:
-        return [_run_one(j) for j in jobs]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(_run_one, jobs))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), desc="sweep", unit="cell", file=sys.stderr)
+    rows = []
+    try:
+        if workers == 1:
+            for j in jobs:
+                rows.append(_run_one(j))
+                if bar is not None:
+                    bar.update(1)
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                for r in pool.map(_run_one, jobs):
+                    rows.append(r)
+                    if bar is not None:
+                        bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return rows
 
 
 def write_table(rows: list[dict], stem: str | Path, meta: dict | None = None) -> None:

@@ -23,7 +23,15 @@ def benchmark_main(argv: list[str] | None = None) -> int:
     except UsageError as err:
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
-    result = run(quick=args.quick, full=args.full, repeats=args.repeats)
+    if args.json is not None and args.json.is_dir():
+        print(f"{p.prog}: error: --json {args.json} is a directory; expected a file path",
+              file=sys.stderr)  # fmt: skip
+        return 2
+
+    def log(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    result = run(quick=args.quick, full=args.full, repeats=args.repeats, log=log)
     print(format_table(result))
     if args.json is not None:
         write_json_atomic(args.json, result)

@@ -48,6 +48,7 @@ def fig1_main(argv: list[str] | None = None) -> int:
         nac=nac,
         progress=not args.quiet and sys.stderr.isatty(),
         tag=args.tag,
+        log=None if args.quiet else lambda line: print(line, file=sys.stderr, flush=True),
     )
     for algo, fv in meta["final_velocity"].items():
         print(

@@ -64,7 +64,10 @@ def sweep_main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError) as err:
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
-    common = dict(sim=args.sim, trials=args.trials, steps=args.steps, seed=args.seed)
+    common = dict(
+        sim=args.sim, trials=args.trials, steps=args.steps, seed=args.seed,
+        progress=sys.stderr.isatty(),
+    )  # fmt: skip
     if args.grid:
         stem = args.out / (args.name or f"sweep_{args.algo}_{args.sim}_" + "_".join(grid))
         rows = grid_sweep(stem, algo=args.algo, grid=grid, workers=args.workers, **common)
