@@ -88,6 +88,8 @@ class TrainResult:
     """Trial-steps computed by this call (fewer than trials x steps after a resume)."""
     jit: dict | None = None
     """`fused.warm_up`'s {"seconds", "compiled"}: kernel compile/load time, not in wall_time_s."""
+    resumed_from_step: list[int] | None = None
+    """Per trial: the step this call started from (0, or its unit's checkpoint on a resume)."""
 
 
 def make_learner(config: TrainConfig, num_trials: int | None = None) -> RLSNAC | SGA:
@@ -400,9 +402,12 @@ def train(
     rewards = np.full((config.trials, config.steps), np.nan)
     theta = np.zeros((config.trials, spec.NUM_JOINTS, spec.STATE_DIM))
     events: list[dict] = []
+    resumed_from = [0] * config.trials
     for o in outs:
         rewards[o["trial_ids"]] = o["rewards"]
         theta[o["trial_ids"]] = o["theta"]
+        for k in o["trial_ids"]:
+            resumed_from[k] = int(o["t_start"])
         events.extend(o["events"])
     events.sort(key=lambda e: (e["step"], e["trial"]))
     return TrainResult(
@@ -415,6 +420,7 @@ def train(
         workers=workers,
         trial_steps_run=sum((o["t"] - o["t_start"]) * len(o["trial_ids"]) for o in outs),
         jit=jit,
+        resumed_from_step=resumed_from,
     )
 
 
@@ -503,6 +509,8 @@ def summarize(result: TrainResult) -> dict:
         / max(result.wall_time_s, 1e-9),
         "units": {"final_velocity": "cm per control step"},
     }
+    if result.resumed_from_step is not None:
+        summary["resumed_from_step"] = result.resumed_from_step
     if result.jit is not None:
         summary["kernel_warmup_s"] = result.jit["seconds"]
         summary["kernels_compiled"] = result.jit["compiled"]

@@ -44,15 +44,7 @@ def test_kinematic_stick_figure(tmp_path):
     ) == 0  # fmt: skip
     frames = iio.imread(out)
     assert frames.shape == (1 + 3 * 4, 120, 160, 3)
-    assert not np.array_equal(frames[0], frames[-1])
-
-
-@pytest.fixture(scope="module")
-def gl():
-    try:
-        render.check_gl()
-    except render.RenderError as err:
-        pytest.skip(f"no OpenGL backend for offscreen rendering: {err}")
+    _assert_kinematic_scene(frames)
 
 
 @pytest.mark.parametrize("ext", [".mp4", ".gif"])
@@ -64,7 +56,8 @@ def test_mujoco_offscreen_video(gl, tmp_path, ext):
     frames = iio.imread(out)
     assert frames.shape == (1 + 3 * 4, 120, 160, 3)
     diffs = [np.abs(frames[i + 1].astype(int) - frames[i]).mean() for i in range(len(frames) - 1)]
-    assert min(diffs) > 0.0  # every frame differs from the one before: the robot moves
+    assert min(diffs) > 0.0  # every frame differs from the one before (the overlay alone does)
+    _assert_mujoco_scene(frames)
 
 
 def test_filmed_trajectory_is_the_trained_one(gl):
@@ -130,3 +123,97 @@ def test_no_gl_backend_is_a_clear_one_line_error(tmp_path, script):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "MUJOCO_GL=osmesa" in lines[0] and "egl" in lines[0], lines
     assert not out.exists()  # nothing written
+
+
+# --- what the frames show, overlay text masked -----------------------------------------
+# The overlay (render.overlay: two lines of text, top left) and the kinematic figure's title
+# change every frame, so "frames differ" says nothing about the scene: these look below them.
+
+
+def _scene(frames: np.ndarray) -> np.ndarray:
+    """The frames without their top 30 %: the overlay text / the figure's title."""
+    return frames[:, int(0.3 * frames.shape[1]) :].astype(int)
+
+
+def _near(frames: np.ndarray, rgb, tol: int = 30) -> np.ndarray:
+    """Pixels within `tol` of colour `rgb` in every channel."""
+    return np.abs(frames - np.array(rgb)).max(axis=-1) < tol
+
+
+def _orange(frames: np.ndarray) -> np.ndarray:
+    """The MuJoCo body's colour (rgba 0.8 0.6 0.3 in models/crawler.xml), lit or shaded."""
+    r, g, b = frames[..., 0], frames[..., 1], frames[..., 2]
+    return (r > 120) & (r - b > 70) & (g > 60) & (r > g)
+
+
+def _assert_mujoco_scene(frames: np.ndarray, min_blob: int = 100) -> np.ndarray:
+    """A lit scene with the orange body in it; returns the body's centroid x per frame."""
+    scene = _scene(frames)
+    for k, f in enumerate(scene):
+        assert f.std() > 10, f"frame {k}: the scene is uniform (std {f.std():.1f})"
+        body = _orange(f)
+        assert body.sum() >= min_blob, f"frame {k}: no body-coloured blob ({body.sum()} px)"
+        # the body stands out from what is around it (floor, sky)
+        assert np.abs(f[body].mean(axis=0) - f[~body].mean(axis=0)).max() > 40, k
+    # The scene itself changes (the arm moves, the floor passes under the tracking camera).
+    assert np.abs(scene[-1] - scene[0]).mean() > 1.0
+    return np.array([np.nonzero(_orange(f))[1].mean() for f in scene])
+
+
+def _assert_kinematic_scene(frames: np.ndarray) -> None:
+    """The stick figure: the blue body (#4a6fa5) and the orange arm (#d08c2f), arm moving."""
+    scene = _scene(frames)
+    arm_x = []
+    for k, f in enumerate(scene):
+        body, arm = _near(f, (74, 111, 165)), _near(f, (208, 140, 47))
+        assert body.sum() >= 200, f"frame {k}: no body in the stick figure ({body.sum()} px)"
+        assert arm.sum() >= 50, f"frame {k}: no arm in the stick figure ({arm.sum()} px)"
+        arm_x.append(np.nonzero(arm)[1].mean())
+    assert np.ptp(arm_x) > 1.0, arm_x  # the arm moves across the frames
+
+
+@pytest.mark.parametrize("sim", ["kinematic", "mujoco"])
+def test_render_policy_of_a_trained_run(sim, tmp_path, capsys, request):
+    """render.py --policy RUN films a run's learned policy in the run's simulator."""
+    from rlsnac.cli import train_main
+
+    if sim == "mujoco":
+        request.getfixturevalue("gl")
+    run = tmp_path / "run"
+    argv = ["--sim", sim, "--trials", "2", "--steps", "64", "--out", str(run), "--quiet",
+            "--workers", "1"]  # fmt: skip
+    assert train_main(argv) == 0
+    capsys.readouterr()
+    out = tmp_path / "policy.mp4"
+    argv = ["--policy", str(run), "--trial", "1", "--steps", "3", "--out", str(out),
+            "--width", "160", "--height", "120", "--frames-per-step", "4", "--quiet"]  # fmt: skip
+    assert render_main(argv) == 0
+    printed = capsys.readouterr().out
+    assert f"policy {run} trial 1 (trained on {sim}) on {sim}: 3 steps, 13 frames" in printed
+    frames = iio.imread(out)
+    assert frames.shape == (13, 120, 160, 3)
+    if sim == "mujoco":
+        _assert_mujoco_scene(frames)
+    else:
+        _assert_kinematic_scene(frames)
+
+
+def test_fixed_camera_is_not_the_tracking_camera(gl, tmp_path):
+    """--camera fixed films the start area from a fixed point: the body moves in the image,
+    while the tracking camera follows it."""
+    xs = {}
+    frames = {}
+    for camera in ("tracking", "fixed"):
+        out = tmp_path / f"{camera}.mp4"
+        argv = ["--gait", "crawl", "--steps", "8", "--out", str(out), "--width", "160",
+                "--height", "120", "--frames-per-step", "2", "--camera", camera,
+                "--quiet"]  # fmt: skip
+        assert render_main(argv) == 0
+        frames[camera] = iio.imread(out)
+        xs[camera] = _assert_mujoco_scene(frames[camera], min_blob=50)
+    scene = {c: _scene(f) for c, f in frames.items()}
+    assert np.abs(scene["fixed"] - scene["tracking"]).mean(axis=(1, 2, 3)).min() > 5.0
+    # The crawl gait moves the body forward (+x, to the right in both side views): ~14 px
+    # in the fixed view over 8 steps, < 1 px in the tracking one.
+    assert xs["fixed"][-1] - xs["fixed"][0] > 5.0, xs["fixed"]
+    assert abs(xs["tracking"][-1] - xs["tracking"][0]) < 3.0, xs["tracking"]

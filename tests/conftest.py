@@ -1,0 +1,29 @@
+"""Fixtures shared by the test files.
+
+`tests/mutants/` (the "test for the tests", `python -m tests.mutants`) is not part of the
+suite: it runs the suite itself on mutated copies of the repository.
+"""
+
+import pytest
+
+collect_ignore = ["mutants"]
+
+
+@pytest.fixture(scope="session")
+def gl():
+    """Skips a rendering test only when offscreen GL was tried here and failed."""
+    from rlsnac import render
+
+    try:
+        render.check_gl()
+    except render.RenderError as err:
+        pytest.skip(f"no OpenGL backend for offscreen rendering: {err}")
+
+
+def mujoco_or_skip() -> None:
+    """Skips only if MuJoCo/dm_control cannot be imported; any other failure fails the test."""
+    try:
+        import dm_control  # noqa: F401
+        import mujoco  # noqa: F401
+    except ImportError as err:
+        pytest.skip(f"MuJoCo/dm_control cannot be imported: {err}")
