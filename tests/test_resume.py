@@ -42,6 +42,18 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _checkpointed_steps(run: Path, trials: int) -> list[int]:
+    """Per trial: the step its unit's checkpoint holds (0 where none was written yet)."""
+    units = json.loads((run / "checkpoints" / "units.json").read_text())["units"]
+    steps = [0] * trials
+    for i, ids in enumerate(units):
+        path = run / "checkpoints" / f"unit-{i:03d}.pkl"
+        t = pickle.loads(path.read_bytes())["t"] if path.exists() else 0
+        for k in ids:
+            steps[k] = t
+    return steps
+
+
 def _start(args):
     return subprocess.Popen(
         TRAIN + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
@@ -84,17 +96,30 @@ def test_sigkill_then_resume_is_bit_identical(sim, tmp_path):
         time.sleep(0.05)
     assert not [pid for pid in workers if _alive(pid)]
 
-    assert train_main(["--resume", str(run), "--quiet"]) == 0
+    trials = int(args[args.index("--trials") + 1])
+    done = _checkpointed_steps(run, trials)
+    assert max(done) > 0
+    # MuJoCo: the run started with 2 workers resumes with 1 (the saved grouping is kept).
+    more = ["--workers", "1"] if sim == "mujoco" else []
+    assert train_main(["--resume", str(run), "--quiet", *more]) == 0
     assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
     np.testing.assert_array_equal(
         np.load(ref / "policy.npz")["theta"], np.load(run / "policy.npz")["theta"]
     )
+    # The resume continued from the checkpoints, not from step 0.
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["resumed_from_step"] == done
+    assert json.loads((ref / "summary.json").read_text())["resumed_from_step"] == [0] * trials
+    if sim == "mujoco":
+        assert summary["workers"] == 1
 
 
-def test_sigint_checkpoints_and_resumes(tmp_path):
-    args = [*CASES["kinematic"], "--quiet", "--seed", "4"]
+@pytest.mark.parametrize("sim", list(CASES))
+def test_sigint_checkpoints_and_resumes(sim, tmp_path):
+    args = [*CASES[sim], "--quiet", "--seed", "4"]
+    trials, steps = (int(args[args.index(f) + 1]) for f in ("--trials", "--steps"))
     ref, run = tmp_path / "ref", tmp_path / "int"
-    assert train_main([*args, "--out", str(ref)]) == 0
+    assert train_main([*args, "--out", str(ref), "--workers", "1"]) == 0
     proc = _start([*args, "--out", str(run)])
     _wait_for(run / "checkpoints" / "unit-000.pkl", proc)
     proc.send_signal(signal.SIGINT)
@@ -103,13 +128,15 @@ def test_sigint_checkpoints_and_resumes(tmp_path):
     assert "Traceback" not in err
     assert f"--resume {run}" in err and "interrupted at step" in err
     assert not (run / "summary.json").exists()
-    done = pickle.loads((run / "checkpoints" / "unit-000.pkl").read_bytes())["t"]
-    assert 0 < done < 100_000
+    # Every unit wrote a checkpoint on the way out.
+    done = _checkpointed_steps(run, trials)
+    assert all(0 < t < steps for t in done), done
     assert train_main(["--resume", str(run), "--quiet"]) == 0
     assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
-    # The resumed call's speed counts only the steps it ran itself.
     summary = json.loads((run / "summary.json").read_text())
-    ran = 8 * (100_000 - done)
+    assert summary["resumed_from_step"] == done
+    # The resumed call's speed counts only the steps it ran itself.
+    ran = sum(steps - t for t in done)
     assert summary["steps_per_s"] == pytest.approx(ran / summary["wall_time_s"], rel=1e-9)
 
 
