@@ -6,6 +6,12 @@ loop must give the same numbers bit for bit, including where a guard stops a
 trial and across chunk and checkpoint boundaries.
 """
 
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -92,7 +98,7 @@ def test_warm_up_compiles_what_a_run_calls(sim, algo):
 
     cfg = TrainConfig(sim=sim, algo=algo, trials=3, steps=70, learner=CASES[algo].learner)
     jit = fused.warm_up(sim, algo, cfg.learner)
-    assert jit["seconds"] >= 0 and jit["compiled"] >= 0
+    assert set(jit) == {"seconds", "compiled"}  # what it does: test_warm_up_from_a_cold_cache
 
     def misses():
         return sum(len(d.stats.cache_misses) for d in fused._dispatchers())
@@ -103,3 +109,94 @@ def test_warm_up_compiles_what_a_run_calls(sim, algo):
     assert misses() == before
     assert res.jit is not None and res.jit["compiled"] == 0
     assert np.isfinite(res.rewards).all()
+
+
+# --- warm-up from a cold numba cache, in fresh processes ---------------------------------
+# In this process the kernels are long compiled or loaded, so warm_up has nothing left to
+# do here; only a process with an empty NUMBA_CACHE_DIR shows what it compiles.
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_PROBE = """
+import json, sys
+from rlsnac import fused
+from rlsnac.config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.train import train
+
+sim, algo = sys.argv[1], sys.argv[2]
+learner = NACConfig(lam=0.9) if algo == "nac" else SGAConfig()
+
+
+def misses():
+    return sum(len(d.stats.cache_misses) for d in fused._dispatchers())
+
+
+def signatures():
+    return {f"{d.py_func.__module__}.{d.__name__}": sorted(map(str, d.signatures))
+            for d in fused._dispatchers()}
+
+
+jit = fused.warm_up(sim, algo, learner)
+warm, before = signatures(), misses()
+res = train(TrainConfig(sim=sim, algo=algo, trials=3, steps=70, learner=learner), workers=1)
+print(json.dumps({"jit": jit, "warm": warm, "run": signatures(),
+                  "run_compiled": misses() - before, "run_jit": res.jit}))
+"""
+
+
+def _cold_env(cache: Path) -> dict:
+    return {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
+
+
+def _probe(sim: str, algo: str, cache: Path) -> dict:
+    proc = subprocess.run(
+        [sys.executable, "-c", _PROBE, sim, algo],
+        capture_output=True, text=True, timeout=300, env=_cold_env(cache), cwd=ROOT,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize(
+    "sim,algo,kernel",
+    [("kinematic", "nac", "rlsnac.fused._nac_chunk"), ("mujoco", "sga", "rlsnac.sga.sga_row")],
+)
+def test_warm_up_from_a_cold_cache(sim, algo, kernel, tmp_path):
+    """With an empty cache warm_up compiles the run's kernels for the run's argument types:
+    the run after it compiles nothing and adds no signature; a second process loads all."""
+    cold = _probe(sim, algo, tmp_path)
+    assert cold["jit"]["compiled"] > 0
+    assert cold["warm"][kernel], f"{kernel} has no compiled signature after warm_up"
+    assert cold["run_compiled"] == 0
+    assert cold["run"] == cold["warm"]  # every kernel the run called had its types already
+    assert cold["run_jit"]["compiled"] == 0  # train()'s own warm-up found them compiled
+    warm = _probe(sim, algo, tmp_path)
+    assert warm["jit"]["compiled"] == 0 and warm["run_compiled"] == 0
+    # The kernels the run calls directly were loaded from the cache, with the same types
+    # (the kernels they call are linked into their cached code and stay unloaded).
+    loaded = {k: v for k, v in warm["warm"].items() if v}
+    assert loaded and all(cold["warm"][k] == v for k, v in loaded.items())
+
+
+def test_train_cli_notes_the_compile_from_a_cold_cache(tmp_path):
+    """train.py prints a note when numba compiled kernels, and summary.json counts them."""
+    cache = tmp_path / "cache"
+
+    def run(name):
+        out = tmp_path / name
+        proc = subprocess.run(
+            [sys.executable, str(ROOT / "scripts" / "train.py"), "--algo", "sga", "--trials", "2",
+             "--steps", "50", "--quiet", "--out", str(out)],
+            capture_output=True, text=True, timeout=300, env=_cold_env(cache), cwd=ROOT,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        return proc.stderr, json.loads((out / "summary.json").read_text())
+
+    err, summary = run("cold")
+    n = summary["kernels_compiled"]
+    assert n > 0
+    assert f"note: numba compiled {n} kernels for this machine in" in err
+    assert summary["kernel_warmup_s"] > 0
+    err, summary = run("warm")
+    assert summary["kernels_compiled"] == 0
+    assert "note:" not in err
