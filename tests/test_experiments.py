@@ -81,3 +81,65 @@ def test_fig1_tag_with_a_dot_keeps_the_whole_name(tmp_path):
     assert fig1_main(argv) == 0
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == [f"fig1_kinematic_lam0.9.{e}" for e in ("json", "npz", "png")]
+
+
+def _direct_velocity(config) -> dict:
+    from rlsnac.train import train, velocity_stats
+
+    return velocity_stats(train(config, workers=1).rewards, config.window)
+
+
+def test_sweep_cells_are_direct_runs_of_their_configs():
+    """Each cell's numbers are those of `train` on that cell's config (the grid is used)."""
+    from rlsnac.config import SGAConfig, TrainConfig
+    from rlsnac.sweep import grid_configs, sweep
+
+    base = TrainConfig(algo="sga", trials=2, steps=400, seed=1, learner=SGAConfig())
+    grid = {"alpha": [0.005, 0.05], "trace": [0.5, 0.95]}
+    rows = sweep(base, grid, workers=1)
+    configs = grid_configs(base, grid)
+    assert len(rows) == len(configs) == 4
+    means = []
+    for row, cfg in zip(rows, configs, strict=True):
+        assert (row["alpha"], row["trace"]) == (cfg.learner.alpha, cfg.learner.trace)
+        st = _direct_velocity(cfg)
+        assert row["final_velocity_mean"] == st["mean"] and row["final_velocity_std"] == st["std"]
+        means.append(st["mean"])
+    assert len(set(means)) == 4  # the cells really differ
+
+
+def test_sweep_with_two_workers_equals_one(tmp_path):
+    from rlsnac.config import NACConfig, TrainConfig
+    from rlsnac.sweep import sweep
+
+    base = TrainConfig(algo="nac", trials=2, steps=300, seed=2, learner=NACConfig())
+    grid = {"lam": [0.5, 0.9], "alpha": [3e-4, 1e-3]}
+    one = sweep(base, grid, workers=1)
+    two = sweep(base, grid, workers=2)
+    assert one == two
+
+
+def test_fig1_curves_are_direct_runs_of_both_configs(tmp_path):
+    """Fig. 1's two curves are RLS-NAC with --lam and SGA with its defaults, not one learner
+    twice: the saved per-trial rewards equal direct `train` runs (steps > the 1,000 window)."""
+    from rlsnac.config import NACConfig, SGAConfig, TrainConfig
+    from rlsnac.train import train
+
+    argv = ["--trials", "2", "--steps", "1200", "--smooth", "50", "--lam", "0.9", "--seed", "3",
+            "--out", str(tmp_path), "--quiet", "--workers", "1"]  # fmt: skip
+    assert fig1_main(argv) == 0
+    common = dict(sim="kinematic", trials=2, steps=1200, seed=3)
+    direct = {
+        "nac": train(TrainConfig(algo="nac", learner=NACConfig(lam=0.9), **common)).rewards,
+        "sga": train(TrainConfig(algo="sga", learner=SGAConfig(), **common)).rewards,
+    }
+    with np.load(tmp_path / "fig1_kinematic.npz") as f:
+        for algo, rewards in direct.items():
+            np.testing.assert_array_equal(f[f"rewards_{algo}"], rewards, err_msg=algo)
+    assert not np.array_equal(direct["nac"], direct["sga"])
+    info = json.loads((tmp_path / "fig1_kinematic.json").read_text())
+    assert info["configs"]["sga"]["config"]["algo"] == "sga"
+    for algo, rewards in direct.items():
+        fv = rewards[:, -1000:].mean(axis=1)
+        assert info["final_velocity"][algo]["per_trial"] == list(fv)
+        assert info["final_velocity"][algo]["mean"] == pytest.approx(fv.mean(), rel=1e-12)
