@@ -213,7 +213,22 @@ def check_gl() -> None:
         ctx = _render.Renderer(max_width=16, max_height=16)
         ctx.free()
     except Exception as err:
+        _disarm_failed_context(err)
         raise RenderError(_gl_message(err)) from err
+
+
+def _disarm_failed_context(err: Exception) -> None:
+    """A context whose creation failed is still freed by dm_control's `__del__` at exit,
+    which calls the missing backend again and prints a traceback after our one-line error:
+    make that free a no-op for the half-made context (found in the failed call's frames)."""
+    from dm_control._render import base
+
+    tb = err.__traceback__
+    while tb is not None:
+        obj = tb.tb_frame.f_locals.get("self")
+        if isinstance(obj, base.ContextBase):
+            obj._free_unconditionally = lambda: None
+        tb = tb.tb_next
 
 
 # --- kinematic -------------------------------------------------------------------------

@@ -1,11 +1,14 @@
-"""The benchmark script runs and prints its table (a smoke test: no timing is asserted)."""
+"""The benchmark script runs and prints its table (a smoke test: no timing is asserted).
+
+It renders offscreen (EGL): `gl` skips it, naming the reason, where no GL context can be made.
+"""
 
 import json
 
 from rlsnac.cli import benchmark_main
 
 
-def test_benchmark_quick_prints_table_and_json(tmp_path, capsys):
+def test_benchmark_quick_prints_table_and_json(gl, tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert benchmark_main(["--quick", "--repeats", "1", "--json", str(out)]) == 0
     text = capsys.readouterr().out

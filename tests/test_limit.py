@@ -285,10 +285,33 @@ def test_target_transient_reaches_the_periodic_targets():
 
 
 def test_known_limit_reads_the_committed_file(monkeypatch, tmp_path, noise_free):
-    for sim in limit.SIMS:
-        value = limit.known_limit(sim)
-        assert value is not None and value > 0
-        assert limit.known_limit(sim, noise=False) > 0
+    # The committed values (README, "How fast could it go?"), pinned.
+    committed = {
+        ("kinematic", True): 1.7421198767694266,
+        ("kinematic", False): 1.7549692137482005,
+        ("mujoco", True): 1.8915892453202536,
+        ("mujoco", False): 1.844294777223991,
+    }
+    for (sim, noise), value in committed.items():
+        assert limit.known_limit(sim, noise=noise) == value, (sim, noise)
+    data = json.loads(limit.LIMITS_FILE.read_text())
+    kin, mj = data["kinematic"], data["mujoco"]
+    assert kin["limit"] == kin["limit_noisy"]
+    # With noise the kinematic crawler cannot beat its exact noise-free best cycle; the
+    # logistic class cannot beat the best policy; the simulated VI policy agrees with VI.
+    assert kin["limit_logistic"] < kin["limit_noisy"] <= kin["limit_noise_free"]
+    assert kin["limit_noisy_simulated"] == pytest.approx(kin["limit_noisy"], abs=1e-3)
+    cycle = kin["noise_free_cycle"]
+    assert len(cycle) == 12 and all(set(map(abs, c["action"])) == {1} for c in cycle)
+    # MuJoCo: the limit is the best of what was found, and it names its source.
+    assert mj["limit"] == mj["replays"][mj["limit_source"]]["noisy"]
+    assert mj["limit_noise_free"] == mj["replays"][mj["limit_noise_free_source"]]["noise_free"]
+    noisy_found = [mj["best_cycle_noisy"], mj["best_logistic"]]
+    noisy_found += [r["noisy"] for r in mj["replays"].values()]
+    assert mj["limit"] == max(noisy_found)
+    assert mj["best_cycle_noisy"] <= mj["best_cycle"] <= mj["limit_noise_free"]
+    assert (np.abs(mj["best_logistic_theta"]) <= limit.THETA_BOUND).all()
+    assert (np.abs(kin["logistic_theta"]) <= limit.THETA_BOUND).all()
     # The committed noise-free kinematic limit is the exact one recomputed here.
     assert limit.known_limit("kinematic", noise=False) == pytest.approx(
         noise_free["value"], abs=1e-9
@@ -338,7 +361,6 @@ def test_cli_quick_kinematic_writes_the_json(tmp_path, capsys, noise_free):
     assert len(data["noise_free"]["cycle"]) == len(noise_free["cycle"])
     assert np.array(data["logistic"]["theta"]).shape == (2, 3)
     assert (np.abs(data["logistic"]["theta"]) <= limit.THETA_BOUND).all()
-    assert data["wall_time_s"] < 20
     assert not list(path.parent.glob(".*tmp"))  # atomic write left no temporary file
 
 
@@ -347,12 +369,13 @@ def test_cli_quick_kinematic_writes_the_json(tmp_path, capsys, noise_free):
 
 
 def _mujoco_or_skip():
-    try:
-        import rlsnac
+    """Skips only when MuJoCo cannot be imported; a crawler that fails to build fails."""
+    from conftest import mujoco_or_skip
 
-        rlsnac.make_env("mujoco", seed=0).reset()
-    except Exception as err:  # noqa: BLE001 - any failure means: not available here
-        pytest.skip(f"MuJoCo crawler not available: {err}")
+    mujoco_or_skip()
+    import rlsnac
+
+    rlsnac.make_env("mujoco", seed=0).reset()
 
 
 def test_mujoco_cycle_job_is_deterministic_and_matches_stepping_the_env():

@@ -6,6 +6,7 @@ the body's travel, gait >= 1 cm per control step), not from recorded runs.
 
 from __future__ import annotations
 
+import os
 import pickle
 import re
 from collections.abc import Iterator
@@ -505,14 +506,42 @@ def test_bad_model_file_raises_value_error_naming_the_path(tmp_path, kind):
     assert "\n" not in message
 
 
-def test_packaged_model_is_the_repository_model():
+def test_packaged_model_is_the_repository_model(tmp_path):
     """A wheel carries rlsnac/models/crawler.xml (a symlink in git, package data in
-    pyproject), so a non-editable install finds the very model the repository holds."""
-    import tomllib
+    pyproject) as a real file, so a non-editable install finds the very model the
+    repository holds: build a wheel, install it elsewhere, load the model from there."""
+    import shutil
+    import subprocess
+    import sys
 
     root = Path(__file__).resolve().parents[1]
-    repo_model = (root / "models" / "crawler.xml").read_bytes()
-    assert (root / "rlsnac" / "models" / "crawler.xml").read_bytes() == repo_model
-    assert crawler.MODEL_PATH.read_bytes() == repo_model
-    data = tomllib.loads((root / "pyproject.toml").read_text())
-    assert "models/*.xml" in data["tool"]["setuptools"]["package-data"]["rlsnac"]
+    assert (root / "rlsnac" / "models" / "crawler.xml").is_symlink()
+    # Build from a copy, so the checkout gets no build/ or *.egg-info.
+    src = tmp_path / "src"
+    shutil.copytree(
+        root, src, symlinks=True,
+        ignore=shutil.ignore_patterns(".git", "__pycache__", ".pytest_cache", "build", "*.egg-info",
+                                      "runs", "renders"),
+    )  # fmt: skip
+    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
+    subprocess.run([*pip, "wheel", "--no-deps", "-w", str(tmp_path / "dist"), str(src)],
+                   check=True, capture_output=True, timeout=300)  # fmt: skip
+    (wheel,) = (tmp_path / "dist").glob("rlsnac-*.whl")
+    site = tmp_path / "site"
+    subprocess.run([*pip, "install", "--no-deps", "--target", str(site), str(wheel)],
+                   check=True, capture_output=True, timeout=300)  # fmt: skip
+    packaged = site / "rlsnac" / "models" / "crawler.xml"
+    assert packaged.is_file() and not packaged.is_symlink()
+    assert packaged.read_bytes() == (root / "models" / "crawler.xml").read_bytes()
+    # Outside the checkout, the installed package loads its own copy.
+    code = (
+        "import mujoco, rlsnac.crawler as c; print(c.MODEL_PATH); "
+        "m = mujoco.MjModel.from_xml_path(str(c.MODEL_PATH)); print(m.nbody)"
+    )
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    path, nbody = proc.stdout.split()
+    assert Path(path) == packaged.resolve() and int(nbody) > 1
+    assert mujoco.MjModel.from_xml_path(str(packaged)).nbody == int(nbody)

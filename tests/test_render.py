@@ -104,25 +104,33 @@ def test_no_gl_backend_is_a_clear_one_line_error(tmp_path, script):
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
+    probe = subprocess.run(
+        [sys.executable, "-c", "from rlsnac import render; render.check_gl()"],
+        capture_output=True, text=True, timeout=120, env=env, cwd=root,
+    )  # fmt: skip
+    if probe.returncode == 0:
+        pytest.skip("render.check_gl() succeeds with MUJOCO_GL=osmesa here: no failure to show")
     out = tmp_path / ("v.mp4" if script == "render" else "run")
     argv = {
         "render": ["--gait", "crawl", "--steps", "1", "--out", str(out)],
-        "train": ["--sim", "mujoco", "--trials", "1", "--steps", "5", "--out", str(out)],
-    }[script]
+        # Training needs no GL; the video at the end does.
+        "train": ["--sim", "mujoco", "--trials", "1", "--steps", "5", "--out", str(out),
+                  "--video", "--video-steps", "1", "--quiet"],
+    }[script]  # fmt: skip
     proc = subprocess.run(
         [sys.executable, str(root / "scripts" / f"{script}.py"), *argv],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"},
-    )
-    if proc.returncode == 0:
-        pytest.skip("OSMesa works on this machine; nothing to check")
+        capture_output=True, text=True, timeout=120, env=env,
+    )  # fmt: skip
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "MUJOCO_GL=osmesa" in lines[0] and "egl" in lines[0], lines
-    assert not out.exists()  # nothing written
+    if script == "render":
+        assert not out.exists()  # nothing written
+    else:
+        assert "video not written" in lines[0]
+        assert (out / "summary.json").exists() and not (out / "video.mp4").exists()
 
 
 # --- what the frames show, overlay text masked -----------------------------------------
