@@ -1,0 +1,284 @@
+"""Mutation check of the test suite: each mutant is a bug planted as a textual patch.
+
+For each mutant: copy the repository's files (git ls-files, symlinks kept) to a temp
+folder, apply its patches (file, exact old text, new text; the old text must occur exactly
+once, else this fails loudly, so a refactor that moves the code is noticed), run the named
+tests there (`python -m pytest -q -x NODE...`, PYTHONPATH = the copy) and require them to
+FAIL. First the same tests must pass on the unmutated copy (else a failure means nothing).
+
+Prints a table `mutant | tests | caught?`; exits 1 if a mutant survives or errs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@dataclasses.dataclass(frozen=True)
+class Mutant:
+    name: str
+    what: str
+    patches: tuple[tuple[str, str, str], ...]
+    """(file relative to the repository, exact old text, new text)."""
+    tests: tuple[str, ...]
+
+
+MUTANTS = [
+    # --- the audit's planted bugs (issue 15) ---------------------------------------------
+    Mutant(
+        "mujoco-camera-black",
+        "the MuJoCo camera returns a black image (the overlay still changes every frame)",
+        (("rlsnac/render.py",
+          "img = physics.render(height=height, width=width, camera_id=cam)",
+          "img = 0 * physics.render(height=height, width=width, camera_id=cam)"),),
+        ("tests/test_render.py::test_mujoco_offscreen_video",),
+    ),
+    Mutant(
+        "kinematic-figure-blank",
+        "the kinematic stick figure draws no robot (the title still changes every frame)",
+        (("rlsnac/render.py",
+          'ax.add_patch(Rectangle((bx, 0), spec.BODY_LENGTH_CM, 20.0, color="#4a6fa5"))',
+          "pass"),
+         ("rlsnac/render.py", 'color="#d08c2f", lw=4, ms=5)', 'color="#d08c2f", lw=0, ms=0)')),
+        ("tests/test_render.py::test_kinematic_stick_figure",),
+    ),
+    Mutant(
+        "sweep-ignores-grid",
+        "every sweep cell trains the default learner",
+        (("rlsnac/sweep.py", "    res = train(config)\n",
+          "    res = train(dataclasses.replace(config, learner=type(config.learner)()))\n"),),
+        ("tests/test_experiments.py::test_sweep_cells_are_direct_runs_of_their_configs",),
+    ),
+    Mutant(
+        "fig1-paper-nac-twice",
+        "Fig. 1 trains the paper's RLS-NAC in both slots, ignoring --lam and SGA",
+        (("rlsnac/experiments.py",
+          "rewards = train(config, progress=progress, workers=workers).rewards",
+          "rewards = train(TrainConfig(sim=config.sim, trials=config.trials, "
+          "steps=config.steps, seed=config.seed), progress=progress, workers=workers).rewards"),),
+        ("tests/test_experiments.py::test_fig1_curves_are_direct_runs_of_both_configs",),
+    ),
+    Mutant(
+        "resume-from-zero-kinematic",
+        "--resume ignores the checkpoint and retrains from step 0 (kinematic)",
+        (("rlsnac/train.py", "if job.resume and job.checkpoint and os.path.exists(job.checkpoint):",
+          "if False:"),),
+        ("tests/test_resume.py::test_sigkill_then_resume_is_bit_identical[kinematic]",),
+    ),
+    Mutant(
+        "resume-from-zero-mujoco",
+        "--resume ignores the checkpoint and retrains from step 0 (MuJoCo)",
+        (("rlsnac/train.py", "if job.resume and job.checkpoint and os.path.exists(job.checkpoint):",
+          "if False:"),),
+        ("tests/test_resume.py::test_sigkill_then_resume_is_bit_identical[mujoco]",
+         "tests/test_resume.py::test_sigint_checkpoints_and_resumes[mujoco]"),
+    ),
+    Mutant(
+        "warm-up-does-nothing",
+        "fused.warm_up compiles nothing",
+        (("rlsnac/fused.py",
+          "    t0 = time.perf_counter()\n    misses = sum(",
+          '    return {"seconds": 0.0, "compiled": 0}\n    t0 = time.perf_counter()\n'
+          "    misses = sum("),),
+        ("tests/test_fused.py::test_warm_up_from_a_cold_cache",),
+    ),
+    # --- the other findings and README claims --------------------------------------------
+    Mutant(
+        "wheel-without-model",
+        "the wheel does not carry rlsnac/models/crawler.xml",
+        (("pyproject.toml", 'rlsnac = ["data/*.json", "models/*.xml"]',
+          'rlsnac = ["data/*.json"]  # models/*.xml'),),
+        ("tests/test_mujoco_model.py::test_packaged_model_is_the_repository_model",),
+    ),
+    Mutant(
+        "mujoco-limit-changed",
+        "the committed MuJoCo limit changes",
+        (("rlsnac/data/limits.json", '"limit": 1.8915892453202536,', '"limit": 1.9,'),),
+        ("tests/test_limit.py::test_known_limit_reads_the_committed_file",),
+    ),
+    Mutant(
+        "sga-default-changed",
+        "SGA's tuned default baseline rate changes (the README's results table moves)",
+        (("rlsnac/config.py", "    baseline_rate: float = 0.003\n",
+          "    baseline_rate: float = 0.01\n"),),
+        ("tests/test_readme_claims.py::test_readme_kinematic_results_table",),
+    ),
+    Mutant(
+        "no-noise-ignored",
+        "train.py --no-noise trains with noise",
+        (("rlsnac/cli/train.py", "noise=not args.no_noise,", "noise=True,"),),
+        ("tests/test_readme_claims.py::test_no_noise_flag",),
+    ),
+    Mutant(
+        "window-ignored",
+        "train.py --window is ignored",
+        (("rlsnac/cli/train.py", 'window=pick("window"),', "window=1000,"),),
+        ("tests/test_readme_claims.py::test_window_flag",),
+    ),
+    Mutant(
+        "checkpoint-every-ignored",
+        "train.py --checkpoint-every is ignored (always 100)",
+        (("rlsnac/cli/train.py", "checkpoint_every=args.checkpoint_every,",
+          "checkpoint_every=100,"),),
+        ("tests/test_readme_claims.py::test_checkpoint_every",),
+    ),
+    Mutant(
+        "mujoco-gl-overrides-user",
+        "import rlsnac overrides a MUJOCO_GL the user set",
+        (("rlsnac/__init__.py", 'os.environ.setdefault("MUJOCO_GL", "egl")',
+          'os.environ["MUJOCO_GL"] = "egl"'),),
+        ("tests/test_readme_claims.py::test_import_rlsnac_sets_mujoco_gl_default",),
+    ),
+    Mutant(
+        "no-compile-note",
+        "train.py prints no note when numba compiled kernels",
+        (("rlsnac/cli/train.py", 'if summary.get("kernels_compiled"):', "if False:"),),
+        ("tests/test_fused.py::test_train_cli_notes_the_compile_from_a_cold_cache",),
+    ),
+    Mutant(
+        "fixed-camera-is-tracking",
+        "--camera fixed films with the tracking camera",
+        (("rlsnac/render.py", 'cam = physics.model.name2id(camera, "camera")',
+          'cam = physics.model.name2id("tracking", "camera")'),),
+        ("tests/test_render.py::test_fixed_camera_is_not_the_tracking_camera",),
+    ),
+]  # fmt: skip
+
+
+class AnchorError(RuntimeError):
+    """A patch's old text is not in the file exactly once."""
+
+
+def repository_files(root: Path = ROOT) -> list[str]:
+    """Tracked and untracked-but-not-ignored files (uncommitted tests count too)."""
+    out = subprocess.run(
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        cwd=root, capture_output=True, check=True,
+    )  # fmt: skip
+    return sorted({p for p in out.stdout.decode().split("\0") if p})
+
+
+def copy_repository(dest: Path, files: list[str], root: Path = ROOT) -> None:
+    """Copies `files` to `dest`, symlinks as symlinks and with their times (numba's cache
+    keys on the source's mtime, so unpatched modules load the shared cache)."""
+    if dest.exists():
+        shutil.rmtree(dest)
+    for rel in files:
+        src, dst = root / rel, dest / rel
+        if not src.exists() and not src.is_symlink():  # deleted in the work tree
+            continue
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        if src.is_symlink():
+            os.symlink(os.readlink(src), dst)
+        else:
+            shutil.copy2(src, dst)
+
+
+def apply(mutant: Mutant, dest: Path) -> None:
+    for rel, old, new in mutant.patches:
+        path = dest / rel
+        if not path.is_file():
+            raise AnchorError(f"{mutant.name}: {rel} does not exist (was it moved?)")
+        text = path.read_text()
+        count = text.count(old)
+        if count != 1:
+            raise AnchorError(
+                f"{mutant.name}: the anchor {old!r} occurs {count} times in {rel} (expected "
+                "once); update the mutant to the refactored code"
+            )
+        path.write_text(text.replace(old, new))
+
+
+def run_tests(dest: Path, nodes: tuple[str, ...], cache: Path, timeout: float) -> int:
+    env = {**os.environ, "PYTHONPATH": str(dest), "NUMBA_CACHE_DIR": str(cache)}
+    env.setdefault("MUJOCO_GL", "egl")
+    cmd = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *nodes]
+    try:
+        proc = subprocess.run(cmd, cwd=dest, env=env, capture_output=True, text=True,
+                              timeout=timeout)  # fmt: skip
+    except subprocess.TimeoutExpired:
+        return -1
+    run_tests.last_output = proc.stdout + proc.stderr
+    return proc.returncode
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m tests.mutants", description=__doc__.split("\n")[0])
+    p.add_argument("--only", nargs="+", metavar="NAME", help="run only these mutants")
+    p.add_argument("--list", action="store_true", help="list the mutants and exit")
+    p.add_argument("--no-baseline", action="store_true", help="skip the unmutated run")
+    p.add_argument("--keep", action="store_true", help="keep the temporary folder")
+    p.add_argument("--timeout", type=float, default=900.0, help="seconds per pytest run")
+    p.add_argument("-v", "--verbose", action="store_true", help="print pytest's output")
+    args = p.parse_args(argv)
+    mutants = MUTANTS
+    if args.only:
+        unknown = set(args.only) - {m.name for m in MUTANTS}
+        if unknown:
+            p.error(f"unknown mutant(s): {', '.join(sorted(unknown))}")
+        mutants = [m for m in MUTANTS if m.name in args.only]
+    if args.list:
+        for m in mutants:
+            print(f"{m.name}: {m.what}\n    " + "\n    ".join(m.tests))
+        return 0
+
+    tmp = Path(tempfile.mkdtemp(prefix="rlsnac-mutants-"))
+    dest, cache = tmp / "repo", tmp / "numba-cache"
+    files = repository_files()
+    rows, ok = [], True
+    try:
+        # Every anchor must be found before anything runs (a refactor is noticed at once).
+        for m in mutants:
+            copy_repository(dest, [rel for rel, _, _ in m.patches])
+            apply(m, dest)
+        if not args.no_baseline:
+            nodes = tuple(dict.fromkeys(n for m in mutants for n in m.tests))
+            copy_repository(dest, files)
+            t0 = time.perf_counter()
+            rc = run_tests(dest, nodes, cache, args.timeout)
+            print(f"baseline (no mutant), {len(nodes)} tests: exit {rc} "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
+            if rc != 0:
+                print(run_tests.last_output[-4000:])
+                print("the named tests fail without a mutant: nothing can be concluded")
+                return 1
+        for m in mutants:
+            copy_repository(dest, files)
+            apply(m, dest)
+            t0 = time.perf_counter()
+            rc = run_tests(dest, m.tests, cache, args.timeout)
+            verdict = {0: "NO (survived)", 1: "yes"}.get(rc, f"ERROR (pytest exit {rc})")
+            ok &= rc == 1
+            rows.append((m.name, m.tests, verdict))
+            print(f"{m.name}: {verdict} ({time.perf_counter() - t0:.0f} s)", flush=True)
+            if args.verbose or rc not in (0, 1):
+                print(getattr(run_tests, "last_output", "(timed out)")[-3000:])
+    finally:
+        if args.keep:
+            print(f"kept {tmp}")
+        else:
+            shutil.rmtree(tmp, ignore_errors=True)
+    print()
+    print("| mutant | tests | caught? |")
+    print("|---|---|---|")
+    for name, tests, verdict in rows:
+        short = "<br>".join(t.removeprefix("tests/") for t in tests)
+        print(f"| {name} | {short} | {verdict} |")
+    survived = [r[0] for r in rows if r[2] != "yes"]
+    print(f"\n{len(rows) - len(survived)}/{len(rows)} mutants caught"
+          + (f"; not caught: {', '.join(survived)}" if survived else ""))  # fmt: skip
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
