@@ -274,8 +274,8 @@ def kinematic_frames(
         ax.add_patch(Rectangle((bx, 0), spec.BODY_LENGTH_CM, 20.0, color="#4a6fa5"))
         ax.plot([bx + sx, bx + elbow[0], bx + tip[0]], [sz, elbow[1], max(tip[1], 0.0)],
                 "-o", color="#d08c2f", lw=4, ms=5)  # fmt: skip
-        for k in range(-20, 60):  # ground marks every 10 cm: the motion is visible
-            ax.plot([10 * k, 10 * k - 3], [0, -3], color="0.5", lw=1)
+        for mark in range(-20, 60):  # ground marks every 10 cm: the motion is visible
+            ax.plot([10 * mark, 10 * mark - 3], [0, -3], color="0.5", lw=1)
         ax.axhline(0, color="0.3", lw=1.5)
         ax.set_xlim(bx - 30, bx + 120)
         ax.set_ylim(-10, 70)

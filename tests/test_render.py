@@ -36,8 +36,9 @@ def test_write_video_rejects_bad_input(tmp_path):
     assert not list(tmp_path.iterdir())  # nothing half-written is left
 
 
-def test_kinematic_stick_figure(tmp_path):
-    out = tmp_path / "k.gif"
+@pytest.mark.parametrize("ext", [".mp4", ".gif"])
+def test_kinematic_stick_figure(tmp_path, ext):
+    out = tmp_path / f"k{ext}"
     assert render_main(
         ["--gait", "crawl", "--sim", "kinematic", "--steps", "3", "--out", str(out),
          "--width", "160", "--height", "120", "--frames-per-step", "4", "--quiet"]

@@ -41,7 +41,7 @@ MUTANTS = [
         (("rlsnac/render.py",
           "img = physics.render(height=height, width=width, camera_id=cam)",
           "img = 0 * physics.render(height=height, width=width, camera_id=cam)"),),
-        ("tests/test_render.py::test_mujoco_offscreen_video",),
+        ("tests/test_render.py::test_mujoco_offscreen_video[.mp4]",),
     ),
     Mutant(
         "kinematic-figure-blank",
@@ -50,7 +50,8 @@ MUTANTS = [
           'ax.add_patch(Rectangle((bx, 0), spec.BODY_LENGTH_CM, 20.0, color="#4a6fa5"))',
           "pass"),
          ("rlsnac/render.py", 'color="#d08c2f", lw=4, ms=5)', 'color="#d08c2f", lw=0, ms=0)')),
-        ("tests/test_render.py::test_kinematic_stick_figure",),
+        # .mp4: a GIF writer merges equal frames, which a frame count would notice instead
+        ("tests/test_render.py::test_kinematic_stick_figure[.mp4]",),
     ),
     Mutant(
         "sweep-ignores-grid",
