@@ -48,6 +48,8 @@ class TrainResult:
     """Trial-steps computed by this call (fewer than trials x steps after a resume)."""
     jit: dict | None = None
     """`fused.warm_up`'s {"seconds", "compiled"}: kernel compile/load time, not in wall_time_s."""
+    resumed_from_step: list[int] | None = None
+    """Per trial: the step this call started from (0, or its unit's checkpoint on a resume)."""
 
 
 def save_checkpoint(path: str, state: dict) -> None:
@@ -115,6 +117,8 @@ def summarize(result: TrainResult) -> dict:
         / max(result.wall_time_s, 1e-9),
         "units": {"final_velocity": "cm per control step"},
     }
+    if result.resumed_from_step is not None:
+        summary["resumed_from_step"] = result.resumed_from_step
     if result.jit is not None:
         summary["kernel_warmup_s"] = result.jit["seconds"]
         summary["kernels_compiled"] = result.jit["compiled"]

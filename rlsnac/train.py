@@ -333,7 +333,10 @@ def _collect(config: TrainConfig, outs: list[dict], wall: float, workers: int, j
     rewards = np.full((config.trials, config.steps), np.nan)
     theta = np.zeros((config.trials, spec.NUM_JOINTS, spec.STATE_DIM))
     events: list[dict] = []
+    resumed_from = [0] * config.trials
     for o in outs:
+        for k in o["trial_ids"]:
+            resumed_from[k] = int(o["t_start"])
         rewards[o["trial_ids"]] = o["rewards"]
         theta[o["trial_ids"]] = o["theta"]
         events.extend(o["events"])
@@ -348,6 +351,7 @@ def _collect(config: TrainConfig, outs: list[dict], wall: float, workers: int, j
         workers=workers,
         trial_steps_run=sum((o["t"] - o["t_start"]) * len(o["trial_ids"]) for o in outs),
         jit=jit,
+        resumed_from_step=resumed_from,
     )
 
 

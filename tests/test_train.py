@@ -104,3 +104,43 @@ def test_cli_bad_input_is_one_line_exit_2(argv, needle, tmp_path, capsys):
     assert status == 2
     assert len(err.splitlines()) == 1 and needle in err, err
     assert not (tmp_path / "x").exists()
+
+
+def test_demo_preset_resolves_to_a_learning_config():
+    """--preset demo is lambda = 0.9 on MuJoCo (the paper's 0.5 freezes there), filmed;
+    an explicit flag wins over the preset; --preset paper is the paper's Section 3."""
+    from rlsnac.cli.train import _parse, train_parser
+    from rlsnac.nac import NACConfig
+
+    args, cfg, out = _parse(train_parser(), ["--preset", "demo"])
+    assert (cfg.sim, cfg.algo, cfg.trials, cfg.steps) == ("mujoco", "nac", 2, 12_000)
+    assert cfg.learner == NACConfig(lam=0.9)
+    assert args.video and args.video_trial == "best" and out.name.endswith("-demo")
+    args, cfg, _ = _parse(train_parser(), ["--preset", "demo", "--steps", "50", "--lam", "0.7"])
+    assert cfg.steps == 50 and cfg.learner.lam == 0.7
+    _, cfg, _ = _parse(train_parser(), ["--preset", "paper", "--sim", "mujoco"])
+    assert (cfg.sim, cfg.trials, cfg.steps, cfg.learner) == ("mujoco", 10, 20_000, NACConfig())
+
+
+def test_demo_preset_films_the_best_trial(gl, tmp_path, capsys):
+    from rlsnac.cli import train_main
+
+    out = tmp_path / "demo"
+    argv = ["--preset", "demo", "--steps", "200", "--video-steps", "2", "--out", str(out),
+            "--quiet"]  # fmt: skip
+    assert train_main(argv) == 0
+    captured = capsys.readouterr()
+    summary = json.loads((out / "summary.json").read_text())
+    best = int(np.argmax(summary["final_velocity"]))
+    assert f"trial {best} (trained on mujoco)" in captured.out
+    assert f"-> {out / 'video.mp4'}" in captured.out and (out / "video.mp4").stat().st_size > 0
+    assert "preset demo:" in captured.err
+
+
+def test_workers_beyond_trials_is_said(tmp_path, capsys):
+    from rlsnac.cli import train_main
+
+    argv = ["--sim", "mujoco", "--trials", "2", "--steps", "3", "--workers", "8", "--out",
+            str(tmp_path / "r"), "--quiet"]  # fmt: skip
+    assert train_main(argv) == 0
+    assert "note: --workers 8 reduced to 2" in capsys.readouterr().err
