@@ -250,7 +250,6 @@ def _collect_failed_context(err: BaseException) -> None:
         sys.unraisablehook = previous
 
 
-
 # --- kinematic -------------------------------------------------------------------------
 
 
