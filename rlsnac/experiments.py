@@ -18,7 +18,7 @@ import numpy as np
 
 from rlsnac.config import NACConfig, SGAConfig, TrainConfig
 from rlsnac.io import write_json_atomic, write_npz_atomic
-from rlsnac.limit import known_limit
+from rlsnac.limit.store import known_limit
 from rlsnac.plots import curve_stats, plot_fig1, plot_heatmap
 from rlsnac.sweep import sweep, write_table
 from rlsnac.train import resolved_config, train, velocity_stats

@@ -52,7 +52,7 @@ from rlsnac import fused, spec
 from rlsnac.config import NACConfig, TrainConfig
 from rlsnac.envs import KinematicBatch, make_batch
 from rlsnac.io import write_bytes_atomic, write_json_atomic, write_npy_atomic, write_npz_atomic
-from rlsnac.limit import known_limit
+from rlsnac.limit.store import known_limit
 from rlsnac.nac import RLSNAC
 from rlsnac.rng import BlockUniform, trial_seeds
 from rlsnac.sga import SGA

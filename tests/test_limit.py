@@ -1,4 +1,4 @@
-"""The physical limit (rlsnac.limit): exact cycle search, value iteration, oracles, CLI."""
+"""The physical limit (rlsnac.limit.*): exact cycle search, value iteration, oracles, CLI."""
 
 import json
 import math
@@ -6,8 +6,25 @@ import math
 import numpy as np
 import pytest
 
-from rlsnac import limit, spec
+from rlsnac import spec
+from rlsnac.cli.limit import limit_main
 from rlsnac.kinematic import KinematicCrawler, body_displacement, next_angles
+from rlsnac.limit import store
+from rlsnac.limit.common import ACTIONS
+from rlsnac.limit.cycles import canonical_cycle, lyndon_words, settled_gait, target_transient
+from rlsnac.limit.graph import _tight_cycle, cycle_mean, graph_value_iteration, max_mean_cycle
+from rlsnac.limit.grid import expected_reward, joint_grid, joint_transition, solve_grid
+from rlsnac.limit.jobs import MujocoJob, run_mujoco_job, run_mujoco_jobs
+from rlsnac.limit.kinematic import (
+    QUICK_KINEMATIC,
+    noise_free_limit,
+    noisy_limit,
+    reachable_graph,
+    replay_cycle,
+)
+from rlsnac.limit.mujoco import QUICK_MUJOCO, mujoco_limits
+from rlsnac.limit.search import THETA_BOUND, _scale_to_box, evaluate_thetas
+from rlsnac.limit.store import SIMS, known_limit
 from rlsnac.rng import trial_seeds
 
 # --------------------------------------------------------------------------------------------
@@ -45,17 +62,15 @@ def test_max_mean_cycle_equals_brute_force_on_small_random_graphs(trial):
     if trial % 4 == 0:
         reward = np.round(reward)  # ties
     oracle = _brute_force_max_mean(succ, reward)
-    cyc = limit.max_mean_cycle(succ, reward)
+    cyc = max_mean_cycle(succ, reward)
     assert cyc.value == pytest.approx(oracle, abs=1e-12)
     # The returned cycle is a real cycle of the graph with that mean.
-    assert limit.cycle_mean(succ, reward, cyc.nodes, cyc.actions) == pytest.approx(
-        oracle, abs=1e-12
-    )
+    assert cycle_mean(succ, reward, cyc.nodes, cyc.actions) == pytest.approx(oracle, abs=1e-12)
     # The fallback cycle extraction (tight edges of the potentials) agrees too.
-    tight = limit._tight_cycle(succ, reward, cyc.value)
+    tight = _tight_cycle(succ, reward, cyc.value)
     assert tight.value == pytest.approx(oracle, abs=1e-12)
     # Value iteration (multichain-safe) finds the same best gain.
-    vi = limit.graph_value_iteration(succ, reward, tol=1e-12)
+    vi = graph_value_iteration(succ, reward, tol=1e-12)
     assert vi.converged
     assert vi.gain.max() == pytest.approx(oracle, abs=1e-8)
 
@@ -64,7 +79,7 @@ def test_cycle_mean_rejects_a_non_cycle():
     succ = np.array([[1], [0]])
     reward = np.zeros((2, 1))
     with pytest.raises(ValueError, match="does not follow"):
-        limit.cycle_mean(succ, reward, [0, 0], [0, 0])
+        cycle_mean(succ, reward, [0, 0], [0, 0])
 
 
 # --------------------------------------------------------------------------------------------
@@ -73,15 +88,15 @@ def test_cycle_mean_rejects_a_non_cycle():
 
 @pytest.fixture(scope="module")
 def noise_free():
-    return limit.noise_free_limit()
+    return noise_free_limit()
 
 
 def test_reachable_graph_is_closed_and_uses_the_exact_motor():
-    g = limit.reachable_graph()
+    g = reachable_graph()
     assert np.array_equal(g.angles_deg[0], spec.JOINT_HOME_DEG)
     zeros = np.zeros(2)
     for u in range(0, len(g.angles_deg), 7):
-        for a, act in enumerate(limit.ACTIONS):
+        for a, act in enumerate(ACTIONS):
             nxt = next_angles(g.angles_deg[u], act, zeros)
             assert np.array_equal(g.angles_deg[g.succ[u, a]], nxt)
             expect = body_displacement(g.angles_deg[u][None], nxt[None])[0]
@@ -94,7 +109,7 @@ def test_reachable_graph_is_closed_and_uses_the_exact_motor():
 
 
 def test_noise_free_limit_equals_its_cycle_replayed_in_the_simulator(noise_free):
-    rewards = limit.replay_cycle(noise_free["cycle"], periods=3)
+    rewards = replay_cycle(noise_free["cycle"], periods=3)
     assert rewards.mean() == pytest.approx(noise_free["value"], abs=1e-9)
     # And from the mid-range start: the printed prefix, then the cycle.
     sim = KinematicCrawler([s for s, _ in trial_seeds(3, 1)], noise=False)
@@ -111,12 +126,12 @@ def test_noise_free_limit_equals_its_cycle_replayed_in_the_simulator(noise_free)
 
 
 def test_value_iteration_agrees_with_the_cycle_search(noise_free):
-    g = limit.reachable_graph()
-    vi = limit.graph_value_iteration(g.succ, g.reward, tol=1e-12)
+    g = reachable_graph()
+    vi = graph_value_iteration(g.succ, g.reward, tol=1e-12)
     assert vi.converged
     assert vi.gain[0] == pytest.approx(noise_free["value"], abs=1e-8)
     # The grid VI without noise, on a 0.5-degree grid that holds every reachable state.
-    sol = limit.solve_grid(0.5, noise_deg=0.0, stop="pointwise", tol=1e-11)
+    sol = solve_grid(0.5, noise_deg=0.0, stop="pointwise", tol=1e-11)
     grid_pts = {(a, b) for a in sol.g1 for b in sol.g2}
     assert {tuple(x) for x in g.angles_deg} <= grid_pts
     assert sol.gain_start == pytest.approx(noise_free["value"], abs=1e-8)
@@ -140,8 +155,8 @@ def _expected_clip_uniform(lo, hi, a, b):
 @pytest.mark.parametrize("joint", [0, 1])
 @pytest.mark.parametrize("direction", [-1.0, 1.0])
 def test_joint_transition_is_exact_for_linear_functions(res, joint, direction):
-    pts = limit.joint_grid(res)[joint]
-    p = limit.joint_transition(pts, direction, spec.NOISE_DEG)
+    pts = joint_grid(res)[joint]
+    p = joint_transition(pts, direction, spec.NOISE_DEG)
     assert (p >= -1e-15).all()
     np.testing.assert_allclose(p.sum(axis=1), 1.0, atol=1e-12)
     # Linear interpolation reproduces f(y) = y, so P @ points = E[clip(next)] exactly.
@@ -153,8 +168,8 @@ def test_joint_transition_is_exact_for_linear_functions(res, joint, direction):
 
 
 def test_expected_reward_skips_only_states_without_contact():
-    g1, g2 = limit.joint_grid(3.0)
-    got = limit.expected_reward(g1, g2, spec.NOISE_DEG, quad_nodes=3)
+    g1, g2 = joint_grid(3.0)
+    got = expected_reward(g1, g2, spec.NOISE_DEG, quad_nodes=3)
     xi, wq = np.polynomial.legendre.leggauss(3)
     xi, wq = spec.NOISE_DEG * xi, wq / 2
     rng = np.random.default_rng(0)
@@ -164,16 +179,16 @@ def test_expected_reward_skips_only_states_without_contact():
         total = 0.0
         for e1, w1 in zip(xi, wq, strict=True):
             for e2, w2 in zip(xi, wq, strict=True):
-                end = next_angles(j, limit.ACTIONS[a], np.array([e1, e2]))
+                end = next_angles(j, ACTIONS[a], np.array([e1, e2]))
                 total += w1 * w2 * body_displacement(j[None], end[None])[0]
         assert got[i, k, a] == pytest.approx(total, abs=1e-12)
     assert (got != 0).any() and (got == 0).any()
 
 
 def test_noisy_value_iteration_policy_matches_the_continuous_simulator():
-    out, sol = limit.noisy_limit(limit.QUICK_KINEMATIC, seed=11)
+    out, sol = noisy_limit(QUICK_KINEMATIC, seed=11)
     rows = out["grid_convergence"]
-    assert [r["resolution_deg"] for r in rows] == list(limit.QUICK_KINEMATIC.resolutions_deg)
+    assert [r["resolution_deg"] for r in rows] == list(QUICK_KINEMATIC.resolutions_deg)
     for r in rows:
         assert r["converged"]
         assert r["gain_lower"] <= r["gain_start"] + 1e-9 <= r["gain_upper"] + 2e-9
@@ -182,14 +197,14 @@ def test_noisy_value_iteration_policy_matches_the_continuous_simulator():
     # Monte Carlo error and a small discretization error).
     assert abs(sim["mean"] - out["value"]) < 4 * sim["se"] + 0.005
     # Noise cannot help beyond the noise-free optimum by much, nor cost most of it.
-    nf = limit.noise_free_limit()["value"]
+    nf = noise_free_limit()["value"]
     assert 0.5 * nf < out["value"] < 1.1 * nf
 
 
 def test_grid_policy_lookup_modes():
-    sol = limit.solve_grid(2.0, quad_nodes=3, tol=1e-5)
+    sol = solve_grid(2.0, quad_nodes=3, tol=1e-5)
     pts = np.stack(np.meshgrid(sol.g1, sol.g2, indexing="ij"), axis=-1).reshape(-1, 2)
-    best = limit.ACTIONS[np.argmax(sol.q.reshape(-1, 4), axis=1)]
+    best = ACTIONS[np.argmax(sol.q.reshape(-1, 4), axis=1)]
     # At grid points both lookups give the table's own argmax.
     np.testing.assert_array_equal(sol.greedy_actions(pts, mode="nearest"), best)
     np.testing.assert_array_equal(sol.greedy_actions(pts, mode="interp"), best)
@@ -204,16 +219,16 @@ def test_grid_policy_lookup_modes():
 def test_evaluate_thetas_uses_common_random_numbers_and_matches_a_single_run():
     rng = np.random.default_rng(1)
     theta = rng.uniform(-20, 20, size=(3, 2, 3))
-    both = limit.evaluate_thetas(theta, seed=5, trials=4, steps=50, warmup=5)
-    one = limit.evaluate_thetas(theta[1:2], seed=5, trials=4, steps=50, warmup=5)
+    both = evaluate_thetas(theta, seed=5, trials=4, steps=50, warmup=5)
+    one = evaluate_thetas(theta[1:2], seed=5, trials=4, steps=50, warmup=5)
     np.testing.assert_array_equal(both[1], one[0])
-    same = limit.evaluate_thetas(np.stack([theta[0]] * 2), seed=5, trials=4, steps=50)
+    same = evaluate_thetas(np.stack([theta[0]] * 2), seed=5, trials=4, steps=50)
     np.testing.assert_array_equal(same[0], same[1])
 
 
 def test_scale_to_box_keeps_directions():
     theta = np.array([1.0, -2.0, 0.5, 0.0, 0.0, 0.0])
-    out = limit._scale_to_box(theta)
+    out = _scale_to_box(theta)
     np.testing.assert_allclose(out[:3], [50.0, -100.0, 25.0])
     np.testing.assert_array_equal(out[3:], 0.0)
 
@@ -240,33 +255,33 @@ def _necklaces(k, n):
 
 
 def test_lyndon_words_are_all_primitive_cycles_once():
-    words = limit.lyndon_words(4, 6)
+    words = lyndon_words(4, 6)
     assert len(words) == len(set(words))
     for n in range(1, 7):
         assert sum(len(w) == n for w in words) == _necklaces(4, n)
     for w in words:
-        assert limit.canonical_cycle(w) == w
-    assert limit.canonical_cycle((2, 0, 1, 2, 0, 1)) == (0, 1, 2)
-    assert limit.lyndon_words(2, 3, min_len=2) == [(0, 0, 1), (0, 1), (0, 1, 1)]
+        assert canonical_cycle(w) == w
+    assert canonical_cycle((2, 0, 1, 2, 0, 1)) == (0, 1, 2)
+    assert lyndon_words(2, 3, min_len=2) == [(0, 0, 1), (0, 1), (0, 1, 1)]
 
 
 def test_settled_gait_finds_the_transient_and_the_period():
     acts = [3, 3, 3] + [0, 0, 2, 1] * 10
-    assert limit.settled_gait(acts) == ((3, 3, 3), (0, 0, 2, 1))
+    assert settled_gait(acts) == ((3, 3, 3), (0, 0, 2, 1))
     # The periodic part starts as early as it can: here 2, 1 already belong to it.
     acts = [3, 2, 1] + [0, 0, 2, 1] * 10
-    assert limit.settled_gait(acts) == ((3,), (2, 1, 0, 0))
-    assert limit.settled_gait([1] * 30) == ((), (1,))
-    assert limit.settled_gait(list(range(4)) * 3) is None  # too short to tell
+    assert settled_gait(acts) == ((3,), (2, 1, 0, 0))
+    assert settled_gait([1] * 30) == ((), (1,))
+    assert settled_gait(list(range(4)) * 3) is None  # too short to tell
     # A prefix changes where the targets start, and the transient is counted after it.
     words = [(0, 1), (0, 1)]
-    trans = limit.target_transient(words, [(), (3, 3, 3)])
+    trans = target_transient(words, [(), (3, 3, 3)])
     assert trans.shape == (2,) and (trans >= 0).all()
 
 
 def test_target_transient_reaches_the_periodic_targets():
-    words = limit.lyndon_words(4, 5)
-    trans = limit.target_transient(words)
+    words = lyndon_words(4, 5)
+    trans = target_transient(words)
     zeros = np.zeros(2)
     for w, tr in zip(words, trans, strict=True):
         x = spec.JOINT_HOME_DEG.copy()
@@ -274,7 +289,7 @@ def test_target_transient_reaches_the_periodic_targets():
         for _ in range(tr + 2):
             seq.append(x.copy())
             for a in w:
-                x = next_angles(x, limit.ACTIONS[a], zeros)
+                x = next_angles(x, ACTIONS[a], zeros)
         assert np.array_equal(seq[tr], seq[tr + 1])
         if tr > 0:
             assert not np.array_equal(seq[tr - 1], seq[tr])
@@ -285,18 +300,16 @@ def test_target_transient_reaches_the_periodic_targets():
 
 
 def test_known_limit_reads_the_committed_file(monkeypatch, tmp_path, noise_free):
-    for sim in limit.SIMS:
-        value = limit.known_limit(sim)
+    for sim in SIMS:
+        value = known_limit(sim)
         assert value is not None and value > 0
-        assert limit.known_limit(sim, noise=False) > 0
+        assert known_limit(sim, noise=False) > 0
     # The committed noise-free kinematic limit is the exact one recomputed here.
-    assert limit.known_limit("kinematic", noise=False) == pytest.approx(
-        noise_free["value"], abs=1e-9
-    )
+    assert known_limit("kinematic", noise=False) == pytest.approx(noise_free["value"], abs=1e-9)
     with pytest.raises(ValueError, match="'rabbit'"):
-        limit.known_limit("rabbit")
-    monkeypatch.setattr(limit, "LIMITS_FILE", tmp_path / "missing.json")
-    assert limit.known_limit("kinematic") is None
+        known_limit("rabbit")
+    monkeypatch.setattr(store, "LIMITS_FILE", tmp_path / "missing.json")
+    assert known_limit("kinematic") is None
 
 
 @pytest.mark.parametrize(
@@ -313,7 +326,7 @@ def test_known_limit_reads_the_committed_file(monkeypatch, tmp_path, noise_free)
     ],
 )
 def test_bad_flags_exit_2_with_one_line(argv, needle, capsys):
-    assert limit.main(argv) == 2
+    assert limit_main(argv) == 2
     out, err = capsys.readouterr()
     assert out == ""
     assert err.count("\n") == 1 and err.startswith("limit.py: error:")
@@ -321,13 +334,13 @@ def test_bad_flags_exit_2_with_one_line(argv, needle, capsys):
 
 
 def test_bad_json_path_is_refused_before_running(tmp_path, capsys):
-    assert limit.main(["--sim", "kinematic", "--quick", "--json", str(tmp_path)]) == 2
+    assert limit_main(["--sim", "kinematic", "--quick", "--json", str(tmp_path)]) == 2
     assert str(tmp_path) in capsys.readouterr().err
 
 
 def test_cli_quick_kinematic_writes_the_json(tmp_path, capsys, noise_free):
     path = tmp_path / "sub" / "limit.json"
-    assert limit.main(["--sim", "kinematic", "--quick", "--json", str(path), "--seed", "4"]) == 0
+    assert limit_main(["--sim", "kinematic", "--quick", "--json", str(path), "--seed", "4"]) == 0
     out = capsys.readouterr().out
     assert "noise-free" in out and "(+1, +1)" in out
     data = json.loads(path.read_text())
@@ -337,7 +350,7 @@ def test_cli_quick_kinematic_writes_the_json(tmp_path, capsys, noise_free):
     assert data["limit_noise_free"] == pytest.approx(noise_free["value"], abs=1e-12)
     assert len(data["noise_free"]["cycle"]) == len(noise_free["cycle"])
     assert np.array(data["logistic"]["theta"]).shape == (2, 3)
-    assert (np.abs(data["logistic"]["theta"]) <= limit.THETA_BOUND).all()
+    assert (np.abs(data["logistic"]["theta"]) <= THETA_BOUND).all()
     assert data["wall_time_s"] < 20
     assert not list(path.parent.glob(".*tmp"))  # atomic write left no temporary file
 
@@ -360,15 +373,15 @@ def test_mujoco_cycle_job_is_deterministic_and_matches_stepping_the_env():
     import rlsnac
 
     word = (0, 0, 0, 2, 3, 1)
-    job = limit.MujocoJob("cycle", 0, False, warmup=6, steps=12, actions=word)
-    first = limit.run_mujoco_job(job)
+    job = MujocoJob("cycle", 0, False, warmup=6, steps=12, actions=word)
+    first = run_mujoco_job(job)
     assert first["error"] is None
-    assert limit.run_mujoco_job(job) == first
+    assert run_mujoco_job(job) == first
     env = rlsnac.make_env("mujoco", seed=0, noise=False)
     env.reset()
-    rewards = [env.step(limit.ACTIONS[word[t % len(word)]]).reward for t in range(18)]
+    rewards = [env.step(ACTIONS[word[t % len(word)]]).reward for t in range(18)]
     assert first["mean"] == pytest.approx(np.mean(rewards[6:]), abs=1e-12)
-    pooled = limit.run_mujoco_jobs([job, job], workers=2, chunksize=1)
+    pooled = run_mujoco_jobs([job, job], workers=2, chunksize=1)
     assert pooled == [first, first]
 
 
@@ -377,7 +390,7 @@ def test_mujoco_limits_tiny_run():
     import dataclasses
 
     settings = dataclasses.replace(
-        limit.QUICK_MUJOCO,
+        QUICK_MUJOCO,
         max_len=2,
         local_search_rounds=0,
         noisy_top=1,
@@ -387,10 +400,10 @@ def test_mujoco_limits_tiny_run():
         noisy_warmup=2,
         vi_resolution_deg=3.0,
     )
-    r = limit.mujoco_limits(settings, seed=1)
+    r = mujoco_limits(settings, seed=1)
     for key in ("best_cycle", "best_cycle_noisy", "best_logistic"):
         assert math.isfinite(r[key])
-    assert r["cycles_evaluated"] >= len(limit.lyndon_words(4, 2))
+    assert r["cycles_evaluated"] >= len(lyndon_words(4, 2))
     assert r["best_cycle"] == max(row["value"] for row in r["top_cycles"])
     assert set(r["replays"]) == {
         "kinematic_cycle",

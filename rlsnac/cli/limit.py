@@ -1,10 +1,107 @@
-"""`scripts/limit.py`: the best achievable velocity of each simulator."""
+"""`scripts/limit.py`: the best achievable velocity of each simulator (`rlsnac.limit`)."""
 
 from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
+from rlsnac.limit.store import LIMITS_FILE, SIMS
+
+
+def limit_parser() -> argparse.ArgumentParser:
+    p = Parser(
+        prog="limit.py",
+        description="The best achievable average forward velocity (cm per control step) of "
+        "the crawler in each simulator; see rlsnac/limit/ for the methods.",
+    )
+    p.add_argument("--sim", choices=SIMS, required=True, help="simulator")
+    p.add_argument("--json", type=Path, default=None, help="write the full result here")
+    p.add_argument("--quick", action="store_true", help="coarse settings (a few seconds)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="root seed (0)")
+    p.add_argument("--workers", type=positive_int, default=2, help="processes (2)")
+    p.add_argument(
+        "--max-len",
+        type=positive_int,
+        default=None,
+        help="mujoco: run every primitive cycle up to this length (8; 4 with --quick)",
+    )
+    p.add_argument(
+        "--kinematic-json",
+        type=Path,
+        default=None,
+        help="mujoco: take the logistic theta from this --sim kinematic --json file "
+        "(default: the committed rlsnac/data/limits.json)",
+    )
+    p.add_argument(
+        "--update-limits",
+        action="store_true",
+        help=f"store the result's summary under the sim's key in {LIMITS_FILE.name}",
+    )
+    return p
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    """Refuses flag combinations that cannot work, before anything runs."""
+    if args.json is not None and args.json.is_dir():
+        raise UsageError(f"--json {args.json} is a directory; expected a file path")
+    if args.update_limits and args.quick:
+        raise UsageError("--update-limits with --quick would store coarse values; drop one")
+    if args.sim == "kinematic" and (args.max_len is not None or args.kinematic_json):
+        bad = "--max-len" if args.max_len is not None else "--kinematic-json"
+        raise UsageError(f"{bad} applies to --sim mujoco, not kinematic")
+    if args.kinematic_json is not None and not args.kinematic_json.is_file():
+        raise UsageError(f"--kinematic-json {args.kinematic_json} is not a file")
+
+
+def _run(args: argparse.Namespace) -> tuple[dict, str]:
+    """Runs the search of `args.sim`; (the JSON-ready result, its text table)."""
+    from rlsnac.limit.progress import Progress
+
+    def write(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    progress = Progress(write, bars=sys.stderr.isatty())
+    if args.sim == "kinematic":
+        from rlsnac.limit.kinematic import QUICK_KINEMATIC, KinematicSettings, kinematic_limits
+        from rlsnac.limit.report import format_kinematic
+
+        settings = QUICK_KINEMATIC if args.quick else KinematicSettings()
+        settings = dataclasses.replace(settings, workers=args.workers)
+        result = kinematic_limits(settings, seed=args.seed, log=progress)
+        return result, format_kinematic(result)
+    from rlsnac.limit.mujoco import QUICK_MUJOCO, MujocoSettings, mujoco_limits
+    from rlsnac.limit.report import format_mujoco
+
+    settings_m = QUICK_MUJOCO if args.quick else MujocoSettings()
+    settings_m = dataclasses.replace(settings_m, workers=args.workers)
+    if args.max_len is not None:
+        settings_m = dataclasses.replace(settings_m, max_len=args.max_len)
+    result = mujoco_limits(
+        settings_m, seed=args.seed, kinematic_json=args.kinematic_json, log=progress
+    )
+    return result, format_mujoco(result)
 
 
 def limit_main(argv: list[str] | None = None) -> int:
     """`scripts/limit.py`; returns the exit status."""
-    from rlsnac.limit import main
+    parser = limit_parser()
+    try:
+        args = parser.parse_args(argv)
+        _check_args(args)
+    except UsageError as err:
+        print(f"{parser.prog}: error: {err}", file=sys.stderr)
+        return 2
+    from rlsnac.io import write_json_atomic
+    from rlsnac.limit.store import update_limits_file
 
-    return main(argv)
+    result, text = _run(args)
+    result["quick"] = bool(args.quick)
+    print(text)
+    if args.json is not None:
+        write_json_atomic(args.json, result)
+    if args.update_limits:
+        update_limits_file(result)
+    return 0
