@@ -411,3 +411,56 @@ def test_mujoco_limits_tiny_run():
         "kinematic_logistic",
         "kinematic_threshold",
     }
+
+
+# --------------------------------------------------------------------------------------------
+# Package layering and progress.
+
+
+def test_importing_the_package_loads_only_the_store():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, rlsnac.limit; "
+        "print(sorted(m for m in sys.modules if m.startswith('rlsnac.limit')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "['rlsnac.limit', 'rlsnac.limit.store']"
+
+
+def test_no_limit_module_imports_the_cli():
+    import pathlib
+
+    import rlsnac.limit
+
+    for path in pathlib.Path(rlsnac.limit.__file__).parent.glob("*.py"):
+        assert "rlsnac.cli" not in path.read_text().replace("(`rlsnac.cli.limit`)", ""), path
+
+
+def test_a_bad_kinematic_json_is_refused_before_the_search(tmp_path, capsys):
+    bad = tmp_path / "k.json"
+    bad.write_text('{"logistic": {}}')
+    assert limit_main(["--sim", "mujoco", "--quick", "--kinematic-json", str(bad)]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.count("\n") == 1 and err.startswith("limit.py: error:")
+    assert str(bad) in err
+
+
+def test_progress_lines_report_the_time_left():
+    import itertools
+
+    from rlsnac.limit.progress import Progress, time_left
+
+    clock = itertools.count(0, 4).__next__  # every item takes 4 s
+    lines: list[str] = []
+    got = list(Progress(lines.append, clock=clock).track(range(10), 10, "items"))
+    assert got == list(range(10))
+    # A line at least every 10 s: after 3, 6 and 9 of 10 items (not after the last).
+    assert lines == [
+        "    items: 3/10 in 12 s, about 28 s left",
+        "    items: 6/10 in 24 s, about 16 s left",
+        "    items: 9/10 in 36 s, about 4 s left",
+    ]
+    assert time_left(60.0, 1, 4) == "about 3.0 min left"
+    assert list(Progress().track(range(3), 3, "silent")) == [0, 1, 2]

@@ -97,7 +97,11 @@ def limit_main(argv: list[str] | None = None) -> int:
     from rlsnac.io import write_json_atomic
     from rlsnac.limit.store import update_limits_file
 
-    result, text = _run(args)
+    try:
+        result, text = _run(args)
+    except UsageError as err:  # the library refused an input (e.g. a bad --kinematic-json)
+        print(f"{parser.prog}: error: {err}", file=sys.stderr)
+        return 2
     result["quick"] = bool(args.quick)
     print(text)
     if args.json is not None:

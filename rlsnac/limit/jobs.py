@@ -1,10 +1,7 @@
 """MuJoCo evaluations run in a process pool: one `MujocoJob` per episode.
 
 The MuJoCo env (`rlsnac.crawler`) advances the joint targets inside `env.step`, so
-everything here steps envs, one per worker of a process pool. Deterministic replays
-are measured over whole periods of the cycle they settle into: a gait's reward
-changes sign within a period, so a partial period biases a mean by up to a few
-hundredths of a cm/step.
+everything here steps envs, one per worker of a process pool.
 """
 
 from __future__ import annotations

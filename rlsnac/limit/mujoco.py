@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from rlsnac import spec
+from rlsnac.errors import UsageError
 from rlsnac.limit import store
 from rlsnac.limit.common import ACTIONS, action_index, child_seeds, fmt_pm, int_seed, mean_se
 from rlsnac.limit.cycles import (
@@ -178,20 +179,28 @@ def _all_short_cycles(cycles: _Cycles, settings: MujocoSettings) -> None:
 
 def _load_kinematic_theta(path: str | os.PathLike | None) -> tuple[list | None, str]:
     """The best logistic theta of a kinematic run: from `path` (a `--json` of
-    `--sim kinematic`), else from the committed limits, else None."""
+    `--sim kinematic`), else from the committed limits, else None. A `path` that holds
+    no such theta is the user's mistake: `UsageError`."""
     if path is not None:
-        with open(path) as f:
-            data = json.load(f)
-        return data["logistic"]["theta"], str(path)
+        try:
+            with open(path) as f:
+                theta = json.load(f)["logistic"]["theta"]
+            if np.size(theta) != spec.NUM_JOINTS * spec.STATE_DIM:
+                raise ValueError(f"its theta has {np.size(theta)} values, not 6")
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise UsageError(
+                f"{path} is not the --json of a --sim kinematic run ({type(err).__name__}: {err})"
+            ) from None
+        return theta, str(path)
     theta = (store.committed_entry("kinematic") or {}).get("logistic_theta")
     return theta, (str(store.LIMITS_FILE) if theta is not None else "")
 
 
 def _kinematic_theta(
-    settings: MujocoSettings, seeds: dict, kinematic_json, progress: Progress
+    settings: MujocoSettings, seeds: dict, loaded: tuple[list | None, str], progress: Progress
 ) -> tuple[tuple[float, ...], str]:
-    """The kinematic best theta (from a file, else a short kinematic CEM) and its source."""
-    theta, theta_source = _load_kinematic_theta(kinematic_json)
+    """The kinematic best theta (`loaded`, else a short kinematic CEM) and its source."""
+    theta, theta_source = loaded
     if theta is None:
         progress("  no kinematic logistic theta on file: running a short kinematic CEM")
         short = logistic_cem(
@@ -452,6 +461,7 @@ def mujoco_limits(
     """
     t0 = time.perf_counter()
     progress = Progress.of(log)
+    loaded_theta = _load_kinematic_theta(kinematic_json)  # a bad file fails before the search
     seeds = child_seeds(seed, _SEED_NAMES)
     cycles = _Cycles(settings, progress)
     nf_kin = noise_free_limit()
@@ -461,7 +471,7 @@ def mujoco_limits(
     progress(f"[2/{_STAGES}] the kinematic policies replayed")
     replay_ints = [int_seed(s) for s in seeds["replay"].spawn(settings.replay_trials)]
     sol = solve_grid(settings.vi_resolution_deg)
-    kin_theta, theta_source = _kinematic_theta(settings, seeds, kinematic_json, progress)
+    kin_theta, theta_source = _kinematic_theta(settings, seeds, loaded_theta, progress)
     replayer = _Replayer(settings, progress)
     policies = _kinematic_policies(nf_kin, (sol.g1, sol.g2, sol.q), kin_theta)
     replays = {name: replayer.replay(name, kw, replay_ints) for name, kw in policies.items()}

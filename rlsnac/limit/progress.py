@@ -38,10 +38,12 @@ class Progress:
         *,
         bars: bool = False,
         every_s: float = 10.0,
+        clock: Callable[[], float] = time.perf_counter,
     ):
         self.write = write
         self.bars = bars
         self.every_s = every_s
+        self.clock = clock
 
     @classmethod
     def of(cls, log: Progress | Callable[[str], None] | None) -> Progress:
@@ -65,10 +67,10 @@ class Progress:
             yield from self._lines(items, total, desc)
 
     def _lines(self, items: Iterable[T], total: int, desc: str) -> Iterator[T]:
-        t0 = last = time.perf_counter()
+        t0 = last = self.clock()
         for done, item in enumerate(items, 1):
             yield item
-            now = time.perf_counter()
+            now = self.clock()
             if now - last >= self.every_s and done < total:
                 last = now
                 self(

@@ -212,26 +212,8 @@ def logistic_cem(
     )
     best_theta, best_score = explore_theta, -np.inf
     if polish_iterations > 0:
-        polish = _scorer(
-            workers,
-            seed=polish_ss,
-            trials=polish_trials,
-            steps=polish_steps,
-            noise=noise,
-            warmup=warmup,
-        )
-        best_theta, best_score, _, _ = cem(
-            explore_theta[None, :],
-            np.full((1, dim), polish_std),
-            polish,
-            rng,
-            iterations=polish_iterations,
-            population=polish_population,
-            elite=polish_elite,
-            min_std=min_std,
-            stage="polish",
-            history=history,
-            log=progress,
+        best_theta, best_score = _polish(
+            explore_theta, rng, settings, workers, polish_ss, history, progress
         )
     progress(f"  CEM: re-running the best theta with fresh seeds ({final_trials} trials)")
     final, noise_free = _fresh_check(
@@ -248,6 +230,41 @@ def logistic_cem(
         "history": history,
         "time_s": time.perf_counter() - t0,
     }
+
+
+def _polish(
+    theta: np.ndarray,
+    rng: np.random.Generator,
+    s: dict,
+    workers: int,
+    seed: np.random.SeedSequence,
+    history: list[dict],
+    progress: Progress,
+) -> tuple[np.ndarray, float]:
+    """One CEM run from `theta` (std `polish_std`) with the longer evaluation of the
+    `logistic_cem` settings `s`; the best candidate and its score."""
+    score = _scorer(
+        workers,
+        seed=seed,
+        trials=s["polish_trials"],
+        steps=s["polish_steps"],
+        noise=s["noise"],
+        warmup=s["warmup"],
+    )
+    best_theta, best_score, _, _ = cem(
+        theta[None, :],
+        np.full((1, theta.size), s["polish_std"]),
+        score,
+        rng,
+        iterations=s["polish_iterations"],
+        population=s["polish_population"],
+        elite=s["polish_elite"],
+        min_std=s["min_std"],
+        stage="polish",
+        history=history,
+        log=progress,
+    )
+    return best_theta, best_score
 
 
 def _fresh_check(
