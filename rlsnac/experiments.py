@@ -19,7 +19,7 @@ import numpy as np
 
 from rlsnac.config import NACConfig, SGAConfig, TrainConfig, learner_config
 from rlsnac.io import write_json_atomic, write_npz_atomic
-from rlsnac.limit import known_limit
+from rlsnac.limit.store import known_limit
 from rlsnac.plots import curve_stats, plot_fig1, plot_heatmap
 from rlsnac.rundir import resolved_config, velocity_stats
 from rlsnac.sweep import sweep, write_table

@@ -25,7 +25,7 @@ import numpy as np
 from rlsnac import spec
 from rlsnac.config import TrainConfig
 from rlsnac.io import write_bytes_atomic, write_json_atomic, write_npy_atomic, write_npz_atomic
-from rlsnac.limit import known_limit
+from rlsnac.limit.store import known_limit
 
 RESULT_FILES = ("config.json", "rewards.npy", "summary.json", "policy.npz")
 CHECKPOINT_DIR = "checkpoints"
