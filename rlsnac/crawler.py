@@ -172,8 +172,8 @@ class Physics(mujoco.Physics):
         """`spec.normalize_angles(joint_angles_deg())` clipped to [-1, 1], (2,)."""
         qpos = self._qpos
         (i0, lo0, span0), (i1, lo1, span1) = self._obs_terms
-        x0 = 2.0 * (math.degrees(qpos.item(i0)) - lo0) / span0 - 1.0
-        x1 = 2.0 * (math.degrees(qpos.item(i1)) - lo1) / span1 - 1.0
+        x0 = spec.normalized_angle(math.degrees(qpos.item(i0)), lo0, span0)
+        x1 = spec.normalized_angle(math.degrees(qpos.item(i1)), lo1, span1)
         # Clip the servo's small excursions past a limit (< 1 deg; tested).
         return np.array((min(max(x0, -1.0), 1.0), min(max(x1, -1.0), 1.0)))
 

@@ -28,16 +28,20 @@ from collections.abc import Callable
 import numpy as np
 from numba import njit
 
+from rlsnac import spec
 from rlsnac.kinematic import Geometry, KinematicCrawler, displacement_row, move_row
 from rlsnac.learner import Learner, RowLearner
 from rlsnac.policy import act_row
 from rlsnac.rng import BlockUniform
 
+_normalized = njit(spec.normalized_angle, cache=True, error_model="numpy")
+
 
 @njit(cache=True, error_model="numpy")
 def _features(g: Geometry, angles: np.ndarray, s: np.ndarray) -> None:
-    s[0] = 2.0 * (angles[0] - g.lo1) / (g.hi1 - g.lo1) - 1.0
-    s[1] = 2.0 * (angles[1] - g.lo2) / (g.hi2 - g.lo2) - 1.0
+    """s = [x1, x2, 1] (`spec.features(spec.normalize_angles(angles))`)."""
+    s[0] = _normalized(angles[0], g.lo1, g.hi1 - g.lo1)
+    s[1] = _normalized(angles[1], g.lo2, g.hi2 - g.lo2)
     s[2] = 1.0
 
 

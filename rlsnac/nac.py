@@ -46,6 +46,7 @@ compiled kinematic loop (`rlsnac.fused`) calls directly.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import cfunc, njit
@@ -188,8 +189,18 @@ def rls_update(
     return p_t, vw_t
 
 
-#: Where each constant of `nac_row` sits in the learner's `cfg` array.
-GAMMA, LAM, BETA, ALPHA, BOUND = range(5)
+class NACConstants(NamedTuple):
+    """The constants of `nac_row`, in the order of the learner's `cfg` array."""
+
+    gamma: float
+    lam: float
+    beta: float
+    alpha: float
+    bound: float
+
+
+#: Where each constant sits in `cfg` (the kernel reads cfg[GAMMA], ...).
+GAMMA, LAM, BETA, ALPHA, BOUND = (NACConstants._fields.index(f) for f in NACConstants._fields)
 #: The trial's state row: theta (6), then P (81), [v; w] (9), z (9).
 _P0, _VW0, _Z0 = (
     policy.THETA_DIM,
@@ -234,10 +245,9 @@ class RLSNAC(RowLearner):
     healthy_kernel = nac_healthy
 
     @property
-    def kernel_config(self) -> tuple[float, float, float, float, float]:
-        """(gamma, lambda, beta, alpha, M), in the order GAMMA, LAM, BETA, ALPHA, BOUND."""
+    def kernel_config(self) -> NACConstants:
         c = self.config
-        return (c.gamma, c.lam, c.beta, c.alpha, c.bound)
+        return NACConstants(gamma=c.gamma, lam=c.lam, beta=c.beta, alpha=c.alpha, bound=c.bound)
 
     def initial_row(self) -> np.ndarray:
         """theta_0 = 0, P_{-1} = I / delta, [v; w]_{-1} = 0, z = 0."""

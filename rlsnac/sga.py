@@ -21,6 +21,7 @@ trial, in `sga_row` (compiled with numba), as in `rlsnac.nac`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import cfunc, njit
@@ -80,8 +81,17 @@ def sga_row(
     baseline[0] += rho * reinforcement
 
 
-#: Where each constant of `sga_row` sits in the learner's `cfg` array.
-TRACE, ALPHA, RHO, BOUND = range(4)
+class SGAConstants(NamedTuple):
+    """The constants of `sga_row`, in the order of the learner's `cfg` array."""
+
+    trace: float
+    alpha: float
+    rho: float
+    bound: float
+
+
+#: Where each constant sits in `cfg` (the kernel reads cfg[TRACE], ...).
+TRACE, ALPHA, RHO, BOUND = (SGAConstants._fields.index(f) for f in SGAConstants._fields)
 #: The trial's state row: theta (6), then the trace D (6), then the baseline b (1).
 _D0 = policy.THETA_DIM
 _B0 = 2 * policy.THETA_DIM
@@ -116,10 +126,9 @@ class SGA(RowLearner):
     healthy_kernel = sga_healthy
 
     @property
-    def kernel_config(self) -> tuple[float, float, float, float]:
-        """(gamma_e, alpha_s, rho, M), in the order TRACE, ALPHA, RHO, BOUND."""
+    def kernel_config(self) -> SGAConstants:
         c = self.config
-        return (c.trace, c.alpha, c.baseline_rate, c.bound)
+        return SGAConstants(trace=c.trace, alpha=c.alpha, rho=c.baseline_rate, bound=c.bound)
 
     def initial_row(self) -> np.ndarray:
         """theta_0 = 0, D_{-1} = 0, b_0 = 0."""

@@ -48,11 +48,20 @@ NUM_JOINTS = 2
 STATE_DIM = 3
 
 
+def normalized_angle(angle_deg, lo_deg, span_deg):
+    """x = 2 (j - lo) / (hi - lo) - 1, the learner's view of a joint angle.
+
+    The one home of the formula: plain arithmetic, so the same source serves floats
+    (the MuJoCo task's hot path), numpy arrays (`normalize_angles`) and, compiled with
+    numba, the kinematic loop (`rlsnac.fused`), bit for bit alike.
+    """
+    return 2.0 * (angle_deg - lo_deg) / span_deg - 1.0
+
+
 def normalize_angles(angles_deg: np.ndarray) -> np.ndarray:
     """Joint angles in degrees (..., 2) -> normalized x in [-1, 1] (..., 2)."""
     angles_deg = np.asarray(angles_deg, dtype=np.float64)
-    span = JOINT_UPPER_DEG - JOINT_LOWER_DEG
-    return 2.0 * (angles_deg - JOINT_LOWER_DEG) / span - 1.0
+    return normalized_angle(angles_deg, JOINT_LOWER_DEG, JOINT_UPPER_DEG - JOINT_LOWER_DEG)
 
 
 def features(x: np.ndarray) -> np.ndarray:
