@@ -94,3 +94,16 @@ def test_bad_input(dirs, script, argv, needle):
     assert needle in err, err
     assert _snapshot(run) == before
     assert not [p for p in empty.rglob("*") if p.is_file()]
+
+
+def test_fewer_workers_than_asked_is_said(tmp_path, capsys):
+    """No silent change of what was asked: each command says when --workers is reduced."""
+    from rlsnac.cli import fig1_main, sweep_main
+
+    argv = ["--grid", "alpha=0.001,0.002", "--steps", "50", "--trials", "2", "--workers", "5",
+            "--out", str(tmp_path)]  # fmt: skip
+    assert sweep_main(argv) == 0
+    assert "note: --workers 5 reduced to 2: one process per grid cell" in capsys.readouterr().err
+    argv = ["--steps", "50", "--trials", "2", "--workers", "3", "--out", str(tmp_path), "--quiet"]
+    assert fig1_main(argv) == 0
+    assert "note: --workers 3 reduced to 1" in capsys.readouterr().err

@@ -42,6 +42,14 @@ def positive_int(text: str) -> int:
     return value
 
 
+def note_workers(asked: int | None, used: int, why: str) -> None:
+    """One line on stderr when fewer processes than `--workers` asked for will run."""
+    import sys
+
+    if asked is not None and used < asked:
+        print(f"note: --workers {asked} reduced to {used}: {why}", file=sys.stderr)
+
+
 def finite_float(text: str) -> float:
     try:
         value = float(text)

@@ -5,7 +5,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, finite_float, nonneg_int, positive_int
+from rlsnac.cli._args import (
+    Parser,
+    UsageError,
+    finite_float,
+    nonneg_int,
+    note_workers,
+    positive_int,
+)
 from rlsnac.nac import NACConfig
 from rlsnac.registry import SIMULATORS
 
@@ -37,6 +44,11 @@ def fig1_main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError) as err:
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
+    if not SIMULATORS[args.sim].fused:
+        note_workers(args.workers, min(args.workers or 1, args.trials),
+                     f"at most one process per trial, and there are {args.trials}")  # fmt: skip
+    elif args.workers is not None and args.workers > 1:
+        note_workers(args.workers, 1, f"{args.sim} runs all trials in one compiled process")
     meta = reproduce_fig1(
         args.sim,
         args.out,

@@ -3,10 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, finite_float, nonneg_int, positive_int
+from rlsnac.cli._args import (
+    Parser,
+    UsageError,
+    finite_float,
+    nonneg_int,
+    note_workers,
+    positive_int,
+)
 from rlsnac.nac import NACConfig
 from rlsnac.registry import LEARNERS, SIMULATORS, learner_config
 
@@ -64,6 +72,13 @@ def sweep_main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError) as err:
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
+    cells = (
+        math.prod(len(v) for v in dict(args.grid).values())
+        if args.grid
+        else len(args.lams) * len(args.alphas)
+    )
+    note_workers(args.workers, min(args.workers or cells, cells),
+                 f"one process per grid cell, and there are {cells}")  # fmt: skip
     common = dict(
         sim=args.sim, trials=args.trials, steps=args.steps, seed=args.seed,
         progress=sys.stderr.isatty(),
