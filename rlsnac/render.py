@@ -326,6 +326,23 @@ def kinematic_frames(
 # --- one call: a run's policy or a scripted gait, to a video file --------------------------
 
 
+def _film_source(policy_run, trial: int, gait: str | None, seed: int):
+    """(act, the simulator it belongs to, a description) for a run's trial or a gait."""
+    from rlsnac.errors import UsageError
+    from rlsnac.rundir import load_policy
+
+    if (policy_run is None) == (gait is None):
+        raise UsageError("film needs exactly one of a policy run or a gait")
+    if gait is not None:
+        return gait_actions(gait, seed=seed), "mujoco", f"gait {gait}"
+    policy_run = Path(policy_run)
+    theta = load_policy(policy_run, trial)
+    with np.load(policy_run / "policy.npz") as f:
+        run_sim = str(f["sim"])
+    what = f"policy {policy_run} trial {trial} (trained on {run_sim})"
+    return policy_actions(theta, seed=seed), run_sim, what
+
+
 def film(
     out: str | Path,
     *,
@@ -349,26 +366,13 @@ def film(
     summary with the distance travelled. Raises UsageError for bad arguments (before
     anything is rendered), RenderError when no GL backend works.
     """
-    from rlsnac.errors import UsageError
-    from rlsnac.rundir import load_policy
-
     out = check_video_path(out)
     if out.suffix.lower() == ".mp4" and (width % 2 or height % 2):
+        from rlsnac.errors import UsageError
+
         raise UsageError(f"--width {width} --height {height}: H.264 needs even sizes")
-    if (policy_run is None) == (gait is None):
-        raise UsageError("film needs exactly one of a policy run or a gait")
-    if policy_run is not None:
-        policy_run = Path(policy_run)
-        theta = load_policy(policy_run, trial)
-        with np.load(policy_run / "policy.npz") as f:
-            run_sim = str(f["sim"])
-        act = policy_actions(theta, seed=seed)
-        sim = sim or run_sim
-        what = f"policy {policy_run} trial {trial} (trained on {run_sim})"
-    else:
-        act = gait_actions(gait, seed=seed)
-        sim = sim or "mujoco"
-        what = f"gait {gait}"
+    act, run_sim, what = _film_source(policy_run, trial, gait, seed)
+    sim = sim or run_sim
     if sim == "mujoco":
         check_gl()  # before anything is written
     bar = None
