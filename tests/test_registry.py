@@ -90,3 +90,43 @@ def test_toy_learner_gets_cli_flags_from_its_config(toy, tmp_path, capsys):
     assert saved["algo"] == "toy" and saved["learner"] == {"rate": 0.2}
     assert train_main(["--algo", "nac", "--rate", "0.2", "--out", str(tmp_path / "x")]) == 2
     assert "--rate applies to --algo toy, not nac" in capsys.readouterr().err
+
+
+# --- contracts every registered learner meets (parameters come from the registry) ---------
+
+ROW_LEARNERS = [
+    name
+    for name, entry in registry.LEARNERS.items()
+    if isinstance(entry.learner, type) and issubclass(entry.learner, RowLearner)
+]
+
+
+@pytest.mark.parametrize("algo", ROW_LEARNERS)
+def test_every_row_learner_runs_compiled_and_step_by_step_alike(algo):
+    cfg = TrainConfig(
+        sim="kinematic", algo=algo, trials=3, steps=300, learner=registry.learner_config(algo)
+    )
+    fast, slow = train(cfg, compiled=True), train(cfg, compiled=False)
+    np.testing.assert_array_equal(fast.rewards, slow.rewards)
+    np.testing.assert_array_equal(fast.theta, slow.theta)
+    for key, state in fast.learner_state.items():
+        for name, value in state.items():
+            np.testing.assert_array_equal(value, slow.learner_state[key][name], err_msg=name)
+
+
+@pytest.mark.parametrize("algo", ROW_LEARNERS)
+def test_every_row_learner_state_round_trips(algo):
+    entry = registry.LEARNERS[algo]
+    a = entry.learner(entry.config(), 2)
+    rng = np.random.default_rng(0)
+    s = np.concatenate([rng.uniform(-1, 1, (2, 2)), np.ones((2, 1))], axis=1)
+    for _ in range(5):
+        act = a.act(s, rng.random((2, 2)))
+        a.update(s, act, rng.normal(size=2), s)
+    b = entry.learner(entry.config(), 2)
+    b.set_state(a.get_state())
+    np.testing.assert_array_equal(b.state, a.state)
+    assert b.t == a.t == 5
+    assert a.healthy(1e100).all()
+    a.state[0, :] = np.nan  # a broken trial is seen, and only that one
+    assert a.healthy(1e100).tolist() == [False, True]
