@@ -3,7 +3,8 @@
 Every field is validated at construction; a bad value raises
 `rlsnac.errors.UsageError` (a ValueError) with a one-line message naming the
 field, the value and what is allowed. Each learner's frozen dataclass lives
-in its own module (`rlsnac.nac.NACConfig`, `rlsnac.sga.SGAConfig`) and is
+in its own module (`rlsnac.nac.NACConfig`, `rlsnac.nac_robust.RobustNACConfig`,
+`rlsnac.sga.SGAConfig`) and is
 found through `rlsnac.registry.LEARNERS`.
 
 Layer: with the registry, above the simulators and learners.
@@ -17,10 +18,19 @@ from dataclasses import dataclass, field
 from rlsnac import validate
 from rlsnac.errors import UsageError
 from rlsnac.nac import NACConfig
+from rlsnac.nac_robust import RobustNACConfig
 from rlsnac.registry import LEARNERS, SIMULATORS, learner_config, learner_entry, simulator_entry
 from rlsnac.sga import SGAConfig
 
-__all__ = ["NACConfig", "SGAConfig", "TrainConfig", "learner_config", "LEARNERS", "SIMULATORS"]
+__all__ = [
+    "NACConfig",
+    "RobustNACConfig",
+    "SGAConfig",
+    "TrainConfig",
+    "learner_config",
+    "LEARNERS",
+    "SIMULATORS",
+]
 
 
 @dataclass(frozen=True)

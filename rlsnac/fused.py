@@ -132,11 +132,11 @@ def _dispatchers() -> list:
     """Every compiled kernel of the package (for the cache statistics)."""
     from numba.core.registry import CPUDispatcher
 
-    from rlsnac import fused, kinematic, learner, nac, policy, sga
+    from rlsnac import fused, kinematic, learner, nac, nac_robust, policy, sga
 
     return [
         obj
-        for mod in (policy, learner, nac, sga, kinematic, fused)
+        for mod in (policy, learner, nac, nac_robust, sga, kinematic, fused)
         for obj in vars(mod).values()
         if isinstance(obj, CPUDispatcher)
     ]

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import dm_env
 import numpy as np
 
-from rlsnac import nac, sga
+from rlsnac import nac, nac_robust, sga
 from rlsnac.envs import BatchSimulator, KinematicBatch, MujocoBatch
 from rlsnac.errors import UsageError
 from rlsnac.kinematic import KinematicEnv
@@ -87,6 +87,12 @@ class SimulatorEntry:
 
 LEARNERS: dict[str, LearnerEntry] = {
     "nac": LearnerEntry(nac.NACConfig, nac.RLSNAC, "RLS-NAC", "RLS-based natural actor-critic"),
+    "nac-robust": LearnerEntry(
+        nac_robust.RobustNACConfig,
+        nac_robust.RobustNAC,
+        "RLS-NAC robust",
+        "RLS-NAC without wind-up, with RBF value features and a bounded step",
+    ),
     "sga": LearnerEntry(sga.SGAConfig, sga.SGA, "SGA", "Kimura's stochastic gradient ascent"),
 }
 

@@ -18,6 +18,7 @@ import pytest
 from rlsnac import spec
 from rlsnac.config import NACConfig, SGAConfig, TrainConfig
 from rlsnac.kinematic import GEOMETRY, KinematicCrawler
+from rlsnac.nac_robust import RobustNACConfig
 from rlsnac.rng import BLOCK, BlockUniform, trial_seeds
 from rlsnac.train import train
 
@@ -28,6 +29,24 @@ CASES = {
     # Wind-up (beta 0.8): some trials' P overflows and the guard stops them.
     "nac-windup": TrainConfig(
         algo="nac", trials=6, steps=3000, seed=0, learner=NACConfig(alpha=0.01, beta=0.8)
+    ),
+    "nac-robust": TrainConfig(
+        algo="nac-robust", trials=4, steps=1500, seed=3, learner=RobustNACConfig()
+    ),
+    "nac-robust-rbf4-capped": TrainConfig(
+        algo="nac-robust",
+        trials=3,
+        steps=1000,
+        seed=4,
+        learner=RobustNACConfig(lam=0.5, rbf=4, rbf_width=0.7, reg=0.1, max_step=0.002),
+    ),
+    # The paper's forgetting (reg 0) with beta 0.8 winds up: the guard stops some trials.
+    "nac-robust-windup": TrainConfig(
+        algo="nac-robust",
+        trials=6,
+        steps=3000,
+        seed=0,
+        learner=RobustNACConfig(alpha=0.01, beta=0.8, reg=0.0, rbf=0),
     ),
     # A tight bound on |theta| stops SGA trials at different steps.
     "sga-bound": TrainConfig(
@@ -46,7 +65,7 @@ def test_compiled_loop_equals_step_by_step(name):
     assert fast.events == slow.events
     for key, value in slow.learner_state["0"].items():
         np.testing.assert_array_equal(fast.learner_state["0"][key], value, err_msg=key)
-    if name in ("nac-windup", "sga-bound"):
+    if name in ("nac-windup", "nac-robust-windup", "sga-bound"):
         # The case really exercises the guard, with trials stopping at different steps.
         steps = {e["step"] for e in fast.events}
         assert 0 < len(fast.events) < cfg.trials and len(steps) == len(fast.events)
@@ -90,7 +109,7 @@ def test_kernel_geometry_is_the_spec():
 
 
 @pytest.mark.parametrize("sim", ["kinematic", "mujoco"])
-@pytest.mark.parametrize("algo", ["nac", "sga"])
+@pytest.mark.parametrize("algo", ["nac", "nac-robust", "sga"])
 def test_warm_up_compiles_what_a_run_calls(sim, algo):
     """After `warm_up`, a run compiles nothing more: the argument types (layouts
     included) are the run's, so compile time stays out of the run's timing."""

@@ -187,6 +187,41 @@ MUTANTS = [
         (("rlsnac/cli/train.py", '"lam": 0.9, "trials": 2', '"lam": 0.5, "trials": 2'),),
         ("tests/test_train.py::test_demo_preset_resolves_to_a_learning_config",),
     ),
+    # --- the robust RLS-NAC (issue 12) ----------------------------------------------------
+    Mutant(
+        "robust-ridge-forgotten",
+        "nac-robust forgets its regulariser like the paper (reg ignored): wind-up is back",
+        (("rlsnac/nac_robust.py", "ridge = (1.0 - beta) * reg * delta",
+          "ridge = 0.0 * reg * delta"),),
+        ("tests/test_nac_robust.py::test_critic_equals_direct_solve_of_its_normal_equations",
+         "tests/test_nac_robust.py::test_no_wind_up_over_a_long_deterministic_stretch"),
+    ),
+    Mutant(
+        "robust-rbf-grid-transposed",
+        "the RBF centres' second coordinate uses the first index (a diagonal, not a grid)",
+        (("rlsnac/nac_robust.py", "d2 = s[1] - (-1.0 + h * j)", "d2 = s[1] - (-1.0 + h * i)"),),
+        ("tests/test_nac_robust.py::test_value_features_are_the_formula",),
+    ),
+    Mutant(
+        "robust-next-state-width",
+        "the next state's value features use width 1 whatever rbf_width says",
+        (("rlsnac/nac_robust.py", "value_features_row(s_tp1, n_rbf, width, phi1)",
+          "value_features_row(s_tp1, n_rbf, 1.0, phi1)"),),
+        ("tests/test_nac_robust.py::test_critic_equals_direct_solve_of_its_normal_equations",),
+    ),
+    Mutant(
+        "robust-step-cap-length",
+        "the capped step divides by |w|^2 instead of |w| (wrong length, right direction)",
+        (("rlsnac/nac_robust.py", "scale = max_step / np.sqrt(norm)", "scale = max_step / norm"),),
+        ("tests/test_nac_robust.py::test_actor_step_length_is_capped",),
+    ),
+    Mutant(
+        "robust-never-unhealthy",
+        "nac-robust's health check always says yes: an overflowing critic runs on",
+        (("rlsnac/nac_robust.py", "return row_within(state[_TH : _TH + k * k + 2 * k], limit)",
+          "return True"),),
+        ("tests/test_fused.py::test_compiled_loop_equals_step_by_step[nac-robust-windup]",),
+    ),
 ]  # fmt: skip
 
 

@@ -1,0 +1,303 @@
+r"""RLS-NAC made robust: the paper's algorithm with three named, switchable departures.
+
+The paper: J. Park, J. Kim, D. Kang, "An RLS-Based Natural Actor-Critic Algorithm
+for Locomotion of a Two-Linked Robot Arm", Computational Intelligence and Security
+(CIS 2005), LNAI 3801, Springer, 2005, pp. 65-72 (`rlsnac.nac` is it, exactly).
+
+Same policy class (the paper's logistic policy, theta 2 x 3, `rlsnac.policy`), same
+trace, same least-squares problem, same actor rule up to the step's length. Each
+departure has its own config field, and its "off" value gives back the paper's
+algorithm (with all three off this learner computes the same critic as `nac`, by a
+direct solve instead of Sherman-Morrison; tested):
+
+1. **Forgetting that cannot wind up** (`reg`, off = 0). The paper's forgetting
+   weights the data *and* its regulariser delta I by beta^t:
+
+       M_t = beta^t delta I + sum_k beta^(t-k) z_k d_k^T.
+
+   Once the policy is near-deterministic the compatible features g_t vanish, the
+   sum stops exciting those directions, M_t decays like beta^t there and
+   P_t = M_t^-1 grows like beta^-t (covariance wind-up; 6/10 trials overflow in
+   100k steps at the paper's parameters, docs/reproduction.md). Here only the data
+   is forgotten; the regulariser is kept at reg * delta I for ever:
+
+       M_0 = delta I + z_0 d_0^T,
+       M_t = beta M_{t-1} + (1 - beta) reg delta I + z_t d_t^T     (t >= 1),
+       b_t = beta b_{t-1} + z_t r_t,      [v_t; w_t] = M_t^-1 b_t,
+
+   so that M_t = sum_k beta^(t-k) z_k d_k^T + (beta^t + reg (1 - beta^t)) delta I:
+   with reg = 1, an exponentially weighted least-squares problem with a constant
+   ridge term delta |[v; w]|^2 (Tikhonov), the standard cure of wind-up in
+   regularised RLS (S. Gunnarsson, "Combining tracking and regularization in
+   recursive least squares identification", Proc. 35th IEEE CDC, 1996). In an
+   unexcited direction M_t tends to delta I instead of 0, so |M_t^-1| stays near
+   1 / delta there and w tends to 0 (no information, no step) instead of to noise
+   amplified by beta^-t. The added term is full rank, so the Sherman-Morrison
+   recursion (5) no longer applies: M_t and b_t are kept and M_t [v; w] = b_t is
+   solved each step (Gaussian elimination with partial pivoting, K^3 / 3 flops;
+   K = 9 + rbf^2 here, a few microseconds). reg = 0 is the paper's forgetting.
+
+2. **Richer critic value features** (`rbf`, off = 0). The paper's state value is
+   linear in the normalized angles, V(s) = [x1, x2, 1] v, while the true value of a
+   gait is not; with a short trace (lambda = 0.5) the TD target leans on that poor
+   V, and the error leaks into w (w and v are fitted jointly). Here
+   phi(s) = [x1, x2, 1, rbf_1(s), ..., rbf_{n^2}(s)] with Gaussian bumps on an
+   n x n grid over [-1, 1]^2, rbf_ij(s) = exp(-|x - c_ij|^2 / (2 sigma^2)),
+   sigma = `rbf_width` times the grid spacing 2 / (n - 1). Only V changes: the
+   advantage stays A_w(s, a) = g^T w on the compatible features
+   g = grad_theta log pi(a | s), so w is still the natural gradient (Kakade 2001;
+   Peters, Vijayakumar & Schaal 2003: compatible A, any baseline V). rbf = 0 is the
+   paper's phi(s) = s.
+
+3. **A bounded natural-gradient step** (`max_step`, off = 0). The paper's actor
+   step alpha w has no scale: early, when the critic has seen a few dozen steps,
+   |w| can be large and one step throws theta into a deterministic corner it never
+   leaves (alpha = 1e-3 fails, docs/reproduction.md). Here the step's Euclidean
+   length is capped,
+
+       theta_{t+1} = clip(theta_t + alpha w_t min(1, max_step / (alpha |w_t|)), -M, M),
+
+   the same direction (the natural gradient), a trust-region length: a step of
+   length c in theta moves the policy by a KL of at most about c^2 |s|^2 / 16 per
+   joint (the logistic's Fisher information is p (1 - p) s s^T <= s s^T / 4), the
+   fixed-KL view of the natural-gradient step of Peters & Schaal, "Natural
+   Actor-Critic", Neurocomputing 71 (2008). max_step = 0 is the paper's alpha w.
+
+The defaults (lambda, alpha, ...) are tuned for both simulators at once
+(docs/robust.md, with the ablation table and the sensitivity grid).
+
+State row per trial (`rlsnac.learner.RowLearner`): theta (6), M (K, K), b (K),
+[v; w] (K), z (K), with K = 3 + rbf^2 + 6 (v first, then w). The step for one trial
+is `robust_row`; `robust_step` / `robust_healthy` are its fixed-signature kernels,
+run by the compiled kinematic loop and step by step alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import cfunc, njit
+
+from rlsnac import policy, validate
+from rlsnac.errors import UsageError
+from rlsnac.learner import HEALTHY_SIGNATURE, STEP_SIGNATURE, RowLearner, row_within
+from rlsnac.spec import NUM_JOINTS, STATE_DIM
+
+
+@dataclass(frozen=True)
+class RobustNACConfig:
+    """RLS-NAC with wind-up-free forgetting, RBF value features and a bounded step;
+    each departure from the paper has a field whose 0 switches it off (rlsnac.nac_robust)."""
+
+    alpha: float = 1e-3
+    """Actor learning rate: theta <- theta + alpha w (eq. 3, length capped by max_step). > 0."""
+    beta: float = 0.99
+    """RLS forgetting factor for the data, in (0, 1]; 1 = no forgetting."""
+    gamma: float = 0.99
+    """Discount rate, in (0, 1)."""
+    lam: float = 0.9
+    """Eligibility trace decay lambda, in [0, 1]."""
+    delta: float = 10.0
+    """Regulariser: M_0 = delta I + z_0 d_0^T, > 0."""
+    bound: float = 100.0
+    """Bound M on the magnitude of each actor parameter, > 0."""
+    reg: float = 0.001
+    """Wind-up-free forgetting: the regulariser kept for ever is reg * delta I, in [0, 1];
+    0 = the paper's (it decays like beta^t)."""
+    rbf: int = 3
+    """Value features: Gaussian RBFs on an rbf x rbf grid over the normalized angles, added
+    to phi(s) = s; 0 = the paper's phi(s) = s (else 2..8)."""
+    rbf_width: float = 1.0
+    """RBF width sigma in grid spacings, > 0."""
+    max_step: float = 0.0
+    """Cap on the actor step's length |alpha w|; 0 = the paper's uncapped step."""
+
+    def __post_init__(self):
+        validate.positive("alpha", self.alpha)
+        validate.in_range("beta", self.beta, 0.0, 1.0, True, False)
+        validate.in_range("gamma", self.gamma, 0.0, 1.0, True, True)
+        validate.in_range("lam", self.lam, 0.0, 1.0, False, False)
+        validate.positive("delta", self.delta)
+        validate.positive("bound", self.bound)
+        validate.in_range("reg", self.reg, 0.0, 1.0, False, False)
+        validate.nonneg_int("rbf", self.rbf)
+        if self.rbf == 1 or self.rbf > 8:
+            raise UsageError(f"rbf={self.rbf!r} is not 0 or in 2..8")
+        validate.positive("rbf_width", self.rbf_width)
+        validate.in_range("max_step", self.max_step, 0.0, np.inf, False, True)
+
+    @property
+    def value_dim(self) -> int:
+        """Number of value features: 3 + rbf^2."""
+        return STATE_DIM + self.rbf**2
+
+    @property
+    def critic_dim(self) -> int:
+        """K = value features + compatible features (6)."""
+        return self.value_dim + policy.THETA_DIM
+
+
+@njit(cache=True, error_model="numpy")
+def value_features_row(s: np.ndarray, n: int, width: float, phi: np.ndarray) -> None:
+    """phi = [x1, x2, 1, rbf_11, ..., rbf_nn] of s = [x1, x2, 1] into phi (3 + n^2,)."""
+    for j in range(s.shape[0]):
+        phi[j] = s[j]
+    if n == 0:
+        return
+    h = 2.0 / (n - 1)
+    sig = width * h
+    inv = 1.0 / (2.0 * sig * sig)
+    for i in range(n):
+        d1 = s[0] - (-1.0 + h * i)
+        for j in range(n):
+            d2 = s[1] - (-1.0 + h * j)
+            phi[s.shape[0] + i * n + j] = np.exp(-(d1 * d1 + d2 * d2) * inv)
+
+
+@njit(cache=True, error_model="numpy")
+def solve_row(m: np.ndarray, b: np.ndarray, x: np.ndarray) -> None:
+    """x = m^-1 b by Gaussian elimination with partial pivoting (m, b left unchanged).
+
+    A singular m gives inf/NaN in x, which the learner's health check catches."""
+    k = b.shape[0]
+    a = m.copy()
+    for i in range(k):
+        x[i] = b[i]
+    for c in range(k):
+        piv = c
+        best = abs(a[c, c])
+        for i in range(c + 1, k):
+            if abs(a[i, c]) > best:
+                best = abs(a[i, c])
+                piv = i
+        if piv != c:
+            for j in range(c, k):
+                a[c, j], a[piv, j] = a[piv, j], a[c, j]
+            x[c], x[piv] = x[piv], x[c]
+        inv = 1.0 / a[c, c]
+        for i in range(c + 1, k):
+            f = a[i, c] * inv
+            if f != 0.0:
+                for j in range(c + 1, k):
+                    a[i, j] -= f * a[c, j]
+                x[i] -= f * x[c]
+    for i in range(k - 1, -1, -1):
+        acc = x[i]
+        for j in range(i + 1, k):
+            acc -= a[i, j] * x[j]
+        x[i] = acc / a[i, i]
+
+
+@njit(cache=True, error_model="numpy")
+def robust_row(
+    theta, m, b, vw, z, s_t, a_t, prob_t, r_t, s_tp1, first,
+    gamma, lam, beta, alpha, bound, delta, reg, n_rbf, width, max_step,
+):  # fmt: skip
+    """One step for one trial, in place: critic (regularised forgetting, direct solve),
+    then the actor's capped natural-gradient step. theta (2, 3), m (K, K), b, vw, z (K,)."""
+    k = z.shape[0]
+    nv = k - policy.THETA_DIM
+    x_t = np.empty(k)
+    d_t = np.empty(k)
+    phi1 = np.empty(nv)
+    value_features_row(s_t, n_rbf, width, x_t[:nv])
+    value_features_row(s_tp1, n_rbf, width, phi1)
+    for j in range(nv):
+        d_t[j] = x_t[j] - gamma * phi1[j]
+    policy.grad_row(s_t, a_t, prob_t, x_t[nv:])
+    d_t[nv:] = x_t[nv:]
+    if first:
+        z[:] = x_t
+        b_f = 1.0
+        ridge = 0.0  # M_{-1} = delta I is in the initial row
+    else:
+        for j in range(k):
+            z[j] = gamma * lam * z[j] + x_t[j]
+        b_f = beta
+        ridge = (1.0 - beta) * reg * delta
+    for i in range(k):
+        for j in range(k):
+            m[i, j] = b_f * m[i, j] + z[i] * d_t[j]
+        m[i, i] += ridge
+        b[i] = b_f * b[i] + z[i] * r_t
+    solve_row(m, b, vw)
+    norm = 0.0
+    for q in range(policy.THETA_DIM):
+        norm += vw[nv + q] * vw[nv + q]
+    scale = alpha
+    if max_step > 0.0:
+        length = alpha * np.sqrt(norm)
+        if length > max_step:
+            scale = max_step / np.sqrt(norm)
+    m_s = s_t.shape[0]
+    for i in range(theta.shape[0]):
+        for j in range(m_s):
+            step = scale * vw[nv + i * m_s + j]
+            theta[i, j] = min(max(theta[i, j] + step, -bound), bound)
+
+
+#: Where each constant of `robust_row` sits in the learner's `cfg` array.
+GAMMA, LAM, BETA, ALPHA, BOUND, DELTA, REG, RBF, WIDTH, MAX_STEP, DIM = range(11)
+_TH = policy.THETA_DIM
+
+
+@cfunc(STEP_SIGNATURE, cache=True, error_model="numpy")
+def robust_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
+    """`robust_row` on one trial's row: theta (6), M (K, K), b (K), [v; w] (K), z (K)."""
+    k = int(cfg[DIM])
+    m0 = _TH + k * k
+    robust_row(
+        state[:_TH].reshape((NUM_JOINTS, STATE_DIM)),
+        state[_TH:m0].reshape((k, k)),
+        state[m0 : m0 + k],
+        state[m0 + k : m0 + 2 * k],
+        state[m0 + 2 * k : m0 + 3 * k],
+        s_t, a_t, prob_t, r_t, s_tp1, first,
+        cfg[GAMMA], cfg[LAM], cfg[BETA], cfg[ALPHA], cfg[BOUND], cfg[DELTA], cfg[REG],
+        int(cfg[RBF]), cfg[WIDTH], cfg[MAX_STEP],
+    )  # fmt: skip
+
+
+@cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
+def robust_healthy(state, limit):
+    """M, b and [v; w] finite and <= limit (z is bounded: |features| <= 1, so
+    |z| <= 1 / (1 - gamma lambda); theta is clipped and non-finite only if w is).
+    The row's length gives K: 6 + K^2 + 3 K."""
+    n = state.shape[0] - _TH
+    k = int((-3.0 + np.sqrt(9.0 + 4.0 * n)) / 2.0 + 0.5)
+    return row_within(state[_TH : _TH + k * k + 2 * k], limit)
+
+
+class RobustNAC(RowLearner):
+    """N independent robust RLS-NAC learners (see the module docstring)."""
+
+    config_type = RobustNACConfig
+    step_kernel = robust_step
+    healthy_kernel = robust_healthy
+
+    def __init__(self, config, num_trials: int):
+        if isinstance(config, RobustNACConfig):
+            k = config.critic_dim
+            self.layout = {
+                "theta": (NUM_JOINTS, STATE_DIM),
+                "m": (k, k),
+                "b": (k,),
+                "vw": (k,),
+                "z": (k,),
+            }
+        super().__init__(config, num_trials)
+
+    @property
+    def kernel_config(self) -> tuple[float, ...]:
+        """In the order GAMMA, LAM, BETA, ALPHA, BOUND, DELTA, REG, RBF, WIDTH, MAX_STEP, DIM."""
+        c = self.config
+        return (c.gamma, c.lam, c.beta, c.alpha, c.bound, c.delta, c.reg, float(c.rbf),
+                c.rbf_width, c.max_step, float(c.critic_dim))  # fmt: skip
+
+    def initial_row(self) -> np.ndarray:
+        """theta_0 = 0, M_{-1} = delta I, b_{-1} = 0, [v; w]_{-1} = 0, z = 0."""
+        k = self.config.critic_dim
+        row = np.zeros(_TH + k * k + 3 * k)
+        row[_TH : _TH + k * k] = (self.config.delta * np.eye(k)).ravel()
+        return row
