@@ -129,5 +129,8 @@ def fig1_robust(sim: str, out_dir: str | Path, *, trials: int = 10, steps: int =
     write_npz_atomic(Path(f"{stem}.npz"), **{f"rewards_{a}": r for a, r in rewards.items()})
     write_json_atomic(Path(f"{stem}.json"), meta)
     title = f"{sim} crawler: mean of {trials} trials, each learner with its defaults"
-    plot_fig1(rewards, Path(f"{stem}.png"), smooth=smooth, title=title, limit=meta["limit"])
+    names = {"nac": "RLS-NAC, the paper's parameters (λ = 0.5)",
+             "nac-robust": "RLS-NAC robust, its defaults (λ = 0.9)", "sga": "sga"}  # fmt: skip
+    curves = {names[a]: r for a, r in rewards.items()}
+    plot_fig1(curves, Path(f"{stem}.png"), smooth=smooth, title=title, limit=meta["limit"])
     return meta

@@ -233,3 +233,35 @@ def test_paper_learner_unchanged_committed_fig1_regenerates_exactly():
     assert (
         velocity_stats(res.rewards, 1000)["per_trial"] == meta["final_velocity"]["nac"]["per_trial"]
     )
+
+
+def test_ablation_cells_are_direct_runs_with_the_column_overrides(tmp_path):
+    import dataclasses
+    import json
+
+    from rlsnac import ablation
+    from rlsnac.rundir import velocity_stats
+
+    cols = [("k", "kinematic", 2, 300, {"lam": 0.5, "alpha": 1e-3}, 1)]
+    rows = ablation.ablation(cols, rows=[ablation.ROWS[1], ablation.ROWS[-1]], progress=None)
+    for (_, algo, learner), row in zip([ablation.ROWS[1], ablation.ROWS[-1]], rows, strict=True):
+        cfg = TrainConfig(algo=algo, trials=2, steps=300, seed=0,
+                          learner=dataclasses.replace(learner, lam=0.5, alpha=1e-3))  # fmt: skip
+        st = velocity_stats(train(cfg).rewards, 1000)
+        assert row["cells"]["k"]["mean"] == st["mean"] and row["algo"] == algo
+    ablation.write_ablation(rows, tmp_path / "abl", {"x": 1})
+    md = (tmp_path / "abl.md").read_text()
+    assert md.count("\n") == 4 and "reg = 0" in md
+    assert json.loads((tmp_path / "abl.json").read_text())["meta"] == {"x": 1}
+
+
+def test_fig1_robust_writes_the_three_learners(tmp_path):
+    from rlsnac import ablation
+
+    meta = ablation.fig1_robust("kinematic", tmp_path, trials=2, steps=300, smooth=50)
+    assert set(meta["final_velocity"]) == {"nac", "nac-robust", "sga"}
+    with np.load(tmp_path / "fig1_robust_kinematic.npz") as f:
+        direct = train(TrainConfig(algo="nac-robust", trials=2, steps=300,
+                                   learner=RobustNACConfig())).rewards  # fmt: skip
+        np.testing.assert_array_equal(f["rewards_nac-robust"], direct)
+    assert (tmp_path / "fig1_robust_kinematic.png").stat().st_size > 10_000
