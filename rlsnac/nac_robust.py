@@ -62,9 +62,15 @@ direct solve instead of Sherman-Morrison; tested):
    joint (the logistic's Fisher information is p (1 - p) s s^T <= s s^T / 4), the
    fixed-KL view of the natural-gradient step of Peters & Schaal, "Natural
    Actor-Critic", Neurocomputing 71 (2008). max_step = 0 is the paper's alpha w.
+   Measured, it did not earn its place at the defaults (the ablation's
+   "max_step = 0.02" row is the defaults' within noise), so it is off by default.
 
-The defaults (lambda, alpha, ...) are tuned for both simulators at once
-(docs/robust.md, with the ablation table and the sensitivity grid).
+The defaults, one set for both simulators, are lambda = 0.9, alpha = 1e-3, reg =
+0.001, rbf = 3 (beta, gamma, delta, M the paper's); docs/robust.md has the
+ablation table (each departure off in turn) and the lambda x alpha grid. With
+reg = 1 the ridge (delta = 10) shrinks w so much that learning slows to 0.60
+cm/step at 20k steps; with 0.001, M^-1 tends to 1 / (reg delta) = 100 in unexcited
+directions, and learning is not slowed.
 
 State row per trial (`rlsnac.learner.RowLearner`): theta (6), M (K, K), b (K),
 [v; w] (K), z (K), with K = 3 + rbf^2 + 6 (v first, then w). The step for one trial
