@@ -265,3 +265,17 @@ def test_fig1_robust_writes_the_three_learners(tmp_path):
                                    learner=RobustNACConfig())).rewards  # fmt: skip
         np.testing.assert_array_equal(f["rewards_nac-robust"], direct)
     assert (tmp_path / "fig1_robust_kinematic.png").stat().st_size > 10_000
+
+
+def test_readme_and_docs_headline_numbers():
+    """The kinematic headline (10 x 20k, seed 0, defaults; and --lam 0.5) as README and
+    docs/robust.md print it."""
+    from rlsnac.rundir import velocity_stats
+
+    root = Path(__file__).parents[1]
+    readme, docs = (root / "README.md").read_text(), (root / "docs" / "robust.md").read_text()
+    for lam, text in [(None, "1.691 ± 0.011"), (0.5, "1.633 ± 0.013")]:
+        learner = RobustNACConfig() if lam is None else RobustNACConfig(lam=lam)
+        st = velocity_stats(train(TrainConfig(algo="nac-robust", learner=learner)).rewards, 1000)
+        assert f"{st['mean']:.3f} ± {st['std']:.3f}" == text
+        assert text in docs and text.split(" ±")[0] in readme
