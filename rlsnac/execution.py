@@ -6,6 +6,12 @@ is passed in, so this module knows nothing of learners or simulators. Inside
 a pool worker, the unit finds its stop flag and progress counter here
 (`pool_stop`, `pool_report`). A later backend (Ray) goes beside these two.
 
+Faults: a pool worker that dies (SIGKILL, the OOM killer) breaks the pool; the units
+that had not finished are handed to `retry(unit_index, job) -> job` (which points
+them at their last checkpoint) and run again in a new pool, at most `max_restarts`
+times per run; each restart is appended to `restarts`. Past that: `WorkerFailed`,
+whose message names what died.
+
 Layer: training.
 """
 
@@ -19,6 +25,7 @@ import sys
 import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 
 #: run_unit(job, unit_index, stop=None, on_progress=None) -> the unit's result dict.
 RunUnit = Callable[..., dict]
@@ -28,15 +35,39 @@ RunUnit = Callable[..., dict]
 # unit and a shared stop flag set by the parent on SIGINT.
 _progress = None
 _stop = None
+_pids = None
 
 
-def _init_worker(progress, stop) -> None:
-    global _progress, _stop
+class WorkerFailed(RuntimeError):
+    """A worker process died more often than the run may restart it."""
+
+
+def _init_worker(progress, stop, pids=None) -> None:
+    global _progress, _stop, _pids
     # The parent turns Ctrl-C into the stop flag; a worker must not die half-way
     # through a step (its last checkpoint would still be fine, but this is cleaner).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
-    _progress, _stop = progress, stop
+    _progress, _stop, _pids = progress, stop, pids
+
+
+def _call(run_unit: RunUnit, job, unit_index: int) -> dict:
+    """Runs one unit in a pool worker, first recording which process runs it."""
+    if _pids is not None:
+        _pids[unit_index] = os.getpid()
+    return run_unit(job, unit_index)
+
+
+def _death(process) -> str:
+    code = process.exitcode
+    if code is None:
+        return "did not exit"
+    if code < 0:
+        try:
+            return f"was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"was killed by signal {-code}"
+    return f"exited with status {code}"
 
 
 def _die_with_parent() -> None:
@@ -91,27 +122,100 @@ def run_inline(run_unit: RunUnit, jobs: list, bar, steps: int) -> list[dict]:
     return outs
 
 
-def run_pool(run_unit: RunUnit, jobs: list, workers: int, bar) -> list[dict]:
-    """Runs the units in `workers` spawned processes; Ctrl-C sets their stop flag."""
+def run_pool(
+    run_unit: RunUnit,
+    jobs: list,
+    workers: int,
+    bar,
+    retry: Callable | None = None,
+    max_restarts: int = 0,
+    restarts: list | None = None,
+) -> list[dict]:
+    """Runs the units in `workers` spawned processes; Ctrl-C sets their stop flag.
+
+    A worker that dies is survived as the module docstring says.
+    """
     # spawn, not fork: a forked MuJoCo/GL state or a tqdm thread is a known source
     # of hangs, and start-up cost (~1 s) is small next to a training run.
     ctx = mp.get_context("spawn")
     progress = ctx.Array("q", len(jobs), lock=False)
+    pids = ctx.Array("q", len(jobs), lock=False)
     stop = ctx.Event()
     sizes = [len(j.trial_ids) for j in jobs]
+    jobs = list(jobs)
+    outs: list[dict | None] = [None] * len(jobs)
+    restarts = [] if restarts is None else restarts
 
     with sigint_sets(stop):
-        with ProcessPoolExecutor(
-            max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(progress, stop)
-        ) as pool:
-            futures = {pool.submit(run_unit, job, i): i for i, job in enumerate(jobs)}
-            pending = set(futures)
-            while pending:
-                done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
-                if bar is not None:
-                    bar.update(sum(p * s for p, s in zip(progress, sizes, strict=True)) - bar.n)
-            outs = [f.result() for f in futures]
+        while True:
+            todo = [i for i, o in enumerate(outs) if o is None]
+            try:
+                _pool_round(run_unit, jobs, todo, workers, ctx, (progress, stop, pids), bar,
+                            sizes, outs)  # fmt: skip
+                break
+            except _PoolBroke as broke:
+                dead = broke.what
+            unfinished = [i for i, o in enumerate(outs) if o is None]
+            if stop.is_set() or retry is None or len(restarts) >= max_restarts:
+                raise WorkerFailed(
+                    dead + (f" ({len(restarts)} restart(s) before)" if restarts else "")
+                ) from None
+            restarts.append({"restart": len(restarts) + 1, "died": dead, "units": unfinished})
+            for i in unfinished:
+                jobs[i] = retry(i, jobs[i])
     return outs
+
+
+class _PoolBroke(Exception):
+    def __init__(self, what: str):
+        super().__init__(what)
+        self.what = what
+
+
+def _pool_round(run_unit, jobs, todo, workers, ctx, shared, bar, sizes, outs) -> None:
+    progress, stop, pids = shared
+    for i in todo:
+        pids[i] = 0
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(todo)), mp_context=ctx, initializer=_init_worker,
+        initargs=shared,
+    ) as pool:  # fmt: skip
+        futures = {pool.submit(_call, run_unit, jobs[i], i): i for i in todo}
+        processes = dict(getattr(pool, "_processes", None) or {})
+        pending = set(futures)
+        broken = False
+        while pending:
+            done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            processes.update(getattr(pool, "_processes", None) or {})
+            for f in done:
+                try:
+                    outs[futures[f]] = f.result()
+                except BrokenProcessPool:
+                    broken = True
+            if bar is not None:
+                bar.update(sum(p * s for p, s in zip(progress, sizes, strict=True)) - bar.n)
+    if broken:
+        raise _PoolBroke(_what_died(processes, pids, todo, jobs, outs))
+
+
+def _what_died(processes: dict, pids, todo, jobs, outs) -> str:
+    """'worker process 123 (unit 1, trials 2-3) was killed by SIGKILL', as best known."""
+    unit_of = {int(pids[i]): i for i in todo if pids[i]}
+    # The executor terminates the other workers once one died: name the one that did not
+    # end by its SIGTERM, else any that ended abnormally.
+    ended = [(pid, p) for pid, p in processes.items() if p.exitcode not in (None, 0)]
+    ended.sort(key=lambda x: x[1].exitcode == -signal.SIGTERM)
+    if not ended:
+        return "a worker process died"
+    pid, process = ended[0]
+    i = unit_of.get(pid)
+    if i is None:
+        where = ""
+    else:
+        ids = jobs[i].trial_ids
+        trials = f"trial {ids[0]}" if len(ids) == 1 else f"trials {ids[0]}-{ids[-1]}"
+        where = f" (unit {i}, {trials})"
+    return f"worker process {pid}{where} {_death(process)}"
 
 
 def in_pool_worker() -> bool:
@@ -131,8 +235,17 @@ def pool_report(unit_index: int, t: int, parent_pid: int) -> None:
     _progress[unit_index] = t
 
 
-def run_units(run_unit: RunUnit, jobs: list, workers: int, bar, steps: int) -> list[dict]:
+def run_units(
+    run_unit: RunUnit,
+    jobs: list,
+    workers: int,
+    bar,
+    steps: int,
+    retry: Callable | None = None,
+    max_restarts: int = 0,
+    restarts: list | None = None,
+) -> list[dict]:
     """Inline when one worker suffices, else in a process pool; results in job order."""
     if workers == 1:
         return run_inline(run_unit, jobs, bar, steps)
-    return run_pool(run_unit, jobs, workers, bar)
+    return run_pool(run_unit, jobs, workers, bar, retry, max_restarts, restarts)

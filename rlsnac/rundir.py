@@ -4,9 +4,16 @@
     <run>/rewards.npy     float64 (trials, steps), cm per step; NaN after a trial stopped
     <run>/policy.npz      final theta per trial and what is needed to reload it
     <run>/summary.json    final velocities, events, speed (written last: marks a complete run)
-    <run>/checkpoints/    one file per unit, plus units.json (the trial grouping)
+    <run>/checkpoints/    units.json (the trial grouping) and one folder per unit:
+        unit-XXX/state-<t>.npz           a generation: every state needed to continue from
+                                         step t, no pickle (`rlsnac.statefile`); the newest
+                                         two are kept
+        unit-XXX/rewards-<a>-<b>.npy     the rewards of steps a <= t < b, written once
+                                         (a checkpoint costs O(new steps), not O(t))
 
-Every file is written atomically (temp file + rename).
+Every file is written atomically (temp file + rename). A generation lists its reward
+chunks with their CRC-32; `select_checkpoint` takes the newest generation that reads
+back whole and falls back to the one before (with a warning) when it does not.
 
 Layer: training.
 """
@@ -14,22 +21,31 @@ Layer: training.
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
-import pickle
 import platform
 import subprocess
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from rlsnac import spec
 from rlsnac.config import TrainConfig
+from rlsnac.errors import UsageError
 from rlsnac.io import write_bytes_atomic, write_json_atomic, write_npy_atomic, write_npz_atomic
 from rlsnac.limit.store import known_limit
+from rlsnac.statefile import StateFileError, parse_npy, read_state, write_state
 
 RESULT_FILES = ("config.json", "rewards.npy", "summary.json", "policy.npz")
 CHECKPOINT_DIR = "checkpoints"
-_CKPT_VERSION = 1
+_CKPT_VERSION = 2
+#: Generations of a unit's checkpoint kept on disk (the newest, and one to fall back to).
+GENERATIONS = 2
+
+
+class CheckpointError(UsageError):
+    """A run directory whose checkpoints cannot be used (corrupt, foreign, or pickles)."""
 
 
 @dataclasses.dataclass
@@ -50,27 +66,150 @@ class TrainResult:
     """`fused.warm_up`'s {"seconds", "compiled"}: kernel compile/load time, not in wall_time_s."""
     resumed_from_step: list[int] | None = None
     """Per trial: the step this call started from (0, or its unit's checkpoint on a resume)."""
+    worker_restarts: list[dict] | None = None
+    """Pool restarts after a worker died: {"restart", "died", "units"} each."""
 
 
-def save_checkpoint(path: str, state: dict) -> None:
-    write_bytes_atomic(path, pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL), fsync=False)
+def unit_dir(run_dir: Path | None, unit_index: int) -> str | None:
+    """The folder of unit `unit_index`'s checkpoint generations and reward chunks."""
+    if run_dir is None:
+        return None
+    return str(Path(run_dir) / CHECKPOINT_DIR / f"unit-{unit_index:03d}")
+
+
+def _generation(t: int) -> str:
+    return f"state-{t:012d}.npz"
+
+
+def generations(folder: str | Path) -> list[Path]:
+    """The unit's checkpoint generations, newest first."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted(folder.glob("state-*.npz"), reverse=True)
+
+
+def _crc(data: bytes) -> int:
+    return zlib.crc32(data) & 0xFFFFFFFF
+
+
+def save_checkpoint(folder: str | Path, state: dict, rewards: np.ndarray, chunks: list) -> None:
+    """Writes one generation of a unit at step `state["t"]`.
+
+    `rewards` (n, steps) holds the unit's rewards; `chunks` ([a, b, file, crc], in step
+    order, updated in place) the chunks already on disk. Only the steps after the last
+    chunk are written, as a new chunk; then the generation; then generations beyond the
+    newest GENERATIONS and chunks that no kept generation lists are removed.
+    """
+    folder = Path(folder)
+    t = int(state["t"])
+    a = chunks[-1][1] if chunks else 0
+    if t > a:
+        buf = io.BytesIO()
+        np.save(buf, np.ascontiguousarray(rewards[:, a:t]), allow_pickle=False)
+        data = buf.getvalue()
+        name = f"rewards-{a:012d}-{t:012d}.npy"
+        write_bytes_atomic(folder / name, data, fsync=False)
+        chunks.append([a, t, name, _crc(data)])
+    write_state(folder / _generation(t), {**state, "chunks": [list(c) for c in chunks]})
+    for old in generations(folder)[GENERATIONS:]:
+        old.unlink(missing_ok=True)
+    # The kept generations list prefixes of `chunks`; any other chunk is stale (written
+    # past a generation that a resume fell back from, or by a killed writer).
+    listed = {name for _, _, name, _ in chunks}
+    for f in folder.glob("rewards-*.npy"):
+        if f.name not in listed:
+            f.unlink(missing_ok=True)
 
 
 def load_checkpoint(path: str | Path) -> dict:
+    """One generation, with `rewards` (n, t) assembled from its chunks; never unpickles.
+
+    Raises CheckpointError if the generation or one of its chunks does not read back whole.
+    """
+    path = Path(path)
     try:
-        with open(path, "rb") as f:
-            state = pickle.load(f)
-    except (OSError, pickle.UnpicklingError, EOFError) as err:
-        raise ValueError(f"checkpoint {path} cannot be read: {err}") from None
+        state = read_state(path)
+    except StateFileError as err:
+        raise CheckpointError(str(err)) from None
     if not isinstance(state, dict) or state.get("version") != _CKPT_VERSION:
-        raise ValueError(f"checkpoint {path} is not a version-{_CKPT_VERSION} rlsnac checkpoint")
+        raise CheckpointError(f"{path} is not a version-{_CKPT_VERSION} rlsnac checkpoint")
+    try:
+        t, chunks, n = int(state["t"]), state["chunks"], len(state["trial_ids"])
+        parts, end = [], 0
+        for a, b, name, crc in chunks:
+            if a != end or b <= a or "/" in name or "\\" in name:
+                raise CheckpointError(f"{path}: its reward chunks are not contiguous")
+            chunk = path.parent / name
+            try:
+                data = chunk.read_bytes()
+            except OSError as err:
+                raise CheckpointError(f"{chunk} cannot be read ({err})") from None
+            if _crc(data) != crc:
+                raise CheckpointError(f"{chunk} is corrupt (CRC-32 mismatch)")
+            part = parse_npy(data, str(chunk))
+            if part.shape != (n, b - a) or part.dtype != np.float64:
+                raise CheckpointError(f"{chunk} has shape {part.shape}; expected {(n, b - a)}")
+            parts.append(part)
+            end = b
+        if end != t:
+            raise CheckpointError(f"{path}: its reward chunks end at {end}, not at step {t}")
+    except StateFileError as err:
+        raise CheckpointError(str(err)) from None
+    except (KeyError, TypeError, ValueError) as err:
+        if isinstance(err, CheckpointError):
+            raise
+        raise CheckpointError(f"{path} is not a valid rlsnac checkpoint ({err})") from None
+    state["rewards"] = np.concatenate(parts, axis=1) if parts else np.empty((n, 0))
     return state
 
 
-def checkpoint_path(run_dir: Path | None, unit_index: int) -> str | None:
-    if run_dir is None:
+def refuse_pickles(run_dir: Path) -> None:
+    """Old runs' checkpoints were pickles, which can run code when loaded: refused."""
+    old = sorted((Path(run_dir) / CHECKPOINT_DIR).glob("unit-*.pkl"))
+    if old:
+        raise CheckpointError(
+            f"{old[0]} is a pickle checkpoint of an older rlsnac; pickles can run code when "
+            "loaded, so they are not read any more: train the run again"
+        )
+
+
+def select_checkpoint(folder: str | None, warn=None) -> str | None:
+    """The newest generation in `folder` that reads back whole (None if there is none).
+
+    A generation that does not read back is renamed `*.corrupt` and the one before it
+    is tried, with one line to `warn`; CheckpointError if none reads back.
+    """
+    if folder is None:
         return None
-    return str(Path(run_dir) / CHECKPOINT_DIR / f"unit-{unit_index:03d}.pkl")
+    gens = generations(folder)
+    bad = []
+    for gen in gens:
+        try:
+            ck = load_checkpoint(gen)
+        except CheckpointError as err:
+            bad.append((gen, err))
+            continue
+        for g, err in bad:
+            g.replace(g.with_name(g.name + ".corrupt"))
+            if warn is not None:
+                warn(
+                    f"warning: checkpoint {g} cannot be used ({err}); continuing from the "
+                    f"previous generation, step {int(ck['t'])} (same results)"
+                )
+        return str(gen)
+    if bad:
+        raise CheckpointError(
+            f"no usable checkpoint in {folder}: {bad[0][1]}"
+            + ("" if len(bad) < 2 else f" (and {len(bad) - 1} older generation(s) too)")
+        )
+    return None
+
+
+def checkpoint_step(folder: str | Path) -> int:
+    """The step of a unit's newest generation (0 if it has none)."""
+    gens = generations(folder)
+    return int(gens[0].name[6:18]) if gens else 0
 
 
 def final_velocity(rewards: np.ndarray, window: int) -> np.ndarray:
@@ -119,6 +258,8 @@ def summarize(result: TrainResult) -> dict:
     }
     if result.resumed_from_step is not None:
         summary["resumed_from_step"] = result.resumed_from_step
+    if result.worker_restarts is not None:
+        summary["worker_restarts"] = result.worker_restarts
     if result.jit is not None:
         summary["kernel_warmup_s"] = result.jit["seconds"]
         summary["kernels_compiled"] = result.jit["compiled"]
@@ -172,6 +313,24 @@ def resolved_config(config: TrainConfig) -> dict:
 
 def holds_run(out_dir: Path) -> bool:
     return any((out_dir / name).exists() for name in RESULT_FILES)
+
+
+def create_unique(base: str | Path) -> Path:
+    """Creates and returns a new, empty directory `base`, else `base-2`, `base-3`, ...
+
+    Exclusive (mkdir fails if the name exists), so runs started at the same moment
+    never share a directory.
+    """
+    base = Path(base)
+    base.parent.mkdir(parents=True, exist_ok=True)
+    for k in range(1, 10_000):
+        path = base if k == 1 else base.with_name(f"{base.name}-{k}")
+        try:
+            path.mkdir()
+        except FileExistsError:
+            continue
+        return path
+    raise FileExistsError(f"{base}: 10,000 run directories of this name exist")
 
 
 def start_run(config: TrainConfig, out_dir: str | Path) -> None:

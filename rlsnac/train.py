@@ -15,12 +15,19 @@ freely: the kinematic simulator runs all trials as one vectorized unit in one
 process; MuJoCo runs one unit per trial, spread over `workers` processes.
 Results are bit-identical whatever the number of workers.
 
-Checkpoints. Every `checkpoint_every` steps, each unit atomically writes
-everything needed to continue exactly (learner, simulator and RNG states, the
-rewards so far) to `<run>/checkpoints/unit-XXX.pkl` (`rlsnac.rundir`); `train(..., resume=True)`
-continues each unit from its own checkpoint, so a run killed at any moment
-and resumed gives the same rewards as an uninterrupted one. A stop request
-(SIGINT) is honoured at a step boundary: each unit checkpoints and returns.
+Checkpoints. Every `checkpoint_every` steps, or (when that is 0) every
+`checkpoint_seconds` of wall time at a multiple of 64 steps, each unit atomically writes
+everything needed to continue exactly (learner, simulator and RNG states, no pickle)
+and the rewards since its last checkpoint to `<run>/checkpoints/unit-XXX/`
+(`rlsnac.rundir`); `train(..., resume=True)` continues each unit from its newest
+generation that reads back whole, so a run killed at any moment and resumed gives the
+same rewards as an uninterrupted one. A stop request (SIGINT) is honoured at a step
+boundary: each unit checkpoints and returns. Where the steps are cut into chunks
+never changes the rewards (tested), so wall-time checkpoints keep results bit-identical.
+
+Faults. A pool worker that dies (SIGKILL, OOM) is noticed by `rlsnac.execution`; its
+unit (and any unit the broken pool took with it) restarts from its last checkpoint, at
+most `max_restarts` times; `summary.json` lists the restarts. Past that, `WorkerFailed`.
 
 Guards. A trial whose simulator fails (MuJoCo warning or PhysicsError) or
 whose learner state turns non-finite or larger than `max_abs_state` stops at
@@ -45,6 +52,7 @@ import numpy as np
 
 from rlsnac import execution, fused, spec
 from rlsnac.config import NACConfig, TrainConfig
+from rlsnac.execution import WorkerFailed
 from rlsnac.io import write_json_atomic
 from rlsnac.learner import Learner
 from rlsnac.registry import learner_entry, make_batch, simulator_entry
@@ -53,14 +61,17 @@ from rlsnac.rundir import (
     _CKPT_VERSION,
     CHECKPOINT_DIR,
     RESULT_FILES,
+    CheckpointError,
     TrainResult,
-    checkpoint_path,
     final_velocity,
     load_checkpoint,
     load_config,
     load_policy,
+    refuse_pickles,
     save_checkpoint,
+    select_checkpoint,
     summarize,
+    unit_dir,
     velocity_stats,
     write_run,
 )
@@ -113,12 +124,16 @@ class _Job:
     config: TrainConfig
     trial_ids: list[int]
     checkpoint: str | None
+    """The unit's checkpoint folder (None: no checkpoints)."""
     checkpoint_every: int
-    resume: bool
+    restore_from: str | None
+    """The generation to continue from (chosen by the parent), or None: from step 0."""
     compiled: bool = True
     learner_cls: type | None = None
     """The registry's learner class, resolved in the parent: a learner registered at
     run time (a test's toy learner) need not be registered in a spawned worker too."""
+    checkpoint_seconds: float = 0.0
+    """With checkpoint_every = 0: wall time between checkpoints (0 = only at the end)."""
 
 
 class _Unit:
@@ -137,6 +152,7 @@ class _Unit:
         self.active = np.ones(n, dtype=bool)
         self.events: list[dict] = []
         self.t0 = 0
+        self.chunks: list = []
         self.compiled = (
             job.compiled and simulator_entry(config.sim).fused and fused.supports(self.learner)
         )
@@ -147,7 +163,6 @@ class _Unit:
             "config": self.config.to_dict(),
             "trial_ids": self.ids,
             "t": t,
-            "rewards": self.rewards[:, :t].copy(),
             "active": self.active.copy(),
             "events": list(self.events),
             "learner": self.learner.get_state(),
@@ -161,6 +176,7 @@ class _Unit:
             raise ValueError(f"checkpoint {path} belongs to another experiment or trial grouping")
         self.t0 = int(ck["t"])
         self.rewards[:, : self.t0] = ck["rewards"]
+        self.chunks = [list(c) for c in ck["chunks"]]
         self.active[:] = ck["active"]
         self.events = list(ck["events"])
         self.learner.set_state(ck["learner"])
@@ -219,8 +235,8 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
     """
     unit = _Unit(job)
     stop = stop if stop is not None else execution.pool_stop()
-    if job.resume and job.checkpoint and os.path.exists(job.checkpoint):
-        unit.restore(job.checkpoint)
+    if job.restore_from is not None:
+        unit.restore(job.restore_from)
     unit.sim.alive &= unit.active
     parent = os.getppid()
 
@@ -233,16 +249,26 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
     # Steps run in chunks that end at every multiple of _POLL and of checkpoint_every,
     # so the stop flag and the checkpoints are seen at the same steps on either path.
     every = job.checkpoint_every if job.checkpoint else 0
+    seconds = job.checkpoint_seconds if job.checkpoint and not every else 0.0
     interrupted = False
     t, t0, steps = unit.t0, unit.t0, job.config.steps
+    last_save = time.monotonic()
+
+    def save(t: int) -> None:
+        nonlocal last_save
+        save_checkpoint(job.checkpoint, unit.state_at(t), unit.rewards, unit.chunks)
+        last_save = time.monotonic()
+
     while t < steps:
         if t % _POLL == 0:
             report(t)
             if stop is not None and stop.is_set() and t > t0:
                 interrupted = True
                 break
+            if seconds and t > t0 and time.monotonic() - last_save >= seconds:
+                save(t)
         if every and t > t0 and t % every == 0:
-            save_checkpoint(job.checkpoint, unit.state_at(t))
+            save(t)
         t_next = min(steps, (t // _POLL + 1) * _POLL)
         if every:
             t_next = min(t_next, (t // every + 1) * every)
@@ -250,7 +276,7 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
         t = t_next
     report(t)
     if job.checkpoint:
-        save_checkpoint(job.checkpoint, unit.state_at(t))
+        save(t)
     return {
         "trial_ids": unit.ids,
         "t": t,
@@ -263,11 +289,19 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
     }
 
 
-def _check_train_args(workers, checkpoint_every) -> None:
+def _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restarts) -> None:
     if workers is not None and (isinstance(workers, bool) or int(workers) < 1):
         raise ValueError(f"workers={workers!r} is not a positive integer")
     if isinstance(checkpoint_every, bool) or int(checkpoint_every) < 0:
         raise ValueError(f"checkpoint_every={checkpoint_every!r} is not an integer >= 0")
+    if not float(checkpoint_seconds) >= 0:
+        raise ValueError(f"checkpoint_seconds={checkpoint_seconds!r} is not a number >= 0")
+    if isinstance(max_restarts, bool) or int(max_restarts) < 0:
+        raise ValueError(f"max_restarts={max_restarts!r} is not an integer >= 0")
+
+
+def _warn(line: str) -> None:
+    print(line, file=sys.stderr)
 
 
 def train(
@@ -278,6 +312,8 @@ def train(
     checkpoint_every: int = 0,
     resume: bool = False,
     compiled: bool = True,
+    checkpoint_seconds: float = 0.0,
+    max_restarts: int = 3,
 ) -> TrainResult:
     """Runs the experiment `config` and returns its rewards and final state.
 
@@ -285,30 +321,45 @@ def train(
       progress: show a tqdm bar on stderr.
       workers: processes for MuJoCo units (default: all cores; 1 = in this process).
       run_dir: where checkpoints go (`<run_dir>/checkpoints/`); None = no checkpoints.
-      checkpoint_every: steps between checkpoints (0 = only at the end or on a stop).
+      checkpoint_every: steps between checkpoints (0 = by `checkpoint_seconds`).
       resume: continue each unit from its checkpoint in `run_dir`, if there is one.
       compiled: run kinematic units through the compiled loop of `rlsnac.fused`
         (False: the step-by-step loop MuJoCo units use; same rewards bit for bit).
+      checkpoint_seconds: with checkpoint_every = 0, wall time between checkpoints
+        (0 = only at the end or on a stop). Either way the rewards do not change.
+      max_restarts: how often the pool may be restarted after a worker died.
 
     Raises:
       Interrupted: on SIGINT, after every unit wrote a checkpoint (needs `run_dir`
         to be resumable).
+      CheckpointError: `resume` and a unit's checkpoints are all unusable (or pickles).
+      WorkerFailed: a worker died after `max_restarts` restarts (checkpoints are kept).
     """
-    _check_train_args(workers, checkpoint_every)
+    _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restarts)
     workers = int(workers or os.cpu_count() or 1)
     run_dir = Path(run_dir) if run_dir is not None else None
+    if resume and run_dir is not None:
+        refuse_pickles(run_dir)
     units = (_saved_units(run_dir, config) if resume else None) or units_for(config, workers)
     if run_dir is not None:
         write_json_atomic(run_dir / CHECKPOINT_DIR / "units.json", {"units": units})
-        for stale in (run_dir / CHECKPOINT_DIR).glob(".*.tmp"):  # from a killed writer
+        for stale in (run_dir / CHECKPOINT_DIR).glob("**/.*.tmp"):  # from a killed writer
             stale.unlink(missing_ok=True)
     workers = min(workers, len(units))
     cls = learner_entry(config.algo).learner
-    jobs = [
-        _Job(config, ids, checkpoint_path(run_dir, i), int(checkpoint_every), resume, compiled,
-             cls)
-        for i, ids in enumerate(units)
-    ]  # fmt: skip
+    jobs = []
+    for i, ids in enumerate(units):
+        folder = unit_dir(run_dir, i)
+        jobs.append(
+            _Job(config, ids, folder, int(checkpoint_every),
+                 select_checkpoint(folder, _warn) if resume else None, compiled, cls,
+                 float(checkpoint_seconds))
+        )  # fmt: skip
+
+    def retry(i: int, job: _Job) -> _Job:
+        """A unit whose worker died continues from its newest usable generation."""
+        return dataclasses.replace(job, restore_from=select_checkpoint(job.checkpoint, _warn))
+
     # Compile or load the kernels before the clock starts (see `fused.warm_up`).
     jit = fused.warm_up(
         lambda n: cls(config.learner, n), kinematic=simulator_entry(config.sim).fused
@@ -320,13 +371,29 @@ def train(
         total = config.trials * config.steps
         bar = tqdm(total=total, desc=f"{config.algo}/{config.sim}", unit="step", file=sys.stderr)
     start = time.perf_counter()
-    outs = execution.run_units(_run_unit, jobs, workers, bar, config.steps)
-    if bar is not None:
-        bar.close()
+    restarts: list[dict] = []
+    t_start = [_start_step(j) for j in jobs]
+    try:
+        outs = execution.run_units(
+            _run_unit, jobs, workers, bar, config.steps, retry, int(max_restarts), restarts
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    for o, t in zip(outs, t_start, strict=True):  # a restarted unit: where this call began
+        o["t_start"] = t
     stopped = [o["t"] for o in outs if o["interrupted"]]
     if stopped:
         raise Interrupted(min(stopped))
-    return _collect(config, outs, time.perf_counter() - start, workers, jit)
+    result = _collect(config, outs, time.perf_counter() - start, workers, jit)
+    result.worker_restarts = restarts
+    return result
+
+
+def _start_step(job: _Job) -> int:
+    if job.restore_from is None:
+        return 0
+    return int(Path(job.restore_from).name[6:18])
 
 
 def _collect(config: TrainConfig, outs: list[dict], wall: float, workers: int, jit) -> TrainResult:
@@ -357,6 +424,8 @@ def _collect(config: TrainConfig, outs: list[dict], wall: float, workers: int, j
 
 __all__ = [
     "CHECKPOINT_DIR",
+    "CheckpointError",
+    "WorkerFailed",
     "RESULT_FILES",
     "Interrupted",
     "NACConfig",

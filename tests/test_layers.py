@@ -15,6 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "rlsnac"
 LAYERS = {
     # base: robot and config primitives
     "errors": 0, "spec": 0, "io": 0, "rng": 0, "validate": 0, "limit.store": 0,
+    "statefile": 0,
     # simulators
     "kinematic": 1, "crawler": 1, "envs": 1,
     # learners

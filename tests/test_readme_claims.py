@@ -3,7 +3,6 @@
 import importlib.metadata as md
 import json
 import os
-import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -13,6 +12,7 @@ import pytest
 
 from rlsnac.cli import train_main
 from rlsnac.config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.statefile import read_state
 from rlsnac.train import train, velocity_stats
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -91,8 +91,8 @@ def test_checkpoint_every(tmp_path, monkeypatch):
     replace = os.replace
 
     def spy(src, dst, *args, **kwargs):  # every atomic write ends in os.replace
-        if Path(dst).name.startswith("unit-"):
-            saved.append(pickle.loads(Path(src).read_bytes())["t"])
+        if Path(dst).name.startswith("state-"):
+            saved.append(int(read_state(src)["t"]))
         return replace(src, dst, *args, **kwargs)
 
     monkeypatch.setattr(os, "replace", spy)

@@ -2,7 +2,6 @@
 
 import json
 import os
-import pickle
 import signal
 import subprocess
 import sys
@@ -13,6 +12,7 @@ import numpy as np
 import pytest
 
 from rlsnac.cli import train_main
+from rlsnac.rundir import checkpoint_step, generations
 
 ROOT = Path(__file__).resolve().parents[1]
 TRAIN = [sys.executable, str(ROOT / "scripts" / "train.py")]
@@ -26,6 +26,19 @@ def _wait_for(path: Path, proc: subprocess.Popen, timeout: float = 120.0) -> Non
         if time.time() - t0 > timeout:
             proc.kill()
             raise AssertionError(f"{path} did not appear in {timeout} s")
+        time.sleep(0.05)
+
+
+def _wait_for_checkpoint(run: Path, proc: subprocess.Popen, unit: int = 0, timeout=120.0):
+    """Waits until unit `unit` of the run in `run` has written a checkpoint generation."""
+    folder = run / "checkpoints" / f"unit-{unit:03d}"
+    t0 = time.time()
+    while not generations(folder):
+        if proc.poll() is not None:
+            raise AssertionError(f"run ended before a checkpoint appeared: {proc.stderr.read()}")
+        if time.time() - t0 > timeout:
+            proc.kill()
+            raise AssertionError(f"no checkpoint in {folder} after {timeout} s")
         time.sleep(0.05)
 
 
@@ -47,8 +60,7 @@ def _checkpointed_steps(run: Path, trials: int) -> list[int]:
     units = json.loads((run / "checkpoints" / "units.json").read_text())["units"]
     steps = [0] * trials
     for i, ids in enumerate(units):
-        path = run / "checkpoints" / f"unit-{i:03d}.pkl"
-        t = pickle.loads(path.read_bytes())["t"] if path.exists() else 0
+        t = checkpoint_step(run / "checkpoints" / f"unit-{i:03d}")
         for k in ids:
             steps[k] = t
     return steps
@@ -82,7 +94,7 @@ def test_sigkill_then_resume_is_bit_identical(sim, tmp_path):
     assert train_main([*args, "--out", str(ref), "--workers", "1"]) == 0
 
     proc = _start([*args, "--out", str(run)])
-    _wait_for(run / "checkpoints" / "unit-000.pkl", proc)
+    _wait_for_checkpoint(run, proc)
     workers = _children(proc.pid)
     if sim == "mujoco":
         assert len(workers) >= 2  # the pool's processes (and its resource tracker)
@@ -121,7 +133,7 @@ def test_sigint_checkpoints_and_resumes(sim, tmp_path):
     ref, run = tmp_path / "ref", tmp_path / "int"
     assert train_main([*args, "--out", str(ref), "--workers", "1"]) == 0
     proc = _start([*args, "--out", str(run)])
-    _wait_for(run / "checkpoints" / "unit-000.pkl", proc)
+    _wait_for_checkpoint(run, proc)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err

@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
+from rlsnac.cli._args import Parser, UsageError, nonneg_float, nonneg_int, positive_int
 from rlsnac.cli._fields import add_learner_flags, hyper_flags
 from rlsnac.config import TrainConfig
 from rlsnac.registry import LEARNERS, SIMULATORS, learner_config
@@ -36,6 +36,10 @@ PRESETS: dict[str, tuple[dict, str]] = {
         "delta 10, M 100), 10 trials x 20,000 steps",
     ),
 }  # fmt: skip
+
+#: Default wall time between checkpoints: a checkpoint costs O(new steps), so this only
+#: bounds the work a kill loses; 20 s keeps the cost under 1 % on both simulators.
+CHECKPOINT_SECONDS = 20.0
 
 #: Flags that define the experiment: refused together with --resume.
 _RUN_FLAGS = ("sim", "algo", "trials", "steps", "seed", "no_noise", "window", "preset")
@@ -76,8 +80,22 @@ def train_parser() -> Parser:
     p.add_argument(
         "--checkpoint-every",
         type=nonneg_int,
-        default=1000,
-        help="steps between checkpoints (1000; 0 = only at the end and on Ctrl-C)",
+        default=0,
+        help="steps between checkpoints (default 0: every --checkpoint-seconds instead)",
+    )
+    p.add_argument(
+        "--checkpoint-seconds",
+        type=nonneg_float,
+        default=CHECKPOINT_SECONDS,
+        help=f"wall time between checkpoints ({CHECKPOINT_SECONDS:g}; 0 with --checkpoint-every "
+        "0 = only at the end and on Ctrl-C); results never depend on it",
+    )
+    p.add_argument(
+        "--max-restarts",
+        type=nonneg_int,
+        default=3,
+        help="restarts of the worker pool after a worker process died (3); each unit "
+        "continues from its last checkpoint, results unchanged",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
@@ -243,8 +261,8 @@ def _preflight(prog: str, args, config: TrainConfig) -> int:
 
 def train_main(argv: list[str] | None = None) -> int:
     """`scripts/train.py`; returns the exit status."""
-    from rlsnac.rundir import start_run
-    from rlsnac.train import Interrupted, train
+    from rlsnac.rundir import CheckpointError, create_unique, start_run
+    from rlsnac.train import Interrupted, WorkerFailed, train
 
     parser = train_parser()
     try:
@@ -261,7 +279,9 @@ def train_main(argv: list[str] | None = None) -> int:
         print(f"preset {args.preset}: {PRESETS[args.preset][1]}", file=sys.stderr)
     _workers_note(args, config)
     if args.resume is None:
-        if args.overwrite and out.is_dir():
+        if args.out is None:  # runs/<time>-<name>, or -2, -3, ... if another run has it
+            out = create_unique(out)
+        elif args.overwrite and out.is_dir():
             _clear_run(out)
         start_run(config, out)
     progress = not args.quiet and sys.stderr.isatty()
@@ -272,8 +292,21 @@ def train_main(argv: list[str] | None = None) -> int:
             workers=args.workers,
             run_dir=out,
             checkpoint_every=args.checkpoint_every,
+            checkpoint_seconds=args.checkpoint_seconds,
             resume=args.resume is not None,
+            max_restarts=args.max_restarts,
         )
+    except CheckpointError as err:
+        print(f"{parser.prog}: error: --resume {out}: {err}", file=sys.stderr)
+        return 2
+    except WorkerFailed as err:
+        print(
+            f"{parser.prog}: error: {err}; gave up after --max-restarts {args.max_restarts}. "
+            f"Checkpoints are kept in {out / 'checkpoints'}. "
+            f"Resume with: python scripts/train.py --resume {out}",
+            file=sys.stderr,
+        )
+        return 1
     except ImportError as err:  # MuJoCo unusable here (e.g. MUJOCO_GL names a missing backend)
         print(f"{parser.prog}: error: {err}", file=sys.stderr)
         return 1
@@ -352,3 +385,7 @@ def _clear_run(out: Path) -> None:
     if ck.is_dir():
         for f in [*ck.glob("unit-*.pkl"), ck / "units.json"]:
             f.unlink(missing_ok=True)
+        for unit in ck.glob("unit-*"):
+            if unit.is_dir():
+                for f in [*unit.glob("state-*.npz*"), *unit.glob("rewards-*.npy")]:
+                    f.unlink(missing_ok=True)
