@@ -216,6 +216,115 @@ def fig1_cli_time(sim: str, steps: int) -> float:
         return time.perf_counter() - t0
 
 
+_RUN_CODE = """
+import json, resource, sys, tempfile, time
+from rlsnac.config import TrainConfig
+from rlsnac.train import train
+cfg = TrainConfig(sim=sys.argv[1], trials=int(sys.argv[2]), steps=int(sys.argv[3]))
+with tempfile.TemporaryDirectory() as tmp:
+    ckpt = sys.argv[4] == "1"
+    res = train(cfg, workers=int(sys.argv[5]), run_dir=tmp if ckpt else None,
+                checkpoint_seconds=float(sys.argv[6]) if ckpt else 0.0)
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({"wall": res.wall_time_s, "peak_mb": peak}))
+"""
+
+
+def train_cost(sim: str, trials: int, steps: int, checkpoints: bool, workers: int = 1,
+               seconds: float = 20.0) -> dict:  # fmt: skip
+    """{"wall", "peak_mb"} of one `train()` in a fresh process: with the CLI's default
+    checkpoints (every `seconds` of wall time, into a temp run dir) or none at all."""
+    import json
+    import subprocess
+    import sys
+
+    args = [sim, str(trials), str(steps), "1" if checkpoints else "0", str(workers), str(seconds)]
+    out = subprocess.run([sys.executable, "-c", _RUN_CODE, *args], check=True,
+                         capture_output=True, text=True)  # fmt: skip
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def cli_train_time(args: list[str]) -> float:
+    """Seconds of `python scripts/train.py ARGS --quiet` in a fresh process, start to exit."""
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "train.py"
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, str(script), *args, "--quiet", "--out", f"{tmp}/run"]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        return time.perf_counter() - t0
+
+
+def ray_task_overhead(tasks: int = 20) -> float | None:
+    """Seconds per Ray task of a 1-step kinematic unit beyond the same unit run inline,
+    on a local Ray instance started for it (already running: not counted); None without
+    ray."""
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        return None
+    from rlsnac import execution
+    from rlsnac.train import _Job, _run_unit
+
+    cfg = TrainConfig(sim="kinematic", trials=1, steps=1)
+    job = _Job(cfg, [0], None, 0, None)
+    with execution.ray_session(None):
+        execution.run_ray(_run_unit, [job], None)  # workers started, kernels loaded
+        t0 = time.perf_counter()
+        execution.run_ray(_run_unit, [job] * tasks, None)
+        ray_s = (time.perf_counter() - t0) / tasks
+    t0 = time.perf_counter()
+    for _ in range(tasks):
+        _run_unit(job)
+    return ray_s - (time.perf_counter() - t0) / tasks
+
+
+def scale_rows(row, say, quick: bool, full: bool, cores: int) -> None:
+    """Issue 13's rows: checkpoint cost, pool start-up, 2-worker speed-up, Ray overhead."""
+    cases = [("kinematic", 2, 20_000)] if quick else [("kinematic", 10, 1_000_000)]
+    if not quick:
+        cases.append(("mujoco", 10, 20_000) if full else ("mujoco", 2, 2000))
+    for sim, trials, steps in cases:
+        say(f"benchmark: checkpoint cost, {sim} {trials}x{steps}")
+        free = train_cost(sim, trials, steps, False, workers=cores)
+        ckpt = train_cost(sim, trials, steps, True, workers=cores)
+        target = "<= 1.2" if sim == "kinematic" else "<= 1.05"
+        ratio = ckpt["wall"] / free["wall"]
+        ok = ratio <= float(target[3:])
+        one = {"min": None, "max": None, "n": 1}
+        row(f"{sim} {trials}x{steps}: no checkpoints", {"median": free["wall"], **one}, "s",
+            "", f"peak {free['peak_mb']:.0f} MB")  # fmt: skip
+        row(f"{sim} {trials}x{steps}: default checkpoints", {"median": ckpt["wall"], **one},
+            "s", "", f"every 20 s; peak {ckpt['peak_mb']:.0f} MB")  # fmt: skip
+        row(f"{sim} {trials}x{steps}: checkpoint cost", {"median": ratio, **one}, "x", target,
+            "PASS" if ok else "MISS")  # fmt: skip
+    if quick:
+        return
+    say("benchmark: pool start-up (1-step MuJoCo run, fresh process)")
+    start = {w: _repeat(lambda w=w: cli_train_time(
+        ["--sim", "mujoco", "--trials", "2", "--steps", "1", "--workers", str(w)]), 3)
+        for w in (1, 2)}  # fmt: skip
+    row("1-step MuJoCo run, 1 worker (CLI)", start[1], "s")
+    row("1-step MuJoCo run, 2 workers (CLI)", start[2], "s")
+    extra = start[2]["median"] - start[1]["median"]
+    row("pool start-up (2 workers - 1)", {"median": extra, "min": None, "max": None, "n": 3},
+        "s", "<= 0.5 s", "PASS" if extra <= 0.5 else "MISS")  # fmt: skip
+    say("benchmark: 2-worker speed-up on 2 x 10k MuJoCo")
+    one = train_cost("mujoco", 2, 10_000, False, workers=1)["wall"]
+    two = train_cost("mujoco", 2, 10_000, False, workers=2)["wall"]
+    row("mujoco 2x10k speed-up, 2 workers / 1", {"median": one / two, "min": None,
+        "max": None, "n": 1}, "x", "", f"{one:.1f} s vs {two:.1f} s")  # fmt: skip
+    say("benchmark: Ray per-task overhead")
+    over = ray_task_overhead()
+    if over is not None:
+        row("Ray per-task overhead (local)", {"median": over, "min": None, "max": None, "n": 20},
+            "s/task", "", "1-step unit as a task minus inline")  # fmt: skip
+
+
 def _row_count(quick: bool, cores: int) -> int:
     """How many rows `run` writes (for its time-left estimate)."""
     per_unit = -(-10 // cores)
@@ -229,6 +338,7 @@ def _row_count(quick: bool, cores: int) -> int:
         + 3
         + 2
         + (0 if quick else 2)
+        + (3 if quick else 6 + 5 + 1)
     )
 
 
@@ -368,6 +478,7 @@ def run(
             t = _repeat(lambda n=steps: fig1_cli_time("kinematic", n), repeats)
             label = "Fig. 1 kinematic, CLI" + (" (fixed cost: 1 step)" if steps == 1 else "")
             row(label, t, "s", "", "python scripts/reproduce_fig1.py, fresh process")
+    scale_rows(row, say, quick, full, cores)
     return out
 
 

@@ -244,8 +244,135 @@ def run_units(
     retry: Callable | None = None,
     max_restarts: int = 0,
     restarts: list | None = None,
+    backend: str = "local",
 ) -> list[dict]:
-    """Inline when one worker suffices, else in a process pool; results in job order."""
+    """Inline when one worker suffices, else in a process pool, or (backend "ray", inside
+    `ray_session`) as Ray tasks; results in job order."""
+    if backend == "ray":
+        return run_ray(run_unit, jobs, bar, retry, max_restarts, restarts)
     if workers == 1:
         return run_inline(run_unit, jobs, bar, steps)
     return run_pool(run_unit, jobs, workers, bar, retry, max_restarts, restarts)
+
+
+# --- Ray: the same units (and sweep cells) as tasks on a Ray cluster --------------------
+# `ray` is imported only here, inside functions: only `--backend ray` needs it.
+
+
+@contextlib.contextmanager
+def ray_session(address: str | None = None) -> Iterator[None]:
+    """Joins the Ray cluster at `address` (or $RAY_ADDRESS), else starts a local instance
+    for the duration; an already-initialized Ray (a caller's cluster) is used as it is."""
+    import logging
+
+    import ray
+
+    if ray.is_initialized():
+        yield
+        return
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = {"PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)}
+    ray.init(
+        address=address or os.environ.get("RAY_ADDRESS") or None,
+        include_dashboard=False,
+        logging_level=logging.ERROR,
+        log_to_driver=False,
+        runtime_env={"env_vars": env},
+    )
+    try:
+        yield
+    finally:
+        ray.shutdown()
+
+
+def ray_cpus() -> int:
+    """CPUs of the Ray cluster this process is connected to."""
+    import ray
+
+    return max(1, int(ray.cluster_resources().get("CPU", 1)))
+
+
+def _ray_unit(run_unit: RunUnit, job, unit_index: int) -> dict:
+    return run_unit(job, unit_index, stop=None, on_progress=lambda i, t: None)
+
+
+def _ray_died(err) -> bool:
+    import ray.exceptions as rex
+
+    kinds = tuple(
+        getattr(rex, n)
+        for n in ("WorkerCrashedError", "NodeDiedError", "ActorDiedError", "LocalRayletDiedError",
+                  "OutOfMemoryError", "TaskUnschedulableError", "ObjectLostError")
+        if hasattr(rex, n)
+    )  # fmt: skip
+    return isinstance(err, kinds)
+
+
+def run_ray(
+    run_unit: RunUnit,
+    jobs: list,
+    bar,
+    retry: Callable | None = None,
+    max_restarts: int = 0,
+    restarts: list | None = None,
+) -> list[dict]:
+    """Runs each unit as a Ray task (inside `ray_session`); a task whose worker or node
+    died runs again from its unit's last checkpoint (`retry`), at most `max_restarts`
+    times per run. Ctrl-C cancels the tasks (their checkpoints stay)."""
+    import ray
+
+    task = ray.remote(max_retries=0, num_cpus=1)(_ray_unit)
+    restarts = [] if restarts is None else restarts
+    jobs = list(jobs)
+    outs: list[dict | None] = [None] * len(jobs)
+    refs = {task.remote(run_unit, job, i): i for i, job in enumerate(jobs)}
+    try:
+        while refs:
+            done, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
+            for ref in done:
+                i = refs.pop(ref)
+                try:
+                    outs[i] = ray.get(ref)
+                except Exception as err:  # noqa: BLE001 - sorted out just below
+                    if not _ray_died(err):
+                        raise
+                    ids = jobs[i].trial_ids
+                    dead = (
+                        f"the Ray worker of unit {i} (trials {ids[0]}-{ids[-1]}) died: "
+                        + (str(err).strip().splitlines() or [type(err).__name__])[0]
+                    )
+                    if retry is None or len(restarts) >= max_restarts:
+                        raise WorkerFailed(dead) from None
+                    restarts.append({"restart": len(restarts) + 1, "died": dead, "units": [i]})
+                    jobs[i] = retry(i, jobs[i])
+                    refs[task.remote(run_unit, jobs[i], i)] = i
+            if bar is not None:  # units report no progress from Ray: count finished ones
+                done_steps = sum(
+                    len(j.trial_ids) * o["t"] for j, o in zip(jobs, outs, strict=True) if o
+                )
+                bar.update(done_steps - bar.n)
+    except BaseException:
+        for ref in refs:
+            ray.cancel(ref, force=True)
+        raise
+    return outs
+
+
+def ray_map(fn: Callable, items: dict, finished: Callable, address: str | None = None) -> None:
+    """`finished(key, fn(args))` for each `key: args` of `items`, computed as Ray tasks and
+    reported as they finish; a task whose worker died is retried by Ray (a cell is a pure
+    function of its config)."""
+    with ray_session(address):
+        import ray
+
+        task = ray.remote(max_retries=3, num_cpus=1)(fn)
+        refs = {task.remote(args): key for key, args in items.items()}
+        try:
+            while refs:
+                done, _ = ray.wait(list(refs), num_returns=1)
+                for ref in done:
+                    finished(refs.pop(ref), ray.get(ref))
+        except BaseException:
+            for ref in refs:
+                ray.cancel(ref, force=True)
+            raise

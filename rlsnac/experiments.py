@@ -136,11 +136,21 @@ def sensitivity(
     alphas: list[float] = ALPHAS,
     workers: int | None = None,
     progress: bool = False,
+    resume: bool = True,
+    backend: str = "local",
+    address: str | None = None,
+    note: Callable[[str], None] | None = None,
 ) -> list[dict]:
-    """RLS-NAC over lambda x alpha; writes `stem`.{csv,md,json,png}."""
+    """RLS-NAC over lambda x alpha; writes `stem`.{csv,md,json,png}.
+
+    Finished cells are kept in `stem`.cells/ as they finish; with `resume`, cells
+    already there are not computed again (`rlsnac.sweep.sweep`)."""
     base = TrainConfig(sim=sim, algo="nac", trials=trials, steps=steps, seed=seed)
     t0 = time.perf_counter()
-    rows = sweep(base, {"lam": lambdas, "alpha": alphas}, workers=workers, progress=progress)
+    rows = sweep(
+        base, {"lam": lambdas, "alpha": alphas}, workers=workers, progress=progress,
+        cells_dir=cells_dir(stem, resume), backend=backend, address=address, note=note,
+    )  # fmt: skip
     stem = Path(stem)
     meta = {"base": resolved_config(base), "wall_time_s": time.perf_counter() - t0}
     write_table(rows, stem, meta)
@@ -169,6 +179,15 @@ def sensitivity(
     return rows
 
 
+def cells_dir(stem: str | Path, resume: bool = True) -> Path:
+    """`stem`.cells/: a sweep's finished cells; emptied first unless `resume`."""
+    path = Path(f"{stem}.cells")
+    if not resume and path.is_dir():
+        for f in path.glob("cell-*.json"):
+            f.unlink()
+    return path
+
+
 def grid_sweep(
     stem: str | Path,
     *,
@@ -180,12 +199,21 @@ def grid_sweep(
     seed: int = 0,
     workers: int | None = None,
     progress: bool = False,
+    resume: bool = True,
+    backend: str = "local",
+    address: str | None = None,
+    note: Callable[[str], None] | None = None,
 ) -> list[dict]:
-    """Any learner's grid (e.g. SGA's defaults); writes `stem`.{csv,md,json}."""
+    """Any learner's grid (e.g. SGA's defaults); writes `stem`.{csv,md,json}.
+
+    Finished cells are kept in `stem`.cells/ (see `sensitivity`)."""
     learner = learner_config(algo)
     base = TrainConfig(sim=sim, algo=algo, trials=trials, steps=steps, seed=seed, learner=learner)
     t0 = time.perf_counter()
-    rows = sweep(base, grid, workers=workers, progress=progress)
+    rows = sweep(
+        base, grid, workers=workers, progress=progress, cells_dir=cells_dir(stem, resume),
+        backend=backend, address=address, note=note,
+    )  # fmt: skip
     meta = {"base": resolved_config(base), "grid": grid, "wall_time_s": time.perf_counter() - t0}
     write_table(rows, Path(stem), meta)
     return rows

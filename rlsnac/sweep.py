@@ -6,17 +6,25 @@
 Rows hold the grid values and final velocity mean, std and standard error
 over trials (cm/step). The grid runs in a process pool; each run is seeded by
 its config alone, so the table does not depend on the number of workers.
+
+Resume. With `cells_dir`, each finished cell is written there as it finishes
+(`cell-<hash of its config>.json`, atomically, with its config); a sweep started
+again with the same grid reads the cells that are there and computes only the
+others, so a killed sweep rerun with the same command gives the same table bit for
+bit (JSON keeps floats exactly).
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
 import io
 import itertools
+import json
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
@@ -61,35 +69,87 @@ def _run_one(args: tuple[TrainConfig, tuple[str, ...]]) -> dict:
     return row
 
 
+def cell_path(cells_dir: str | Path, config: TrainConfig, names: tuple[str, ...]) -> Path:
+    """Where the finished cell of `config` is kept."""
+    key = json.dumps({"config": config.to_dict(), "names": list(names)}, sort_keys=True)
+    return Path(cells_dir) / f"cell-{hashlib.sha256(key.encode()).hexdigest()[:16]}.json"
+
+
+def _saved_cell(path: Path, config: TrainConfig, names: tuple[str, ...]) -> dict | None:
+    """The row of a finished cell, if `path` holds one for exactly this config."""
+    try:
+        cell = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    if not isinstance(cell, dict) or cell.get("config") != config.to_dict():
+        return None
+    if cell.get("names") != list(names) or not isinstance(cell.get("row"), dict):
+        return None
+    return cell["row"]
+
+
 def sweep(
-    base: TrainConfig, grid: dict[str, list], workers: int | None = None, progress: bool = False
+    base: TrainConfig,
+    grid: dict[str, list],
+    workers: int | None = None,
+    progress: bool = False,
+    cells_dir: str | Path | None = None,
+    backend: str = "local",
+    address: str | None = None,
+    note=None,
 ) -> list[dict]:
     """Trains every grid point of `grid` on top of `base`; returns one row per point.
 
     `progress`: a bar over the grid's cells on stderr, with the time left.
+    `cells_dir`: keep each finished cell there, and reuse the cells already there.
+    `backend`: "local" (a process pool) or "ray" (tasks on a Ray cluster, see
+    `rlsnac.execution.ray_map`; `address` joins a running one).
     """
     configs = grid_configs(base, grid)
     names = tuple(grid)
-    workers = min(workers or os.cpu_count() or 1, len(configs))
-    jobs = [(c, names) for c in configs]
+    rows: list[dict | None] = [None] * len(configs)
+    paths = [None if cells_dir is None else cell_path(cells_dir, c, names) for c in configs]
+    for i, (config, path) in enumerate(zip(configs, paths, strict=True)):
+        if path is not None and path.is_file():
+            rows[i] = _saved_cell(path, config, names)
+    todo = [i for i, r in enumerate(rows) if r is None]
+    if note is not None and len(todo) < len(configs):
+        note(
+            f"note: {len(configs) - len(todo)} of {len(configs)} cells already done in "
+            f"{cells_dir}; computing the other {len(todo)}"
+        )
+    workers = max(1, min(workers or os.cpu_count() or 1, len(todo)))
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(jobs), desc="sweep", unit="cell", file=sys.stderr)
-    rows = []
+        bar = tqdm(total=len(configs), initial=len(configs) - len(todo), desc="sweep",
+                   unit="cell", file=sys.stderr)  # fmt: skip
+
+    def finished(i: int, row: dict) -> None:
+        rows[i] = row
+        if paths[i] is not None:
+            cell = {"config": configs[i].to_dict(), "names": list(names), "row": row}
+            write_json_atomic(paths[i], cell)
+        if bar is not None:
+            bar.update(1)
+
     try:
-        if workers == 1:
-            for j in jobs:
-                rows.append(_run_one(j))
-                if bar is not None:
-                    bar.update(1)
+        if backend == "ray":
+            from rlsnac.execution import ray_map
+
+            ray_map(_run_one, {i: (configs[i], names) for i in todo}, finished, address)
+        elif workers == 1:
+            for i in todo:
+                finished(i, _run_one((configs[i], names)))
         else:
             with ProcessPoolExecutor(max_workers=workers) as pool:
-                for r in pool.map(_run_one, jobs):
-                    rows.append(r)
-                    if bar is not None:
-                        bar.update(1)
+                futures = {pool.submit(_run_one, (configs[i], names)): i for i in todo}
+                pending = set(futures)
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in sorted(done, key=futures.get):
+                        finished(futures[f], f.result())
     finally:
         if bar is not None:
             bar.close()

@@ -314,6 +314,8 @@ def train(
     compiled: bool = True,
     checkpoint_seconds: float = 0.0,
     max_restarts: int = 3,
+    backend: str = "local",
+    address: str | None = None,
 ) -> TrainResult:
     """Runs the experiment `config` and returns its rewards and final state.
 
@@ -328,6 +330,9 @@ def train(
       checkpoint_seconds: with checkpoint_every = 0, wall time between checkpoints
         (0 = only at the end or on a stop). Either way the rewards do not change.
       max_restarts: how often the pool may be restarted after a worker died.
+      backend: "local" (this process or a process pool) or "ray" (each unit a Ray task;
+        joins `address` / $RAY_ADDRESS, else starts a local Ray for the run). Workers
+        default to the cluster's CPUs. Same results either way.
 
     Raises:
       Interrupted: on SIGINT, after every unit wrote a checkpoint (needs `run_dir`
@@ -336,6 +341,19 @@ def train(
       WorkerFailed: a worker died after `max_restarts` restarts (checkpoints are kept).
     """
     _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restarts)
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend={backend!r}; expected 'local' or 'ray'")
+    if backend == "ray":
+        with execution.ray_session(address):
+            return _train(config, progress, workers or execution.ray_cpus(), run_dir,
+                          checkpoint_every, resume, compiled, checkpoint_seconds, max_restarts,
+                          backend)  # fmt: skip
+    return _train(config, progress, workers, run_dir, checkpoint_every, resume, compiled,
+                  checkpoint_seconds, max_restarts, backend)  # fmt: skip
+
+
+def _train(config, progress, workers, run_dir, checkpoint_every, resume, compiled,
+           checkpoint_seconds, max_restarts, backend) -> TrainResult:  # fmt: skip
     workers = int(workers or os.cpu_count() or 1)
     run_dir = Path(run_dir) if run_dir is not None else None
     if resume and run_dir is not None:
@@ -375,7 +393,15 @@ def train(
     t_start = [_start_step(j) for j in jobs]
     try:
         outs = execution.run_units(
-            _run_unit, jobs, workers, bar, config.steps, retry, int(max_restarts), restarts
+            _run_unit,
+            jobs,
+            workers,
+            bar,
+            config.steps,
+            retry,
+            int(max_restarts),
+            restarts,
+            backend,
         )
     finally:
         if bar is not None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 
 from rlsnac.errors import UsageError
 
@@ -57,3 +58,33 @@ def nonneg_float(text: str) -> float:
     if value < 0:
         raise argparse.ArgumentTypeError(f"{text!r} is negative; expected a number >= 0")
     return value
+
+
+def add_backend_flags(p: argparse.ArgumentParser, what: str) -> None:
+    """--backend local|ray and --address (for --backend ray)."""
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help=f"where the {what} run: local processes (default) or a Ray cluster; "
+        "results do not depend on it",
+    )
+    p.add_argument(
+        "--address",
+        help="--backend ray: the cluster to join (default: $RAY_ADDRESS, else a local Ray "
+        "instance started for this run)",
+    )
+
+
+def backend_address(args: argparse.Namespace) -> str | None:
+    """The Ray address to join, or None (start a local instance); UsageError if misused."""
+    if args.address is not None and args.backend != "ray":
+        raise UsageError("--address applies to --backend ray")
+    if args.backend != "ray":
+        return None
+    address = args.address or os.environ.get("RAY_ADDRESS") or None
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        raise UsageError('--backend ray needs the ray package: pip install -e ".[ray]"') from None
+    return address

@@ -6,7 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, finite_float, nonneg_int, positive_int
+from rlsnac.cli._args import (
+    Parser,
+    UsageError,
+    add_backend_flags,
+    backend_address,
+    finite_float,
+    nonneg_int,
+    positive_int,
+)
 from rlsnac.nac import NACConfig
 from rlsnac.registry import LEARNERS, SIMULATORS, learner_config
 
@@ -43,10 +51,18 @@ def sweep_main(argv: list[str] | None = None) -> int:
         help="a grid over learner fields instead, e.g. alpha=0.01,0.02 trace=0.9,0.95",
     )
     p.add_argument("--workers", type=positive_int, help="processes (default: all cores)")
+    p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="recompute every cell (default: reuse the cells a killed run of the same sweep "
+        "left in <out>/<name>.cells/)",
+    )
+    add_backend_flags(p, "cells")
     p.add_argument("--out", type=Path, default=Path("renders"), help="output folder (renders/)")
     p.add_argument("--name", help="file stem (default: sweep_<algo>_<sim>[_<params>])")
     try:
         args = p.parse_args(argv)
+        address = backend_address(args)
         if args.name is not None and (not args.name or "/" in args.name):
             raise UsageError(f"--name {args.name!r} must be a plain file stem")
         if args.grid:
@@ -66,7 +82,8 @@ def sweep_main(argv: list[str] | None = None) -> int:
         return 2
     common = dict(
         sim=args.sim, trials=args.trials, steps=args.steps, seed=args.seed,
-        progress=sys.stderr.isatty(),
+        progress=sys.stderr.isatty(), resume=not args.fresh, backend=args.backend,
+        address=address, note=lambda line: print(line, file=sys.stderr),
     )  # fmt: skip
     if args.grid:
         stem = args.out / (args.name or f"sweep_{args.algo}_{args.sim}_" + "_".join(grid))

@@ -18,7 +18,15 @@ import sys
 import time
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, nonneg_float, nonneg_int, positive_int
+from rlsnac.cli._args import (
+    Parser,
+    UsageError,
+    add_backend_flags,
+    backend_address,
+    nonneg_float,
+    nonneg_int,
+    positive_int,
+)
 from rlsnac.cli._fields import add_learner_flags, hyper_flags
 from rlsnac.config import TrainConfig
 from rlsnac.registry import LEARNERS, SIMULATORS, learner_config
@@ -97,6 +105,7 @@ def train_parser() -> Parser:
         help="restarts of the worker pool after a worker process died (3); each unit "
         "continues from its last checkpoint, results unchanged",
     )
+    add_backend_flags(p, "trials")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
         "--video",
@@ -202,15 +211,17 @@ def _parse(parser: Parser, argv: list[str] | None):
     from rlsnac.rundir import holds_run
 
     args = parser.parse_args(argv)
+    args.address = backend_address(args)
     if args.resume is not None:
         config, out = _resume_target(args)
     else:
         _apply_preset(args)
         config = config_from_args(args)
         out = args.out if args.out is not None else _default_out(config, args.preset)
-        if out.exists() and not out.is_dir():
+        # Without --out, train_main creates the directory exclusively (another name if taken).
+        if args.out is not None and out.exists() and not out.is_dir():
             raise UsageError(f"--out {out} exists and is not a directory")
-        if out.is_dir() and holds_run(out) and not args.overwrite:
+        if args.out is not None and out.is_dir() and holds_run(out) and not args.overwrite:
             raise UsageError(
                 f"--out {out} already holds a run; pass --overwrite, --resume {out}, "
                 "or choose another directory"
@@ -295,7 +306,16 @@ def train_main(argv: list[str] | None = None) -> int:
             checkpoint_seconds=args.checkpoint_seconds,
             resume=args.resume is not None,
             max_restarts=args.max_restarts,
+            backend=args.backend,
+            address=args.address,
         )
+    except KeyboardInterrupt:  # --backend ray: the tasks were cancelled, checkpoints kept
+        print(
+            f"{parser.prog}: interrupted; checkpoints are in {out / 'checkpoints'}. "
+            f"Resume with: python scripts/train.py --resume {out}",
+            file=sys.stderr,
+        )
+        return 130
     except CheckpointError as err:
         print(f"{parser.prog}: error: --resume {out}: {err}", file=sys.stderr)
         return 2

@@ -187,6 +187,73 @@ MUTANTS = [
         (("rlsnac/cli/train.py", '"lam": 0.9, "trials": 2', '"lam": 0.5, "trials": 2'),),
         ("tests/test_train.py::test_demo_preset_resolves_to_a_learning_config",),
     ),
+    # --- issue 13: checkpoints, faults, concurrent runs, sweep resume, Ray --------------
+    Mutant(
+        "resume-falls-back-to-nothing",
+        "a corrupt newest checkpoint generation makes the unit start again from step 0",
+        (("rlsnac/rundir.py", "            bad.append((gen, err))\n            continue\n",
+          "            return None\n"),),
+        ("tests/test_checkpoints.py::test_corrupt_newest_generation_falls_back_bit_identical"
+         "[truncate-kinematic]",),
+    ),
+    Mutant(
+        "checkpoint-arrays-unpickled",
+        "reading a checkpoint's arrays allows pickles (a crafted file runs code)",
+        (("rlsnac/statefile.py",
+          "a = np.lib.format.read_array(io.BytesIO(data), allow_pickle=False)",
+          "a = np.lib.format.read_array(io.BytesIO(data), allow_pickle=True)"),),
+        ("tests/test_checkpoints.py::test_crafted_checkpoint_never_runs_code[chunk]",),
+    ),
+    Mutant(
+        "checkpoint-rewrites-all-rewards",
+        "every checkpoint writes all rewards so far again (O(t) per checkpoint)",
+        (("rlsnac/rundir.py", "    a = chunks[-1][1] if chunks else 0\n", "    a = 0\n"),
+         ("rlsnac/rundir.py", "            if a != end or b <= a", "            if b <= a"),
+         ("rlsnac/rundir.py", "            end = b\n",
+          "            end = b\n            parts = parts[-1:]\n")),
+        ("tests/test_checkpoints.py::test_checkpoint_writes_only_the_new_steps",),
+    ),
+    Mutant(
+        "dead-worker-not-restarted",
+        "a SIGKILLed pool worker ends the run instead of restarting its unit",
+        (("rlsnac/execution.py",
+          "if stop.is_set() or retry is None or len(restarts) >= max_restarts:", "if True:"),),
+        ("tests/test_faults.py::test_killed_worker_restarts_from_its_checkpoint_bit_identical",),
+    ),
+    Mutant(
+        "default-run-dirs-shared",
+        "runs started at the same second without --out share one directory",
+        (("rlsnac/rundir.py", "            path.mkdir()\n",
+          "            path.mkdir(exist_ok=True)\n"),),
+        ("tests/test_faults.py::test_concurrent_runs_never_share_a_directory",),
+    ),
+    Mutant(
+        "sweep-recomputes-finished-cells",
+        "a rerun sweep ignores the cells a killed run finished",
+        (("rlsnac/sweep.py", "            rows[i] = _saved_cell(path, config, names)",
+          "            rows[i] = None"),),
+        ("tests/test_sweep_resume.py::test_killed_sweep_recomputes_only_unfinished_cells",),
+    ),
+    Mutant(
+        "ray-backend-ignores-the-seed",
+        "--backend ray trains every unit with seed 0",
+        (("rlsnac/execution.py",
+          "    refs = {task.remote(run_unit, job, i): i for i, job in enumerate(jobs)}",
+          "    refs = {task.remote(run_unit, __import__('dataclasses').replace(job, config="
+          "__import__('dataclasses').replace(job.config, seed=0)), i): i "
+          "for i, job in enumerate(jobs)}"),),
+        ("tests/test_ray.py::test_ray_backend_is_bit_identical_to_local[kinematic]",),
+    ),
+    Mutant(
+        "ray-worker-death-fatal",
+        "a SIGKILLed Ray worker ends the run instead of restarting its unit",
+        (("rlsnac/execution.py",
+          "                    if retry is None or len(restarts) >= max_restarts:\n"
+          "                        raise WorkerFailed(dead) from None",
+          "                    if True:\n"
+          "                        raise WorkerFailed(dead) from None"),),
+        ("tests/test_ray.py::test_sigkilled_ray_worker_restarts_from_its_checkpoint",),
+    ),
 ]  # fmt: skip
 
 

@@ -1,0 +1,114 @@
+"""--backend ray: the same results as the local backend on a 2-node Ray cluster on this
+machine, and a SIGKILLed Ray worker survived. Every Ray process started here is stopped
+by the `cluster` fixture."""
+
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import mujoco_or_skip
+
+ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
+
+from rlsnac.cli import sweep_main, train_main  # noqa: E402
+from rlsnac.config import TrainConfig  # noqa: E402
+from rlsnac.rundir import generations  # noqa: E402
+from rlsnac.train import train  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    from ray.cluster_utils import Cluster
+
+    c = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    try:
+        c.add_node(num_cpus=1)
+        c.wait_for_nodes()
+        ray.init(address=c.address, log_to_driver=False)
+        assert len([n for n in ray.nodes() if n["Alive"]]) == 2
+        yield c
+    finally:
+        ray.shutdown()
+        c.shutdown()
+
+
+SIDES = ("local", "ray")
+SIMS = {
+    "kinematic": ["--sim", "kinematic", "--trials", "3", "--steps", "3000"],
+    "mujoco": ["--sim", "mujoco", "--trials", "2", "--steps", "150"],
+}
+
+
+@pytest.mark.parametrize("sim", list(SIMS))
+def test_ray_backend_is_bit_identical_to_local(sim, cluster, tmp_path):
+    if sim == "mujoco":
+        mujoco_or_skip()
+    args = [*SIMS[sim], "--seed", "7", "--quiet"]
+    assert train_main([*args, "--workers", "1", "--out", str(tmp_path / "local")]) == 0
+    assert train_main([*args, "--backend", "ray", "--out", str(tmp_path / "ray")]) == 0
+    local, remote = (
+        json.loads((tmp_path / d / "summary.json").read_text()) for d in ("local", "ray")
+    )
+    assert (tmp_path / "local" / "rewards.npy").read_bytes() == (
+        tmp_path / "ray" / "rewards.npy"
+    ).read_bytes()
+    assert remote["final_velocity"] == local["final_velocity"]
+    if sim == "mujoco":  # one unit per CPU of the 2-node cluster
+        assert remote["workers"] == 2
+
+
+def _ray_unit_pids() -> list[int]:
+    """Ray worker processes running a unit (Ray titles them `ray::_ray_unit`)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmd = (entry / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if cmd.startswith(b"ray::_ray_unit"):
+                out.append(int(entry.name))
+    return out
+
+
+def test_sigkilled_ray_worker_restarts_from_its_checkpoint(cluster, tmp_path):
+    mujoco_or_skip()
+    cfg = TrainConfig(sim="mujoco", trials=2, steps=1500, seed=8)
+    ref = train(cfg, workers=1)
+    box = {}
+
+    def run():
+        try:
+            box["result"] = train(cfg, backend="ray", workers=2, run_dir=tmp_path,
+                                  checkpoint_every=100)  # fmt: skip
+        except BaseException as err:  # noqa: BLE001 - reported below
+            box["error"] = err
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    t0 = time.time()
+    while not generations(tmp_path / "checkpoints" / "unit-001") or not _ray_unit_pids():
+        assert thread.is_alive() and time.time() - t0 < 180, box
+        time.sleep(0.05)
+    victim = _ray_unit_pids()[0]
+    os.kill(victim, signal.SIGKILL)
+    thread.join(timeout=300)
+    assert "error" not in box, box
+    result = box["result"]
+    np.testing.assert_array_equal(result.rewards, ref.rewards)
+    (restart,) = result.worker_restarts
+    assert "died" in restart["died"] and len(restart["units"]) == 1
+
+
+def test_sweep_on_ray_equals_local(cluster, tmp_path):
+    argv = ["--grid", "alpha=0.0003,0.001", "--trials", "2", "--steps", "2000", "--name", "s"]
+    assert sweep_main([*argv, "--workers", "1", "--out", str(tmp_path / "local")]) == 0
+    assert sweep_main([*argv, "--backend", "ray", "--out", str(tmp_path / "ray")]) == 0
+    for ext in (".csv", ".md"):
+        local = (tmp_path / "local" / f"s{ext}").read_bytes()
+        assert local == (tmp_path / "ray" / f"s{ext}").read_bytes()

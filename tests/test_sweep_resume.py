@@ -1,0 +1,67 @@
+"""A killed sweep rerun with the same command computes only the cells it had not finished."""
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from rlsnac import sweep as sweep_mod
+from rlsnac.cli import sweep_main
+
+ROOT = Path(__file__).resolve().parents[1]
+# 6 cells of ~0.5 s each: slow enough to kill the sweep between cells.
+ARGV = [
+    "--grid", "alpha=0.0001,0.0003,0.001", "lam=0.8,0.9", "--trials", "4", "--steps", "60000",
+    "--workers", "1", "--name", "s",
+]  # fmt: skip
+
+
+def test_killed_sweep_recomputes_only_unfinished_cells(tmp_path, monkeypatch, capsys):
+    ref, run = tmp_path / "ref", tmp_path / "run"
+    assert sweep_main([*ARGV, "--out", str(ref)]) == 0
+    cells = run / "s.cells"
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "scripts" / "sweep.py"), *ARGV, "--out", str(run)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT,
+    )  # fmt: skip
+    t0 = time.time()
+    while len(list(cells.glob("cell-*.json"))) < 2:
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.time() - t0 < 120
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (run / "s.csv").exists()  # it died mid-sweep
+    before = {f.name: f.stat().st_mtime_ns for f in cells.glob("cell-*.json")}
+    assert 2 <= len(before) < 6
+
+    calls = []
+    run_one = sweep_mod._run_one
+    monkeypatch.setattr(sweep_mod, "_run_one", lambda args: calls.append(args) or run_one(args))
+    capsys.readouterr()
+    assert sweep_main([*ARGV, "--out", str(run)]) == 0
+    assert len(calls) == 6 - len(before)
+    assert f"{len(before)} of 6 cells already done" in capsys.readouterr().err
+    for name, mtime in before.items():  # finished cells were not rewritten
+        assert (cells / name).stat().st_mtime_ns == mtime
+    for ext in (".csv", ".md"):
+        assert (ref / f"s{ext}").read_bytes() == (run / f"s{ext}").read_bytes()
+    # --fresh recomputes everything.
+    calls.clear()
+    assert sweep_main([*ARGV, "--out", str(run), "--fresh"]) == 0
+    assert len(calls) == 6
+    assert (ref / "s.csv").read_bytes() == (run / "s.csv").read_bytes()
+
+
+def test_a_cell_of_another_config_is_not_reused(tmp_path):
+    from rlsnac.config import TrainConfig
+
+    base = TrainConfig(trials=2, steps=300)
+    grid = {"alpha": [0.001, 0.002]}
+    rows = sweep_mod.sweep(base, grid, workers=1, cells_dir=tmp_path)
+    other = sweep_mod.sweep(
+        TrainConfig(trials=2, steps=300, seed=1), grid, workers=1, cells_dir=tmp_path
+    )
+    assert rows != other and len(list(tmp_path.glob("cell-*.json"))) == 4
+    assert sweep_mod.sweep(base, grid, workers=1, cells_dir=tmp_path) == rows
