@@ -42,13 +42,36 @@ class WorkerFailed(RuntimeError):
     """A worker process died more often than the run may restart it."""
 
 
-def _init_worker(progress, stop, pids=None) -> None:
+def _init_worker(progress, stop, pids=None, parent_pid=None) -> None:
     global _progress, _stop, _pids
     # The parent turns Ctrl-C into the stop flag; a worker must not die half-way
     # through a step (its last checkpoint would still be fine, but this is cleaner).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
+    if parent_pid is not None:
+        _watch(parent_pid)
     _progress, _stop, _pids = progress, stop, pids
+
+
+def _watch(pid: int) -> None:
+    """Kills this worker when process `pid` (the training process) ends.
+
+    A fork-server worker's parent is the fork server, which outlives a SIGKILLed
+    training process as long as a worker lives: PR_SET_PDEATHSIG does not reach it.
+    A pidfd becomes readable when `pid` exits (zombie or not); a daemon thread waits on it.
+    """
+    try:
+        fd = os.pidfd_open(pid)
+    except (AttributeError, OSError):  # not Linux >= 5.3: pool_report's check remains
+        return
+
+    def wait() -> None:
+        import select
+
+        select.select([fd], [], [])
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=wait, name="rlsnac-parent-watch", daemon=True).start()
 
 
 def _call(run_unit: RunUnit, job, unit_index: int) -> dict:
@@ -122,6 +145,31 @@ def run_inline(run_unit: RunUnit, jobs: list, bar, steps: int) -> list[dict]:
     return outs
 
 
+#: What the fork server imports once (see `rlsnac.workerinit`).
+_PRELOAD = ["rlsnac.workerinit"]
+
+
+def pool_context():
+    """The pool's start method: a fork server that preloads `rlsnac.workerinit`.
+
+    Not a plain fork of this process: a forked MuJoCo/GL state or a tqdm thread is a
+    known source of hangs. Not spawn: each spawned worker imports everything and loads
+    the kernels again (~1 s each); forks of the preloaded server start in milliseconds.
+    """
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(_PRELOAD)
+    return ctx
+
+
+def prestart_pool() -> None:
+    """Starts the fork server now, so that its imports overlap the parent's own set-up
+    (the server loads in the background; the first worker waits for it)."""
+    from multiprocessing import forkserver
+
+    pool_context()
+    forkserver.ensure_running()
+
+
 def run_pool(
     run_unit: RunUnit,
     jobs: list,
@@ -131,13 +179,11 @@ def run_pool(
     max_restarts: int = 0,
     restarts: list | None = None,
 ) -> list[dict]:
-    """Runs the units in `workers` spawned processes; Ctrl-C sets their stop flag.
+    """Runs the units in `workers` worker processes; Ctrl-C sets their stop flag.
 
     A worker that dies is survived as the module docstring says.
     """
-    # spawn, not fork: a forked MuJoCo/GL state or a tqdm thread is a known source
-    # of hangs, and start-up cost (~1 s) is small next to a training run.
-    ctx = mp.get_context("spawn")
+    ctx = pool_context()
     progress = ctx.Array("q", len(jobs), lock=False)
     pids = ctx.Array("q", len(jobs), lock=False)
     stop = ctx.Event()
@@ -178,7 +224,7 @@ def _pool_round(run_unit, jobs, todo, workers, ctx, shared, bar, sizes, outs) ->
         pids[i] = 0
     with ProcessPoolExecutor(
         max_workers=min(workers, len(todo)), mp_context=ctx, initializer=_init_worker,
-        initargs=shared,
+        initargs=(*shared, os.getpid()),
     ) as pool:  # fmt: skip
         futures = {pool.submit(_call, run_unit, jobs[i], i): i for i in todo}
         processes = dict(getattr(pool, "_processes", None) or {})

@@ -20,6 +20,11 @@ os.umask(_UMASK)
 def write_bytes_atomic(path: str | os.PathLike, data: bytes, fsync: bool = True) -> None:
     """Atomic replace of `path` by `data`. `fsync=False` still survives a killed process
     (the rename is atomic) but not a power cut; checkpoints use it to stay cheap."""
+    write_stream_atomic(path, lambda f: f.write(data), fsync)
+
+
+def write_stream_atomic(path: str | os.PathLike, write, fsync: bool = True) -> None:
+    """Atomic replace of `path` by what `write(file)` writes (no copy in memory)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -27,7 +32,7 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes, fsync: bool = True)
         # mkstemp makes the file 0600; give results the usual permissions.
         os.chmod(tmp, 0o666 & ~_UMASK)
         with os.fdopen(fd, "wb") as f:
-            f.write(data)
+            write(f)
             f.flush()
             if fsync:
                 os.fsync(f.fileno())

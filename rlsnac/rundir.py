@@ -21,7 +21,6 @@ Layer: training.
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import platform
 import subprocess
@@ -33,7 +32,12 @@ import numpy as np
 from rlsnac import spec
 from rlsnac.config import TrainConfig
 from rlsnac.errors import UsageError
-from rlsnac.io import write_bytes_atomic, write_json_atomic, write_npy_atomic, write_npz_atomic
+from rlsnac.io import (
+    write_json_atomic,
+    write_npy_atomic,
+    write_npz_atomic,
+    write_stream_atomic,
+)
 from rlsnac.limit.store import known_limit
 from rlsnac.statefile import StateFileError, parse_npy, read_state, write_state
 
@@ -93,6 +97,21 @@ def _crc(data: bytes) -> int:
     return zlib.crc32(data) & 0xFFFFFFFF
 
 
+class _CRCWriter:
+    """Writes an array as .npy to a file, keeping the CRC-32 of the bytes written."""
+
+    def __init__(self):
+        self.crc, self._f = 0, None
+
+    def write(self, data) -> int:
+        self.crc = zlib.crc32(data, self.crc) & 0xFFFFFFFF
+        return self._f.write(data)
+
+    def save(self, f, array: np.ndarray) -> None:
+        self._f = f
+        np.save(self, array, allow_pickle=False)
+
+
 def save_checkpoint(folder: str | Path, state: dict, rewards: np.ndarray, chunks: list) -> None:
     """Writes one generation of a unit at step `state["t"]`.
 
@@ -105,12 +124,11 @@ def save_checkpoint(folder: str | Path, state: dict, rewards: np.ndarray, chunks
     t = int(state["t"])
     a = chunks[-1][1] if chunks else 0
     if t > a:
-        buf = io.BytesIO()
-        np.save(buf, np.ascontiguousarray(rewards[:, a:t]), allow_pickle=False)
-        data = buf.getvalue()
         name = f"rewards-{a:012d}-{t:012d}.npy"
-        write_bytes_atomic(folder / name, data, fsync=False)
-        chunks.append([a, t, name, _crc(data)])
+        out = _CRCWriter()
+        # Streamed in numpy's buffered pieces: no copy of the chunk in memory.
+        write_stream_atomic(folder / name, lambda f: out.save(f, rewards[:, a:t]), fsync=False)
+        chunks.append([a, t, name, out.crc])
     write_state(folder / _generation(t), {**state, "chunks": [list(c) for c in chunks]})
     for old in generations(folder)[GENERATIONS:]:
         old.unlink(missing_ok=True)

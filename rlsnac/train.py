@@ -378,6 +378,8 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
         """A unit whose worker died continues from its newest usable generation."""
         return dataclasses.replace(job, restore_from=select_checkpoint(job.checkpoint, _warn))
 
+    if backend == "local" and workers > 1:
+        execution.prestart_pool()  # its imports overlap the warm-up below
     # Compile or load the kernels before the clock starts (see `fused.warm_up`).
     jit = fused.warm_up(
         lambda n: cls(config.learner, n), kinematic=simulator_entry(config.sim).fused

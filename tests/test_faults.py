@@ -29,20 +29,28 @@ def _cmdline(pid: int) -> str:
         return ""
 
 
-def pool_workers(pid: int) -> list[int]:
-    """The pool worker processes of process `pid` (a /proc scan of its children)."""
-    out = []
+def _parents() -> dict[int, int]:
+    out = {}
     for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, IndexError, ValueError):
-            continue
-        cmd = _cmdline(int(entry.name))
-        if ppid == pid and "spawn_main" in cmd and "resource_tracker" not in cmd:
-            out.append(int(entry.name))
-    return sorted(out)
+        if entry.name.isdigit():
+            try:
+                out[int(entry.name)] = int(
+                    (entry / "stat").read_text().rsplit(")", 1)[1].split()[1]
+                )
+            except (OSError, IndexError, ValueError):
+                continue
+    return out
+
+
+def pool_workers(pid: int) -> list[int]:
+    """The pool worker processes of process `pid` (a /proc scan): forks of its fork server
+    (or, with spawn, its children running spawn_main)."""
+    parents = _parents()
+    children = [p for p, pp in parents.items() if pp == pid]
+    servers = [p for p in children if "forkserver" in _cmdline(p)]
+    spawned = [p for p in children if "spawn_main" in _cmdline(p)]
+    forked = [p for p, pp in parents.items() if pp in servers]
+    return sorted(spawned + forked)
 
 
 def _wait(cond, proc, what, timeout=120.0):

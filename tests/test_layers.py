@@ -23,7 +23,7 @@ LAYERS = {
     # composition: the compiled loop, the registry, the run config
     "fused": 3, "registry": 3, "config": 3,
     # training
-    "train": 4, "rundir": 4, "execution": 4,
+    "train": 4, "rundir": 4, "execution": 4, "workerinit": 4,
     # experiments
     "experiments": 5, "sweep": 5, "plots": 5, "render": 5, "benchmark": 5, "limit": 5,
     "limit.": 5,

@@ -202,7 +202,7 @@ MUTANTS = [
         (("rlsnac/statefile.py",
           "a = np.lib.format.read_array(io.BytesIO(data), allow_pickle=False)",
           "a = np.lib.format.read_array(io.BytesIO(data), allow_pickle=True)"),),
-        ("tests/test_checkpoints.py::test_crafted_checkpoint_never_runs_code[chunk]",),
+        ("tests/test_checkpoints.py::test_crafted_checkpoint_never_runs_code[object-array]",),
     ),
     Mutant(
         "checkpoint-rewrites-all-rewards",
