@@ -150,12 +150,21 @@ _PRELOAD = ["rlsnac.workerinit"]
 
 
 def pool_context():
-    """The pool's start method: a fork server that preloads `rlsnac.workerinit`.
+    """The pool's start method.
 
-    Not a plain fork of this process: a forked MuJoCo/GL state or a tqdm thread is a
-    known source of hangs. Not spawn: each spawned worker imports everything and loads
-    the kernels again (~1 s each); forks of the preloaded server start in milliseconds.
+    Linux, and no other Python thread in this process (no tqdm monitor, no executor
+    thread): a plain fork, whose workers start with everything imported and the
+    kernels loaded (the parent warmed them up), in milliseconds. This process has
+    made no GL context by then (films are made after training). Otherwise a fork
+    server that preloads `rlsnac.workerinit` (forking a process with threads is a
+    known source of hangs): its ~1.5 s of imports overlap the parent's warm-up. Not
+    spawn: each spawned worker imports everything and loads the kernels again.
     """
+    # Ray's (and other C++) threads are invisible to `threading`: inside a Ray worker,
+    # or a driver, take the fork server.
+    if (sys.platform.startswith("linux") and threading.active_count() == 1
+            and "ray" not in sys.modules):  # fmt: skip
+        return mp.get_context("fork")
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(_PRELOAD)
     return ctx
@@ -166,8 +175,8 @@ def prestart_pool() -> None:
     (the server loads in the background; the first worker waits for it)."""
     from multiprocessing import forkserver
 
-    pool_context()
-    forkserver.ensure_running()
+    if pool_context().get_start_method() == "forkserver":
+        forkserver.ensure_running()
 
 
 def run_pool(

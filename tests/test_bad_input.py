@@ -24,6 +24,9 @@ CASES = [
     ("train", ["--workers", "0"], "'0'"),
     ("train", ["--seed", "-1"], "'-1'"),
     ("train", ["--checkpoint-every", "-1"], "'-1'"),
+    ("train", ["--checkpoint-seconds", "-1"], "'-1'"),
+    ("train", ["--max-restarts", "-1"], "'-1'"),
+    ("train", ["--address", "127.0.0.1:1"], "--address applies to --backend ray"),
     ("train", ["--alpha", "0"], "alpha=0.0"),
     ("train", ["--alpha", "-1"], "alpha=-1.0"),
     ("train", ["--alpha", "nan"], "'nan'"),
@@ -52,6 +55,7 @@ CASES = [
     ("reproduce_fig1", ["--from-data", "{empty}/none.npz"], "none.npz"),
     ("sweep", ["--alphas", "-1"], "alpha=-1.0"),
     ("sweep", ["--lams", "2"], "lam=2.0"),
+    ("sweep", ["--backend", "dask"], "dask"),
 ]
 
 

@@ -43,14 +43,14 @@ def _parents() -> dict[int, int]:
 
 
 def pool_workers(pid: int) -> list[int]:
-    """The pool worker processes of process `pid` (a /proc scan): forks of its fork server
-    (or, with spawn, its children running spawn_main)."""
+    """The pool worker processes of process `pid` (a /proc scan): its children but the
+    resource tracker and a fork server, and the fork server's children."""
     parents = _parents()
     children = [p for p, pp in parents.items() if pp == pid]
     servers = [p for p in children if "forkserver" in _cmdline(p)]
-    spawned = [p for p in children if "spawn_main" in _cmdline(p)]
+    direct = [p for p in children if p not in servers and "resource_tracker" not in _cmdline(p)]
     forked = [p for p, pp in parents.items() if pp in servers]
-    return sorted(spawned + forked)
+    return sorted(direct + forked)
 
 
 def _wait(cond, proc, what, timeout=120.0):
