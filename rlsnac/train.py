@@ -408,8 +408,9 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
     finally:
         if bar is not None:
             bar.close()
-    for o, t in zip(outs, t_start, strict=True):  # a restarted unit: where this call began
-        o["t_start"] = t
+    restarted = {i for r in restarts for i in r["units"]}
+    for i in restarted:  # a restarted unit: where this call began, not where it restarted
+        outs[i]["t_start"] = t_start[i]
     stopped = [o["t"] for o in outs if o["interrupted"]]
     if stopped:
         raise Interrupted(min(stopped))

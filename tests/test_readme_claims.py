@@ -104,7 +104,7 @@ def test_checkpoint_every(tmp_path, monkeypatch):
         saved.clear()
     assert runs["0"][0] == [700]
     assert runs["200"][0] == [200, 400, 600, 700]
-    assert runs["1000"][0] == [700]  # the default period: none before the end here
+    assert runs["1000"][0] == [700]  # none before the end here
     assert runs["0"][1] == runs["200"][1] == runs["1000"][1]
 
 

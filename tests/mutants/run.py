@@ -72,15 +72,13 @@ MUTANTS = [
     Mutant(
         "resume-from-zero-kinematic",
         "--resume ignores the checkpoint and retrains from step 0 (kinematic)",
-        (("rlsnac/train.py", "if job.resume and job.checkpoint and os.path.exists(job.checkpoint):",
-          "if False:"),),
+        (("rlsnac/train.py", "    if job.restore_from is not None:\n", "    if False:\n"),),
         ("tests/test_resume.py::test_sigkill_then_resume_is_bit_identical[kinematic]",),
     ),
     Mutant(
         "resume-from-zero-mujoco",
         "--resume ignores the checkpoint and retrains from step 0 (MuJoCo)",
-        (("rlsnac/train.py", "if job.resume and job.checkpoint and os.path.exists(job.checkpoint):",
-          "if False:"),),
+        (("rlsnac/train.py", "    if job.restore_from is not None:\n", "    if False:\n"),),
         ("tests/test_resume.py::test_sigkill_then_resume_is_bit_identical[mujoco]",
          "tests/test_resume.py::test_sigint_checkpoints_and_resumes[mujoco]"),
     ),
