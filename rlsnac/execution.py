@@ -93,6 +93,11 @@ def _death(process) -> str:
     return f"exited with status {code}"
 
 
+def die_with_parent() -> None:
+    """In a worker process: die (SIGKILL) when its parent does (Linux; a no-op elsewhere)."""
+    _die_with_parent()
+
+
 def _die_with_parent() -> None:
     """A worker whose parent was killed (SIGKILL) must not live on: it would keep
     writing checkpoints into a run that is being resumed. Linux: PR_SET_PDEATHSIG;

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from rlsnac.config import TrainConfig
+from rlsnac.execution import die_with_parent
 from rlsnac.io import write_bytes_atomic, write_json_atomic
 from rlsnac.rundir import velocity_stats
 from rlsnac.train import train
@@ -143,7 +144,8 @@ def sweep(
             for i in todo:
                 finished(i, _run_one((configs[i], names)))
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            # A worker must not outlive a killed sweep (a rerun would then race it).
+            with ProcessPoolExecutor(max_workers=workers, initializer=die_with_parent) as pool:
                 futures = {pool.submit(_run_one, (configs[i], names)): i for i in todo}
                 pending = set(futures)
                 while pending:
