@@ -15,6 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "rlsnac"
 LAYERS = {
     # base: robot and config primitives
     "errors": 0, "spec": 0, "io": 0, "rng": 0, "validate": 0, "limit.store": 0,
+    "statefile": 0,
     # simulators
     "kinematic": 1, "crawler": 1, "envs": 1,
     # learners
@@ -22,7 +23,7 @@ LAYERS = {
     # composition: the compiled loop, the registry, the run config
     "fused": 3, "registry": 3, "config": 3,
     # training
-    "train": 4, "rundir": 4, "execution": 4,
+    "train": 4, "rundir": 4, "execution": 4, "workerinit": 4,
     # experiments
     "experiments": 5, "ablation": 5, "sweep": 5, "plots": 5, "render": 5, "benchmark": 5,
     "limit": 5, "limit.": 5,
