@@ -6,8 +6,6 @@ against the paper's, the capped step, no wind-up over a long near-deterministic
 stretch (where the paper's forgetting does wind up), resume bit for bit.
 """
 
-import os
-import pickle
 from pathlib import Path
 
 import numpy as np
@@ -185,27 +183,21 @@ def test_config_is_validated():
         RobustNAC(NACConfig(), 1)
 
 
-def test_resume_from_a_mid_run_checkpoint_is_bit_identical(tmp_path, monkeypatch):
+def test_resume_from_a_mid_run_checkpoint_is_bit_identical(tmp_path):
+    """A run killed after its step-800 checkpoint (the newest generation, at step 1000,
+    removed) resumes from step 800 to the same rewards and learner state, bit for bit."""
+    from rlsnac.rundir import generations
+    from rlsnac.statefile import read_state
+
     cfg = TrainConfig(algo="nac-robust", trials=3, steps=1000, seed=5, learner=RobustNACConfig())
     plain = train(cfg)
-    saved = {}
-    replace = os.replace
-
-    def spy(src, dst, *args, **kwargs):  # keep the checkpoint at step 400
-        if Path(dst).name.startswith("unit-"):
-            blob = Path(src).read_bytes()
-            if pickle.loads(blob)["t"] == 400:
-                saved[dst] = blob
-        return replace(src, dst, *args, **kwargs)
-
-    monkeypatch.setattr(os, "replace", spy)
     train(cfg, run_dir=tmp_path, checkpoint_every=400)
-    monkeypatch.setattr(os, "replace", replace)
-    assert saved
-    for dst, blob in saved.items():
-        Path(dst).write_bytes(blob)
+    folder = tmp_path / "checkpoints" / "unit-000"
+    newest, older = generations(folder)
+    assert int(read_state(older)["t"]) == 800
+    newest.unlink()
     resumed = train(cfg, run_dir=tmp_path, resume=True)
-    assert resumed.resumed_from_step == [400] * 3
+    assert resumed.resumed_from_step == [800] * 3
     np.testing.assert_array_equal(resumed.rewards, plain.rewards)
     for key, value in plain.learner_state["0"].items():
         np.testing.assert_array_equal(resumed.learner_state["0"][key], value, err_msg=key)
