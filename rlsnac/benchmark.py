@@ -342,6 +342,157 @@ def _row_count(quick: bool, cores: int) -> int:
     )
 
 
+class _Table:
+    """The result rows, and a progress line with the time left after each one."""
+
+    def __init__(self, quick: bool, cores: int, log: Callable[[str], None] | None):
+        self.out: dict = {"machine": machine(), "quick": quick, "rows": []}
+        self.n_rows = _row_count(quick, cores)
+        self.started = time.perf_counter()
+        self.log = log
+
+    def say(self, msg: str) -> None:
+        if self.log is not None:
+            self.log(msg)
+
+    def eta(self) -> str:
+        done = len(self.out["rows"])
+        spent = time.perf_counter() - self.started
+        if done == 0:
+            return f"{spent:.0f} s so far"
+        left = spent / done * max(self.n_rows - done, 0)
+        return f"{spent:.0f} s so far, about {left / 60:.1f} min left"
+
+    def row(self, name: str, value: dict, unit: str, target: str = "", note: str = "") -> float:
+        rows = self.out["rows"]
+        rows.append({"name": name, **value, "unit": unit, "target": target, "note": note})
+        self.say(f"benchmark: [{len(rows)}/{self.n_rows}] {name}: {value['median']:.4g} {unit} "
+                 f"({self.eta()})")  # fmt: skip
+        return value["median"]
+
+    def derived(self, name: str, value: float, unit: str, target: str, ok: bool, note: str = ""):
+        verdict = "PASS" if ok else "MISS"
+        single = {"median": value, "min": None, "max": None, "n": 0}
+        self.row(name, single, unit, target, f"{note} ({verdict})" if note else verdict)
+
+
+def _env_rows(t: _Table, quick: bool, repeats: int) -> float:
+    """env.step against the bare mj_step calls, interleaved; returns env.step's rate."""
+    pairs = [mujoco_env_vs_raw(100 if quick else 2000, seed) for seed in range(repeats)]
+    env_rate = t.row("mujoco env.step", _stats([e for e, _ in pairs]), "steps/s")
+    t.row("mujoco raw mj_step loop", _stats([r for _, r in pairs]), "steps/s")
+    ratio = _stats([e / r for e, r in pairs])
+    t.row(
+        "env / raw rate (interleaved)", ratio, "ratio", ">= 0.95",
+        "PASS" if ratio["median"] >= 0.95 else "MISS",
+    )  # fmt: skip
+    return env_rate
+
+
+def _learner_rows(t: _Table, quick: bool, repeats: int, cores: int, env_rate: float) -> None:
+    # Training batches the learners of a worker's trials (Fig. 1: 10 trials on `cores`
+    # workers); the target applies to that. One trial alone is shown for reference.
+    per_unit = -(-10 // cores)
+    for algo in LEARNERS:
+        for n in sorted({1, per_unit}):
+            upd = _repeat(
+                lambda a=algo, n=n: learner_update_time(a, 500 if quick else 5000, n), repeats
+            )
+            frac = upd["median"] * env_rate
+            t.row(
+                f"{algo} act+update, {n} trial(s) batched",
+                {k: (v * 1e6 if isinstance(v, float) else v) for k, v in upd.items()},
+                "us/trial-step",
+                "<= 5 % of a control step" if n == per_unit else "",
+                f"{100 * frac:.1f} % of a control step"
+                + (f": {'PASS' if frac <= 0.05 else 'MISS'}" if n == per_unit else ""),
+            )
+
+
+def _mujoco_training_rows(t: _Table, quick: bool, full: bool, repeats: int, cores: int) -> float:
+    """Whole MuJoCo runs on 1 and `cores` workers, beside the machine's own scaling;
+    returns the `cores`-worker rate."""
+    # Fig. 1's shape (10 trials: one batched unit on 1 worker, one unit per worker
+    # otherwise), process start-up included: --full uses Fig. 1's 20,000 steps.
+    mj_steps = 100 if quick else (20_000 if full else 2000)
+    mj_trials = 2 if quick else 10
+    pairs, ceilings = [], []
+    # Each pair is followed by the machine's own scaling, the same bare mj_step loop in 1
+    # and in `cores` processes: on this VM it moves between ~1.7x and 2.0x from one minute
+    # to the next, so the speed-up is only readable next to it.
+    n_pairs = 2 if full else repeats
+    for k in range(n_pairs):
+        t.say(f"benchmark: MuJoCo training {mj_trials}x{mj_steps}, 1 vs {cores} workers, "
+              f"pair {k + 1} of {n_pairs} ({t.eta()})")  # fmt: skip
+        one = train_rate("mujoco", mj_trials, mj_steps, 1)
+        pairs.append((one, train_rate("mujoco", mj_trials, mj_steps, cores)))
+        ceilings.append(machine_scaling(cores, 100 if quick else 3000))
+    t.row(f"mujoco training, 1 worker ({mj_trials}x{mj_steps})", _stats([a for a, _ in pairs]),
+          "trial-steps/s")  # fmt: skip
+    rate = t.row(f"mujoco training, {cores} workers", _stats([b for _, b in pairs]),
+                 "trial-steps/s")  # fmt: skip
+    # The issue's alternative to processes, measured rather than assumed.
+    roll_steps = 50 if quick else 1000
+    for nthread in sorted({1, cores}):
+        t.row(f"mujoco.rollout lock-step, {nthread} thread(s)",
+              _repeat(lambda k=nthread: mujoco_rollout_rate(mj_trials, roll_steps, k), repeats),
+              "trial-steps/s", "", "physics only: an upper bound for that design")  # fmt: skip
+    speedup = _stats([b / a for a, b in pairs])
+    t.row(
+        f"speed-up with {cores} workers (per pair)", speedup, "x", ">= 1.8",
+        ("PASS" if speedup["median"] >= 1.8 else "MISS") + ", start-up included",
+    )  # fmt: skip
+    t.row(f"machine: bare mj_step loop, {cores} procs / 1", _stats(ceilings), "x", "",
+          "the ceiling for the speed-up, measured after each pair")  # fmt: skip
+    efficiency = [(b / a) / c for (a, b), c in zip(pairs, ceilings, strict=True)]
+    t.row("speed-up / machine scaling (per pair)", _stats(efficiency), "ratio")
+    return rate
+
+
+def _render_and_kinematic_rows(t: _Table, quick: bool, repeats: int) -> float:
+    """Offscreen render rates and the kinematic trainer's rates; returns N=10's rate."""
+    frames = 10 if quick else 40
+    for w, h in ((320, 240), (640, 480)):
+        rate = _repeat(lambda w=w, h=h: render_rate(w, h, frames), repeats)
+        t.row(f"render {w}x{h}", rate, "frames/s")
+    kin_steps = 500 if quick else 5000
+    kin = {
+        n: t.row(
+            f"kinematic + RLS-NAC, N={n}",
+            _repeat(lambda n=n: train_rate("kinematic", n, kin_steps, 1), repeats),
+            "trial-steps/s",
+        )
+        for n in (1, 10, 100)
+    }
+    return kin[10]
+
+
+def _fig1_rows(t: _Table, quick: bool, full: bool, repeats: int, rates: dict) -> None:
+    """Full Fig. 1 timed (--full) or estimated from the rates; the CLI's fixed cost."""
+    total = 2 * 10 * 20_000
+    # The kinematic Fig. 1 runs its two learners one after the other in one process.
+    for sim, target in (("kinematic", 2.0), ("mujoco", 120.0)):
+        if full:
+            t.say(f"benchmark: full Fig. 1 on {sim} ({t.eta()})")
+            s = _repeat(lambda s=sim: fig1_wall_time(s), repeats if sim == "kinematic" else 1)
+            t.row(f"Fig. 1 full ({sim}), reproduce_fig1()", s, "s", f"<= {target:g} s",
+                  "timed: " + ("PASS" if s["median"] <= target else "MISS"))  # fmt: skip
+        else:
+            est = total / rates[sim]
+            t.derived(
+                f"Fig. 1 full ({sim}), estimated", est, "s", f"<= {target:g} s", est <= target,
+                "from the rate above; --full times it",
+            )  # fmt: skip
+    if not quick:
+        # What a user waits for at the shell: the script in a fresh process, and the same
+        # script for 1 step, i.e. its fixed cost (interpreter, numpy, numba's first use,
+        # matplotlib), which no training speed-up can remove.
+        for steps in (20_000, 1):
+            s = _repeat(lambda n=steps: fig1_cli_time("kinematic", n), repeats)
+            label = "Fig. 1 kinematic, CLI" + (" (fixed cost: 1 step)" if steps == 1 else "")
+            t.row(label, s, "s", "", "python scripts/reproduce_fig1.py, fresh process")
+
+
 def run(
     quick: bool = False,
     full: bool = False,
@@ -355,131 +506,14 @@ def run(
     because the rows differ in cost, and the Fig. 1 rows of --full are the longest).
     """
     cores = os.cpu_count() or 1
-    out: dict = {"machine": machine(), "quick": quick, "rows": []}
-    n_rows = _row_count(quick, cores)
-    started = time.perf_counter()
-
-    def say(msg: str) -> None:
-        if log is not None:
-            log(msg)
-
-    def eta() -> str:
-        done = len(out["rows"])
-        spent = time.perf_counter() - started
-        if done == 0:
-            return f"{spent:.0f} s so far"
-        left = spent / done * (n_rows - done)
-        return f"{spent:.0f} s so far, about {left / 60:.1f} min left"
-
-    def row(name: str, value: dict, unit: str, target: str = "", note: str = "") -> float:
-        out["rows"].append({"name": name, **value, "unit": unit, "target": target, "note": note})
-        say(f"benchmark: [{len(out['rows'])}/{n_rows}] {name}: {value['median']:.4g} {unit} "
-            f"({eta()})")  # fmt: skip
-        return value["median"]
-
-    def derived(name: str, value: float, unit: str, target: str, ok: bool, note: str = ""):
-        verdict = "PASS" if ok else "MISS"
-        single = {"median": value, "min": None, "max": None, "n": 0}
-        row(name, single, unit, target, f"{note} ({verdict})" if note else verdict)
-
-    env_steps = 100 if quick else 2000
-    pairs = [mujoco_env_vs_raw(env_steps, seed) for seed in range(repeats)]
-    env_rate = row("mujoco env.step", _stats([e for e, _ in pairs]), "steps/s")
-    row("mujoco raw mj_step loop", _stats([r for _, r in pairs]), "steps/s")
-    ratio = _stats([e / r for e, r in pairs])
-    row(
-        "env / raw rate (interleaved)", ratio, "ratio", ">= 0.95",
-        "PASS" if ratio["median"] >= 0.95 else "MISS",
-    )  # fmt: skip
-    # Training batches the learners of a worker's trials (Fig. 1: 10 trials on `cores`
-    # workers); the target applies to that. One trial alone is shown for reference.
-    per_unit = -(-10 // cores)
-    for algo in LEARNERS:
-        for n in sorted({1, per_unit}):
-            upd = _repeat(
-                lambda a=algo, n=n: learner_update_time(a, 500 if quick else 5000, n), repeats
-            )
-            frac = upd["median"] * env_rate
-            row(
-                f"{algo} act+update, {n} trial(s) batched",
-                {k: (v * 1e6 if isinstance(v, float) else v) for k, v in upd.items()},
-                "us/trial-step",
-                "<= 5 % of a control step" if n == per_unit else "",
-                f"{100 * frac:.1f} % of a control step"
-                + (f": {'PASS' if frac <= 0.05 else 'MISS'}" if n == per_unit else ""),
-            )
-    # Whole runs of Fig. 1's shape (10 trials: one batched unit on 1 worker, one unit per
-    # worker otherwise), process start-up included (spawn + imports + model loads,
-    # ~1.5 s a run): --full uses Fig. 1's 20,000 steps, where start-up is ~2 %.
-    mj_steps = 100 if quick else (20_000 if full else 2000)
-    mj_trials = 2 if quick else 10
-    pairs, ceilings = [], []
-    # --full: two pairs of 20,000-step runs (~4 min). Each pair is followed by the machine's
-    # own scaling, the same bare mj_step loop in 1 and in `cores` processes: on this VM it
-    # moves between ~1.7x and 2.0x from one minute to the next, so the speed-up is only
-    # readable next to it.
-    for k in range(2 if full else repeats):
-        say(f"benchmark: MuJoCo training {mj_trials}x{mj_steps}, 1 vs {cores} workers, "
-            f"pair {k + 1} of {2 if full else repeats} ({eta()})")  # fmt: skip
-        one = train_rate("mujoco", mj_trials, mj_steps, 1)
-        pairs.append((one, train_rate("mujoco", mj_trials, mj_steps, cores)))
-        ceilings.append(machine_scaling(cores, 100 if quick else 3000))
-    row(f"mujoco training, 1 worker ({mj_trials}x{mj_steps})", _stats([a for a, _ in pairs]),
-        "trial-steps/s")  # fmt: skip
-    rates = {cores: row(f"mujoco training, {cores} workers", _stats([b for _, b in pairs]),
-                        "trial-steps/s")}  # fmt: skip
-    # The issue's alternative to processes, measured rather than assumed.
-    roll_steps = 50 if quick else 1000
-    for nthread in sorted({1, cores}):
-        row(f"mujoco.rollout lock-step, {nthread} thread(s)",
-            _repeat(lambda k=nthread: mujoco_rollout_rate(mj_trials, roll_steps, k), repeats),
-            "trial-steps/s", "", "physics only: an upper bound for that design")  # fmt: skip
-    speedup = _stats([b / a for a, b in pairs])
-    row(
-        f"speed-up with {cores} workers (per pair)", speedup, "x", ">= 1.8",
-        ("PASS" if speedup["median"] >= 1.8 else "MISS") + ", start-up included",
-    )  # fmt: skip
-    row(f"machine: bare mj_step loop, {cores} procs / 1", _stats(ceilings), "x", "",
-        "the ceiling for the speed-up, measured after each pair")  # fmt: skip
-    efficiency = [(b / a) / c for (a, b), c in zip(pairs, ceilings, strict=True)]
-    row("speed-up / machine scaling (per pair)", _stats(efficiency), "ratio")
-    frames = 10 if quick else 40
-    for w, h in ((320, 240), (640, 480)):
-        rate = _repeat(lambda w=w, h=h: render_rate(w, h, frames), repeats)
-        row(f"render {w}x{h}", rate, "frames/s")
-    kin_steps = 500 if quick else 5000
-    kin = {
-        n: row(
-            f"kinematic + RLS-NAC, N={n}",
-            _repeat(lambda n=n: train_rate("kinematic", n, kin_steps, 1), repeats),
-            "trial-steps/s",
-        )
-        for n in (1, 10, 100)
-    }
-    total = 2 * 10 * 20_000
-    # The kinematic Fig. 1 runs its two learners one after the other in one process.
-    for sim, rate, target in (("kinematic", kin[10], 2.0), ("mujoco", rates[cores], 120.0)):
-        if full:
-            say(f"benchmark: full Fig. 1 on {sim} ({eta()})")
-            t = _repeat(lambda s=sim: fig1_wall_time(s), repeats if sim == "kinematic" else 1)
-            row(f"Fig. 1 full ({sim}), reproduce_fig1()", t, "s", f"<= {target:g} s",
-                "timed: " + ("PASS" if t["median"] <= target else "MISS"))  # fmt: skip
-        else:
-            est = total / rate
-            derived(
-                f"Fig. 1 full ({sim}), estimated", est, "s", f"<= {target:g} s", est <= target,
-                "from the rate above; --full times it",
-            )  # fmt: skip
-    if not quick:
-        # What a user waits for at the shell: the script in a fresh process, and the same
-        # script for 1 step, i.e. its fixed cost (interpreter, numpy, numba's first use,
-        # matplotlib), which no training speed-up can remove.
-        for steps in (20_000, 1):
-            t = _repeat(lambda n=steps: fig1_cli_time("kinematic", n), repeats)
-            label = "Fig. 1 kinematic, CLI" + (" (fixed cost: 1 step)" if steps == 1 else "")
-            row(label, t, "s", "", "python scripts/reproduce_fig1.py, fresh process")
-    scale_rows(row, say, quick, full, cores)
-    return out
+    t = _Table(quick, cores, log)
+    env_rate = _env_rows(t, quick, repeats)
+    _learner_rows(t, quick, repeats, cores, env_rate)
+    mujoco_rate = _mujoco_training_rows(t, quick, full, repeats, cores)
+    kinematic_rate = _render_and_kinematic_rows(t, quick, repeats)
+    _fig1_rows(t, quick, full, repeats, {"kinematic": kinematic_rate, "mujoco": mujoco_rate})
+    scale_rows(t.row, t.say, quick, full, cores)
+    return t.out
 
 
 def format_table(result: dict) -> str:

@@ -4,6 +4,7 @@ It renders offscreen (EGL): `gl` skips it, naming the reason, where no GL contex
 """
 
 import json
+import os
 
 from rlsnac.cli import benchmark_main
 
@@ -11,7 +12,8 @@ from rlsnac.cli import benchmark_main
 def test_benchmark_quick_prints_table_and_json(gl, tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert benchmark_main(["--quick", "--repeats", "1", "--json", str(out)]) == 0
-    text = capsys.readouterr().out
+    captured = capsys.readouterr()
+    text = captured.out
     assert text.startswith("machine: ") and "env / raw rate" in text
     rows = json.loads(out.read_text())["rows"]
     names = [r["name"] for r in rows]
@@ -24,3 +26,9 @@ def test_benchmark_quick_prints_table_and_json(gl, tmp_path, capsys):
     ):
         assert any(needle in n for n in names), needle
     assert all(r["median"] > 0 for r in rows)
+    # The progress lines count the rows against the number the time-left estimate expects.
+    from rlsnac.benchmark import _row_count
+
+    err = captured.err
+    assert len(rows) == _row_count(quick=True, cores=os.cpu_count() or 1)
+    assert f"[{len(rows)}/{len(rows)}]" in err and "min left" in err
