@@ -110,7 +110,7 @@ _TORSO = "torso"
 _TIP = "tip"
 _FLOOR = "floor"
 _HOME = "home"
-_OBS_KEY = "joint_angles"
+_OBS_KEY = spec.OBS_KEY
 _TURN_BLOCK = 256
 _TimeStep, _MID, _LAST = dm_env.TimeStep, dm_env.StepType.MID, dm_env.StepType.LAST
 _WARNING_NAMES = [
@@ -406,21 +406,13 @@ class CrawlerTask(base.Task):
         return self._phase_steps
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
-        """Two turn directions; only exactly -1 or +1 are valid (see `spec.validate_action`)."""
+        """Any (2,) float64 in [-1, 1]; the sign of each entry is its joint's direction."""
         del physics
-        return specs.BoundedArray(
-            shape=(spec.NUM_JOINTS,),
-            dtype=np.float64,
-            minimum=-1.0,
-            maximum=1.0,
-            name="turn_directions",
-        )
+        return spec.action_spec()
 
     def observation_spec(self, physics: Physics) -> collections.OrderedDict:
         del physics
-        return collections.OrderedDict(
-            [(_OBS_KEY, specs.BoundedArray((spec.NUM_JOINTS,), np.float64, -1.0, 1.0, _OBS_KEY))]
-        )
+        return spec.observation_spec()
 
     def initialize_episode(self, physics: Physics) -> None:
         """Home keyframe (mid-range joint targets, s_0 ~ [0, 0, 1]), settled on the floor."""
@@ -516,7 +508,8 @@ class CrawlerEnv(control.Environment):
 
 
 def _validate_action(action: object) -> np.ndarray:
-    """`spec.validate_action`, with a shortcut for the usual float64 (2,) array of +-1.
+    """`spec.validate_action`, with a shortcut for the usual float64 (2,) array of +-1
+    (returned as it is: those are their own directions).
 
     The shortcut accepts only what `spec.validate_action` accepts and returns the same
     values (tested); everything else, and every error, goes through `spec.validate_action`.

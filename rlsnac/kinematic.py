@@ -37,6 +37,7 @@ same per-trial streams, so a batch of N equals N single envs bit for bit.
 
 from __future__ import annotations
 
+import collections
 from typing import NamedTuple
 
 import dm_env
@@ -304,9 +305,10 @@ class KinematicCrawler:
 class KinematicEnv(dm_env.Environment):
     """One kinematic crawler as a continuing `dm_env.Environment`.
 
-    Observation: {"joint_angles": (2,) float64 in [-1, 1]}. Action: shape (2,),
-    entries exactly -1 or +1. Reward: forward body displacement, cm. There is
-    no termination; `time_limit` (control steps) is optional and off by default.
+    Observation: OrderedDict {"joint_angles": (2,) float64 in [-1, 1]}. Action: shape (2,),
+    float64 in [-1, 1], the sign of each entry its joint's direction
+    (`spec.validate_action`). Reward: forward body displacement, cm. There is no
+    termination; `time_limit` (control steps) is optional and off by default.
     """
 
     def __init__(
@@ -361,20 +363,15 @@ class KinematicEnv(dm_env.Environment):
             return dm_env.truncation(reward, self._observation())
         return dm_env.transition(reward, self._observation())
 
-    def _observation(self) -> dict[str, np.ndarray]:
-        return {"joint_angles": self.sim.observe()[0].copy()}
+    def _observation(self) -> collections.OrderedDict:
+        return collections.OrderedDict([(spec.OBS_KEY, self.sim.observe()[0].copy())])
 
-    def observation_spec(self) -> dict[str, specs.BoundedArray]:
-        return {
-            "joint_angles": specs.BoundedArray(
-                (spec.NUM_JOINTS,), np.float64, -1.0, 1.0, name="joint_angles"
-            )
-        }
+    def observation_spec(self) -> collections.OrderedDict:
+        return spec.observation_spec()
 
     def action_spec(self) -> specs.BoundedArray:
-        # dm_env has no "discrete values" spec for a vector; the bounds say
-        # [-1, 1], and step() accepts only the two endpoints.
-        return specs.BoundedArray((spec.NUM_JOINTS,), np.float64, -1.0, 1.0, name="direction")
+        """Any (2,) float64 in [-1, 1]; the sign of each entry is its joint's direction."""
+        return spec.action_spec()
 
     @property
     def angles_deg(self) -> np.ndarray:

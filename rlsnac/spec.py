@@ -11,7 +11,8 @@ Conventions (used by `rlsnac.kinematic`, `models/crawler.xml` and `rlsnac.crawle
   positive = counter-clockwise (raising), in [-120 deg, 10 deg].
 * Tip, body frame: (32 + 34 cos j1 + 20 cos(j1 + j2), 18 + 34 sin j1 + 20 sin(j1 + j2)).
 * One control step: each joint i turns by a_i (12 deg + eps_i), eps_i ~ U[-4, 4] deg,
-  a_i in {-1, +1}, and the result is clipped to the joint's range.
+  a_i in {-1, +1}, and the result is clipped to the joint's range. The envs accept any
+  a_i in [-1, 1] (their action spec) and use its sign: a_i >= 0 is +1, a_i < 0 is -1.
 * Observation: x_i = 2 (j_i - lo_i) / (hi_i - lo_i) - 1 in [-1, 1]; the learner's
   state is s = [x1, x2, 1]. Episodes start at mid-range, so s_0 = [0, 0, 1].
 * Reward: forward displacement of the body during the step, in centimetres. The
@@ -46,6 +47,11 @@ JOINT_NAMES = ("shoulder", "elbow")
 NUM_JOINTS = 2
 #: Feature vector s = [x1, x2, 1].
 STATE_DIM = 3
+#: The action: one number per joint in [ACTION_MIN, ACTION_MAX]; its sign is the direction.
+ACTION_NAME = "turn_directions"
+ACTION_MIN, ACTION_MAX = -1.0, 1.0
+#: The observation's one key.
+OBS_KEY = "joint_angles"
 
 
 def normalize_angles(angles_deg: np.ndarray) -> np.ndarray:
@@ -62,11 +68,14 @@ def features(x: np.ndarray) -> np.ndarray:
 
 
 def validate_action(action: object) -> np.ndarray:
-    """Checks one action and returns it as float64 (2,) of exactly -1/+1.
+    """Checks one action and returns its turn directions as float64 (2,) of -1/+1.
 
-    Accepts any numeric array-like of shape (2,) whose entries are exactly -1
-    or +1 (ints, floats or bools are not mixed up: bools are refused because
-    True/False would silently mean +1/0). Raises ValueError naming the bad value.
+    The action spec (`action_spec()` of both simulators) is BoundedArray(float64, (2,),
+    [-1, 1]), and every value it describes is accepted: entry a_i turns joint i by
+    +1 (raise) if a_i >= 0, else -1 (lower). The learners' a_i in {-1, +1} pass through
+    unchanged. Accepts any numeric array-like of shape (2,) with finite entries in
+    [-1, 1]; refuses bools (True/False would silently mean +1/+1), NaN and values
+    outside the bounds. Raises ValueError naming the bad value.
     """
     arr = np.asarray(action)
     if arr.dtype == np.bool_ or not (
@@ -74,20 +83,38 @@ def validate_action(action: object) -> np.ndarray:
     ):
         raise ValueError(
             f"action {action!r} has dtype {arr.dtype}; expected a numeric array of shape (2,) "
-            "with entries -1 or +1"
+            "with entries in [-1, 1]"
         )
     if arr.shape != (NUM_JOINTS,):
         raise ValueError(
-            f"action {action!r} has shape {arr.shape}; expected shape (2,) with entries -1 or +1"
+            f"action {action!r} has shape {arr.shape}; expected shape (2,) with entries in [-1, 1]"
         )
     arr = arr.astype(np.float64)
-    bad = ~((arr == 1.0) | (arr == -1.0))
+    bad = ~((arr >= ACTION_MIN) & (arr <= ACTION_MAX))
     if bad.any():
         raise ValueError(
-            f"action {action!r} has entries {arr[bad].tolist()} that are not -1 or +1 "
-            "(allowed: exactly -1 or +1 per joint)"
+            f"action {action!r} has entries {arr[bad].tolist()} outside [-1, 1] "
+            "(allowed: any number in [-1, 1] per joint; its sign is the turn direction)"
         )
-    return arr
+    return np.where(arr >= 0.0, 1.0, -1.0)
+
+
+def action_spec():
+    """The action spec of both simulators: what `validate_action` accepts, exactly."""
+    from dm_env import specs
+
+    return specs.BoundedArray((NUM_JOINTS,), np.float64, ACTION_MIN, ACTION_MAX, name=ACTION_NAME)
+
+
+def observation_spec():
+    """The observation spec of both simulators: {"joint_angles": (2,) float64 in [-1, 1]}."""
+    import collections
+
+    from dm_env import specs
+
+    return collections.OrderedDict(
+        [(OBS_KEY, specs.BoundedArray((NUM_JOINTS,), np.float64, -1.0, 1.0, name=OBS_KEY))]
+    )
 
 
 def as_seed_sequence(seed: int | np.random.SeedSequence) -> np.random.SeedSequence:

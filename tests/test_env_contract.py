@@ -61,13 +61,66 @@ def test_reset_with_seed_reseeds_noise(sim):
 
 
 @pytest.mark.parametrize(
-    "bad", [[1.0, 1.0, 1.0], [0.5, 1.0], [np.nan, 1.0], [0.0, -1.0], [[1.0, -1.0]], [2, 1]]
-)
+    "bad",
+    [[1.0, 1.0, 1.0], [1.5, 1.0], [np.nan, 1.0], [0.0, -1.0000001], [[1.0, -1.0]], [2, 1],
+     [np.inf, 0.0], [True, False]],
+)  # fmt: skip
 def test_invalid_action_raises_value_error_naming_it(sim, bad):
     env = rlsnac.make_env(sim, seed=0)
     env.reset()
     with pytest.raises(ValueError, match="action"):
         env.step(np.array(bad))
+
+
+def test_specs_identical_in_both_sims():
+    """Names, dtypes, shapes, bounds and container type: one contract for both."""
+    envs = [rlsnac.make_env(s, seed=0) for s in SIMS]
+    a_specs = [e.action_spec() for e in envs]
+    o_specs = [e.observation_spec() for e in envs]
+    assert a_specs[0] == a_specs[1] and a_specs[0].name == a_specs[1].name == "turn_directions"
+    assert a_specs[0].dtype == np.float64
+    assert type(o_specs[0]) is type(o_specs[1])
+    assert list(o_specs[0]) == list(o_specs[1]) == ["joint_angles"]
+    for a, b in zip(o_specs[0].values(), o_specs[1].values(), strict=True):
+        assert a == b and a.name == b.name
+    obs = [type(e.reset().observation) for e in envs]
+    assert obs[0] is obs[1] is type(o_specs[0])
+
+
+def _spec_sample(spec, rng):
+    """Uniform over the spec: values of its dtype within its bounds, endpoints and 0 too."""
+    x = rng.uniform(spec.minimum, spec.maximum, size=spec.shape).astype(spec.dtype)
+    special = rng.random(spec.shape) < 0.3
+    picks = rng.choice([spec.minimum, 0.0, spec.maximum], size=spec.shape).astype(spec.dtype)
+    return np.where(special, picks, x)
+
+
+def test_spec_only_random_agent_never_errs(sim):
+    """An agent that knows only the action spec: every sample is accepted, and a value's
+    sign is its direction (the same step as the +-1 action of that sign)."""
+    env, ref = rlsnac.make_env(sim, seed=5), rlsnac.make_env(sim, seed=5)
+    a_spec = env.action_spec()
+    env.reset(), ref.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        a = _spec_sample(a_spec, rng)
+        a_spec.validate(a)
+        ts = env.step(a)
+        ts_ref = ref.step(np.where(a >= 0, 1.0, -1.0))
+        np.testing.assert_array_equal(
+            ts.observation["joint_angles"], ts_ref.observation["joint_angles"]
+        )
+        assert ts.reward == ts_ref.reward
+        env.observation_spec()["joint_angles"].validate(ts.observation["joint_angles"])
+
+
+def test_values_just_outside_the_spec_are_refused(sim):
+    env = rlsnac.make_env(sim, seed=0)
+    env.reset()
+    a_spec = env.action_spec()
+    for bad in (np.nextafter(a_spec.maximum, 2.0), np.nextafter(a_spec.minimum, -2.0)):
+        with pytest.raises(ValueError, match="outside"):
+            env.step(np.array([0.0, bad]))
 
 
 def test_unknown_sim_and_option():

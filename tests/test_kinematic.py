@@ -146,7 +146,7 @@ def test_vectorized_equals_single_trial():
 def test_env_rejects_bad_actions():
     env = KinematicEnv(0)
     env.reset()
-    for bad in ([1, 1, 1], [0.5, 1], [np.nan, 1], [True, False], ["a", "b"], [[1, 1]]):
+    for bad in ([1, 1, 1], [1.5, 1], [np.nan, 1], [True, False], ["a", "b"], [[1, 1]]):
         with pytest.raises(ValueError, match="action"):
             env.step(np.array(bad))
     env.step(np.array([1, -1]))  # ints are fine

@@ -397,14 +397,14 @@ def test_noise_free_does_not_depend_on_seed():
     "bad",
     [
         np.array([1.0, 1.0, 1.0]),
-        np.array([0.5, 1.0]),
+        np.array([1.5, 1.0]),
         np.array([np.nan, 1.0]),
-        np.array([1.0, -0.0]),
+        np.array([1.0, -1.25]),
         np.array([True, False]),
         [[1.0, -1.0]],
         "ab",
     ],
-    ids=["shape3", "half", "nan", "zero", "bool", "nested", "str"],
+    ids=["shape3", "above", "nan", "below", "bool", "nested", "str"],
 )
 def test_invalid_action_raises_value_error(bad):
     env = crawler.load(0)
