@@ -269,44 +269,18 @@ def kinematic_frames(
     Within a step both joints move linearly (the model's own rule), and the body's
     position at each frame is the contact integral up to that fraction of the move.
     """
-    from matplotlib.patches import Rectangle
-
-    from rlsnac.kinematic import KinematicEnv, body_displacement, tip_position
-    from rlsnac.plots import new_figure
+    from rlsnac.kinematic import KinematicEnv, body_displacement
+    from rlsnac.stickfigure import StickFigure
 
     env = KinematicEnv(seed, noise=noise)
     ts = env.reset()
     obs = ts.observation["joint_angles"]
-    dpi = 100
-    fig, ax = new_figure((width / dpi, height / dpi), dpi)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.12, top=0.86)
+    figure = StickFigure(width, height)
 
     def draw(angles: np.ndarray, body_x: float, t: int, a, k: int) -> np.ndarray:
-        ax.clear()
-        sx, sz = spec.SHOULDER_CM
-        elbow = np.array(
-            [sx + spec.UPPER_ARM_CM * np.cos(np.deg2rad(angles[0])),
-             sz + spec.UPPER_ARM_CM * np.sin(np.deg2rad(angles[0]))]
-        )  # fmt: skip
-        tip = tip_position(angles)
-        bx = body_x
-        ax.add_patch(Rectangle((bx, 0), spec.BODY_LENGTH_CM, 20.0, color="#4a6fa5"))
-        ax.plot([bx + sx, bx + elbow[0], bx + tip[0]], [sz, elbow[1], max(tip[1], 0.0)],
-                "-o", color="#d08c2f", lw=4, ms=5)  # fmt: skip
-        for mark in range(-20, 60):  # ground marks every 10 cm: the motion is visible
-            ax.plot([10 * mark, 10 * mark - 3], [0, -3], color="0.5", lw=1)
-        ax.axhline(0, color="0.3", lw=1.5)
-        ax.set_xlim(bx - 30, bx + 120)
-        ax.set_ylim(-10, 70)
-        ax.set_aspect("equal")
         action = "" if a is None else f"   action ({int(a[0]):+d}, {int(a[1]):+d})"
-        ax.set_title(
-            f"kinematic crawler   step {t}{action}\ntravelled {body_x:.1f} cm   frame {k}",
-            fontsize=max(7, width // 55),
-        )
-        ax.set_xlabel("x, cm")
-        fig.canvas.draw()
-        return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        title = f"kinematic crawler   step {t}{action}\ntravelled {body_x:.1f} cm   frame {k}"
+        return figure.draw(angles, body_x, title)
 
     yield draw(env.angles_deg, env.body_x_cm, 0, None, 0)
     for t in range(1, steps + 1):

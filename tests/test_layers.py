@@ -16,7 +16,7 @@ LAYERS = {
     # base: robot and config primitives
     "errors": 0, "spec": 0, "io": 0, "rng": 0, "validate": 0, "limit.store": 0,
     # simulators
-    "kinematic": 1, "crawler": 1, "envs": 1,
+    "kinematic": 1, "crawler": 1, "envs": 1, "stickfigure": 1, "gym_env": 1,
     # learners
     "policy": 2, "learner": 2, "nac": 2, "sga": 2,
     # composition: the compiled loop, the registry, the run config
@@ -28,7 +28,7 @@ LAYERS = {
     "limit.": 5,
     # command line
     "cli": 6, "cli.": 6,
-    # the package root only sets MUJOCO_GL and re-exports make_env
+    # the package root only sets MUJOCO_GL, registers the Gymnasium env, re-exports make_env
     "__init__": 3,
 }  # fmt: skip
 NAMES = ["base", "simulators", "learners", "composition", "training", "experiments", "cli"]

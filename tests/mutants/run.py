@@ -46,10 +46,10 @@ MUTANTS = [
     Mutant(
         "kinematic-figure-blank",
         "the kinematic stick figure draws no robot (the title still changes every frame)",
-        (("rlsnac/render.py",
+        (("rlsnac/stickfigure.py",
           'ax.add_patch(Rectangle((bx, 0), spec.BODY_LENGTH_CM, 20.0, color="#4a6fa5"))',
           "pass"),
-         ("rlsnac/render.py", 'color="#d08c2f", lw=4, ms=5)', 'color="#d08c2f", lw=0, ms=0)')),
+         ("rlsnac/stickfigure.py", 'color="#d08c2f", lw=4, ms=5)', 'color="#d08c2f", lw=0, ms=0)')),
         # .mp4: a GIF writer merges equal frames, which a frame count would notice instead
         ("tests/test_render.py::test_kinematic_stick_figure[.mp4]",),
     ),
