@@ -161,6 +161,11 @@ def learner_update_time(algo: str, steps: int = 5000, trials: int = 1) -> float:
     return (time.perf_counter() - t0) / steps / trials
 
 
+def _lockstep() -> list[str]:
+    """The learners stepped by the trainer (SB3's own their loop: not benchmarked here)."""
+    return [algo for algo, entry in LEARNERS.items() if entry.trial_trainer is None]
+
+
 def _learner(algo: str):
     return LEARNERS[algo].config()
 
@@ -221,7 +226,7 @@ def _row_count(quick: bool, cores: int) -> int:
     per_unit = -(-10 // cores)
     return (
         3
-        + len(LEARNERS) * len({1, per_unit})
+        + len(_lockstep()) * len({1, per_unit})
         + 2
         + len({1, cores})
         + 3
@@ -284,7 +289,7 @@ def run(
     # Training batches the learners of a worker's trials (Fig. 1: 10 trials on `cores`
     # workers); the target applies to that. One trial alone is shown for reference.
     per_unit = -(-10 // cores)
-    for algo in LEARNERS:
+    for algo in _lockstep():
         for n in sorted({1, per_unit}):
             upd = _repeat(
                 lambda a=algo, n=n: learner_update_time(a, 500 if quick else 5000, n), repeats

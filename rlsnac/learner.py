@@ -44,7 +44,7 @@ class Learner(Protocol):
 
     num_trials: int
     theta: np.ndarray
-    """(N, 2, 3) policy parameters."""
+    """(N, 2, 3) policy parameters (of the logistic policy; see `policy_arrays`)."""
     t: int
     """Steps taken."""
 
@@ -60,6 +60,14 @@ class Learner(Protocol):
     def get_state(self) -> dict[str, np.ndarray]: ...
 
     def set_state(self, state: dict[str, np.ndarray]) -> None: ...
+
+
+def policy_arrays(learner: Learner) -> dict[str, np.ndarray]:
+    """What the run's policy.npz holds for a learner, each (N, ...): its own
+    `policy_arrays()` if it has one (a learner with another kind of policy, e.g. the
+    Q table of `rlsnac.qlearn`), else {"theta": theta}."""
+    own = getattr(learner, "policy_arrays", None)
+    return own() if own is not None else {"theta": learner.theta.copy()}
 
 
 @njit(cache=True, error_model="numpy")

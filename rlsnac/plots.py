@@ -100,6 +100,40 @@ def plot_fig1(
     _save(fig, path)
 
 
+def plot_smoothed(
+    curves: dict[str, np.ndarray],
+    every: int,
+    path: str | Path,
+    *,
+    title: str,
+    ylabel: str,
+    limit: float | None = None,
+    limit_label: str = "best achievable",
+) -> None:
+    """Already-smoothed curves (trials, m) sampled at steps every, 2 every, ...: the mean
+    over trials and a ±1 std band, on a log-scaled step axis; writes a PNG atomically."""
+    fig, ax = new_figure(figsize=(7.5, 4.6), dpi=120)
+    end = 1
+    for label, sm in curves.items():
+        steps = every * np.arange(1, sm.shape[1] + 1)
+        end = max(end, int(steps[-1]))
+        m = np.nanmean(sm, axis=0)
+        s = np.nanstd(sm, axis=0, ddof=1) if sm.shape[0] > 1 else np.zeros_like(m)
+        (line,) = ax.plot(steps, m, lw=1.5, label=label)
+        ax.fill_between(steps, m - s, m + s, color=line.get_color(), alpha=0.15, lw=0)
+    if limit is not None:
+        ax.axhline(limit, color="k", lw=1.0, ls=":", label=f"{limit_label} ({limit:.2f})")
+    ax.set_xscale("log")
+    ax.set_xlim(every * 5, end)
+    ax.set_xlabel("control step (log scale)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc="upper left", fontsize=7, title="band: ±1 std over trials", title_fontsize=7)
+    fig.tight_layout()
+    _save(fig, path)
+
+
 def plot_heatmap(
     values: np.ndarray,
     xs: list,

@@ -2,6 +2,7 @@
 
     LEARNERS["nac"].config      -> NACConfig (a frozen dataclass, one docstring per field)
     LEARNERS["nac"].learner     -> RLSNAC(config, num_trials), a `rlsnac.learner.Learner`
+    LEARNERS["ppo"].trial_trainer -> one whole SB3 trial (`rlsnac.baselines`, `rlsnac.wholetrial`)
     SIMULATORS["mujoco"].make_env(seed, **options) -> a dm_env.Environment
     SIMULATORS["kinematic"].make_batch(seeds, noise) -> a `rlsnac.envs.BatchSimulator`
 
@@ -25,7 +26,7 @@ from dataclasses import dataclass
 import dm_env
 import numpy as np
 
-from rlsnac import nac, sga
+from rlsnac import baselines, nac, qlearn, sga
 from rlsnac.envs import BatchSimulator, KinematicBatch, MujocoBatch
 from rlsnac.errors import UsageError
 from rlsnac.kinematic import KinematicEnv
@@ -45,6 +46,18 @@ class LearnerEntry:
     """Its name in plots and tables."""
     description: str
     """One line for --help."""
+    trial_trainer: Callable[..., dict] | None = None
+    """For a learner that owns its env loop (Stable-Baselines3): trial_trainer(train_config,
+    env_seed, learner_seed, stop, report) runs one whole trial (see `rlsnac.wholetrial`);
+    `learner` is then unused. None: a lock-step `Learner` built by `learner`."""
+    policy_actions: Callable[..., Callable] | None = None
+    """policy_actions(run_dir, trial, seed) -> act(obs) -> directions, for the videos; None:
+    the logistic policy theta of policy.npz (`rlsnac.rundir.load_policy`)."""
+
+    @property
+    def resumable(self) -> bool:
+        """Whether `--resume` can continue it (whole-trial learners keep no checkpoints)."""
+        return self.trial_trainer is None
 
     def fields(self) -> list[dataclasses.Field]:
         return list(dataclasses.fields(self.config))
@@ -88,6 +101,24 @@ class SimulatorEntry:
 LEARNERS: dict[str, LearnerEntry] = {
     "nac": LearnerEntry(nac.NACConfig, nac.RLSNAC, "RLS-NAC", "RLS-based natural actor-critic"),
     "sga": LearnerEntry(sga.SGAConfig, sga.SGA, "SGA", "Kimura's stochastic gradient ascent"),
+    "qlearn": LearnerEntry(
+        qlearn.QLearnConfig,
+        qlearn.QLearner,
+        "Q-learning",
+        "tabular Q-learning over discretized joint angles",
+        policy_actions=qlearn.policy_actions,
+    ),
+    **{
+        algo: LearnerEntry(
+            baselines.CONFIGS[algo],
+            baselines.unavailable,
+            algo.upper(),
+            f"Stable-Baselines3 {algo.upper()} (needs the [baselines] extra)",
+            trial_trainer=baselines.train_trial,
+            policy_actions=baselines.policy_actions,
+        )
+        for algo in baselines.ALGOS
+    },
 }
 
 SIMULATORS: dict[str, SimulatorEntry] = {

@@ -131,6 +131,25 @@ def policy_actions(theta: np.ndarray, seed: int = 0) -> Callable[[np.ndarray], n
     return act
 
 
+def run_policy_actions(run_dir: Path, trial: int, seed: int = 0):
+    """(act, the run's sim) for trial `trial` of a scripts/train.py run, whatever its learner:
+    the registry entry's `policy_actions` if it has one, else the logistic theta."""
+    from rlsnac.registry import LEARNERS
+    from rlsnac.rundir import load_policy
+
+    path = Path(run_dir) / "policy.npz"
+    if not path.is_file():
+        raise ValueError(
+            f"{path} does not exist; expected the policy.npz of a scripts/train.py run"
+        )
+    with np.load(path) as f:
+        run_sim, algo = str(f["sim"]), str(f["algo"])
+    entry = LEARNERS.get(algo)
+    if entry is not None and entry.policy_actions is not None:
+        return entry.policy_actions(run_dir, trial, seed), run_sim
+    return policy_actions(load_policy(run_dir, trial), seed=seed), run_sim
+
+
 # --- MuJoCo ----------------------------------------------------------------------------
 
 
@@ -324,7 +343,6 @@ def film(
     anything is rendered), RenderError when no GL backend works.
     """
     from rlsnac.errors import UsageError
-    from rlsnac.rundir import load_policy
 
     out = check_video_path(out)
     if out.suffix.lower() == ".mp4" and (width % 2 or height % 2):
@@ -333,10 +351,7 @@ def film(
         raise UsageError("film needs exactly one of a policy run or a gait")
     if policy_run is not None:
         policy_run = Path(policy_run)
-        theta = load_policy(policy_run, trial)
-        with np.load(policy_run / "policy.npz") as f:
-            run_sim = str(f["sim"])
-        act = policy_actions(theta, seed=seed)
+        act, run_sim = run_policy_actions(policy_run, trial, seed)
         sim = sim or run_sim
         what = f"policy {policy_run} trial {trial} (trained on {run_sim})"
     else:

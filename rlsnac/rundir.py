@@ -26,6 +26,7 @@ from rlsnac import spec
 from rlsnac.config import TrainConfig
 from rlsnac.io import write_bytes_atomic, write_json_atomic, write_npy_atomic, write_npz_atomic
 from rlsnac.limit.store import known_limit
+from rlsnac.registry import learner_entry
 
 RESULT_FILES = ("config.json", "rewards.npy", "summary.json", "policy.npz")
 CHECKPOINT_DIR = "checkpoints"
@@ -38,7 +39,7 @@ class TrainResult:
     rewards: np.ndarray
     """(trials, steps) float64, cm per step; NaN after a trial stopped."""
     theta: np.ndarray
-    """(trials, 2, 3) final policy parameters."""
+    """(trials, 2, 3) final logistic-policy parameters (None for a learner without them)."""
     learner_state: dict
     """Final learner state per unit, keyed by the unit's first trial."""
     events: list[dict]
@@ -50,6 +51,9 @@ class TrainResult:
     """`fused.warm_up`'s {"seconds", "compiled"}: kernel compile/load time, not in wall_time_s."""
     resumed_from_step: list[int] | None = None
     """Per trial: the step this call started from (0, or its unit's checkpoint on a resume)."""
+    policy: dict | None = None
+    """The arrays policy.npz holds for the learner ({"theta": theta} for RLS-NAC and SGA,
+    {"q": ...} for Q-learning, SB3's zip bytes per trial); None = {"theta": theta}."""
 
 
 def save_checkpoint(path: str, state: dict) -> None:
@@ -149,11 +153,11 @@ def _git_commit() -> str | None:
     return (out.stdout.strip() or None) if out.returncode == 0 else None
 
 
-def versions() -> dict:
+def versions(*extra: str) -> dict:
     import importlib.metadata as md
 
     out = {"python": platform.python_version()}
-    for pkg in ("numpy", "numba", "mujoco", "dm-control", "dm-env"):
+    for pkg in ("numpy", "numba", "mujoco", "dm-control", "dm-env", "gymnasium", *extra):
         try:
             out[pkg] = md.version(pkg)
         except md.PackageNotFoundError:
@@ -162,10 +166,13 @@ def versions() -> dict:
 
 
 def resolved_config(config: TrainConfig) -> dict:
+    # The libraries a whole-trial learner (Stable-Baselines3) runs on, too.
+    sb3 = learner_entry(config.algo).trial_trainer is not None
+    extra = ("torch", "stable-baselines3") if sb3 else ()
     return {
         "config": config.to_dict(),
         "learner_class": type(config.learner).__name__,
-        "versions": versions(),
+        "versions": versions(*extra),
         "git_commit": _git_commit(),
     }
 
@@ -192,9 +199,10 @@ def write_run(result: TrainResult, out_dir: str | Path) -> dict:
     if not (out / "config.json").exists():
         write_json_atomic(out / "config.json", resolved_config(result.config))
     write_npy_atomic(out / "rewards.npy", result.rewards)
+    policy = result.policy if result.policy is not None else {"theta": result.theta}
     write_npz_atomic(
         out / "policy.npz",
-        theta=result.theta,
+        **policy,
         sim=np.array(result.config.sim),
         algo=np.array(result.config.algo),
         seed=np.array(result.config.seed),
@@ -214,6 +222,11 @@ def load_policy(run_dir: str | Path, trial: int = 0) -> np.ndarray:
             f"{path} does not exist; expected the policy.npz of a scripts/train.py run"
         )
     with np.load(path) as f:
+        if "theta" not in f:
+            raise ValueError(
+                f"{path} holds the policy of --algo {f['algo']}, which has no theta; "
+                "load it through rlsnac.registry.LEARNERS[algo].policy_actions"
+            )
         theta = f["theta"]
     if not 0 <= trial < theta.shape[0]:
         raise ValueError(f"trial={trial} is outside 0..{theta.shape[0] - 1} for {path}")

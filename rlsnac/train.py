@@ -46,7 +46,7 @@ import numpy as np
 from rlsnac import execution, fused, spec
 from rlsnac.config import NACConfig, TrainConfig
 from rlsnac.io import write_json_atomic
-from rlsnac.learner import Learner
+from rlsnac.learner import Learner, policy_arrays
 from rlsnac.registry import learner_entry, make_batch, simulator_entry
 from rlsnac.rng import BlockUniform, trial_seeds
 from rlsnac.rundir import (
@@ -92,7 +92,7 @@ def units_for(config: TrainConfig, workers: int) -> list[list[int]]:
     Results do not depend on the grouping; a resumed run keeps the grouping it started
     with.
     """
-    if simulator_entry(config.sim).fused:
+    if simulator_entry(config.sim).fused and learner_entry(config.algo).trial_trainer is None:
         return [list(range(config.trials))]
     groups = np.array_split(np.arange(config.trials), min(workers, config.trials))
     return [[int(k) for k in g] for g in groups]
@@ -257,7 +257,7 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
         "t_start": t0,
         "interrupted": interrupted,
         "rewards": unit.rewards,
-        "theta": unit.learner.theta.copy(),
+        "policy": policy_arrays(unit.learner),
         "learner": unit.learner.get_state(),
         "events": unit.events,
     }
@@ -295,6 +295,14 @@ def train(
         to be resumable).
     """
     _check_train_args(workers, checkpoint_every)
+    trainer = learner_entry(config.algo).trial_trainer
+    if trainer is not None:  # owns its env loop (Stable-Baselines3): one whole trial per unit
+        from rlsnac import wholetrial
+
+        result, stopped_at = wholetrial.train(config, progress, workers, resume, trainer)
+        if result is None:
+            raise Interrupted(stopped_at)
+        return result
     workers = int(workers or os.cpu_count() or 1)
     run_dir = Path(run_dir) if run_dir is not None else None
     units = (_saved_units(run_dir, config) if resume else None) or units_for(config, workers)
@@ -331,20 +339,23 @@ def train(
 
 def _collect(config: TrainConfig, outs: list[dict], wall: float, workers: int, jit) -> TrainResult:
     rewards = np.full((config.trials, config.steps), np.nan)
-    theta = np.zeros((config.trials, spec.NUM_JOINTS, spec.STATE_DIM))
+    policy: dict[str, np.ndarray] = {}
     events: list[dict] = []
     resumed_from = [0] * config.trials
     for o in outs:
         for k in o["trial_ids"]:
             resumed_from[k] = int(o["t_start"])
         rewards[o["trial_ids"]] = o["rewards"]
-        theta[o["trial_ids"]] = o["theta"]
+        for name, value in o["policy"].items():
+            if name not in policy:
+                policy[name] = np.zeros((config.trials, *value.shape[1:]), value.dtype)
+            policy[name][o["trial_ids"]] = value
         events.extend(o["events"])
     events.sort(key=lambda e: (e["step"], e["trial"]))
     return TrainResult(
         config=config,
         rewards=rewards,
-        theta=theta,
+        theta=policy.get("theta"),
         learner_state={str(o["trial_ids"][0]): o["learner"] for o in outs},
         events=events,
         wall_time_s=wall,
@@ -352,6 +363,7 @@ def _collect(config: TrainConfig, outs: list[dict], wall: float, workers: int, j
         trial_steps_run=sum((o["t"] - o["t_start"]) * len(o["trial_ids"]) for o in outs),
         jit=jit,
         resumed_from_step=resumed_from,
+        policy=policy,
     )
 
 

@@ -16,7 +16,14 @@ ROOT = Path(__file__).resolve().parents[1]
 # empty folder.
 CASES = [
     ("train", ["--sim", "bullet"], "bullet"),
-    ("train", ["--algo", "ppo"], "ppo"),
+    ("train", ["--algo", "trpo"], "trpo"),
+    ("train", ["--algo", "ppo", "--learning-rate", "0"], "learning_rate=0.0"),
+    ("train", ["--algo", "ppo", "--lam", "0.9"], "--lam"),
+    ("train", ["--algo", "dqn", "--n-steps", "8"], "--n-steps"),
+    ("train", ["--algo", "dqn", "--exploration-fraction", "0"], "exploration_fraction=0.0"),
+    ("train", ["--algo", "qlearn", "--alpha", "1.5"], "alpha=1.5"),
+    ("train", ["--algo", "qlearn", "--bins", "0"], "bins=0"),
+    ("train", ["--algo", "qlearn", "--epsilon", "2"], "epsilon=2.0"),
     ("train", ["--trials", "0"], "'0'"),
     ("train", ["--trials", "abc"], "'abc'"),
     ("train", ["--steps", "-5"], "'-5'"),

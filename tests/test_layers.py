@@ -18,13 +18,13 @@ LAYERS = {
     # simulators
     "kinematic": 1, "crawler": 1, "envs": 1, "stickfigure": 1, "gym_env": 1,
     # learners
-    "policy": 2, "learner": 2, "nac": 2, "sga": 2,
+    "policy": 2, "learner": 2, "nac": 2, "sga": 2, "qlearn": 2, "baselines": 2,
     # composition: the compiled loop, the registry, the run config
     "fused": 3, "registry": 3, "config": 3,
     # training
-    "train": 4, "rundir": 4, "execution": 4,
+    "train": 4, "rundir": 4, "execution": 4, "wholetrial": 4,
     # experiments
-    "experiments": 5, "sweep": 5, "plots": 5, "render": 5, "benchmark": 5, "limit": 5,
+    "experiments": 5, "compare": 5, "sweep": 5, "plots": 5, "render": 5, "benchmark": 5, "limit": 5,
     "limit.": 5,
     # command line
     "cli": 6, "cli.": 6,

@@ -83,7 +83,7 @@ def test_cli_refuses_to_overwrite_a_run(tmp_path, capsys):
     "argv,needle",
     [
         (["--sim", "bullet"], "bullet"),
-        (["--algo", "ppo"], "ppo"),
+        (["--algo", "trpo"], "trpo"),
         (["--trials", "0"], "'0'"),
         (["--steps", "-5"], "'-5'"),
         (["--steps", "1.5"], "'1.5'"),

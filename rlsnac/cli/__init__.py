@@ -7,6 +7,7 @@ input it raises `rlsnac.errors.UsageError`, which the commands print.
 """
 
 from rlsnac.cli.benchmark import benchmark_main
+from rlsnac.cli.compare import compare_main
 from rlsnac.cli.fig1 import fig1_main
 from rlsnac.cli.limit import limit_main
 from rlsnac.cli.render import render_main
@@ -17,6 +18,7 @@ from rlsnac.errors import UsageError
 __all__ = [
     "UsageError",
     "benchmark_main",
+    "compare_main",
     "fig1_main",
     "limit_main",
     "render_main",

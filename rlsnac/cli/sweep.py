@@ -15,7 +15,9 @@ def _grid_item(text: str) -> tuple[str, list[float]]:
     name, sep, values = text.partition("=")
     if not sep or not name or not values:
         raise argparse.ArgumentTypeError(f"{text!r} is not NAME=V1,V2,...")
-    return name, [finite_float(v) for v in values.split(",")]
+    # Integer-looking values stay ints (e.g. bins=6,8): int fields refuse floats.
+    return name, [int(v) if v.strip().lstrip("-").isdigit() else finite_float(v)
+                  for v in values.split(",")]  # fmt: skip
 
 
 def sweep_main(argv: list[str] | None = None) -> int:

@@ -162,9 +162,15 @@ def _resume_target(args: argparse.Namespace):
     if not args.resume.is_dir():
         raise UsageError(f"--resume {args.resume} is not a directory")
     try:
-        return load_config(args.resume), args.resume
+        config = load_config(args.resume)
     except ValueError as err:
         raise UsageError(f"--resume {args.resume}: {err}") from None
+    if not LEARNERS[config.algo].resumable:
+        raise UsageError(
+            f"--resume is not supported for --algo {config.algo} (it keeps no checkpoints); "
+            "start the run again"
+        )
+    return config, args.resume
 
 
 def _video_trial(text: str | None, trials: int) -> int | str:
@@ -225,7 +231,16 @@ def _workers_note(args: argparse.Namespace, config: TrainConfig) -> None:
 
 
 def _preflight(prog: str, args, config: TrainConfig) -> int:
-    """Fails (exit 1) before anything is written if MuJoCo or the video cannot work here."""
+    """Fails (exit 1) before anything is written if MuJoCo, the video or the learner's
+    libraries (Stable-Baselines3) cannot work here."""
+    if LEARNERS[config.algo].trial_trainer is not None:
+        from rlsnac.baselines import check_installed
+
+        try:
+            check_installed()
+        except ImportError as err:
+            print(f"{prog}: error: {err}", file=sys.stderr)
+            return 1
     if config.sim != "mujoco":
         return 0
     try:
@@ -278,6 +293,10 @@ def train_main(argv: list[str] | None = None) -> int:
         print(f"{parser.prog}: error: {err}", file=sys.stderr)
         return 1
     except Interrupted as stop:
+        if not LEARNERS[config.algo].resumable:
+            print(f"{parser.prog}: interrupted at step {stop.step} of {config.steps}; "
+                  f"--algo {config.algo} cannot be resumed", file=sys.stderr)  # fmt: skip
+            return 130
         print(
             f"{parser.prog}: interrupted at step {stop.step} of {config.steps}; checkpoints are in "
             f"{out / 'checkpoints'}. Resume with: python scripts/train.py --resume {out}",

@@ -187,6 +187,48 @@ MUTANTS = [
         (("rlsnac/cli/train.py", '"lam": 0.9, "trials": 2', '"lam": 0.5, "trials": 2'),),
         ("tests/test_train.py::test_demo_preset_resolves_to_a_learning_config",),
     ),
+    # --- issue 11: the spec, the Gymnasium env, the new learners -------------------------
+    Mutant(
+        "spec-bounds-wider-than-step-accepts",
+        "the action spec says [-2, 2] while step accepts only [-1, 1]",
+        (("rlsnac/spec.py", "(NUM_JOINTS,), np.float64, ACTION_MIN, ACTION_MAX, name=ACTION_NAME",
+          "(NUM_JOINTS,), np.float64, 2 * ACTION_MIN, 2 * ACTION_MAX, name=ACTION_NAME"),),
+        ("tests/test_env_contract.py::test_spec_only_random_agent_never_errs[kinematic]",),
+    ),
+    Mutant(
+        "gym-env-ignores-reset-seed",
+        "the Gymnasium env's reset(seed=...) does not re-seed the motor noise",
+        (("rlsnac/gym_env.py", "ts = self._env.reset(seed=seed)", "ts = self._env.reset()"),),
+        ("tests/test_gym_env.py::test_reset_seed_reproducible_and_matches_make_env[kinematic]",),
+    ),
+    Mutant(
+        "qlearn-ignores-learning-rate",
+        "Q-learning always uses the learning rate 0.5, whatever --alpha says",
+        (("rlsnac/qlearn.py", "self.q[rows, c, k] += cfg.alpha * (",
+          "self.q[rows, c, k] += 0.5 * ("),),
+        ("tests/test_baselines.py::test_qlearn_update_is_the_textbook_rule",
+         "tests/test_baselines.py::test_qlearn_learns_and_its_parameters_matter"),
+    ),
+    Mutant(
+        "whole-trial-learners-share-one-seed",
+        "every SB3 trial gets trial 0's seeds",
+        (("rlsnac/wholetrial.py", "trial_seeds(job.config.seed, job.config.trials)[k]",
+          "trial_seeds(job.config.seed, job.config.trials)[0]"),),
+        ("tests/test_baselines.py::test_every_new_algo_runs_on_both_sims[ppo-kinematic]",),
+    ),
+    Mutant(
+        "render-ignores-registry-policy",
+        "scripts/render.py --policy loads every run as a logistic theta",
+        (("rlsnac/render.py", "if entry is not None and entry.policy_actions is not None:",
+          "if False:"),),
+        ("tests/test_baselines.py::test_render_films_the_new_learners[qlearn]",),
+    ),
+    Mutant(
+        "compare-reach-before-full-window",
+        "the comparison's steps-to-90 % counts from the first step, before a full window",
+        (("rlsnac/compare.py", "        hit[:, : WINDOW - 1] = 0\n", ""),),
+        ("tests/test_compare.py::test_row_stats_steps_to_target",),
+    ),
 ]  # fmt: skip
 
 

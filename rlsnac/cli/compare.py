@@ -1,0 +1,69 @@
+"""`scripts/compare.py`: every learner on one simulator, a figure and a table; or a redraw."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
+from rlsnac.registry import SIMULATORS
+
+
+def compare_main(argv: list[str] | None = None) -> int:
+    """`scripts/compare.py`; returns the exit status."""
+    from rlsnac.compare import LEARNER_SET, compare, draw
+
+    p = Parser(
+        prog="compare.py",
+        description="Train every learner (RLS-NAC, SGA, Q-learning, PPO, A2C, DQN) on one "
+        "simulator; write a figure, a table and their data.",
+    )
+    p.add_argument(
+        "--sim", choices=list(SIMULATORS), default="kinematic", help="simulator (kinematic)"
+    )
+    p.add_argument("--trials", type=positive_int, default=10, help="trials per learner (10)")
+    p.add_argument(
+        "--sb3-trials", type=positive_int, help="trials for PPO, A2C, DQN (default: --trials)"
+    )
+    p.add_argument("--steps", type=positive_int, default=100_000, help="steps per trial (100000)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="root seed (0)")
+    p.add_argument("--workers", type=positive_int, help="processes (default: all cores)")
+    p.add_argument(
+        "--learners", nargs="+", metavar="KEY",
+        help=f"only these ({', '.join(LEARNER_SET)}); default all",
+    )  # fmt: skip
+    p.add_argument("--merge", action="store_true", help="keep the other learners of existing files")
+    p.add_argument("--out", type=Path, default=Path("renders"), help="output folder (renders/)")
+    p.add_argument("--from-data", type=Path, metavar="NPZ", help="redraw from a saved .npz")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    try:
+        args = p.parse_args(argv)
+        if args.from_data is not None:
+            png, md = draw(args.from_data)
+            print(f"redrew {png} and {md}")
+            return 0
+        unknown = [k for k in args.learners or [] if k not in LEARNER_SET]
+        if unknown:
+            raise UsageError(f"--learners {' '.join(unknown)}: not one of {', '.join(LEARNER_SET)}")
+        if any(k in ("ppo", "a2c", "dqn") for k in args.learners or list(LEARNER_SET)):
+            from rlsnac.baselines import check_installed
+
+            try:
+                check_installed()
+            except ImportError as err:
+                print(f"{p.prog}: error: {err}", file=sys.stderr)
+                return 1
+        meta = compare(
+            args.sim, args.out, trials=args.trials, sb3_trials=args.sb3_trials,
+            steps=args.steps, seed=args.seed, workers=args.workers, learners=args.learners,
+            merge=args.merge, progress=not args.quiet and sys.stderr.isatty(),
+            log=None if args.quiet else lambda line: print(line, file=sys.stderr, flush=True),
+        )  # fmt: skip
+    except (UsageError, ValueError) as err:
+        print(f"{p.prog}: error: {err}", file=sys.stderr)
+        return 2
+    from rlsnac.compare import table
+
+    print(table(meta), end="")
+    print(f"wrote {args.out / f'compare_{args.sim}'}.{{png,md,npz,json}}")
+    return 0

@@ -1,0 +1,221 @@
+"""All learners side by side: RLS-NAC (paper's λ and λ = 0.9), SGA, Q-learning, PPO, A2C, DQN.
+
+    python scripts/compare.py --sim kinematic        # renders/compare_kinematic.{png,md,npz,json}
+    python scripts/compare.py --from-data renders/compare_kinematic.npz   # redraw, no training
+
+Every learner trains `trials` trials of `steps` steps from the same root seed (trial k
+of every learner meets the same motor-noise stream), with its package defaults (SB3's
+from the sweep in docs/baselines.md). The velocity of a trial at step t is its trailing
+mean online reward over the 1,000 steps before t (cm/step). The table per learner:
+
+* velocity at 5k / 20k / 100k steps (mean ± std over trials) and its share of the limit;
+* steps to first reach 90 % of the limit (median over the trials that reach it, and how
+  many do), from the same trailing mean at full resolution;
+* wall time per 100k trial-steps (this machine, `workers` processes; the run's wall time
+  over its trial-steps), and the trials that failed (a physics or learner event).
+
+Data: `.npz` holds each learner's trailing-mean curves every `CURVE_EVERY` steps
+(trials, steps / CURVE_EVERY), not the raw rewards (10 trials x 100k steps x 7 learners
+would be ~56 MB); `.json` the resolved configs, the table and the wall times. Learners
+are trained one after the other and the files are rewritten after each, so a long run
+keeps what it finished; `learners=` and `merge=True` add learners to existing files.
+
+Layer: experiments.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from rlsnac.config import TrainConfig, learner_config
+from rlsnac.errors import UsageError
+from rlsnac.io import write_bytes_atomic, write_json_atomic, write_npz_atomic
+from rlsnac.limit.store import known_limit
+from rlsnac.plots import plot_smoothed, trailing_mean
+from rlsnac.rundir import resolved_config
+from rlsnac.train import train
+
+#: key -> (algo, config overrides, label).
+LEARNER_SET: dict[str, tuple[str, dict, str]] = {
+    "nac": ("nac", {}, "RLS-NAC, paper (λ = 0.5)"),
+    "nac_lam0.9": ("nac", {"lam": 0.9}, "RLS-NAC, λ = 0.9"),
+    "sga": ("sga", {}, "SGA"),
+    "qlearn": ("qlearn", {}, "Q-learning"),
+    "ppo": ("ppo", {}, "PPO (SB3)"),
+    "a2c": ("a2c", {}, "A2C (SB3)"),
+    "dqn": ("dqn", {}, "DQN (SB3)"),
+}
+SB3_KEYS = ("ppo", "a2c", "dqn")
+WINDOW = 1000
+CURVE_EVERY = 100
+CHECKPOINTS = (5_000, 20_000, 100_000)
+TARGET = 0.9
+
+
+def _config(key: str, sim: str, trials: int, steps: int, seed: int) -> TrainConfig:
+    algo, overrides, _ = LEARNER_SET[key]
+    return TrainConfig(
+        sim=sim, algo=algo, trials=trials, steps=steps, seed=seed,
+        learner=learner_config(algo, **overrides),
+    )  # fmt: skip
+
+
+def row_stats(rewards: np.ndarray, limit: float | None, wall: float, failed: int) -> dict:
+    """The table's numbers for one learner from its rewards (trials, steps)."""
+    sm = trailing_mean(rewards, WINDOW)
+    steps = rewards.shape[1]
+    at = {}
+    for c in CHECKPOINTS:
+        if c <= steps:
+            v = sm[:, c - 1]
+            ok = v[np.isfinite(v)]
+            at[str(c)] = {
+                "mean": float(ok.mean()) if ok.size else None,
+                "std": float(ok.std(ddof=1)) if ok.size > 1 else None,
+                "per_trial": [float(x) if np.isfinite(x) else None for x in v],
+            }
+    reach = None
+    if limit is not None:
+        # Only once a full window exists: the first entries average fewer steps.
+        hit = np.where(np.isfinite(sm) & (sm >= TARGET * limit), 1, 0)
+        hit[:, : WINDOW - 1] = 0
+        first = [int(np.argmax(h)) + 1 if h.any() else None for h in hit]
+        got = [f for f in first if f is not None]
+        reach = {"per_trial": first, "median": float(np.median(got)) if got else None,
+                 "reached": len(got)}  # fmt: skip
+    final = sm[:, -1]
+    return {
+        "at": at,
+        "steps_to_90pct": reach,
+        "final_per_trial": [float(x) if np.isfinite(x) else None for x in final],
+        "wall_s": wall,
+        "wall_s_per_100k": wall * 100_000 / (rewards.shape[0] * steps),
+        "failed": failed,
+        "trials": rewards.shape[0],
+    }
+
+
+def compare(
+    sim: str,
+    out_dir: str | Path,
+    *,
+    trials: int = 10,
+    sb3_trials: int | None = None,
+    steps: int = 100_000,
+    seed: int = 0,
+    workers: int | None = None,
+    learners: list[str] | None = None,
+    merge: bool = False,
+    progress: bool = False,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """Trains the learners, writes compare_<sim>.{npz,json,md,png}; returns the metadata."""
+    keys = list(LEARNER_SET) if learners is None else list(learners)
+    unknown = [k for k in keys if k not in LEARNER_SET]
+    if unknown:
+        raise UsageError(f"learner(s) {', '.join(unknown)} not one of {', '.join(LEARNER_SET)}")
+    stem = Path(out_dir) / f"compare_{sim}"
+    curves: dict[str, np.ndarray] = {}
+    meta = {"sim": sim, "steps": steps, "seed": seed, "window": WINDOW,
+            "curve_every": CURVE_EVERY, "limit": known_limit(sim), "learners": {}}  # fmt: skip
+    if merge and Path(f"{stem}.json").is_file():
+        old = json.loads(Path(f"{stem}.json").read_text())
+        if old["steps"] != steps or old["seed"] != seed:
+            raise UsageError(f"{stem}.json has steps={old['steps']}, seed={old['seed']}; "
+                             f"cannot merge steps={steps}, seed={seed}")  # fmt: skip
+        meta["learners"] = {k: v for k, v in old["learners"].items() if k not in keys}
+        with np.load(f"{stem}.npz") as f:
+            curves = {k: f[k] for k in meta["learners"]}
+    for i, key in enumerate(keys):
+        n = (sb3_trials or trials) if key in SB3_KEYS else trials
+        cfg = _config(key, sim, n, steps, seed)
+        if log is not None:
+            log(f"compare: {key}/{sim}, {n} trials x {steps} steps ({i + 1} of {len(keys)})")
+        t0 = time.perf_counter()
+        res = train(cfg, progress=progress, workers=workers)
+        wall = time.perf_counter() - t0
+        failed = len({e["trial"] for e in res.events})
+        stats = row_stats(res.rewards, meta["limit"], wall, failed)
+        meta["learners"][key] = {"label": LEARNER_SET[key][2], "config": resolved_config(cfg),
+                                 "workers": res.workers, **stats}  # fmt: skip
+        sm = trailing_mean(res.rewards, WINDOW)[:, CURVE_EVERY - 1 :: CURVE_EVERY]
+        curves[key] = sm
+        order = [k for k in LEARNER_SET if k in curves]
+        meta["learners"] = {k: meta["learners"][k] for k in order}
+        write_npz_atomic(Path(f"{stem}.npz"), **{k: curves[k] for k in order})
+        write_json_atomic(Path(f"{stem}.json"), meta)
+        draw(Path(f"{stem}.npz"))
+    return meta
+
+
+def _fmt(x: float | None, digits: int = 3) -> str:
+    return "n/a" if x is None else f"{x:.{digits}f}"
+
+
+def table(meta: dict) -> str:
+    """The Markdown table of a comparison's metadata."""
+    limit = meta.get("limit")
+    trials = sorted({v["trials"] for v in meta["learners"].values()})
+    tr = " or ".join(str(t) for t in trials)
+    cols = [c for c in CHECKPOINTS if c <= meta["steps"]]
+    lines = [
+        f"Comparison on the {meta['sim']} crawler: {tr} trials per learner (see the table) × "
+        f"{meta['steps']:,} steps, seed {meta['seed']}. Velocity = trailing mean online "
+        f"reward over {meta['window']:,} steps, cm/step, mean ± std over trials; limit "
+        f"{_fmt(limit)} (docs/limits.md).",
+        "",
+        "| learner | trials | " + " | ".join(f"at {c // 1000}k" for c in cols)
+        + " | steps to 90 % of the limit | s per 100k steps | failed |",
+        "| --- | --- | " + " | ".join("---" for _ in cols) + " | --- | --- | --- |",
+    ]  # fmt: skip
+    for v in meta["learners"].values():
+        cells = []
+        for c in cols:
+            a = v["at"].get(str(c))
+            if a is None or a["mean"] is None:
+                cells.append("n/a")
+                continue
+            share = "" if not limit else f" ({100 * a['mean'] / limit:.0f} %)"
+            std = "" if a["std"] is None else f" ± {a['std']:.3f}"
+            cells.append(f"{a['mean']:.3f}{std}{share}")
+        r = v["steps_to_90pct"]
+        if r is None:
+            reach = "n/a"
+        elif r["reached"] == 0:
+            reach = "never"
+        else:
+            reach = f"{r['median']:,.0f} ({r['reached']}/{v['trials']})"
+        lines.append(
+            f"| {v['label']} | {v['trials']} | " + " | ".join(cells)
+            + f" | {reach} | {v['wall_s_per_100k']:.1f} | {v['failed']} |"
+        )  # fmt: skip
+    lines += ["", "Steps to 90 %: median over the trials that reach it (how many do). "
+              "s per 100k steps: wall time of the learner's run over its trial-steps × 100k, "
+              f"on this machine with {meta['learners'][next(iter(meta['learners']))]['workers']}"
+              " worker process(es) (2 shared cores)."]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def draw(data_path: str | Path) -> tuple[Path, Path]:
+    """Redraws the PNG and the Markdown table from the `.npz` and `.json` (no training)."""
+    data_path = Path(data_path)
+    meta_path = data_path.with_suffix(".json")
+    if not data_path.is_file() or not meta_path.is_file():
+        raise UsageError(f"{data_path} or {meta_path} is missing; run scripts/compare.py first")
+    meta = json.loads(meta_path.read_text())
+    every = int(meta["curve_every"])
+    with np.load(data_path) as f:
+        curves = {meta["learners"][k]["label"] + f" ({f[k].shape[0]} trials)": f[k]
+                  for k in meta["learners"] if k in f.files}  # fmt: skip
+    png = data_path.with_suffix(".png")
+    title = f"{meta['sim']} crawler: all learners, mean ± std over trials"
+    ylabel = f"velocity, cm/step (trailing mean over {meta['window']} steps)"
+    plot_smoothed(curves, every, png, title=title, limit=meta.get("limit"), ylabel=ylabel)
+    md = data_path.with_suffix(".md")
+    write_bytes_atomic(md, table(meta).encode())
+    return png, md

@@ -1,0 +1,9 @@
+#!/usr/bin/env python
+"""`python scripts/compare.py --help`."""
+
+import sys
+
+from rlsnac.cli import compare_main
+
+if __name__ == "__main__":
+    sys.exit(compare_main())

@@ -1,0 +1,90 @@
+"""scripts/compare.py: the table's numbers, the files, the redraw, and the committed result."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rlsnac import compare
+from rlsnac.limit.store import known_limit
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_row_stats_steps_to_target():
+    steps = 6000
+    r = np.zeros((3, steps))
+    r[0, 2000:] = 1.0  # trailing 1000-step mean reaches 0.9 at step 2900
+    r[1, :] = 1.0  # reaches it from the start, counted once a full window exists: 1000
+    r[2, 3000:] = np.nan  # stopped, never reaches it
+    st = compare.row_stats(r, limit=1.0, wall=6.0, failed=1)
+    assert st["steps_to_90pct"]["per_trial"] == [2900, 1000, None]
+    assert st["steps_to_90pct"]["reached"] == 2 and st["steps_to_90pct"]["median"] == 1950
+    assert (
+        st["at"]["5000"]["per_trial"][:2] == [1.0, 1.0] and st["at"]["5000"]["per_trial"][2] is None
+    )
+    assert "20000" not in st["at"]
+    assert st["wall_s_per_100k"] == pytest.approx(6.0 * 100_000 / (3 * steps))
+
+
+def test_compare_writes_and_redraws(tmp_path):
+    meta = compare.compare("kinematic", tmp_path, trials=2, steps=1500,
+                           learners=["sga", "qlearn"])  # fmt: skip
+    assert list(meta["learners"]) == ["sga", "qlearn"]
+    for ext in ("png", "md", "npz", "json"):
+        assert (tmp_path / f"compare_kinematic.{ext}").is_file()
+    with np.load(tmp_path / "compare_kinematic.npz") as f:
+        assert f["sga"].shape == (2, 1500 // compare.CURVE_EVERY)
+    # merge adds a learner and keeps the others; the order is the table's
+    compare.compare("kinematic", tmp_path, trials=2, steps=1500, learners=["nac"], merge=True)
+    meta = json.loads((tmp_path / "compare_kinematic.json").read_text())
+    assert list(meta["learners"]) == ["nac", "sga", "qlearn"]
+    md = (tmp_path / "compare_kinematic.md").read_text()
+    (tmp_path / "compare_kinematic.md").unlink()
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "compare.py"), "--from-data",
+         str(tmp_path / "compare_kinematic.npz")], capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "compare_kinematic.md").read_text() == md
+
+
+def test_bad_learner_name_is_one_line(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "compare.py"), "--learners", "trpo",
+         "--out", str(tmp_path)], capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "trpo" in proc.stderr
+
+
+#: Sampling noise of a 1,000-step mean at the optimum (kinematic: the optimal policy's
+#: 128 x 20,000-step check, 1.74241 +- 0.00020 for the mean, is a std of ~0.010 for one
+#: 1,000-step window; docs/limits.md). A curve has ~100 independent windows per trial
+#: per 100k steps, whose maximum is ~3 stds above their mean: 5 stds bound it.
+WINDOW_NOISE = 5 * 0.010
+
+
+@pytest.mark.parametrize("sim", ["kinematic", "mujoco"])
+def test_committed_comparison_never_beats_the_limit(sim):
+    """The limit is a limit: no learner of the committed comparison is faster than the
+    best achievable velocity on file (rlsnac/data/limits.json): its mean over trials,
+    at every point of its curve, is at most the limit plus 5 stds of that mean's noise,
+    no single trial's 1,000-step window is more than 5 window stds above it, and the
+    mean final velocity is at most the limit."""
+    path = ROOT / "renders" / f"compare_{sim}.json"
+    if not path.is_file():
+        pytest.skip(f"{path.name} not committed")
+    meta = json.loads(path.read_text())
+    limit = known_limit(sim)
+    with np.load(path.with_suffix(".npz")) as f:
+        curves = {k: f[k] for k in f.files}
+    for key, v in meta["learners"].items():
+        sm = curves[key]
+        assert np.nanmax(sm) <= limit + WINDOW_NOISE, (key, np.nanmax(sm), limit)
+        mean = np.nanmean(sm, axis=0)
+        assert np.nanmax(mean) <= limit + WINDOW_NOISE / np.sqrt(sm.shape[0]), (key, limit)
+        finals = [x for x in v["final_per_trial"] if x is not None]
+        assert np.mean(finals) <= limit, (key, finals, limit)
