@@ -131,6 +131,25 @@ def policy_actions(theta: np.ndarray, seed: int = 0) -> Callable[[np.ndarray], n
     return act
 
 
+def run_policy_actions(run_dir: Path, trial: int, seed: int = 0):
+    """(act, the run's sim) for trial `trial` of a scripts/train.py run, whatever its learner:
+    the registry entry's `policy_actions` if it has one, else the logistic theta."""
+    from rlsnac.registry import LEARNERS
+    from rlsnac.rundir import load_policy
+
+    path = Path(run_dir) / "policy.npz"
+    if not path.is_file():
+        raise ValueError(
+            f"{path} does not exist; expected the policy.npz of a scripts/train.py run"
+        )
+    with np.load(path) as f:
+        run_sim, algo = str(f["sim"]), str(f["algo"])
+    entry = LEARNERS.get(algo)
+    if entry is not None and entry.policy_actions is not None:
+        return entry.policy_actions(run_dir, trial, seed), run_sim
+    return policy_actions(load_policy(run_dir, trial), seed=seed), run_sim
+
+
 # --- MuJoCo ----------------------------------------------------------------------------
 
 
@@ -269,44 +288,18 @@ def kinematic_frames(
     Within a step both joints move linearly (the model's own rule), and the body's
     position at each frame is the contact integral up to that fraction of the move.
     """
-    from matplotlib.patches import Rectangle
-
-    from rlsnac.kinematic import KinematicEnv, body_displacement, tip_position
-    from rlsnac.plots import new_figure
+    from rlsnac.kinematic import KinematicEnv, body_displacement
+    from rlsnac.stickfigure import StickFigure
 
     env = KinematicEnv(seed, noise=noise)
     ts = env.reset()
     obs = ts.observation["joint_angles"]
-    dpi = 100
-    fig, ax = new_figure((width / dpi, height / dpi), dpi)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.12, top=0.86)
+    figure = StickFigure(width, height)
 
     def draw(angles: np.ndarray, body_x: float, t: int, a, k: int) -> np.ndarray:
-        ax.clear()
-        sx, sz = spec.SHOULDER_CM
-        elbow = np.array(
-            [sx + spec.UPPER_ARM_CM * np.cos(np.deg2rad(angles[0])),
-             sz + spec.UPPER_ARM_CM * np.sin(np.deg2rad(angles[0]))]
-        )  # fmt: skip
-        tip = tip_position(angles)
-        bx = body_x
-        ax.add_patch(Rectangle((bx, 0), spec.BODY_LENGTH_CM, 20.0, color="#4a6fa5"))
-        ax.plot([bx + sx, bx + elbow[0], bx + tip[0]], [sz, elbow[1], max(tip[1], 0.0)],
-                "-o", color="#d08c2f", lw=4, ms=5)  # fmt: skip
-        for mark in range(-20, 60):  # ground marks every 10 cm: the motion is visible
-            ax.plot([10 * mark, 10 * mark - 3], [0, -3], color="0.5", lw=1)
-        ax.axhline(0, color="0.3", lw=1.5)
-        ax.set_xlim(bx - 30, bx + 120)
-        ax.set_ylim(-10, 70)
-        ax.set_aspect("equal")
         action = "" if a is None else f"   action ({int(a[0]):+d}, {int(a[1]):+d})"
-        ax.set_title(
-            f"kinematic crawler   step {t}{action}\ntravelled {body_x:.1f} cm   frame {k}",
-            fontsize=max(7, width // 55),
-        )
-        ax.set_xlabel("x, cm")
-        fig.canvas.draw()
-        return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        title = f"kinematic crawler   step {t}{action}\ntravelled {body_x:.1f} cm   frame {k}"
+        return figure.draw(angles, body_x, title)
 
     yield draw(env.angles_deg, env.body_x_cm, 0, None, 0)
     for t in range(1, steps + 1):
@@ -329,18 +322,14 @@ def kinematic_frames(
 def _film_source(policy_run, trial: int, gait: str | None, seed: int):
     """(act, the simulator it belongs to, a description) for a run's trial or a gait."""
     from rlsnac.errors import UsageError
-    from rlsnac.rundir import load_policy
 
     if (policy_run is None) == (gait is None):
         raise UsageError("film needs exactly one of a policy run or a gait")
     if gait is not None:
         return gait_actions(gait, seed=seed), "mujoco", f"gait {gait}"
     policy_run = Path(policy_run)
-    theta = load_policy(policy_run, trial)
-    with np.load(policy_run / "policy.npz") as f:
-        run_sim = str(f["sim"])
-    what = f"policy {policy_run} trial {trial} (trained on {run_sim})"
-    return policy_actions(theta, seed=seed), run_sim, what
+    act, run_sim = run_policy_actions(policy_run, trial, seed)
+    return act, run_sim, f"policy {policy_run} trial {trial} (trained on {run_sim})"
 
 
 def film(
