@@ -278,6 +278,20 @@ def _what_died(processes: dict, pids, todo, jobs, outs) -> str:
     return f"worker process {pid}{where} {_death(process)}"
 
 
+def progress_reporter(unit_index: int, on_progress=None):
+    """report(t): to `on_progress(unit_index, t)` when given, else (in a pool worker) to
+    the pool's shared counter, stopping the worker if the training process died."""
+    parent = os.getppid()
+
+    def report(t: int) -> None:
+        if on_progress is not None:
+            on_progress(unit_index, t)
+        elif in_pool_worker():
+            pool_report(unit_index, t, parent)
+
+    return report
+
+
 def in_pool_worker() -> bool:
     """True inside a worker process of `run_pool`."""
     return _progress is not None

@@ -74,12 +74,17 @@ class NACConfig:
     """Bound M on the magnitude of each actor parameter, > 0."""
 
     def __post_init__(self):
-        validate.positive("alpha", self.alpha)
-        validate.in_range("beta", self.beta, 0.0, 1.0, True, False)
-        validate.in_range("gamma", self.gamma, 0.0, 1.0, True, True)
-        validate.in_range("lam", self.lam, 0.0, 1.0, False, False)
-        validate.positive("delta", self.delta)
-        validate.positive("bound", self.bound)
+        check_paper_fields(self)
+
+
+def check_paper_fields(c) -> None:
+    """The paper's parameters' ranges (NACConfig, and the learners that extend it)."""
+    validate.positive("alpha", c.alpha)
+    validate.in_range("beta", c.beta, 0.0, 1.0, True, False)
+    validate.in_range("gamma", c.gamma, 0.0, 1.0, True, True)
+    validate.in_range("lam", c.lam, 0.0, 1.0, False, False)
+    validate.positive("delta", c.delta)
+    validate.positive("bound", c.bound)
 
 
 #: Critic parameters: v (3, state value) then w (6, natural gradient).

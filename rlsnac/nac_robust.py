@@ -88,6 +88,7 @@ from numba import cfunc, njit
 from rlsnac import policy, validate
 from rlsnac.errors import UsageError
 from rlsnac.learner import HEALTHY_SIGNATURE, STEP_SIGNATURE, RowLearner, row_within
+from rlsnac.nac import check_paper_fields
 from rlsnac.spec import NUM_JOINTS, STATE_DIM
 
 
@@ -120,12 +121,7 @@ class RobustNACConfig:
     """Cap on the actor step's length |alpha w|; 0 = the paper's uncapped step."""
 
     def __post_init__(self):
-        validate.positive("alpha", self.alpha)
-        validate.in_range("beta", self.beta, 0.0, 1.0, True, False)
-        validate.in_range("gamma", self.gamma, 0.0, 1.0, True, True)
-        validate.in_range("lam", self.lam, 0.0, 1.0, False, False)
-        validate.positive("delta", self.delta)
-        validate.positive("bound", self.bound)
+        check_paper_fields(self)
         validate.in_range("reg", self.reg, 0.0, 1.0, False, False)
         validate.nonneg_int("rbf", self.rbf)
         if self.rbf == 1 or self.rbf > 8:

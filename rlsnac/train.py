@@ -238,13 +238,7 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
     if job.restore_from is not None:
         unit.restore(job.restore_from)
     unit.sim.alive &= unit.active
-    parent = os.getppid()
-
-    def report(t: int) -> None:
-        if on_progress is not None:
-            on_progress(unit_index, t)
-        elif execution.in_pool_worker():
-            execution.pool_report(unit_index, t, parent)
+    report = execution.progress_reporter(unit_index, on_progress)
 
     # Steps run in chunks that end at every multiple of _POLL and of checkpoint_every,
     # so the stop flag and the checkpoints are seen at the same steps on either path.

@@ -40,13 +40,7 @@ def _run_trial(job: TrialJob, unit_index: int = 0, stop=None, on_progress=None) 
     (k,) = job.trial_ids
     stop = stop if stop is not None else execution.pool_stop()
     env_seed, learner_seed = trial_seeds(job.config.seed, job.config.trials)[k]
-    parent = os.getppid()
-
-    def report(t: int) -> None:
-        if on_progress is not None:
-            on_progress(unit_index, t)
-        elif execution.in_pool_worker():
-            execution.pool_report(unit_index, t, parent)
+    report = execution.progress_reporter(unit_index, on_progress)
 
     out = job.trainer(job.config, env_seed, learner_seed, stop=stop, report=report)
     events = [{**ev, "trial": k} for ev in out["events"]]
