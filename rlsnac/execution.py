@@ -216,14 +216,25 @@ def run_pool(
             except _PoolBroke as broke:
                 dead = broke.what
             unfinished = [i for i, o in enumerate(outs) if o is None]
-            if stop.is_set() or retry is None or len(restarts) >= max_restarts:
-                raise WorkerFailed(
-                    dead + (f" ({len(restarts)} restart(s) before)" if restarts else "")
-                ) from None
-            restarts.append({"restart": len(restarts) + 1, "died": dead, "units": unfinished})
-            for i in unfinished:
-                jobs[i] = retry(i, jobs[i])
+            _restart_or_fail(dead, unfinished, jobs, None if stop.is_set() else retry,
+                             restarts, max_restarts)  # fmt: skip
     return outs
+
+
+def _restart_or_fail(dead: str, units: list[int], jobs: list, retry, restarts: list,
+                     max_restarts: int) -> None:  # fmt: skip
+    """After a worker died: each of `units` gets its retried job (from its last checkpoint)
+    and the restart is recorded, or, with no retry or none left, WorkerFailed."""
+    if retry is None or len(restarts) >= max_restarts:
+        before = f" ({len(restarts)} restart(s) before)" if restarts else ""
+        raise WorkerFailed(dead + before) from None
+    restarts.append({"restart": len(restarts) + 1, "died": dead, "units": list(units)})
+    for i in units:
+        jobs[i] = retry(i, jobs[i])
+
+
+def _trials_text(ids: list[int]) -> str:
+    return f"trial {ids[0]}" if len(ids) == 1 else f"trials {ids[0]}-{ids[-1]}"
 
 
 class _PoolBroke(Exception):
@@ -272,9 +283,7 @@ def _what_died(processes: dict, pids, todo, jobs, outs) -> str:
     if i is None:
         where = ""
     else:
-        ids = jobs[i].trial_ids
-        trials = f"trial {ids[0]}" if len(ids) == 1 else f"trials {ids[0]}-{ids[-1]}"
-        where = f" (unit {i}, {trials})"
+        where = f" (unit {i}, {_trials_text(jobs[i].trial_ids)})"
     return f"worker process {pid}{where} {_death(process)}"
 
 
@@ -410,15 +419,11 @@ def run_ray(
                 except Exception as err:  # noqa: BLE001 - sorted out just below
                     if not _ray_died(err):
                         raise
-                    ids = jobs[i].trial_ids
                     dead = (
-                        f"the Ray worker of unit {i} (trials {ids[0]}-{ids[-1]}) died: "
-                        + (str(err).strip().splitlines() or [type(err).__name__])[0]
+                        f"the Ray worker of unit {i} ({_trials_text(jobs[i].trial_ids)}) "
+                        "died: " + (str(err).strip().splitlines() or [type(err).__name__])[0]
                     )
-                    if retry is None or len(restarts) >= max_restarts:
-                        raise WorkerFailed(dead) from None
-                    restarts.append({"restart": len(restarts) + 1, "died": dead, "units": [i]})
-                    jobs[i] = retry(i, jobs[i])
+                    _restart_or_fail(dead, [i], jobs, retry, restarts, max_restarts)
                     refs[task.remote(run_unit, jobs[i], i)] = i
             if bar is not None:  # units report no progress from Ray: count finished ones
                 done_steps = sum(

@@ -250,7 +250,7 @@ MUTANTS = [
         "dead-worker-not-restarted",
         "a SIGKILLed pool worker ends the run instead of restarting its unit",
         (("rlsnac/execution.py",
-          "if stop.is_set() or retry is None or len(restarts) >= max_restarts:", "if True:"),),
+          "None if stop.is_set() else retry,", "None,"),),
         ("tests/test_faults.py::test_killed_worker_restarts_from_its_checkpoint_bit_identical",),
     ),
     Mutant(
@@ -281,10 +281,8 @@ MUTANTS = [
         "ray-worker-death-fatal",
         "a SIGKILLed Ray worker ends the run instead of restarting its unit",
         (("rlsnac/execution.py",
-          "                    if retry is None or len(restarts) >= max_restarts:\n"
-          "                        raise WorkerFailed(dead) from None",
-          "                    if True:\n"
-          "                        raise WorkerFailed(dead) from None"),),
+          "_restart_or_fail(dead, [i], jobs, retry, restarts, max_restarts)",
+          "_restart_or_fail(dead, [i], jobs, None, restarts, max_restarts)"),),
         ("tests/test_ray.py::test_sigkilled_ray_worker_restarts_from_its_checkpoint",),
     ),
     # --- issue 11: the spec, the Gymnasium env, the new learners -------------------------
