@@ -1,4 +1,4 @@
-"""All learners side by side: RLS-NAC (paper's λ and λ = 0.9), SGA, Q-learning, PPO, A2C, DQN.
+"""All learners side by side: RLS-NAC (paper's λ, λ = 0.9, robust), SGA, Q-learning, PPO, A2C, DQN.
 
     python scripts/compare.py --sim kinematic        # renders/compare_kinematic.{png,md,npz,json}
     python scripts/compare.py --from-data renders/compare_kinematic.npz   # redraw, no training
@@ -44,6 +44,7 @@ from rlsnac.train import train
 LEARNER_SET: dict[str, tuple[str, dict, str]] = {
     "nac": ("nac", {}, "RLS-NAC, paper (λ = 0.5)"),
     "nac_lam0.9": ("nac", {"lam": 0.9}, "RLS-NAC, λ = 0.9"),
+    "nac_robust": ("nac-robust", {}, "RLS-NAC, robust (docs/robust.md)"),
     "sga": ("sga", {}, "SGA"),
     "qlearn": ("qlearn", {}, "Q-learning"),
     "ppo": ("ppo", {}, "PPO (SB3)"),
