@@ -26,7 +26,6 @@ Layer: experiments.
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -37,7 +36,7 @@ from rlsnac.errors import UsageError
 from rlsnac.io import write_bytes_atomic, write_json_atomic, write_npz_atomic
 from rlsnac.limit.store import known_limit
 from rlsnac.plots import plot_smoothed, trailing_mean
-from rlsnac.rundir import resolved_config
+from rlsnac.rundir import resolved_config, start_run, write_run
 from rlsnac.train import train
 
 #: key -> (algo, config overrides, label).
@@ -101,6 +100,48 @@ def row_stats(rewards: np.ndarray, limit: float | None, wall: float, failed: int
     }
 
 
+def _run_learner(
+    cfg: TrainConfig, run: Path | None, whole_trials: bool, progress: bool, workers: int | None
+) -> tuple[np.ndarray, float, int, int, str]:
+    """(rewards, wall seconds, failed trials, worker processes, "trained" | "resumed" |
+    "reused") of one learner.
+
+    With a run directory the learner's run is a normal `scripts/train.py` run directory
+    (config.json, rewards.npy, policy.npz, summary.json; `scripts/render.py --policy`
+    films it, `scripts/limit.py --replay` measures it): a finished one with the same
+    resolved config is reused, an unfinished one is resumed from its checkpoints
+    (whole-trial SB3 learners have none: started again), so a killed comparison loses
+    at most what ran since a learner's last checkpoint. A resumed learner's wall time
+    covers only what it ran after the resume.
+    """
+    if run is not None and (run / "summary.json").is_file():
+        if json.loads((run / "config.json").read_text()) == resolved_config(cfg):
+            summary = json.loads((run / "summary.json").read_text())
+            rewards = np.load(run / "rewards.npy", allow_pickle=False)
+            failed = len({e["trial"] for e in summary["events"]})
+            wall = float(summary["wall_time_s"])
+            return rewards, wall, failed, int(summary["workers"]), "reused"
+    resume = False
+    if run is not None:
+        same = (run / "config.json").is_file() and json.loads(
+            (run / "config.json").read_text()
+        ) == resolved_config(cfg)
+        if not same and run.exists() and any(run.iterdir()):
+            raise UsageError(
+                f"{run} holds another run (its config.json differs from this comparison's "
+                "learner); move it away or choose another runs folder"
+            )
+        resume = same and not whole_trials and (run / "checkpoints").is_dir()
+        start_run(cfg, run)
+    res = train(cfg, progress=progress, workers=workers, run_dir=None if whole_trials else run,
+                resume=resume, checkpoint_seconds=0.0 if run is None else 30.0)  # fmt: skip
+    wall = res.wall_time_s
+    if run is not None:
+        write_run(res, run)
+    failed = len({e["trial"] for e in res.events})
+    return res.rewards, wall, failed, res.workers, "resumed" if resume else "trained"
+
+
 def compare(
     sim: str,
     out_dir: str | Path,
@@ -112,10 +153,15 @@ def compare(
     workers: int | None = None,
     learners: list[str] | None = None,
     merge: bool = False,
+    runs_dir: str | Path | None = None,
     progress: bool = False,
     log: Callable[[str], None] | None = None,
 ) -> dict:
-    """Trains the learners, writes compare_<sim>.{npz,json,md,png}; returns the metadata."""
+    """Trains the learners, writes compare_<sim>.{npz,json,md,png}; returns the metadata.
+
+    `runs_dir`: each learner's run directory goes to `<runs_dir>/<key>/` (see
+    `_run_learner`: reused when finished, resumed when not); None = in memory only.
+    """
     keys = list(LEARNER_SET) if learners is None else list(learners)
     unknown = [k for k in keys if k not in LEARNER_SET]
     if unknown:
@@ -137,14 +183,16 @@ def compare(
         cfg = _config(key, sim, n, steps, seed)
         if log is not None:
             log(f"compare: {key}/{sim}, {n} trials x {steps} steps ({i + 1} of {len(keys)})")
-        t0 = time.perf_counter()
-        res = train(cfg, progress=progress, workers=workers)
-        wall = time.perf_counter() - t0
-        failed = len({e["trial"] for e in res.events})
-        stats = row_stats(res.rewards, meta["limit"], wall, failed)
+        run = None if runs_dir is None else Path(runs_dir) / key
+        rewards, wall, failed, procs, used = _run_learner(
+            cfg, run, key in SB3_KEYS, progress, workers
+        )
+        if log is not None and run is not None:
+            log(f"compare: {key}/{sim} {'reused' if used == 'reused' else 'written'}: {run}")
+        stats = row_stats(rewards, meta["limit"], wall, failed)
         meta["learners"][key] = {"label": LEARNER_SET[key][2], "config": resolved_config(cfg),
-                                 "workers": res.workers, **stats}  # fmt: skip
-        sm = trailing_mean(res.rewards, WINDOW)[:, CURVE_EVERY - 1 :: CURVE_EVERY]
+                                 "workers": procs, "run": used, **stats}  # fmt: skip
+        sm = trailing_mean(rewards, WINDOW)[:, CURVE_EVERY - 1 :: CURVE_EVERY]
         curves[key] = sm
         order = [k for k in LEARNER_SET if k in curves]
         meta["learners"] = {k: meta["learners"][k] for k in order}

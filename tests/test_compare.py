@@ -52,6 +52,30 @@ def test_compare_writes_and_redraws(tmp_path):
     assert (tmp_path / "compare_kinematic.md").read_text() == md
 
 
+def test_learner_runs_are_run_dirs_reused_when_finished(tmp_path):
+    runs = tmp_path / "runs"
+    kw = {"trials": 2, "steps": 1200, "learners": ["sga"]}
+    mem = compare.compare("kinematic", tmp_path / "mem", **kw)
+    first = compare.compare("kinematic", tmp_path / "a", runs_dir=runs, **kw)
+    assert first["learners"]["sga"]["run"] == "trained"
+    for name in ("config.json", "rewards.npy", "policy.npz", "summary.json"):
+        assert (runs / "sga" / name).is_file()
+    assert first["learners"]["sga"]["final_per_trial"] == mem["learners"]["sga"]["final_per_trial"]
+    # a second comparison takes the finished run's rewards instead of training again
+    r = np.load(runs / "sga" / "rewards.npy")
+    np.save(runs / "sga" / "rewards.npy", r + 1.0)
+    again = compare.compare("kinematic", tmp_path / "b", runs_dir=runs, **kw)
+    assert again["learners"]["sga"]["run"] == "reused"
+    assert again["learners"]["sga"]["final_per_trial"] == pytest.approx(
+        [v + 1.0 for v in mem["learners"]["sga"]["final_per_trial"]]
+    )
+    # another config in the same folder is refused, and the finished run is kept
+    with pytest.raises(ValueError, match="holds another run"):
+        compare.compare("kinematic", tmp_path / "c", runs_dir=runs, trials=3, steps=1200,
+                        learners=["sga"])  # fmt: skip
+    assert (runs / "sga" / "summary.json").is_file()
+
+
 def test_bad_learner_name_is_one_line(tmp_path):
     proc = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "compare.py"), "--learners", "trpo",

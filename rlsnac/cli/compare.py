@@ -34,6 +34,12 @@ def compare_main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     p.add_argument("--merge", action="store_true", help="keep the other learners of existing files")
     p.add_argument("--out", type=Path, default=Path("renders"), help="output folder (renders/)")
+    p.add_argument(
+        "--runs", type=Path, metavar="DIR",
+        help="each learner's run directory goes to DIR/<learner>/ (default "
+        "runs/compare-<sim>); a finished one with the same config is reused, an unfinished "
+        "one resumed; 'none' keeps the runs in memory only",
+    )  # fmt: skip
     p.add_argument("--from-data", type=Path, metavar="NPZ", help="redraw from a saved .npz")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     try:
@@ -53,10 +59,12 @@ def compare_main(argv: list[str] | None = None) -> int:
             except ImportError as err:
                 print(f"{p.prog}: error: {err}", file=sys.stderr)
                 return 1
+        runs = args.runs if args.runs is not None else Path("runs") / f"compare-{args.sim}"
+        runs = None if str(runs) == "none" else runs
         meta = compare(
             args.sim, args.out, trials=args.trials, sb3_trials=args.sb3_trials,
             steps=args.steps, seed=args.seed, workers=args.workers, learners=args.learners,
-            merge=args.merge, progress=not args.quiet and sys.stderr.isatty(),
+            merge=args.merge, runs_dir=runs, progress=not args.quiet and sys.stderr.isatty(),
             log=None if args.quiet else lambda line: print(line, file=sys.stderr, flush=True),
         )  # fmt: skip
     except (UsageError, ValueError) as err:
