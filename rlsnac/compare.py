@@ -110,12 +110,19 @@ def _run_learner(
     (config.json, rewards.npy, policy.npz, summary.json; `scripts/render.py --policy`
     films it, `scripts/limit.py --replay` measures it): a finished one with the same
     resolved config is reused, an unfinished one is resumed from its checkpoints
-    (whole-trial SB3 learners have none: started again), so a killed comparison loses
-    at most what ran since a learner's last checkpoint. A resumed learner's wall time
-    covers only what it ran after the resume.
+    (whole-trial SB3 learners have none: started again); "the same" compares the
+    experiment's config, not the library versions or git commit beside it. So a killed
+    comparison loses at most what ran since a learner's last checkpoint. A resumed
+    learner's wall time covers only what it ran after the resume.
     """
+    wanted = resolved_config(cfg)["config"]  # not the versions or the git commit
+
+    def same_config() -> bool:
+        path = run / "config.json"
+        return path.is_file() and json.loads(path.read_text()).get("config") == wanted
+
     if run is not None and (run / "summary.json").is_file():
-        if json.loads((run / "config.json").read_text()) == resolved_config(cfg):
+        if same_config():
             summary = json.loads((run / "summary.json").read_text())
             rewards = np.load(run / "rewards.npy", allow_pickle=False)
             failed = len({e["trial"] for e in summary["events"]})
@@ -123,9 +130,7 @@ def _run_learner(
             return rewards, wall, failed, int(summary["workers"]), "reused"
     resume = False
     if run is not None:
-        same = (run / "config.json").is_file() and json.loads(
-            (run / "config.json").read_text()
-        ) == resolved_config(cfg)
+        same = same_config()
         if not same and run.exists() and any(run.iterdir()):
             raise UsageError(
                 f"{run} holds another run (its config.json differs from this comparison's "

@@ -36,6 +36,12 @@ def limit_parser() -> argparse.ArgumentParser:
         "(default: the committed rlsnac/data/limits.json)",
     )
     p.add_argument(
+        "--replay", nargs="+", type=Path, metavar="RUN_DIR",
+        help="instead of the searches: replay every trial's final policy of these "
+        "scripts/train.py runs under motor noise and re-measure the fastest "
+        "(rlsnac/limit/replay.py); with --update-limits it raises the limit if faster",
+    )  # fmt: skip
+    p.add_argument(
         "--update-limits",
         action="store_true",
         help=f"store the result's summary under the sim's key in {LIMITS_FILE.name}",
@@ -52,6 +58,17 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.sim == "kinematic" and (args.max_len is not None or args.kinematic_json):
         bad = "--max-len" if args.max_len is not None else "--kinematic-json"
         raise UsageError(f"{bad} applies to --sim mujoco, not kinematic")
+    if args.replay is not None:
+        bad = [str(r) for r in args.replay if not r.is_dir()]
+        if bad:
+            raise UsageError(f"--replay {' '.join(bad)}: not a directory")
+        if args.quick or args.max_len is not None or args.kinematic_json is not None:
+            raise UsageError("--replay runs no search: drop --quick, --max-len, --kinematic-json")
+        if args.update_limits and args.sim == "kinematic":
+            raise UsageError(
+                "--update-limits with --replay --sim kinematic: the kinematic limit is exact "
+                "(value iteration over all policies); a replay cannot raise it"
+            )
     if args.kinematic_json is not None and not args.kinematic_json.is_file():
         raise UsageError(f"--kinematic-json {args.kinematic_json} is not a file")
 
@@ -85,6 +102,36 @@ def _run(args: argparse.Namespace) -> tuple[dict, str]:
     return result, format_mujoco(result)
 
 
+def _replay(args: argparse.Namespace, prog: str) -> int:
+    """`--replay`: measure learned policies; print a table; store the best if asked."""
+    from rlsnac.io import write_json_atomic
+    from rlsnac.limit.replay import ReplaySettings, replay_runs, store_replay
+    from rlsnac.limit.store import known_limit
+
+    try:
+        result = replay_runs(
+            args.replay, args.sim, ReplaySettings(workers=args.workers), seed=args.seed,
+            log=lambda m: print(m, file=sys.stderr, flush=True),
+        )  # fmt: skip
+    except (UsageError, ValueError) as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
+    limit = known_limit(args.sim)
+    print("| run | algo | screening, per trial (cm/step) |\n| --- | --- | --- |")
+    for run, r in result["runs"].items():
+        print(f"| {run} | {r['algo']} | " + ", ".join(f"{v:.4f}" for v in r["per_trial"]) + " |")
+    b = result["best"]
+    print(f"best: {b['run']} trial {b['trial']} ({b['algo']}): {b['mean']:.4f} ± {b['se']:.4f} "
+          f"over {len(b['per_seed'])} fresh seeds (screening {b['screening']:.4f}); "
+          f"limit on file {limit if limit is None else f'{limit:.4f}'}")  # fmt: skip
+    if args.json is not None:
+        write_json_atomic(args.json, result)
+    if args.update_limits:
+        entry = store_replay(result)
+        print(f"limits.json: {args.sim} limit {entry['limit']:.4f} ({entry['limit_source']})")
+    return 0
+
+
 def limit_main(argv: list[str] | None = None) -> int:
     """`scripts/limit.py`; returns the exit status."""
     parser = limit_parser()
@@ -97,6 +144,8 @@ def limit_main(argv: list[str] | None = None) -> int:
     from rlsnac.io import write_json_atomic
     from rlsnac.limit.store import update_limits_file
 
+    if args.replay is not None:
+        return _replay(args, parser.prog)
     try:
         result, text = _run(args)
     except UsageError as err:  # the library refused an input (e.g. a bad --kinematic-json)

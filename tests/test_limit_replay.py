@@ -1,0 +1,69 @@
+"""scripts/limit.py --replay: learned policies measured under noise raise the limit."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from rlsnac.cli.limit import limit_main
+from rlsnac.cli.train import train_main
+from rlsnac.limit.replay import ReplaySettings, replay_runs, store_replay
+from rlsnac.limit.store import LIMITS_FILE
+
+SMALL = ReplaySettings(screen_seeds=2, final_seeds=3, steps=400, warmup=40, workers=1)
+
+
+@pytest.fixture(scope="module")
+def planted_run(tmp_path_factory):
+    """A 2-trial kinematic run whose trial 0 holds the best logistic theta on file (1.7066
+    cm/step) and trial 1 a uniform random policy (theta = 0: ~0 cm/step)."""
+    run = tmp_path_factory.mktemp("replay") / "run"
+    assert train_main(["--sim", "kinematic", "--trials", "2", "--steps", "10", "--quiet",
+                       "--out", str(run)]) == 0  # fmt: skip
+    with np.load(run / "policy.npz") as f:
+        arrays = dict(f)
+    best = json.loads(LIMITS_FILE.read_text())["kinematic"]["logistic_theta"]
+    arrays["theta"] = np.stack([np.array(best), np.zeros((2, 3))])
+    np.savez(run / "policy.npz", **arrays)
+    return run
+
+
+def test_replay_measures_each_policy_and_re_measures_the_best(planted_run):
+    r = replay_runs([planted_run], "kinematic", SMALL, seed=3)
+    fast, rand = r["runs"][str(planted_run)]["per_trial"]
+    assert fast == pytest.approx(1.7066, abs=0.03) and abs(rand) < 0.3
+    b = r["best"]
+    assert b["trial"] == 0 and len(b["per_seed"]) == 3
+    assert b["mean"] == pytest.approx(1.7066, abs=0.03)
+    # fresh seeds: not the screening's numbers
+    assert b["per_seed"][0] != fast
+    assert replay_runs([planted_run], "kinematic", SMALL, seed=3) == r  # seeded
+
+
+def test_store_replay_raises_the_limit_only_when_faster(planted_run, tmp_path):
+    r = replay_runs([planted_run], "kinematic", SMALL, seed=0)
+    path = tmp_path / "limits.json"
+    shutil.copy(LIMITS_FILE, path)
+    data = json.loads(path.read_text())
+    data["kinematic"]["limit"] = 1.0  # slower than the planted policy: raised
+    path.write_text(json.dumps(data))
+    entry = store_replay(r, path)
+    assert entry["limit"] == r["best"]["mean"] and entry["limit_source"] == "learned_nac"
+    assert json.loads(path.read_text())["kinematic"]["replays"]["learned_nac"]["trial"] == 0
+    data = json.loads(path.read_text())
+    data["kinematic"]["limit"], data["kinematic"]["limit_source"] = 9.0, "x"
+    path.write_text(json.dumps(data))
+    entry = store_replay(r, path)
+    assert entry["limit"] == 9.0 and entry["limit_source"] == "x"  # faster on file: kept
+
+
+def test_replay_bad_input_is_one_line(planted_run, tmp_path, capsys):
+    assert limit_main(["--sim", "kinematic", "--replay", str(tmp_path / "nope")]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert limit_main(["--sim", "kinematic", "--replay", str(planted_run),
+                       "--update-limits"]) == 2  # fmt: skip
+    assert "exact" in capsys.readouterr().err
+    assert limit_main(["--sim", "mujoco", "--replay", str(planted_run)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--sim kinematic run" in err
