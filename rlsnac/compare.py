@@ -2,6 +2,8 @@
 
     python scripts/compare.py --sim kinematic        # renders/compare_kinematic.{png,md,npz,json}
     python scripts/compare.py --from-data renders/compare_kinematic.npz   # redraw, no training
+    python scripts/compare.py --fig1 renders/compare_kinematic.npz renders/compare_mujoco.npz
+                                           # renders/fig1_learners.png (nac, robust, sga, ppo)
 
 Every learner trains `trials` trials of `steps` steps from the same root seed (trial k
 of every learner meets the same motor-noise stream), with its package defaults (SB3's
@@ -35,7 +37,7 @@ from rlsnac.config import TrainConfig, learner_config
 from rlsnac.errors import UsageError
 from rlsnac.io import write_bytes_atomic, write_json_atomic, write_npz_atomic
 from rlsnac.limit.store import known_limit
-from rlsnac.plots import plot_smoothed, trailing_mean
+from rlsnac.plots import plot_panels, plot_smoothed, trailing_mean
 from rlsnac.rundir import resolved_config, start_run, write_run
 from rlsnac.train import train
 
@@ -205,6 +207,33 @@ def compare(
         write_json_atomic(Path(f"{stem}.json"), meta)
         draw(Path(f"{stem}.npz"))
     return meta
+
+
+#: The learners of the Fig. 1-style figure: the paper's two, the robust NAC, and PPO.
+FIG1_KEYS = ("nac", "nac_robust", "sga", "ppo")
+
+
+def draw_fig1(data_paths: list[str | Path], out: str | Path, keys=FIG1_KEYS) -> Path:
+    """The paper's Fig. 1 look (linear step axis, one panel per simulator) for `keys`, from
+    saved comparisons (`compare_<sim>.npz` + `.json`); no training. Returns the PNG path."""
+    panels = []
+    for data_path in data_paths:
+        data_path = Path(data_path)
+        meta_path = data_path.with_suffix(".json")
+        if not data_path.is_file() or not meta_path.is_file():
+            raise UsageError(f"{data_path} or {meta_path} is missing; run scripts/compare.py")
+        meta = json.loads(meta_path.read_text())
+        with np.load(data_path) as f:
+            curves = {meta["learners"][k]["label"] + f" ({f[k].shape[0]} trials)": f[k]
+                      for k in keys if k in f.files and k in meta["learners"]}  # fmt: skip
+        if not curves:
+            raise UsageError(f"{data_path} holds none of the learners {', '.join(keys)}")
+        panels.append({"title": f"{meta['sim']} crawler", "curves": curves,
+                       "every": int(meta["curve_every"]), "limit": meta.get("limit")})  # fmt: skip
+    ylabel = f"velocity, cm/step (trailing mean over {WINDOW} steps)"
+    title = "Fig. 1 style: RLS-NAC (paper and robust), SGA and PPO, seed 0"
+    plot_panels(panels, out, ylabel=ylabel, suptitle=title)
+    return Path(out)
 
 
 def _fmt(x: float | None, digits: int = 3) -> str:

@@ -165,6 +165,46 @@ def plot_heatmap(
     _save(fig, path)
 
 
+def plot_panels(
+    panels: list[dict],
+    path: str | Path,
+    *,
+    ylabel: str,
+    suptitle: str,
+) -> None:
+    """Side-by-side panels of already-smoothed curves on a linear step axis (the paper's
+    Fig. 1 look): each panel {"title", "curves" {label: (trials, m)}, "every", "limit"};
+    the mean over trials and a ±1 std band; writes a PNG atomically."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5.2 * len(panels), 4.4), dpi=120)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for ax, panel in zip(axes, panels, strict=True):
+        every, end = panel["every"], 1
+        for label, sm in panel["curves"].items():
+            steps = every * np.arange(1, sm.shape[1] + 1)
+            end = max(end, int(steps[-1]))
+            m = np.nanmean(sm, axis=0)
+            s = np.nanstd(sm, axis=0, ddof=1) if sm.shape[0] > 1 else np.zeros_like(m)
+            (line,) = ax.plot(steps, m, lw=1.4, label=label)
+            ax.fill_between(steps, m - s, m + s, color=line.get_color(), alpha=0.15, lw=0)
+        if panel.get("limit") is not None:
+            lim = panel["limit"]
+            ax.axhline(lim, color="k", lw=1.0, ls=":", label=f"best achievable ({lim:.3f})")
+        ax.set_xlim(0, end)
+        ax.set_xlabel("control step")
+        ax.set_ylabel(ylabel)
+        ax.set_title(panel["title"], fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=7, title="band: ±1 std over trials",
+                  title_fontsize=7)  # fmt: skip
+    fig.suptitle(suptitle, fontsize=11)
+    fig.tight_layout()
+    _save(fig, path)
+
+
 def new_figure(figsize: tuple[float, float], dpi: int):
     """A figure and its axes on the Agg canvas, without pyplot: no global figure
     registry to close, no backend selection, and ~0.4 s less import time."""

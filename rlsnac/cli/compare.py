@@ -41,9 +41,19 @@ def compare_main(argv: list[str] | None = None) -> int:
         "one resumed; 'none' keeps the runs in memory only",
     )  # fmt: skip
     p.add_argument("--from-data", type=Path, metavar="NPZ", help="redraw from a saved .npz")
+    p.add_argument(
+        "--fig1", nargs="+", type=Path, metavar="NPZ",
+        help="draw the Fig. 1-style figure (RLS-NAC paper and robust, SGA, PPO; one panel "
+        "per saved comparison) to OUT/fig1_learners.png; no training",
+    )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress output")
     try:
         args = p.parse_args(argv)
+        if args.fig1 is not None:
+            from rlsnac.compare import draw_fig1
+
+            print(f"drew {draw_fig1(args.fig1, args.out / 'fig1_learners.png')}")
+            return 0
         if args.from_data is not None:
             png, md = draw(args.from_data)
             print(f"redrew {png} and {md}")
