@@ -327,6 +327,25 @@ MUTANTS = [
         (("rlsnac/compare.py", "        hit[:, : WINDOW - 1] = 0\n", ""),),
         ("tests/test_compare.py::test_row_stats_steps_to_target",),
     ),
+    Mutant(
+        "compare-retrains-finished-learner",
+        "a comparison ignores a finished learner's run directory and trains it again",
+        (("rlsnac/compare.py", "        if same_config():\n", "        if False:\n"),),
+        ("tests/test_compare.py::test_learner_runs_are_run_dirs_reused_when_finished",),
+    ),
+    Mutant(
+        "replay-lowers-the-limit",
+        "limit.py --replay stores its best as the limit even when the limit on file is faster",
+        (("rlsnac/limit/replay.py", '    if best["mean"] > entry["limit"]:', "    if True:"),),
+        ("tests/test_limit_replay.py::test_store_replay_raises_the_limit_only_when_faster",),
+    ),
+    Mutant(
+        "replay-plays-trial-zero",
+        "limit.py --replay plays trial 0's policy for every trial",
+        (("rlsnac/limit/replay.py", "run_policy_actions(Path(run_dir), trial,",
+          "run_policy_actions(Path(run_dir), 0,"),),
+        ("tests/test_limit_replay.py::test_replay_measures_each_policy_and_re_measures_the_best",),
+    ),
 ]  # fmt: skip
 
 
