@@ -391,6 +391,19 @@ def _ray_died(err) -> bool:
     return isinstance(err, kinds)
 
 
+def _ray_death(err, unit_index: int, trial_ids: list[int]) -> str:
+    """'the Ray node of unit 1 (trial 1) died (NodeDiedError: Task failed because ...)':
+    what died, and the first sentence of Ray's message."""
+    import ray.exceptions as rex
+
+    kind = type(err).__name__
+    node = isinstance(err, getattr(rex, "NodeDiedError", ())) or "node" in kind.lower()
+    text = (str(err).strip().splitlines() or [""])[0].split(". ")[0].rstrip(".")
+    what = "node" if node else "worker"
+    return (f"the Ray {what} of unit {unit_index} ({_trials_text(trial_ids)}) died "
+            f"({kind}{': ' + text if text else ''})")  # fmt: skip
+
+
 def run_ray(
     run_unit: RunUnit,
     jobs: list,
@@ -419,10 +432,7 @@ def run_ray(
                 except Exception as err:  # noqa: BLE001 - sorted out just below
                     if not _ray_died(err):
                         raise
-                    dead = (
-                        f"the Ray worker of unit {i} ({_trials_text(jobs[i].trial_ids)}) "
-                        "died: " + (str(err).strip().splitlines() or [type(err).__name__])[0]
-                    )
+                    dead = _ray_death(err, i, jobs[i].trial_ids)
                     _restart_or_fail(dead, [i], jobs, retry, restarts, max_restarts)
                     refs[task.remote(run_unit, jobs[i], i)] = i
             if bar is not None:  # units report no progress from Ray: count finished ones

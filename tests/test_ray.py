@@ -112,3 +112,58 @@ def test_sweep_on_ray_equals_local(cluster, tmp_path):
     for ext in (".csv", ".md"):
         local = (tmp_path / "local" / f"s{ext}").read_bytes()
         assert local == (tmp_path / "ray" / f"s{ext}").read_bytes()
+
+
+def _node_of_a_unit(cluster):
+    """A worker node (not the head, which the driver is attached to) running a unit: the
+    node whose raylet is the parent of a `ray::_ray_unit` process; None if there is none."""
+    parents = {}
+    for pid in _ray_unit_pids():
+        try:
+            parents[pid] = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+    for node in cluster.worker_nodes:
+        raylet = node.all_processes["raylet"][0].process.pid
+        if raylet in parents.values():
+            return node
+    return None
+
+
+def test_killed_ray_node_restarts_its_unit_from_its_checkpoint(cluster, tmp_path):
+    """A whole worker node dies (raylet and its workers killed) mid-run: the run finishes by
+    itself, bit-identical, and summary.json records the restart. The cluster is given a
+    third node first, so that after the kill it has the fixture's two nodes again."""
+    mujoco_or_skip()
+    args = ["--sim", "mujoco", "--trials", "2", "--steps", "1500", "--seed", "9", "--quiet",
+            "--checkpoint-every", "100"]  # fmt: skip
+    ref, run = tmp_path / "ref", tmp_path / "run"
+    assert train_main([*args, "--workers", "1", "--out", str(ref)]) == 0
+    cluster.add_node(num_cpus=1)
+    cluster.wait_for_nodes()
+    box = {}
+
+    def go():
+        try:
+            box["code"] = train_main([*args, "--backend", "ray", "--workers", "2",
+                                      "--out", str(run)])  # fmt: skip
+        except BaseException as err:  # noqa: BLE001 - reported below
+            box["error"] = err
+
+    thread = threading.Thread(target=go)
+    thread.start()
+    t0 = time.time()
+    ck = run / "checkpoints"
+    while not (generations(ck / "unit-000") and generations(ck / "unit-001")
+               and (victim := _node_of_a_unit(cluster))):  # fmt: skip
+        assert thread.is_alive() and time.time() - t0 < 180, box
+        time.sleep(0.05)
+    cluster.remove_node(victim, allow_graceful=False)
+    thread.join(timeout=300)
+    assert not thread.is_alive() and box == {"code": 0}, box
+    assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
+    summary = json.loads((run / "summary.json").read_text())
+    (restart,) = summary["worker_restarts"]
+    assert restart["restart"] == 1 and len(restart["units"]) == 1, restart
+    assert "died" in restart["died"], restart
+    assert len(cluster.worker_nodes) == 1  # the fixture's shape, for the tests after this
