@@ -167,3 +167,39 @@ def test_killed_ray_node_restarts_its_unit_from_its_checkpoint(cluster, tmp_path
     assert restart["restart"] == 1 and len(restart["units"]) == 1, restart
     assert "died" in restart["died"], restart
     assert len(cluster.worker_nodes) == 1  # the fixture's shape, for the tests after this
+
+
+def test_exhausted_restarts_on_ray_then_resume_on_ray(cluster, tmp_path, capsys):
+    """A Ray worker SIGKILLed with --max-restarts 0: one line with the resume command, exit
+    1; `--resume DIR --backend ray` then finishes it from its checkpoints, bit-identical."""
+    mujoco_or_skip()
+    args = ["--sim", "mujoco", "--trials", "2", "--steps", "1500", "--seed", "6", "--quiet",
+            "--checkpoint-every", "100"]  # fmt: skip
+    ref, run = tmp_path / "ref", tmp_path / "run"
+    assert train_main([*args, "--workers", "1", "--out", str(ref)]) == 0
+    capsys.readouterr()
+    box = {}
+
+    def go():
+        box["code"] = train_main([*args, "--backend", "ray", "--max-restarts", "0",
+                                  "--out", str(run)])  # fmt: skip
+
+    thread = threading.Thread(target=go)
+    thread.start()
+    t0 = time.time()
+    while not generations(run / "checkpoints" / "unit-001") or not _ray_unit_pids():
+        assert thread.is_alive() and time.time() - t0 < 180, box
+        time.sleep(0.05)
+    os.kill(_ray_unit_pids()[0], signal.SIGKILL)
+    thread.join(timeout=300)
+    assert box == {"code": 1}
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in lines[0], lines
+    assert "the Ray worker of unit" in lines[0] and "died" in lines[0]
+    assert f"python scripts/train.py --resume {run} --backend ray" in lines[0]
+    assert not (run / "summary.json").exists()
+
+    assert train_main(["--resume", str(run), "--backend", "ray", "--quiet"]) == 0
+    assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
+    summary = json.loads((run / "summary.json").read_text())
+    assert max(summary["resumed_from_step"]) > 0 and summary["worker_restarts"] == []

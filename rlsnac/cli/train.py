@@ -327,7 +327,7 @@ def train_main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # --backend ray: the tasks were cancelled, checkpoints kept
         print(
             f"{parser.prog}: interrupted; checkpoints are in {out / 'checkpoints'}. "
-            f"Resume with: python scripts/train.py --resume {out}",
+            f"Resume with: {_resume_command(args, out)}",
             file=sys.stderr,
         )
         return 130
@@ -338,7 +338,7 @@ def train_main(argv: list[str] | None = None) -> int:
         print(
             f"{parser.prog}: error: {err}; gave up after --max-restarts {args.max_restarts}. "
             f"Checkpoints are kept in {out / 'checkpoints'}. "
-            f"Resume with: python scripts/train.py --resume {out}",
+            f"Resume with: {_resume_command(args, out)}",
             file=sys.stderr,
         )
         return 1
@@ -352,11 +352,19 @@ def train_main(argv: list[str] | None = None) -> int:
             return 130
         print(
             f"{parser.prog}: interrupted at step {stop.step} of {config.steps}; checkpoints are in "
-            f"{out / 'checkpoints'}. Resume with: python scripts/train.py --resume {out}",
+            f"{out / 'checkpoints'}. Resume with: {_resume_command(args, out)}",
             file=sys.stderr,
         )
         return 130
     return _report(parser.prog, args, config, result, out)
+
+
+def _resume_command(args, out: Path) -> str:
+    """The command that continues this run, on the backend (and cluster) it used."""
+    line = f"python scripts/train.py --resume {out}"
+    if args.backend == "ray":
+        line += " --backend ray" + (f" --address {args.address}" if args.address else "")
+    return line
 
 
 def _report(prog: str, args, config: TrainConfig, result, out: Path) -> int:
