@@ -23,6 +23,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -376,7 +377,17 @@ def ray_cpus() -> int:
 
 
 def _ray_unit(run_unit: RunUnit, job, unit_index: int) -> dict:
-    return run_unit(job, unit_index, stop=None, on_progress=lambda i, t: None)
+    """Runs one unit in a Ray worker. `ray.cancel(ref, force=False)` calls this process's
+    SIGINT handler (on its main thread, where a task runs): here that sets the unit's stop
+    flag, so the unit checkpoints at its next step boundary and returns, as in the pool."""
+    stop = threading.Event()
+    with sigint_sets(stop):
+        return run_unit(job, unit_index, stop=stop, on_progress=lambda i, t: None)
+
+
+#: After Ctrl-C: how long (s) the units have to checkpoint and return before their tasks
+#: are killed (their older checkpoints stay) and KeyboardInterrupt is raised.
+RAY_STOP_GRACE = 30.0
 
 
 def _ray_died(err) -> bool:
@@ -414,32 +425,53 @@ def run_ray(
 ) -> list[dict]:
     """Runs each unit as a Ray task (inside `ray_session`); a task whose worker or node
     died runs again from its unit's last checkpoint (`retry`), at most `max_restarts`
-    times per run. Ctrl-C cancels the tasks (their checkpoints stay)."""
+    times per run (Ray itself never retries: `max_retries=0`). Ctrl-C asks every unit to
+    checkpoint and return (each result then says `interrupted`; a unit that had not
+    started yet comes back as `{"interrupted": True, "t": None}`); a unit that does not
+    within `RAY_STOP_GRACE` s is killed and KeyboardInterrupt raised."""
     import ray
+    from ray.exceptions import TaskCancelledError
 
     task = ray.remote(max_retries=0, num_cpus=1)(_ray_unit)
     restarts = [] if restarts is None else restarts
     jobs = list(jobs)
     outs: list[dict | None] = [None] * len(jobs)
+    stop = threading.Event()
+    stopping_since = None
     refs = {task.remote(run_unit, job, i): i for i, job in enumerate(jobs)}
     try:
-        while refs:
-            done, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
-            for ref in done:
-                i = refs.pop(ref)
-                try:
-                    outs[i] = ray.get(ref)
-                except Exception as err:  # noqa: BLE001 - sorted out just below
-                    if not _ray_died(err):
-                        raise
-                    dead = _ray_death(err, i, jobs[i].trial_ids)
-                    _restart_or_fail(dead, [i], jobs, retry, restarts, max_restarts)
-                    refs[task.remote(run_unit, jobs[i], i)] = i
-            if bar is not None:  # units report no progress from Ray: count finished ones
-                done_steps = sum(
-                    len(j.trial_ids) * o["t"] for j, o in zip(jobs, outs, strict=True) if o
-                )
-                bar.update(done_steps - bar.n)
+        with sigint_sets(stop):
+            while refs:
+                if stop.is_set() and stopping_since is None:
+                    stopping_since = time.monotonic()
+                    for ref in refs:
+                        ray.cancel(ref, force=False)
+                if stopping_since is not None and (
+                    time.monotonic() - stopping_since > RAY_STOP_GRACE
+                ):
+                    raise KeyboardInterrupt
+                done, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
+                for ref in done:
+                    i = refs.pop(ref)
+                    try:
+                        outs[i] = ray.get(ref)
+                    except Exception as err:  # noqa: BLE001 - sorted out just below
+                        if stop.is_set() and isinstance(err, TaskCancelledError):
+                            outs[i] = {"interrupted": True, "t": None}
+                            continue
+                        if not _ray_died(err):
+                            raise
+                        dead = _ray_death(err, i, jobs[i].trial_ids)
+                        _restart_or_fail(dead, [i], jobs, None if stop.is_set() else retry,
+                                         restarts, max_restarts)  # fmt: skip
+                        refs[task.remote(run_unit, jobs[i], i)] = i
+                if bar is not None:  # units report no progress from Ray: count finished ones
+                    done_steps = sum(
+                        len(j.trial_ids) * o["t"]
+                        for j, o in zip(jobs, outs, strict=True)
+                        if o and o["t"] is not None
+                    )
+                    bar.update(done_steps - bar.n)
     except BaseException:
         for ref in refs:
             ray.cancel(ref, force=True)

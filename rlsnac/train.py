@@ -410,6 +410,9 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
     finally:
         if bar is not None:
             bar.close()
+    for i, o in enumerate(outs):  # a Ray unit stopped before it began: still at its start
+        if o["t"] is None:
+            o["t"] = t_start[i]
     restarted = {i for r in restarts for i in r["units"]}
     for i in restarted:  # a restarted unit: where this call began, not where it restarted
         outs[i]["t_start"] = t_start[i]

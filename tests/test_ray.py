@@ -4,7 +4,11 @@ by the `cluster` fixture."""
 
 import json
 import os
+import shutil
 import signal
+import subprocess
+import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -17,7 +21,7 @@ ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.
 
 from rlsnac.cli import sweep_main, train_main  # noqa: E402
 from rlsnac.config import TrainConfig  # noqa: E402
-from rlsnac.rundir import generations  # noqa: E402
+from rlsnac.rundir import checkpoint_step, generations  # noqa: E402
 from rlsnac.train import train  # noqa: E402
 
 
@@ -203,3 +207,73 @@ def test_exhausted_restarts_on_ray_then_resume_on_ray(cluster, tmp_path, capsys)
     assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
     summary = json.loads((run / "summary.json").read_text())
     assert max(summary["resumed_from_step"]) > 0 and summary["worker_restarts"] == []
+
+
+def _tagged(tag: str) -> list[str]:
+    """Processes whose environment holds RLSNAC_TEST_TAG=`tag` (a driver's Ray instance:
+    its GCS, raylet and workers inherit the driver's environment)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if f"RLSNAC_TEST_TAG={tag}".encode() in (entry / "environ").read_bytes():
+                    out.append((entry / "cmdline").read_bytes().split(b"\0")[0].decode())
+            except OSError:
+                continue
+    return out
+
+
+def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path):
+    """SIGINT to `train.py --backend ray` (its own local Ray instance): as on the local
+    backend, exit 130, one line with the resume command, every unit checkpointed on the
+    way out; and no process of its Ray instance outlives it."""
+    mujoco_or_skip()
+    root = Path(__file__).resolve().parents[1]
+    args = ["--sim", "mujoco", "--trials", "2", "--steps", "3000", "--seed", "4", "--quiet",
+            "--checkpoint-every", "100"]  # fmt: skip
+    ref, run = tmp_path / "ref", tmp_path / "run"
+    assert train_main([*args, "--workers", "1", "--out", str(ref)]) == 0
+    tag = f"ctrl-c-{os.getpid()}"
+    # Its own Ray instance: not this module's cluster (RAY_ADDRESS, /tmp/ray's last cluster).
+    ray_tmp = tempfile.mkdtemp(prefix="rl-ray-", dir="/tmp")  # short: Ray's socket paths
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    env.update(PYTHONPATH=str(root), RLSNAC_TEST_TAG=tag, RAY_TMPDIR=ray_tmp)
+    proc = subprocess.Popen(
+        [sys.executable, str(root / "scripts" / "train.py"), *args, "--backend", "ray",
+         "--out", str(run)],
+        cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        t0 = time.time()
+        ck = run / "checkpoints"
+        while not (generations(ck / "unit-000") and generations(ck / "unit-001")):
+            assert proc.poll() is None, proc.communicate()
+            assert time.time() - t0 < 180, "no checkpoint in 180 s"
+            time.sleep(0.05)
+        started = _tagged(tag)
+        assert any("raylet" in c for c in started), started  # the check below can see them
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert "interrupted at step" in lines[0]
+    assert f"python scripts/train.py --resume {run} --backend ray" in lines[0]
+    assert not (run / "summary.json").exists()
+    deadline = time.time() + 20
+    while _tagged(tag) and time.time() < deadline:
+        time.sleep(0.2)
+    assert _tagged(tag) == []
+    shutil.rmtree(ray_tmp, ignore_errors=True)
+    # Every unit wrote a checkpoint on its way out, and the run resumes from them.
+    steps = [checkpoint_step(ck / f"unit-{i:03d}") for i in (0, 1)]
+    assert all(0 < t < 3000 for t in steps), steps
+    assert f"interrupted at step {min(steps)} of 3000" in lines[0]
+    assert train_main(["--resume", str(run), "--quiet"]) == 0
+    assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["resumed_from_step"] == steps

@@ -250,7 +250,8 @@ MUTANTS = [
         "dead-worker-not-restarted",
         "a SIGKILLed pool worker ends the run instead of restarting its unit",
         (("rlsnac/execution.py",
-          "None if stop.is_set() else retry,", "None,"),),
+          "_restart_or_fail(dead, unfinished, jobs, None if stop.is_set() else retry,",
+          "_restart_or_fail(dead, unfinished, jobs, None,"),),
         ("tests/test_faults.py::test_killed_worker_restarts_from_its_checkpoint_bit_identical",),
     ),
     Mutant(
@@ -281,9 +282,30 @@ MUTANTS = [
         "ray-worker-death-fatal",
         "a SIGKILLed Ray worker ends the run instead of restarting its unit",
         (("rlsnac/execution.py",
-          "_restart_or_fail(dead, [i], jobs, retry, restarts, max_restarts)",
-          "_restart_or_fail(dead, [i], jobs, None, restarts, max_restarts)"),),
+          "_restart_or_fail(dead, [i], jobs, None if stop.is_set() else retry,",
+          "_restart_or_fail(dead, [i], jobs, None,"),),
         ("tests/test_ray.py::test_sigkilled_ray_worker_restarts_from_its_checkpoint",),
+    ),
+    Mutant(
+        "ray-node-death-fatal",
+        "a Ray node that dies (NodeDiedError) ends the run instead of restarting its unit",
+        (("rlsnac/execution.py", '"WorkerCrashedError", "NodeDiedError", ',
+          '"WorkerCrashedError", '),),
+        ("tests/test_ray.py::test_killed_ray_node_restarts_its_unit_from_its_checkpoint",),
+    ),
+    Mutant(
+        "ray-resume-from-zero",
+        "--resume --backend ray ignores the checkpoints and retrains from step 0",
+        (("rlsnac/train.py", "select_checkpoint(folder, _warn) if resume else None",
+          'select_checkpoint(folder, _warn) if resume and backend == "local" else None'),),
+        ("tests/test_ray.py::test_exhausted_restarts_on_ray_then_resume_on_ray",),
+    ),
+    Mutant(
+        "ray-ctrl-c-kills-units",
+        "Ctrl-C on --backend ray kills the units instead of letting them checkpoint",
+        (("rlsnac/execution.py", "        ray.cancel(ref, force=False)\n",
+          "        ray.cancel(ref, force=True)\n"),),
+        ("tests/test_ray.py::test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process",),
     ),
     # --- issue 11: the spec, the Gymnasium env, the new learners -------------------------
     Mutant(
