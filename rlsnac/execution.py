@@ -444,7 +444,8 @@ def run_ray(
             while refs:
                 if stop.is_set() and stopping_since is None:
                     stopping_since = time.monotonic()
-                    for ref in refs:
+                    _, running = ray.wait(list(refs), num_returns=len(refs), timeout=0)
+                    for ref in running:  # (never a finished one: see `_cancel`)
                         ray.cancel(ref, force=False)
                 if stopping_since is not None and (
                     time.monotonic() - stopping_since > RAY_STOP_GRACE
@@ -473,8 +474,7 @@ def run_ray(
                     )
                     bar.update(done_steps - bar.n)
     except BaseException:
-        for ref in refs:
-            ray.cancel(ref, force=True)
+        _cancel(refs)
         raise
     return outs
 
@@ -494,6 +494,42 @@ def ray_map(fn: Callable, items: dict, finished: Callable, address: str | None =
                 for ref in done:
                     finished(refs.pop(ref), ray.get(ref))
         except BaseException:
-            for ref in refs:
-                ray.cancel(ref, force=True)
+            _cancel(refs)
             raise
+
+
+def _ray_batch(fn: Callable, items: list) -> list:
+    return [fn(x) for x in items]
+
+
+def ray_imap(fn: Callable, items: list, chunksize: int = 1) -> Iterator:
+    """`fn(item)` for each of `items`, yielded in order, computed (inside `ray_session`) as
+    Ray tasks of `chunksize` items each: `multiprocessing.Pool.imap` on a cluster. `fn` must
+    be a pure function of its item (a task whose worker died is retried by Ray)."""
+    import ray
+
+    task = ray.remote(max_retries=3, num_cpus=1)(_ray_batch)
+    fn_ref = ray.put(fn)
+    step = max(1, int(chunksize))
+    refs = [task.remote(fn_ref, items[k : k + step]) for k in range(0, len(items), step)]
+    fetched = 0
+    try:
+        for ref in refs:
+            yield from ray.get(ref)
+            fetched += 1
+    finally:
+        _cancel(refs[fetched:])
+
+
+def _cancel(refs) -> None:
+    """Kills the tasks of `refs` that have not finished. A finished task is never
+    cancelled: Ray 2.61 can abort the driver ('Tried to complete task that was not
+    pending', task_manager.cc) when a task is cancelled as it completes."""
+    import ray
+
+    refs = list(refs)
+    if not refs:
+        return
+    _, pending = ray.wait(refs, num_returns=len(refs), timeout=0)
+    for ref in pending:
+        ray.cancel(ref, force=True)

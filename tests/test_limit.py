@@ -345,6 +345,8 @@ def test_known_limit_reads_the_committed_file(monkeypatch, tmp_path, noise_free)
         (["--sim", "kinematic", "--max-len", "3"], "--max-len"),
         (["--sim", "kinematic", "--bogus"], "--bogus"),
         (["--sim", "kinematic", "--quick", "--update-limits"], "--update-limits"),
+        (["--sim", "kinematic", "--backend", "ray"], "--sim mujoco"),
+        (["--sim", "mujoco", "--address", "localhost:6379"], "--backend ray"),
         ([], "--sim"),
     ],
 )

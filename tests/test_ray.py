@@ -1,6 +1,8 @@
 """--backend ray: the same results as the local backend on a 2-node Ray cluster on this
-machine, and a SIGKILLed Ray worker survived. Every Ray process started here is stopped
-by the `cluster` fixture."""
+machine (runs, sweeps, the MuJoCo limit search); a SIGKILLed Ray worker and a removed
+Ray node survived; restarts exhausted, then --resume on Ray; Ctrl-C. Every Ray process
+started here is stopped by the `cluster` fixture, or (Ctrl-C) by the run itself, which
+the test checks."""
 
 import json
 import os
@@ -277,3 +279,36 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path
     assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
     summary = json.loads((run / "summary.json").read_text())
     assert summary["resumed_from_step"] == steps
+
+
+def test_mujoco_limit_search_on_ray_equals_local(cluster, monkeypatch):
+    """`scripts/limit.py --sim mujoco --backend ray`: the same search, every episode a job
+    of a Ray task; the result is identical to the local pool's."""
+    mujoco_or_skip()
+    import dataclasses
+
+    from rlsnac import execution
+    from rlsnac.limit.mujoco import QUICK_MUJOCO, mujoco_limits
+
+    on_ray = []
+    imap = execution.ray_imap
+
+    def counted(fn, items, chunksize=1):
+        on_ray.extend(items)
+        return imap(fn, items, chunksize)
+
+    monkeypatch.setattr(execution, "ray_imap", counted)
+
+    tiny = dataclasses.replace(
+        QUICK_MUJOCO, max_len=2, local_search_rounds=0, noisy_top=1, replay_steps=10,
+        replay_warmup=2, noisy_steps=10, noisy_warmup=2, vi_resolution_deg=3.0,
+        cem_iterations=1, cem_population=4, cem_elite=2, cem_trials=2, cem_steps=20,
+    )  # fmt: skip
+    local = mujoco_limits(tiny, seed=2)
+    assert on_ray == []
+    remote = mujoco_limits(dataclasses.replace(tiny, backend="ray"), seed=2)
+    assert len(on_ray) > 20  # every episode of the search went to Ray
+    for r in (local, remote):
+        r.pop("wall_time_s")
+        r["settings"].pop("backend")
+    assert json.dumps(local, sort_keys=True) == json.dumps(remote, sort_keys=True)

@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import sys
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
+from rlsnac.cli._args import (
+    Parser,
+    UsageError,
+    add_backend_flags,
+    backend_address,
+    nonneg_int,
+    positive_int,
+)
 from rlsnac.limit.store import LIMITS_FILE, SIMS
 
 
@@ -35,6 +43,7 @@ def limit_parser() -> argparse.ArgumentParser:
         help="mujoco: take the logistic theta from this --sim kinematic --json file "
         "(default: the committed rlsnac/data/limits.json)",
     )
+    add_backend_flags(p, "MuJoCo episodes")
     p.add_argument(
         "--update-limits",
         action="store_true",
@@ -52,6 +61,12 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.sim == "kinematic" and (args.max_len is not None or args.kinematic_json):
         bad = "--max-len" if args.max_len is not None else "--kinematic-json"
         raise UsageError(f"{bad} applies to --sim mujoco, not kinematic")
+    if args.sim == "kinematic" and args.backend != "local":
+        raise UsageError(
+            "--backend ray applies to --sim mujoco (the kinematic search is vectorized "
+            "in this process)"
+        )
+    args.address = backend_address(args)
     if args.kinematic_json is not None and not args.kinematic_json.is_file():
         raise UsageError(f"--kinematic-json {args.kinematic_json} is not a file")
 
@@ -76,12 +91,17 @@ def _run(args: argparse.Namespace) -> tuple[dict, str]:
     from rlsnac.limit.report import format_mujoco
 
     settings_m = QUICK_MUJOCO if args.quick else MujocoSettings()
-    settings_m = dataclasses.replace(settings_m, workers=args.workers)
+    settings_m = dataclasses.replace(settings_m, workers=args.workers, backend=args.backend)
     if args.max_len is not None:
         settings_m = dataclasses.replace(settings_m, max_len=args.max_len)
-    result = mujoco_limits(
-        settings_m, seed=args.seed, kinematic_json=args.kinematic_json, log=progress
-    )
+    with contextlib.ExitStack() as stack:
+        if args.backend == "ray":
+            from rlsnac.execution import ray_session
+
+            stack.enter_context(ray_session(args.address))
+        result = mujoco_limits(
+            settings_m, seed=args.seed, kinematic_json=args.kinematic_json, log=progress
+        )
     return result, format_mujoco(result)
 
 

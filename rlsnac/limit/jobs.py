@@ -1,4 +1,4 @@
-"""MuJoCo evaluations run in a process pool: one `MujocoJob` per episode.
+"""MuJoCo evaluations run in a process pool or on Ray: one `MujocoJob` per episode.
 
 The MuJoCo env (`rlsnac.crawler`) advances the joint targets inside `env.step`, so
 everything here steps envs, one per worker of a process pool.
@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from collections.abc import Sequence
 
 import numpy as np
@@ -124,15 +123,24 @@ def run_mujoco_jobs(
     chunksize: int = 8,
     progress: Progress | None = None,
     desc: str = "MuJoCo episodes",
+    backend: str = "local",
 ) -> list[dict]:
-    """`run_mujoco_job` over a process pool (in order); `progress` tracks the jobs done."""
+    """`run_mujoco_job` over a process pool (in order), or with `backend="ray"` (inside
+    `rlsnac.execution.ray_session`) as Ray tasks of `chunksize` jobs; `progress` tracks the
+    jobs done. A job's result depends on the job alone, so never on the backend."""
     track = Progress.of(progress).track
+    if backend == "ray":
+        from rlsnac.execution import ray_imap
+
+        return list(track(ray_imap(run_mujoco_job, list(jobs), chunksize), len(jobs), desc))
+    if backend != "local":
+        raise ValueError(f"backend={backend!r}; expected 'local' or 'ray'")
     if workers <= 1 or len(jobs) <= 1:
         return [run_mujoco_job(j) for j in track(jobs, len(jobs), desc)]
-    import multiprocessing
+    from rlsnac.execution import pool_context
 
-    ctx = multiprocessing.get_context("fork" if os.name == "posix" else "spawn")
-    with ctx.Pool(workers) as pool:
+    # fork, unless this process has other threads (or Ray's): then the fork server
+    with pool_context().Pool(workers) as pool:
         results = pool.imap(run_mujoco_job, jobs, chunksize=chunksize)
         return list(track(results, len(jobs), desc))
 

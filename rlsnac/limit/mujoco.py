@@ -85,6 +85,9 @@ class MujocoSettings:
     cem_steps: int = 300
     cem_std: float = 10.0
     workers: int = 2
+    backend: str = "local"
+    """"local" (a pool of `workers` processes) or "ray" (Ray tasks, inside
+    `rlsnac.execution.ray_session`); the result is the same."""
 
 
 QUICK_MUJOCO = MujocoSettings(
@@ -127,7 +130,10 @@ class _Cycles:
             extra_warmup_periods=self.settings.extra_warmup_periods,
             min_measure_steps=self.settings.min_measure_steps,
         )
-        results = run_mujoco_jobs(jobs, self.settings.workers, progress=self.progress, desc=desc)
+        results = run_mujoco_jobs(
+            jobs, self.settings.workers, progress=self.progress, desc=desc,
+            backend=self.settings.backend,
+        )  # fmt: skip
         for g, res in zip(todo, results, strict=True):
             self.evaluated[g] = res["mean"] if res["error"] is None else -math.inf
 
@@ -265,6 +271,7 @@ class _Replayer:
                 chunksize=1,
                 progress=self.progress,
                 desc=f"replay {name}",
+                backend=self.settings.backend,
             )
             st = mean_se([r["mean"] for r in out]) | {"trials": len(sds)}
             st["errors"] = [r["error"] for r in out if r["error"] is not None]
@@ -311,8 +318,9 @@ def _mujoco_scorer(settings: MujocoSettings, crn: list[int], progress: Progress)
             for sd in crn
         ]
         out = run_mujoco_jobs(
-            jobs, settings.workers, chunksize=1, progress=progress, desc="CEM candidates"
-        )
+            jobs, settings.workers, chunksize=1, progress=progress, desc="CEM candidates",
+            backend=settings.backend,
+        )  # fmt: skip
         means = np.array([r["mean"] for r in out]).reshape(len(cand), -1).mean(axis=1)
         return np.nan_to_num(means, nan=-np.inf)
 
@@ -421,7 +429,8 @@ def _noisy_cycles(
     gaits = list(dict.fromkeys(cycles.ranked()[: settings.noisy_top] + [kin_gait]))
     ints = [int_seed(s) for s in seeds["noisy_search"].spawn(settings.noisy_trials)]
     jobs = [j for g in gaits for j in _noisy_jobs(g, ints, settings)]
-    res = run_mujoco_jobs(jobs, settings.workers, progress=cycles.progress, desc="noisy cycles")
+    res = run_mujoco_jobs(jobs, settings.workers, progress=cycles.progress, desc="noisy cycles",
+                          backend=settings.backend)  # fmt: skip
     means = np.array([r["mean"] for r in res]).reshape(len(gaits), -1)
     rank = np.argsort(-np.nan_to_num(means.mean(axis=1), nan=-np.inf))
     best = gaits[int(rank[0])]
@@ -431,6 +440,7 @@ def _noisy_cycles(
         settings.workers,
         progress=cycles.progress,
         desc="best noisy cycle, fresh seeds",
+        backend=settings.backend,
     )
     stats = mean_se([r["mean"] for r in fresh])
     cycles.progress(
@@ -459,6 +469,8 @@ def mujoco_limits(
     kinematic theta; (4) the cycles the deterministic replayed policies settle into are
     added; (5) best-first local search by one-step edits; (6) the best cycles with noise.
     """
+    if settings.backend not in ("local", "ray"):
+        raise ValueError(f"backend={settings.backend!r}; expected 'local' or 'ray'")
     t0 = time.perf_counter()
     progress = Progress.of(log)
     loaded_theta = _load_kinematic_theta(kinematic_json)  # a bad file fails before the search

@@ -303,9 +303,16 @@ MUTANTS = [
     Mutant(
         "ray-ctrl-c-kills-units",
         "Ctrl-C on --backend ray kills the units instead of letting them checkpoint",
-        (("rlsnac/execution.py", "        ray.cancel(ref, force=False)\n",
-          "        ray.cancel(ref, force=True)\n"),),
+        (("rlsnac/execution.py", "ray.cancel(ref, force=False)\n",
+          "ray.cancel(ref, force=True)\n"),),
         ("tests/test_ray.py::test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process",),
+    ),
+    Mutant(
+        "ray-limit-jobs-out-of-order",
+        "the MuJoCo limit search on Ray gets its episodes' results in the wrong order",
+        (("rlsnac/execution.py", "        for ref in refs:\n            yield from ray.get(ref)",
+          "        for ref in refs[::-1]:\n            yield from ray.get(ref)"),),
+        ("tests/test_ray.py::test_mujoco_limit_search_on_ray_equals_local",),
     ),
     # --- issue 11: the spec, the Gymnasium env, the new learners -------------------------
     Mutant(
