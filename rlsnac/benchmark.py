@@ -318,11 +318,19 @@ def scale_rows(row, say, quick: bool, full: bool, cores: int) -> None:
     extra = start[2]["median"] - start[1]["median"]
     row("pool start-up (2 workers - 1)", {"median": extra, "min": None, "max": None, "n": 3},
         "s", "<= 0.5 s", "PASS" if extra <= 0.5 else "MISS")  # fmt: skip
-    say("benchmark: 2-worker speed-up on 2 x 10k MuJoCo")
-    one = train_cost("mujoco", 2, 10_000, False, workers=1)["wall"]
-    two = train_cost("mujoco", 2, 10_000, False, workers=2)["wall"]
-    row("mujoco 2x10k speed-up, 2 workers / 1", {"median": one / two, "min": None,
-        "max": None, "n": 1}, "x", "", f"{one:.1f} s vs {two:.1f} s")  # fmt: skip
+    say("benchmark: 2-worker speed-up on 2 x 10k MuJoCo (CLI, process start included)")
+    ratios, walls, loads = [], {1: [], 2: []}, []
+    argv = ["--sim", "mujoco", "--trials", "2", "--steps", "10000", "--workers"]
+    for _ in range(3):  # alternating pairs: a change in the machine's load hits both sides
+        loads.append(os.getloadavg()[0])
+        for w in (1, 2):
+            walls[w].append(cli_train_time([*argv, str(w)]))
+        ratios.append(walls[1][-1] / walls[2][-1])
+    speedup = _stats(ratios)
+    row("mujoco 2x10k speed-up, 2 workers / 1 (CLI)", speedup, "x", ">= 1.6",
+        ("PASS" if speedup["median"] >= 1.6 else "MISS") + f", {statistics.median(walls[1]):.1f}"
+        f" s vs {statistics.median(walls[2]):.1f} s, load average {min(loads):.1f}-"
+        f"{max(loads):.1f} on {os.cpu_count()} cores")  # fmt: skip
     say("benchmark: Ray per-task overhead")
     over = ray_task_overhead()
     if over is not None:
