@@ -260,17 +260,18 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
+        deadline = time.time() + 20
+        while _tagged(tag) and time.time() < deadline:
+            time.sleep(0.2)
+        left = _tagged(tag)
+        shutil.rmtree(ray_tmp, ignore_errors=True)
+    assert left == [], left
     assert proc.returncode == 130, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in err, err
     assert "interrupted at step" in lines[0]
     assert f"python scripts/train.py --resume {run} --backend ray" in lines[0]
     assert not (run / "summary.json").exists()
-    deadline = time.time() + 20
-    while _tagged(tag) and time.time() < deadline:
-        time.sleep(0.2)
-    assert _tagged(tag) == []
-    shutil.rmtree(ray_tmp, ignore_errors=True)
     # Every unit wrote a checkpoint on its way out, and the run resumes from them.
     steps = [checkpoint_step(ck / f"unit-{i:03d}") for i in (0, 1)]
     assert all(0 < t < 3000 for t in steps), steps
