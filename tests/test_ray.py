@@ -1,10 +1,16 @@
 """--backend ray: the same results as the local backend on a 2-node Ray cluster on this
-machine, and a SIGKILLed Ray worker survived. Every Ray process started here is stopped
-by the `cluster` fixture."""
+machine (runs, sweeps, the MuJoCo limit search); a SIGKILLed Ray worker and a removed
+Ray node survived; restarts exhausted, then --resume on Ray; Ctrl-C. Every Ray process
+started here is stopped by the `cluster` fixture, or (Ctrl-C) by the run itself, which
+the test checks."""
 
 import json
 import os
+import shutil
 import signal
+import subprocess
+import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -17,7 +23,7 @@ ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.
 
 from rlsnac.cli import sweep_main, train_main  # noqa: E402
 from rlsnac.config import TrainConfig  # noqa: E402
-from rlsnac.rundir import generations  # noqa: E402
+from rlsnac.rundir import checkpoint_step, generations  # noqa: E402
 from rlsnac.train import train  # noqa: E402
 
 
@@ -112,3 +118,198 @@ def test_sweep_on_ray_equals_local(cluster, tmp_path):
     for ext in (".csv", ".md"):
         local = (tmp_path / "local" / f"s{ext}").read_bytes()
         assert local == (tmp_path / "ray" / f"s{ext}").read_bytes()
+
+
+def _node_of_a_unit(cluster):
+    """A worker node (not the head, which the driver is attached to) running a unit: the
+    node whose raylet is the parent of a `ray::_ray_unit` process; None if there is none."""
+    parents = {}
+    for pid in _ray_unit_pids():
+        try:
+            parents[pid] = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+    for node in cluster.worker_nodes:
+        raylet = node.all_processes["raylet"][0].process.pid
+        if raylet in parents.values():
+            return node
+    return None
+
+
+def test_killed_ray_node_restarts_its_unit_from_its_checkpoint(cluster, tmp_path):
+    """A whole worker node dies (raylet and its workers killed) mid-run: the run finishes by
+    itself, bit-identical, and summary.json records the restart. The cluster is given a
+    third node first, so that after the kill it has the fixture's two nodes again."""
+    mujoco_or_skip()
+    args = ["--sim", "mujoco", "--trials", "2", "--steps", "1500", "--seed", "9", "--quiet",
+            "--checkpoint-every", "100"]  # fmt: skip
+    ref, run = tmp_path / "ref", tmp_path / "run"
+    assert train_main([*args, "--workers", "1", "--out", str(ref)]) == 0
+    cluster.add_node(num_cpus=1)
+    cluster.wait_for_nodes()
+    box = {}
+
+    def go():
+        try:
+            box["code"] = train_main([*args, "--backend", "ray", "--workers", "2",
+                                      "--out", str(run)])  # fmt: skip
+        except BaseException as err:  # noqa: BLE001 - reported below
+            box["error"] = err
+
+    thread = threading.Thread(target=go)
+    thread.start()
+    t0 = time.time()
+    ck = run / "checkpoints"
+    while not (generations(ck / "unit-000") and generations(ck / "unit-001")
+               and (victim := _node_of_a_unit(cluster))):  # fmt: skip
+        assert thread.is_alive() and time.time() - t0 < 180, box
+        time.sleep(0.05)
+    cluster.remove_node(victim, allow_graceful=False)
+    thread.join(timeout=300)
+    assert not thread.is_alive() and box == {"code": 0}, box
+    assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
+    summary = json.loads((run / "summary.json").read_text())
+    (restart,) = summary["worker_restarts"]
+    assert restart["restart"] == 1 and len(restart["units"]) == 1, restart
+    assert "died" in restart["died"], restart
+    assert len(cluster.worker_nodes) == 1  # the fixture's shape, for the tests after this
+
+
+def test_exhausted_restarts_on_ray_then_resume_on_ray(cluster, tmp_path, capsys):
+    """A Ray worker SIGKILLed with --max-restarts 0: one line with the resume command, exit
+    1; `--resume DIR --backend ray` then finishes it from its checkpoints, bit-identical."""
+    mujoco_or_skip()
+    args = ["--sim", "mujoco", "--trials", "2", "--steps", "1500", "--seed", "6", "--quiet",
+            "--checkpoint-every", "100"]  # fmt: skip
+    ref, run = tmp_path / "ref", tmp_path / "run"
+    assert train_main([*args, "--workers", "1", "--out", str(ref)]) == 0
+    capsys.readouterr()
+    box = {}
+
+    def go():
+        box["code"] = train_main([*args, "--backend", "ray", "--max-restarts", "0",
+                                  "--out", str(run)])  # fmt: skip
+
+    thread = threading.Thread(target=go)
+    thread.start()
+    t0 = time.time()
+    while not generations(run / "checkpoints" / "unit-001") or not _ray_unit_pids():
+        assert thread.is_alive() and time.time() - t0 < 180, box
+        time.sleep(0.05)
+    os.kill(_ray_unit_pids()[0], signal.SIGKILL)
+    thread.join(timeout=300)
+    assert box == {"code": 1}
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in lines[0], lines
+    assert "the Ray worker of unit" in lines[0] and "died" in lines[0]
+    assert f"python scripts/train.py --resume {run} --backend ray" in lines[0]
+    assert not (run / "summary.json").exists()
+
+    assert train_main(["--resume", str(run), "--backend", "ray", "--quiet"]) == 0
+    assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
+    summary = json.loads((run / "summary.json").read_text())
+    assert max(summary["resumed_from_step"]) > 0 and summary["worker_restarts"] == []
+
+
+def _tagged(tag: str) -> list[str]:
+    """Processes whose environment holds RLSNAC_TEST_TAG=`tag` (a driver's Ray instance:
+    its GCS, raylet and workers inherit the driver's environment)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if f"RLSNAC_TEST_TAG={tag}".encode() in (entry / "environ").read_bytes():
+                    out.append((entry / "cmdline").read_bytes().split(b"\0")[0].decode())
+            except OSError:
+                continue
+    return out
+
+
+def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path):
+    """SIGINT to `train.py --backend ray` (its own local Ray instance): as on the local
+    backend, exit 130, one line with the resume command, every unit checkpointed on the
+    way out; and no process of its Ray instance outlives it."""
+    mujoco_or_skip()
+    root = Path(__file__).resolve().parents[1]
+    args = ["--sim", "mujoco", "--trials", "2", "--steps", "3000", "--seed", "4", "--quiet",
+            "--checkpoint-every", "100"]  # fmt: skip
+    ref, run = tmp_path / "ref", tmp_path / "run"
+    assert train_main([*args, "--workers", "1", "--out", str(ref)]) == 0
+    tag = f"ctrl-c-{os.getpid()}"
+    # Its own Ray instance: not this module's cluster (RAY_ADDRESS, /tmp/ray's last cluster).
+    ray_tmp = tempfile.mkdtemp(prefix="rl-ray-", dir="/tmp")  # short: Ray's socket paths
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    env.update(PYTHONPATH=str(root), RLSNAC_TEST_TAG=tag, RAY_TMPDIR=ray_tmp)
+    proc = subprocess.Popen(
+        [sys.executable, str(root / "scripts" / "train.py"), *args, "--backend", "ray",
+         "--out", str(run)],
+        cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        t0 = time.time()
+        ck = run / "checkpoints"
+        while not (generations(ck / "unit-000") and generations(ck / "unit-001")):
+            assert proc.poll() is None, proc.communicate()
+            assert time.time() - t0 < 180, "no checkpoint in 180 s"
+            time.sleep(0.05)
+        started = _tagged(tag)
+        assert any("raylet" in c for c in started), started  # the check below can see them
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        deadline = time.time() + 20
+        while _tagged(tag) and time.time() < deadline:
+            time.sleep(0.2)
+        left = _tagged(tag)
+        shutil.rmtree(ray_tmp, ignore_errors=True)
+    assert left == [], left
+    assert proc.returncode == 130, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert "interrupted at step" in lines[0]
+    assert f"python scripts/train.py --resume {run} --backend ray" in lines[0]
+    assert not (run / "summary.json").exists()
+    # Every unit wrote a checkpoint on its way out, and the run resumes from them.
+    steps = [checkpoint_step(ck / f"unit-{i:03d}") for i in (0, 1)]
+    assert all(0 < t < 3000 for t in steps), steps
+    assert f"interrupted at step {min(steps)} of 3000" in lines[0]
+    assert train_main(["--resume", str(run), "--quiet"]) == 0
+    assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["resumed_from_step"] == steps
+
+
+def test_mujoco_limit_search_on_ray_equals_local(cluster, monkeypatch):
+    """`scripts/limit.py --sim mujoco --backend ray`: the same search, every episode a job
+    of a Ray task; the result is identical to the local pool's."""
+    mujoco_or_skip()
+    import dataclasses
+
+    from rlsnac import execution
+    from rlsnac.limit.mujoco import QUICK_MUJOCO, mujoco_limits
+
+    on_ray = []
+    imap = execution.ray_imap
+
+    def counted(fn, items, chunksize=1):
+        on_ray.extend(items)
+        return imap(fn, items, chunksize)
+
+    monkeypatch.setattr(execution, "ray_imap", counted)
+
+    tiny = dataclasses.replace(
+        QUICK_MUJOCO, max_len=2, local_search_rounds=0, noisy_top=1, replay_steps=10,
+        replay_warmup=2, noisy_steps=10, noisy_warmup=2, vi_resolution_deg=3.0,
+        cem_iterations=1, cem_population=4, cem_elite=2, cem_trials=2, cem_steps=20,
+    )  # fmt: skip
+    local = mujoco_limits(tiny, seed=2)
+    assert on_ray == []
+    remote = mujoco_limits(dataclasses.replace(tiny, backend="ray"), seed=2)
+    assert len(on_ray) > 20  # every episode of the search went to Ray
+    for r in (local, remote):
+        r.pop("wall_time_s")
+        r["settings"].pop("backend")
+    assert json.dumps(local, sort_keys=True) == json.dumps(remote, sort_keys=True)

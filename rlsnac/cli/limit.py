@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import sys
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
+from rlsnac.cli._args import (
+    Parser,
+    UsageError,
+    add_backend_flags,
+    backend_address,
+    nonneg_int,
+    positive_int,
+)
 from rlsnac.limit.store import LIMITS_FILE, SIMS
 
 
@@ -35,6 +43,7 @@ def limit_parser() -> argparse.ArgumentParser:
         help="mujoco: take the logistic theta from this --sim kinematic --json file "
         "(default: the committed rlsnac/data/limits.json)",
     )
+    add_backend_flags(p, "MuJoCo episodes")
     p.add_argument(
         "--replay", nargs="+", type=Path, metavar="RUN_DIR",
         help="instead of the searches: replay every trial's final policy of these "
@@ -64,11 +73,19 @@ def _check_args(args: argparse.Namespace) -> None:
             raise UsageError(f"--replay {' '.join(bad)}: not a directory")
         if args.quick or args.max_len is not None or args.kinematic_json is not None:
             raise UsageError("--replay runs no search: drop --quick, --max-len, --kinematic-json")
+        if args.backend != "local":
+            raise UsageError("--replay runs in local processes; drop --backend ray")
         if args.update_limits and args.sim == "kinematic":
             raise UsageError(
                 "--update-limits with --replay --sim kinematic: the kinematic limit is exact "
                 "(value iteration over all policies); a replay cannot raise it"
             )
+    if args.sim == "kinematic" and args.backend != "local":
+        raise UsageError(
+            "--backend ray applies to --sim mujoco (the kinematic search is vectorized "
+            "in this process)"
+        )
+    args.address = backend_address(args)
     if args.kinematic_json is not None and not args.kinematic_json.is_file():
         raise UsageError(f"--kinematic-json {args.kinematic_json} is not a file")
 
@@ -93,12 +110,17 @@ def _run(args: argparse.Namespace) -> tuple[dict, str]:
     from rlsnac.limit.report import format_mujoco
 
     settings_m = QUICK_MUJOCO if args.quick else MujocoSettings()
-    settings_m = dataclasses.replace(settings_m, workers=args.workers)
+    settings_m = dataclasses.replace(settings_m, workers=args.workers, backend=args.backend)
     if args.max_len is not None:
         settings_m = dataclasses.replace(settings_m, max_len=args.max_len)
-    result = mujoco_limits(
-        settings_m, seed=args.seed, kinematic_json=args.kinematic_json, log=progress
-    )
+    with contextlib.ExitStack() as stack:
+        if args.backend == "ray":
+            from rlsnac.execution import ray_session
+
+            stack.enter_context(ray_session(args.address))
+        result = mujoco_limits(
+            settings_m, seed=args.seed, kinematic_json=args.kinematic_json, log=progress
+        )
     return result, format_mujoco(result)
 
 
