@@ -8,7 +8,7 @@ Compiled, a trial-step of RLS-NAC costs about 1.2 us and of SGA 0.8 us
 each step t0 <= t < t1:
 
     s_t   = [x(angles), 1]                          (spec.normalize_angles)
-    a_t   ~ pi_theta(. | s_t)                       (policy.act_row, uniforms u_pol)
+    a_t   ~ pi_theta(. | s_t)                       (the learner's `act_kernel`, uniforms u_pol)
     eps_t = 4 deg (2 u_env - 1)  (0 without noise)  (KinematicCrawler.draw_eps)
     angles, r_t = move_row, displacement_row        (the kinematic motor and contact)
     learner row update                              (the learner's `step_kernel`)
@@ -31,7 +31,6 @@ from numba import njit
 from rlsnac import spec
 from rlsnac.kinematic import Geometry, KinematicCrawler, displacement_row, move_row
 from rlsnac.learner import Learner, RowLearner
-from rlsnac.policy import act_row
 from rlsnac.rng import BlockUniform
 
 _normalized = njit(spec.normalized_angle, cache=True, error_model="numpy")
@@ -46,10 +45,9 @@ def _features(g: Geometry, angles: np.ndarray, s: np.ndarray) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def _act_and_move(g: Geometry, noise: bool, theta_k, angles, s_t, u_pol, u_env, a_t, prob_t):
-    """a_t ~ pi(. | s_t) into a_t (prob_t gets the probabilities), then one kinematic step
-    of one trial, in place on angles (2,); returns the reward r_t."""
-    act_row(theta_k, s_t, u_pol, a_t, prob_t)
+def _move(g: Geometry, noise: bool, angles, u_env, a_t):
+    """One kinematic step of one trial with actions a_t, in place on angles (2,); returns
+    the reward r_t."""
     e1 = g.noise_deg * (2.0 * u_env[0] - 1.0) if noise else 0.0
     e2 = g.noise_deg * (2.0 * u_env[1] - 1.0) if noise else 0.0
     n1, n2 = move_row(g, angles[0], angles[1], a_t[0], a_t[1], e1, e2)
@@ -59,26 +57,24 @@ def _act_and_move(g: Geometry, noise: bool, theta_k, angles, s_t, u_pol, u_env, 
 
 
 @njit(cache=True, error_model="numpy")
-def _chunk(g, noise, t0, angles, body_x, u_env, u_pol, step, healthy, state, cfg, limit, active,
-           rewards, broken_at):  # fmt: skip
-    """Steps t0 + j, 0 <= j < m, of every active trial; `step` / `healthy` are the learner's
-    row kernels (first-class functions, so this one loop serves every learner)."""
+def _chunk(g, noise, t0, angles, body_x, u_env, u_pol, act, step, healthy, state, cfg, limit,
+           active, rewards, broken_at):  # fmt: skip
+    """Steps t0 + j, 0 <= j < m, of every active trial; `act` / `step` / `healthy` are the
+    learner's row kernels (first-class functions, so this one loop serves every learner)."""
     s_t, s_tp1, a_t, prob_t = np.empty(3), np.empty(3), np.empty(2), np.empty(2)
     for k in range(angles.shape[0]):
         if not active[k]:
             continue
         row = state[k]
-        theta_k = row[:6].reshape((2, 3))  # a learner's row starts with theta
         _features(g, angles[k], s_t)
         for j in range(u_env.shape[1]):
-            r_t = _act_and_move(
-                g, noise, theta_k, angles[k], s_t, u_pol[k, j], u_env[k, j], a_t, prob_t
-            )
+            act(row, cfg, s_t, u_pol[k, j], a_t, prob_t)
+            r_t = _move(g, noise, angles[k], u_env[k, j], a_t)
             body_x[k] += r_t
             rewards[k, j] = r_t
             _features(g, angles[k], s_tp1)
             step(row, cfg, s_t, a_t, prob_t, r_t, s_tp1, t0 + j == 0)
-            if not healthy(row, limit):
+            if not healthy(row, cfg, limit):
                 active[k] = False
                 broken_at[k] = t0 + j
                 break
@@ -123,8 +119,8 @@ def advance(
     angles = np.ascontiguousarray(sim.angles_deg, dtype=np.float64)
     body_x = np.ascontiguousarray(sim.body_x_cm, dtype=np.float64)
     _chunk(
-        sim.geometry, sim.noise, t0, angles, body_x, u_env, u_pol, learner.step_kernel,
-        learner.healthy_kernel, learner.state, learner.cfg, float(limit), active, rewards,
+        sim.geometry, sim.noise, t0, angles, body_x, u_env, u_pol, learner.act_kernel,
+        learner.step_kernel, learner.healthy_kernel, learner.state, learner.cfg, float(limit), active, rewards,
         broken_at,
     )  # fmt: skip
     sim.angles_deg, sim.body_x_cm = angles, body_x

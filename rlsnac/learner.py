@@ -1,15 +1,19 @@
 """What every learner of the package is: N independent trials, each a flat row of state.
 
 A learner keeps the state of all its trials in one C-contiguous float64 array
-`state` (N, D) whose row k starts with trial k's policy parameters theta (2 x 3);
-the rest of the row is the learner's own (critic, trace, ...). Named views into
-it (`layout`) give the maths readable names. Its step is written once, for one
-trial, as two compiled functions of fixed signature:
+`state` (N, D) whose row k starts with trial k's policy parameters theta (2 x F:
+F = 3 for the paper's logistic policy over s = [x1, x2, 1], more for a policy over
+richer features of s); the rest of the row is the learner's own (critic, trace, ...).
+Named views into it (`layout`) give the maths readable names. Its step is written
+once, for one trial, as three compiled functions of fixed signature:
 
+    act(state_k, cfg, s_t, u_t, a_t, prob_t)       a_t ~ pi(. | s_t) from uniforms u_t;
+                                                   prob_t[i] = pi(a_i = +1 | s_t)
     step(state_k, cfg, s_t, a_t, prob_t, r_t, s_tp1, first)   in place on state_k
-    healthy(state_k, limit) -> bool      finite and |x| <= limit where it matters
+    healthy(state_k, cfg, limit) -> bool  finite and |x| <= limit where it matters
 
-`cfg` is the learner's constants as a float64 array. Both are `numba.cfunc`s:
+`cfg` is the learner's constants as a float64 array. `act` defaults to the paper's
+logistic policy over s with theta (2, 3) (`logistic_act`). All are `numba.cfunc`s:
 the batch loop here (MuJoCo's step-by-step path) and the compiled kinematic loop
 (`rlsnac.fused`) take them as first-class function arguments, so one compiled
 loop serves every learner and is cached on disk once (a loop specialised per
@@ -26,7 +30,7 @@ from __future__ import annotations
 from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
-from numba import njit, types
+from numba import cfunc, njit, types
 
 from rlsnac import policy
 from rlsnac.spec import NUM_JOINTS, STATE_DIM
@@ -34,8 +38,19 @@ from rlsnac.spec import NUM_JOINTS, STATE_DIM
 _ROW = types.float64[::1]
 #: The signature of a learner's row step: (state_k, cfg, s_t, a_t, prob_t, r_t, s_tp1, first).
 STEP_SIGNATURE = types.void(_ROW, _ROW, _ROW, _ROW, _ROW, types.float64, _ROW, types.boolean)
-#: The signature of a learner's row health check: (state_k, limit) -> ok.
-HEALTHY_SIGNATURE = types.boolean(_ROW, types.float64)
+#: The signature of a learner's row health check: (state_k, cfg, limit) -> ok.
+HEALTHY_SIGNATURE = types.boolean(_ROW, _ROW, types.float64)
+#: The signature of a learner's policy: (state_k, cfg, s_t, u_t, a_t, prob_t), writing the
+#: actions a_t (2,) in {-1, +1} drawn with the uniforms u_t (2,) and pi(a_i = +1 | s_t).
+ACT_SIGNATURE = types.void(_ROW, _ROW, _ROW, _ROW, _ROW, _ROW)
+
+_TH = NUM_JOINTS * STATE_DIM
+
+
+@cfunc(ACT_SIGNATURE, cache=True, error_model="numpy")
+def logistic_act(state, cfg, s_t, u_t, a_t, prob_t):
+    """The paper's logistic policy (`policy.act_row`) with theta = the row's first 6 entries."""
+    policy.act_row(state[:_TH].reshape((NUM_JOINTS, STATE_DIM)), s_t, u_t, a_t, prob_t)
 
 
 @runtime_checkable
@@ -44,7 +59,8 @@ class Learner(Protocol):
 
     num_trials: int
     theta: np.ndarray
-    """(N, 2, 3) policy parameters (of the logistic policy; see `policy_arrays`)."""
+    """(N, 2, F) policy parameters (of a logistic policy; F = 3 for the paper's; see
+    `policy_arrays`)."""
     t: int
     """Steps taken."""
 
@@ -78,9 +94,15 @@ def _batch_step(step, state, cfg, s_t, a_t, prob_t, r_t, s_tp1, active, first):
 
 
 @njit(cache=True, error_model="numpy")
-def _batch_healthy(healthy, state, limit, ok):
+def _batch_healthy(healthy, state, cfg, limit, ok):
     for k in range(state.shape[0]):
-        ok[k] = healthy(state[k], limit)
+        ok[k] = healthy(state[k], cfg, limit)
+
+
+@njit(cache=True, error_model="numpy")
+def _batch_act(act, state, cfg, s_t, u_t, a_t, prob_t):
+    for k in range(state.shape[0]):
+        act(state[k], cfg, s_t[k], u_t[k], a_t[k], prob_t[k])
 
 
 @njit(cache=True, error_model="numpy")
@@ -95,13 +117,15 @@ def row_within(x: np.ndarray, limit: float) -> bool:
 class RowLearner(policy.LogisticActor):
     """A learner whose per-trial state is one float64 row (see the module docstring).
 
-    Subclasses set `layout` ({name: shape}, theta first), `step_kernel`,
-    `healthy_kernel`, `config_type`, and implement `kernel_config` and `initial_row`.
+    Subclasses set `layout` ({name: shape}, theta (2, F) first), `step_kernel`,
+    `healthy_kernel`, `config_type`, and implement `kernel_config` and `initial_row`;
+    `act_kernel` is the paper's logistic policy over s unless they set another.
     """
 
     layout: ClassVar[dict[str, tuple[int, ...]]]
     step_kernel: ClassVar[object]
     healthy_kernel: ClassVar[object]
+    act_kernel: ClassVar[object] = logistic_act
     config_type: ClassVar[type]
 
     def __init__(self, config, num_trials: int):
@@ -111,8 +135,11 @@ class RowLearner(policy.LogisticActor):
                 f"got {type(config).__name__}"
             )
         first = next(iter(self.layout))
-        if first != "theta" or self.layout[first] != (NUM_JOINTS, STATE_DIM):
-            raise ValueError(f"{type(self).__name__}.layout must start with theta (2, 3)")
+        shape = self.layout[first]
+        if first != "theta" or len(shape) != 2 or shape[0] != NUM_JOINTS:
+            raise ValueError(f"{type(self).__name__}.layout must start with theta (2, F)")
+        if self.act_kernel is logistic_act and shape != (NUM_JOINTS, STATE_DIM):
+            raise ValueError(f"{type(self).__name__}: the paper's policy needs theta (2, 3)")
         self.config = config
         self.num_trials = int(num_trials)
         self.cfg = np.ascontiguousarray(self.kernel_config, dtype=np.float64)
@@ -143,6 +170,28 @@ class RowLearner(policy.LogisticActor):
             setattr(self, name, view)
             start += size
 
+    def act(self, s_t: np.ndarray, u_t: np.ndarray) -> np.ndarray:
+        """Actions (N, 2) for states (N, 3), from uniforms (N, 2), by the row kernel `act`
+        (the one the compiled kinematic loop calls)."""
+        a_t, p_t = self._act(s_t, u_t)
+        self._acted = (s_t, self._theta_version, p_t)
+        return a_t
+
+    def _act(self, s_t: np.ndarray, u_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = self.num_trials
+        s, u = policy.as_f64(s_t), policy.as_f64(u_t)
+        if s.shape != (n, STATE_DIM):
+            raise ValueError(f"state has shape {s.shape}; expected ({n}, 3)")
+        if u.shape != (n, NUM_JOINTS):
+            raise ValueError(f"uniforms have shape {u.shape}; expected {(n, NUM_JOINTS)}")
+        a, p = np.empty((n, NUM_JOINTS)), np.empty((n, NUM_JOINTS))
+        _batch_act(self.act_kernel, self.state, self.cfg, s, u, a, p)
+        return a, p
+
+    def prob_plus(self, s_t: np.ndarray) -> np.ndarray:
+        """pi(a_i = +1 | s_t) at the current parameters, (N, 2) (by the row kernel `act`)."""
+        return self._act(s_t, np.zeros((self.num_trials, NUM_JOINTS)))[1]
+
     def update(
         self,
         s_t: np.ndarray,
@@ -167,7 +216,7 @@ class RowLearner(policy.LogisticActor):
     def healthy(self, limit: float) -> np.ndarray:
         """(N,) bool: the trial's learner state is finite and <= limit where checked."""
         ok = np.empty(self.num_trials, dtype=bool)
-        _batch_healthy(self.healthy_kernel, self.state, float(limit), ok)
+        _batch_healthy(self.healthy_kernel, self.state, self.cfg, float(limit), ok)
         return ok
 
     def get_state(self) -> dict[str, np.ndarray]:

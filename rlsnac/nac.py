@@ -229,7 +229,7 @@ def nac_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
 
 
 @cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
-def nac_healthy(state, limit):
+def nac_healthy(state, cfg, limit):
     """P and [v; w] are finite and <= limit: z is bounded by construction (|features|
     <= 1, so |z| <= 1 / (1 - gamma lambda)), and theta = clip(theta + alpha w) is
     non-finite only if w is."""

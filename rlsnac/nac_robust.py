@@ -262,7 +262,7 @@ def robust_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
 
 
 @cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
-def robust_healthy(state, limit):
+def robust_healthy(state, cfg, limit):
     """M, b and [v; w] finite and <= limit (z is bounded: |features| <= 1, so
     |z| <= 1 / (1 - gamma lambda); theta is clipped and non-finite only if w is).
     The row's length gives K: 6 + K^2 + 3 K."""

@@ -166,6 +166,10 @@ class LogisticActor:
         acted = getattr(self, "_acted", None)
         if acted is not None and acted[0] is s_t and acted[1] == self._theta_version:
             return acted[2]
+        return self.prob_plus(s_t)
+
+    def prob_plus(self, s_t: np.ndarray) -> np.ndarray:
+        """pi(a_i = +1 | s_t) at the current theta, (N, 2)."""
         return prob_plus(self.theta, s_t)
 
     def stepped(self, t: int) -> None:

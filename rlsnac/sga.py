@@ -110,7 +110,7 @@ def sga_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
 
 
 @cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
-def sga_healthy(state, limit):
+def sga_healthy(state, cfg, limit):
     """theta and the baseline are finite and <= limit: the trace is bounded by
     construction (|e_t| <= |s| <= sqrt(3), so |D| <= sqrt(3) / (1 - gamma_e)), and a
     non-finite reward or baseline reaches theta in the same step."""

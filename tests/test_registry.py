@@ -34,7 +34,7 @@ def toy_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
 
 
 @cfunc(HEALTHY_SIGNATURE)
-def toy_healthy(state, limit):
+def toy_healthy(state, cfg, limit):
     return row_within(state[:6], limit)
 
 
