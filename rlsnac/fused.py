@@ -120,8 +120,8 @@ def advance(
     body_x = np.ascontiguousarray(sim.body_x_cm, dtype=np.float64)
     _chunk(
         sim.geometry, sim.noise, t0, angles, body_x, u_env, u_pol, learner.act_kernel,
-        learner.step_kernel, learner.healthy_kernel, learner.state, learner.cfg, float(limit), active, rewards,
-        broken_at,
+        learner.step_kernel, learner.healthy_kernel, learner.state, learner.cfg, float(limit),
+        active, rewards, broken_at,
     )  # fmt: skip
     sim.angles_deg, sim.body_x_cm = angles, body_x
     learner.stepped(t1)
