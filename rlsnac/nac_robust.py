@@ -87,7 +87,13 @@ from numba import cfunc, njit
 
 from rlsnac import policy, validate
 from rlsnac.errors import UsageError
-from rlsnac.learner import HEALTHY_SIGNATURE, STEP_SIGNATURE, RowLearner, row_within
+from rlsnac.learner import (
+    ACT_SIGNATURE,
+    HEALTHY_SIGNATURE,
+    STEP_SIGNATURE,
+    RowLearner,
+    row_within,
+)
 from rlsnac.nac import check_paper_fields
 from rlsnac.spec import NUM_JOINTS, STATE_DIM
 
@@ -119,6 +125,12 @@ class RobustNACConfig:
     """RBF width sigma in grid spacings, > 0."""
     max_step: float = 0.0
     """Cap on the actor step's length |alpha w|; 0 = the paper's uncapped step."""
+    policy_rbf: int = 0
+    """Policy features: a logistic policy per joint over psi(s) = [x1, x2, 1, Gaussian RBFs
+    on a policy_rbf x policy_rbf grid], theta (2, 3 + policy_rbf^2); 0 = the paper's policy
+    over s (else 2..8)."""
+    policy_rbf_width: float = 1.0
+    """Policy RBF width sigma in grid spacings, > 0."""
 
     def __post_init__(self):
         check_paper_fields(self)
@@ -128,6 +140,10 @@ class RobustNACConfig:
             raise UsageError(f"rbf={self.rbf!r} is not 0 or in 2..8")
         validate.positive("rbf_width", self.rbf_width)
         validate.in_range("max_step", self.max_step, 0.0, np.inf, False, True)
+        validate.nonneg_int("policy_rbf", self.policy_rbf)
+        if self.policy_rbf == 1 or self.policy_rbf > 8:
+            raise UsageError(f"policy_rbf={self.policy_rbf!r} is not 0 or in 2..8")
+        validate.positive("policy_rbf_width", self.policy_rbf_width)
 
     @property
     def value_dim(self) -> int:
@@ -135,9 +151,19 @@ class RobustNACConfig:
         return STATE_DIM + self.rbf**2
 
     @property
+    def policy_dim(self) -> int:
+        """Number of policy features per joint: 3 + policy_rbf^2 (3 = the paper's s)."""
+        return STATE_DIM + self.policy_rbf**2
+
+    @property
+    def theta_dim(self) -> int:
+        """Policy parameters = compatible features: 2 (3 + policy_rbf^2)."""
+        return NUM_JOINTS * self.policy_dim
+
+    @property
     def critic_dim(self) -> int:
-        """K = value features + compatible features (6)."""
-        return self.value_dim + policy.THETA_DIM
+        """K = value features + compatible features (theta_dim; 6 for the paper's policy)."""
+        return self.value_dim + self.theta_dim
 
 
 @njit(cache=True, error_model="numpy")
@@ -155,6 +181,20 @@ def value_features_row(s: np.ndarray, n: int, width: float, phi: np.ndarray) -> 
         for j in range(n):
             d2 = s[1] - (-1.0 + h * j)
             phi[s.shape[0] + i * n + j] = np.exp(-(d1 * d1 + d2 * d2) * inv)
+
+
+@njit(cache=True, error_model="numpy")
+def compatible_row(s, a, p, n, width, psi, g) -> None:
+    """g = grad_theta log pi(a | s) (2 F,) of the logistic policy over psi(s) (F,), the
+    features `value_features_row(s, n, width)` (psi = s for n = 0); p = pi(a_i = +1 | s).
+
+    log pi(a | s) = sum_i log sigmoid(a_i theta_i^T psi), so the gradient in theta_i is
+    ((a_i + 1) / 2 - p_i) psi (`policy.grad_row` over psi)."""
+    if n == 0:
+        policy.grad_row(s, a, p, g)
+    else:
+        value_features_row(s, n, width, psi)
+        policy.grad_row(psi, a, p, g)
 
 
 @njit(cache=True, error_model="numpy")
@@ -194,12 +234,14 @@ def solve_row(m: np.ndarray, b: np.ndarray, x: np.ndarray) -> None:
 @njit(cache=True, error_model="numpy")
 def robust_row(
     theta, m, b, vw, z, s_t, a_t, prob_t, r_t, s_tp1, first,
-    gamma, lam, beta, alpha, bound, delta, reg, n_rbf, width, max_step,
+    gamma, lam, beta, alpha, bound, delta, reg, n_rbf, width, max_step, n_pol, pol_width,
 ):  # fmt: skip
     """One step for one trial, in place: critic (regularised forgetting, direct solve),
-    then the actor's capped natural-gradient step. theta (2, 3), m (K, K), b, vw, z (K,)."""
+    then the actor's capped natural-gradient step. theta (2, F), m (K, K), b, vw, z (K,)."""
     k = z.shape[0]
-    nv = k - policy.THETA_DIM
+    n_th = theta.shape[0] * theta.shape[1]
+    nv = k - n_th
+    psi = np.empty(theta.shape[1])
     x_t = np.empty(k)
     d_t = np.empty(k)
     phi1 = np.empty(nv)
@@ -207,7 +249,7 @@ def robust_row(
     value_features_row(s_tp1, n_rbf, width, phi1)
     for j in range(nv):
         d_t[j] = x_t[j] - gamma * phi1[j]
-    policy.grad_row(s_t, a_t, prob_t, x_t[nv:])
+    compatible_row(s_t, a_t, prob_t, n_pol, pol_width, psi, x_t[nv:])
     d_t[nv:] = x_t[nv:]
     if first:
         z[:] = x_t
@@ -225,14 +267,14 @@ def robust_row(
         b[i] = b_f * b[i] + z[i] * r_t
     solve_row(m, b, vw)
     norm = 0.0
-    for q in range(policy.THETA_DIM):
+    for q in range(n_th):
         norm += vw[nv + q] * vw[nv + q]
     scale = alpha
     if max_step > 0.0:
         length = alpha * np.sqrt(norm)
         if length > max_step:
             scale = max_step / np.sqrt(norm)
-    m_s = s_t.shape[0]
+    m_s = theta.shape[1]
     for i in range(theta.shape[0]):
         for j in range(m_s):
             step = scale * vw[nv + i * m_s + j]
@@ -240,41 +282,60 @@ def robust_row(
 
 
 #: Where each constant of `robust_row` sits in the learner's `cfg` array.
-GAMMA, LAM, BETA, ALPHA, BOUND, DELTA, REG, RBF, WIDTH, MAX_STEP, DIM = range(11)
-_TH = policy.THETA_DIM
+(GAMMA, LAM, BETA, ALPHA, BOUND, DELTA, REG, RBF, WIDTH, MAX_STEP, DIM, POLICY_RBF,
+ POLICY_WIDTH) = range(13)  # fmt: skip
+
+
+@cfunc(ACT_SIGNATURE, cache=True, error_model="numpy")
+def robust_act(state, cfg, s_t, u_t, a_t, prob_t):
+    """a_t ~ pi(. | s_t), the logistic policy over psi(s_t) with theta = the row's first
+    2 F entries (policy_rbf = 0: the paper's `policy.act_row` over s_t itself)."""
+    n = int(cfg[POLICY_RBF])
+    f = STATE_DIM + n * n
+    theta = state[: NUM_JOINTS * f].reshape((NUM_JOINTS, f))
+    if n == 0:
+        policy.act_row(theta, s_t, u_t, a_t, prob_t)
+    else:
+        psi = np.empty(f)
+        value_features_row(s_t, n, cfg[POLICY_WIDTH], psi)
+        policy.act_row(theta, psi, u_t, a_t, prob_t)
 
 
 @cfunc(STEP_SIGNATURE, cache=True, error_model="numpy")
 def robust_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
-    """`robust_row` on one trial's row: theta (6), M (K, K), b (K), [v; w] (K), z (K)."""
+    """`robust_row` on one trial's row: theta (2 F), M (K, K), b (K), [v; w] (K), z (K)."""
     k = int(cfg[DIM])
-    m0 = _TH + k * k
+    n_pol = int(cfg[POLICY_RBF])
+    f = STATE_DIM + n_pol * n_pol
+    th = NUM_JOINTS * f
+    m0 = th + k * k
     robust_row(
-        state[:_TH].reshape((NUM_JOINTS, STATE_DIM)),
-        state[_TH:m0].reshape((k, k)),
+        state[:th].reshape((NUM_JOINTS, f)),
+        state[th:m0].reshape((k, k)),
         state[m0 : m0 + k],
         state[m0 + k : m0 + 2 * k],
         state[m0 + 2 * k : m0 + 3 * k],
         s_t, a_t, prob_t, r_t, s_tp1, first,
         cfg[GAMMA], cfg[LAM], cfg[BETA], cfg[ALPHA], cfg[BOUND], cfg[DELTA], cfg[REG],
-        int(cfg[RBF]), cfg[WIDTH], cfg[MAX_STEP],
+        int(cfg[RBF]), cfg[WIDTH], cfg[MAX_STEP], n_pol, cfg[POLICY_WIDTH],
     )  # fmt: skip
 
 
 @cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
 def robust_healthy(state, cfg, limit):
     """M, b and [v; w] finite and <= limit (z is bounded: |features| <= 1, so
-    |z| <= 1 / (1 - gamma lambda); theta is clipped and non-finite only if w is).
-    The row's length gives K: 6 + K^2 + 3 K."""
-    n = state.shape[0] - _TH
-    k = int((-3.0 + np.sqrt(9.0 + 4.0 * n)) / 2.0 + 0.5)
-    return row_within(state[_TH : _TH + k * k + 2 * k], limit)
+    |z| <= 1 / (1 - gamma lambda); theta is clipped and non-finite only if w is)."""
+    k = int(cfg[DIM])
+    n_pol = int(cfg[POLICY_RBF])
+    th = NUM_JOINTS * (STATE_DIM + n_pol * n_pol)
+    return row_within(state[th : th + k * k + 2 * k], limit)
 
 
 class RobustNAC(RowLearner):
     """N independent robust RLS-NAC learners (see the module docstring)."""
 
     config_type = RobustNACConfig
+    act_kernel = robust_act
     step_kernel = robust_step
     healthy_kernel = robust_healthy
 
@@ -282,7 +343,7 @@ class RobustNAC(RowLearner):
         if isinstance(config, RobustNACConfig):
             k = config.critic_dim
             self.layout = {
-                "theta": (NUM_JOINTS, STATE_DIM),
+                "theta": (NUM_JOINTS, config.policy_dim),
                 "m": (k, k),
                 "b": (k,),
                 "vw": (k,),
@@ -292,14 +353,54 @@ class RobustNAC(RowLearner):
 
     @property
     def kernel_config(self) -> tuple[float, ...]:
-        """In the order GAMMA, LAM, BETA, ALPHA, BOUND, DELTA, REG, RBF, WIDTH, MAX_STEP, DIM."""
+        """In the order GAMMA, LAM, BETA, ALPHA, BOUND, DELTA, REG, RBF, WIDTH, MAX_STEP, DIM,
+        POLICY_RBF, POLICY_WIDTH."""
         c = self.config
         return (c.gamma, c.lam, c.beta, c.alpha, c.bound, c.delta, c.reg, float(c.rbf),
-                c.rbf_width, c.max_step, float(c.critic_dim))  # fmt: skip
+                c.rbf_width, c.max_step, float(c.critic_dim), float(c.policy_rbf),
+                c.policy_rbf_width)  # fmt: skip
 
     def initial_row(self) -> np.ndarray:
         """theta_0 = 0, M_{-1} = delta I, b_{-1} = 0, [v; w]_{-1} = 0, z = 0."""
-        k = self.config.critic_dim
-        row = np.zeros(_TH + k * k + 3 * k)
-        row[_TH : _TH + k * k] = (self.config.delta * np.eye(k)).ravel()
+        k, th = self.config.critic_dim, self.config.theta_dim
+        row = np.zeros(th + k * k + 3 * k)
+        row[th : th + k * k] = (self.config.delta * np.eye(k)).ravel()
         return row
+
+    def policy_arrays(self) -> dict[str, np.ndarray]:
+        """What policy.npz holds: theta (N, 2, F) and, per trial, the policy's features
+        (policy_rbf, policy_rbf_width), so that `policy_actions` can rebuild psi(s)."""
+        n, c = self.num_trials, self.config
+        return {
+            "theta": self.theta.copy(),
+            "policy_rbf": np.full(n, c.policy_rbf, dtype=np.int64),
+            "policy_rbf_width": np.full(n, c.policy_rbf_width),
+        }
+
+
+def policy_actions(run_dir, trial: int = 0, seed: int = 0):
+    """act(obs (2,)) -> directions (2,): trial `trial`'s policy of a nac-robust run
+    (its policy.npz), sampled through `robust_act` with a generator seeded by `seed`."""
+    from pathlib import Path
+
+    from rlsnac import spec
+
+    path = Path(run_dir) / "policy.npz"
+    with np.load(path) as f:
+        theta = np.asarray(f["theta"], dtype=np.float64)
+        n_pol = int(f["policy_rbf"][trial]) if "policy_rbf" in f else 0
+        width = float(f["policy_rbf_width"][trial]) if "policy_rbf_width" in f else 1.0
+    if not 0 <= trial < theta.shape[0]:
+        raise ValueError(f"trial={trial} is outside 0..{theta.shape[0] - 1} for {path}")
+    config = RobustNACConfig(policy_rbf=n_pol, policy_rbf_width=width)
+    if theta.shape[1:] != (NUM_JOINTS, config.policy_dim):
+        raise ValueError(f"{path}: theta {theta.shape[1:]} does not fit policy_rbf={n_pol}")
+    learner = RobustNAC(config, 1)
+    learner.theta[0] = theta[trial]
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        s = spec.features(np.asarray(obs, dtype=np.float64)[None, :])
+        return learner.act(s, rng.random((1, NUM_JOINTS)))[0]
+
+    return act

@@ -104,7 +104,8 @@ LEARNERS: dict[str, LearnerEntry] = {
         nac_robust.RobustNACConfig,
         nac_robust.RobustNAC,
         "RLS-NAC robust",
-        "RLS-NAC without wind-up, with RBF value features and a bounded step",
+        "RLS-NAC without wind-up, with RBF value (and policy) features and a bounded step",
+        policy_actions=nac_robust.policy_actions,
     ),
     "sga": LearnerEntry(sga.SGAConfig, sga.SGA, "SGA", "Kimura's stochastic gradient ascent"),
     "qlearn": LearnerEntry(
