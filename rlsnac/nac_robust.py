@@ -131,6 +131,11 @@ class RobustNACConfig:
     over s (else 2..8)."""
     policy_rbf_width: float = 1.0
     """Policy RBF width sigma in grid spacings, > 0."""
+    solve_every: int = 1
+    """Critic: solve M_t [v; w] = b_t every solve_every steps (M_t, b_t are updated every
+    step; the actor steps with the latest w); 1 = every step, as the paper's critic."""
+    alpha_tau: float = 0.0
+    """Decaying actor step: alpha_t = alpha / (1 + t / alpha_tau), >= 0; 0 = constant alpha."""
 
     def __post_init__(self):
         check_paper_fields(self)
@@ -144,6 +149,8 @@ class RobustNACConfig:
         if self.policy_rbf == 1 or self.policy_rbf > 8:
             raise UsageError(f"policy_rbf={self.policy_rbf!r} is not 0 or in 2..8")
         validate.positive("policy_rbf_width", self.policy_rbf_width)
+        validate.positive_int("solve_every", self.solve_every)
+        validate.in_range("alpha_tau", self.alpha_tau, 0.0, np.inf, False, True)
 
     @property
     def value_dim(self) -> int:
@@ -235,6 +242,7 @@ def solve_row(m: np.ndarray, b: np.ndarray, x: np.ndarray) -> None:
 def robust_row(
     theta, m, b, vw, z, s_t, a_t, prob_t, r_t, s_tp1, first,
     gamma, lam, beta, alpha, bound, delta, reg, n_rbf, width, max_step, n_pol, pol_width,
+    solve,
 ):  # fmt: skip
     """One step for one trial, in place: critic (regularised forgetting, direct solve),
     then the actor's capped natural-gradient step. theta (2, F), m (K, K), b, vw, z (K,)."""
@@ -265,7 +273,8 @@ def robust_row(
             m[i, j] = b_f * m[i, j] + z[i] * d_t[j]
         m[i, i] += ridge
         b[i] = b_f * b[i] + z[i] * r_t
-    solve_row(m, b, vw)
+    if solve:
+        solve_row(m, b, vw)
     norm = 0.0
     for q in range(n_th):
         norm += vw[nv + q] * vw[nv + q]
@@ -283,7 +292,7 @@ def robust_row(
 
 #: Where each constant of `robust_row` sits in the learner's `cfg` array.
 (GAMMA, LAM, BETA, ALPHA, BOUND, DELTA, REG, RBF, WIDTH, MAX_STEP, DIM, POLICY_RBF,
- POLICY_WIDTH) = range(13)  # fmt: skip
+ POLICY_WIDTH, SOLVE_EVERY, ALPHA_TAU) = range(15)  # fmt: skip
 
 
 @cfunc(ACT_SIGNATURE, cache=True, error_model="numpy")
@@ -309,6 +318,14 @@ def robust_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
     f = STATE_DIM + n_pol * n_pol
     th = NUM_JOINTS * f
     m0 = th + k * k
+    solve_every, tau = int(cfg[SOLVE_EVERY]), cfg[ALPHA_TAU]
+    solve, alpha = True, cfg[ALPHA]
+    if solve_every > 1 or tau > 0.0:  # the row ends with the step count t
+        t = state[m0 + 3 * k]
+        solve = first or int(t) % solve_every == 0
+        if tau > 0.0:
+            alpha = alpha / (1.0 + t / tau)
+        state[m0 + 3 * k] = t + 1.0
     robust_row(
         state[:th].reshape((NUM_JOINTS, f)),
         state[th:m0].reshape((k, k)),
@@ -316,8 +333,8 @@ def robust_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
         state[m0 + k : m0 + 2 * k],
         state[m0 + 2 * k : m0 + 3 * k],
         s_t, a_t, prob_t, r_t, s_tp1, first,
-        cfg[GAMMA], cfg[LAM], cfg[BETA], cfg[ALPHA], cfg[BOUND], cfg[DELTA], cfg[REG],
-        int(cfg[RBF]), cfg[WIDTH], cfg[MAX_STEP], n_pol, cfg[POLICY_WIDTH],
+        cfg[GAMMA], cfg[LAM], cfg[BETA], alpha, cfg[BOUND], cfg[DELTA], cfg[REG],
+        int(cfg[RBF]), cfg[WIDTH], cfg[MAX_STEP], n_pol, cfg[POLICY_WIDTH], solve,
     )  # fmt: skip
 
 
@@ -349,6 +366,8 @@ class RobustNAC(RowLearner):
                 "vw": (k,),
                 "z": (k,),
             }
+            if config.solve_every > 1 or config.alpha_tau > 0.0:
+                self.layout["count"] = ()
         super().__init__(config, num_trials)
 
     @property
@@ -358,12 +377,12 @@ class RobustNAC(RowLearner):
         c = self.config
         return (c.gamma, c.lam, c.beta, c.alpha, c.bound, c.delta, c.reg, float(c.rbf),
                 c.rbf_width, c.max_step, float(c.critic_dim), float(c.policy_rbf),
-                c.policy_rbf_width)  # fmt: skip
+                c.policy_rbf_width, float(c.solve_every), c.alpha_tau)  # fmt: skip
 
     def initial_row(self) -> np.ndarray:
         """theta_0 = 0, M_{-1} = delta I, b_{-1} = 0, [v; w]_{-1} = 0, z = 0."""
         k, th = self.config.critic_dim, self.config.theta_dim
-        row = np.zeros(th + k * k + 3 * k)
+        row = np.zeros(th + k * k + 3 * k + ("count" in self.layout))
         row[th : th + k * k] = (self.config.delta * np.eye(k)).ravel()
         return row
 
