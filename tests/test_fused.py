@@ -48,6 +48,25 @@ CASES = {
         seed=0,
         learner=RobustNACConfig(alpha=0.01, beta=0.8, reg=0.0, rbf=0),
     ),
+    # The logistic policy over RBF features (theta 2 x 12), the critic solved every 3 steps
+    # and a decaying actor step.
+    "nac-robust-policy-rbf": TrainConfig(
+        algo="nac-robust",
+        trials=3,
+        steps=1500,
+        seed=6,
+        learner=RobustNACConfig(
+            lam=0.5, policy_rbf=3, policy_rbf_width=0.8, solve_every=3, alpha_tau=500.0
+        ),
+    ),
+    # The same with the paper's forgetting and beta 0.8: the guard stops some trials.
+    "nac-robust-policy-rbf-windup": TrainConfig(
+        algo="nac-robust",
+        trials=6,
+        steps=3000,
+        seed=0,
+        learner=RobustNACConfig(alpha=0.01, beta=0.8, reg=0.0, rbf=0, policy_rbf=2),
+    ),
     # A tight bound on |theta| stops SGA trials at different steps.
     "sga-bound": TrainConfig(
         algo="sga", trials=5, steps=1200, seed=2, learner=SGAConfig(), max_abs_state=3.0
@@ -65,7 +84,7 @@ def test_compiled_loop_equals_step_by_step(name):
     assert fast.events == slow.events
     for key, value in slow.learner_state["0"].items():
         np.testing.assert_array_equal(fast.learner_state["0"][key], value, err_msg=key)
-    if name in ("nac-windup", "nac-robust-windup", "sga-bound"):
+    if name in ("nac-windup", "nac-robust-windup", "nac-robust-policy-rbf-windup", "sga-bound"):
         # The case really exercises the guard, with trials stopping at different steps.
         steps = {e["step"] for e in fast.events}
         assert 0 < len(fast.events) < cfg.trials and len(steps) == len(fast.events)

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlsnac import policy
 from rlsnac.config import NACConfig, TrainConfig
 from rlsnac.errors import UsageError
 from rlsnac.nac import RLSNAC
@@ -44,13 +43,18 @@ def _phi(s, n, width):
         dict(),
         dict(lam=0.5, rbf=4, rbf_width=0.7, reg=0.3, beta=0.95),
         dict(lam=0.0, rbf=0, reg=1.0, beta=1.0),
+        dict(policy_rbf=3, policy_rbf_width=0.8),
+        dict(lam=0.5, policy_rbf=2, policy_rbf_width=1.3, solve_every=3, alpha_tau=40.0),
     ],
-    ids=["defaults", "rbf4-reg", "no-rbf-no-forgetting"],
+    ids=["defaults", "rbf4-reg", "no-rbf-no-forgetting", "policy-rbf3", "policy-rbf2-every3"],
 )
 def test_critic_equals_direct_solve_of_its_normal_equations(kw):
     """M_0 = delta I + z_0 d_0^T, M_t = beta M_{t-1} + (1 - beta) reg delta I + z_t d_t^T,
     b_t = beta b_{t-1} + z_t r_t, [v; w]_t = M_t^-1 b_t, with phi = [s, RBFs]; and the
-    closed form M_t = sum beta^(t-k) z_k d_k^T + (beta^t + reg (1 - beta^t)) delta I."""
+    closed form M_t = sum beta^(t-k) z_k d_k^T + (beta^t + reg (1 - beta^t)) delta I.
+    With policy_rbf the compatible features are those of the policy over psi(s) (by their
+    formula here); with solve_every R, [v; w] is the solve of step R floor(t / R) and the
+    actor steps with alpha / (1 + t / alpha_tau)."""
     cfg = RobustNACConfig(alpha=0.05, **kw)
     rng = np.random.default_rng(11)
     steps = 300
@@ -59,11 +63,12 @@ def test_critic_equals_direct_solve_of_its_normal_equations(kw):
     k = cfg.critic_dim
     data = np.zeros((k, k))
     worst = 0.0
+    direct = np.zeros(k)
     for t in range(steps):
         theta_t = learner.theta.copy()
         a_t = learner.act(s[t], u[t])
         learner.update(s[t], a_t, r[t], s[t + 1])
-        g = policy.grad_log_prob(theta_t, s[t], a_t)[0]
+        g = _grad_log_pi(theta_t[0], s[t][0], a_t[0], cfg)
         phi_t = _phi(s[t][0], cfg.rbf, cfg.rbf_width)
         phi_1 = _phi(s[t + 1][0], cfg.rbf, cfg.rbf_width)
         x_t = np.concatenate([phi_t, g])
@@ -77,14 +82,92 @@ def test_critic_equals_direct_solve_of_its_normal_equations(kw):
             m = cfg.beta * m + (1 - cfg.beta) * cfg.reg * cfg.delta * np.eye(k) + np.outer(z, d_t)
             b = cfg.beta * b + z * r[t][0]
         data = (cfg.beta if t else 1.0) * data + np.outer(z, d_t)
-        direct = np.linalg.solve(m, b)
+        if t % cfg.solve_every == 0:
+            direct = np.linalg.solve(m, b)
         worst = max(worst, np.abs(learner.vw[0] - direct).max() / np.abs(direct).max())
+        alpha_t = cfg.alpha / (1.0 + t / cfg.alpha_tau) if cfg.alpha_tau else cfg.alpha
+        step = np.clip(theta_t[0] + alpha_t * direct[-cfg.theta_dim :].reshape(2, -1), -100, 100)
+        np.testing.assert_allclose(learner.theta[0], step, rtol=1e-7, atol=1e-9)
         np.testing.assert_allclose(learner.z[0], z, rtol=1e-12, atol=1e-12)
     assert worst < 1e-8
     ridge = (cfg.beta ** (steps - 1) + cfg.reg * (1 - cfg.beta ** (steps - 1))) * cfg.delta
     np.testing.assert_allclose(learner.m[0], data + ridge * np.eye(k), rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(learner.b[0], b, rtol=1e-12)
     assert np.abs(learner.theta).max() > 0.1  # the actor really moved along the way
+
+
+def _psi(s, cfg):
+    return _phi(s, cfg.policy_rbf, cfg.policy_rbf_width)
+
+
+def _log_pi(theta, s, a, cfg):
+    """log pi(a | s) = sum_i log sigmoid(a_i theta_i^T psi(s)), by its formula."""
+    return float(-np.logaddexp(0.0, -a * (theta @ _psi(s, cfg))).sum())
+
+
+def _grad_log_pi(theta, s, a, cfg):
+    """grad_theta log pi(a | s) (2 F,) by its formula: ((a_i + 1) / 2 - sigmoid) psi."""
+    psi = _psi(s, cfg)
+    p = 1.0 / (1.0 + np.exp(-(theta @ psi)))
+    return np.outer((a + 1.0) / 2.0 - p, psi).ravel()
+
+
+@pytest.mark.parametrize("n, width", [(0, 1.0), (2, 1.0), (3, 0.7), (5, 1.5)])
+def test_policy_compatible_features_are_finite_differences_of_log_pi(n, width):
+    """The learner's own kernels: pi(a_i = +1 | s) from its act kernel (`robust_act`) and
+    g from `compatible_row` (what the critic regresses on), against central differences
+    of log pi(a | s) over theta (2, 3 + n^2), for every action and random theta, s."""
+    from rlsnac.nac_robust import compatible_row
+
+    cfg = RobustNACConfig(policy_rbf=n, policy_rbf_width=width)
+    learner = RobustNAC(cfg, 1)
+    rng = np.random.default_rng(7 + n)
+    f, h = cfg.policy_dim, 1e-6
+    for _ in range(5):
+        theta = rng.normal(0.0, 2.0, size=(2, f))
+        learner.theta[0] = theta
+        s = np.array([[*rng.uniform(-1, 1, 2), 1.0]])
+        p = learner.prob_plus(s)
+        logits = theta @ _psi(s[0], cfg)
+        np.testing.assert_allclose(p[0], 1.0 / (1.0 + np.exp(-logits)), rtol=1e-12)
+        for a in ([1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]):
+            a = np.array(a)
+            g = np.empty(2 * f)
+            compatible_row(s[0], a, p[0], n, width, np.empty(f), g)
+            fd = np.empty(2 * f)
+            for q in range(2 * f):
+                e = np.zeros(2 * f)
+                e[q] = h
+                up = _log_pi(theta + e.reshape(2, f), s[0], a, cfg)
+                down = _log_pi(theta - e.reshape(2, f), s[0], a, cfg)
+                fd[q] = (up - down) / (2 * h)
+            np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8)
+
+
+#: sha256 of the rewards of `_reference_run(name)`, recorded with the main branch's code
+#: before policy_rbf, solve_every and alpha_tau existed (their "off" values are that code).
+MAIN_BRANCH_REWARDS = {
+    "defaults": "4e107e9d3da07d097022d28d9430e9b02a989b93ace51db06c4b8effea8d0308",
+    "lam05_rbf4": "3183dc35dd84fa4315df8d035b3175c319a9e7bdeb006222e2a05eba0ee68070",
+}
+
+
+def _reference_run(name):
+    learner, trials, steps, seed = {
+        "defaults": (RobustNACConfig(), 3, 4000, 5),
+        "lam05_rbf4": (RobustNACConfig(lam=0.5, rbf=4, rbf_width=0.7, max_step=0.002), 2, 3000, 7),
+    }[name]
+    cfg = TrainConfig(algo="nac-robust", trials=trials, steps=steps, seed=seed, learner=learner)
+    return train(cfg).rewards
+
+
+@pytest.mark.parametrize("name", list(MAIN_BRANCH_REWARDS))
+def test_new_departures_off_are_the_main_branch_learner_bit_for_bit(name):
+    """policy_rbf = 0, solve_every = 1, alpha_tau = 0 give today's nac-robust exactly."""
+    import hashlib
+
+    r = np.ascontiguousarray(_reference_run(name))
+    assert hashlib.sha256(r.tobytes()).hexdigest() == MAIN_BRANCH_REWARDS[name]
 
 
 def test_value_features_are_the_formula():
@@ -176,20 +259,28 @@ def test_no_wind_up_over_a_long_deterministic_stretch():
 
 def test_config_is_validated():
     for bad in (dict(rbf=1), dict(rbf=9), dict(rbf=-1), dict(reg=1.5), dict(max_step=-1.0),
-                dict(rbf_width=0.0), dict(lam=1.2)):  # fmt: skip
+                dict(rbf_width=0.0), dict(lam=1.2), dict(policy_rbf=1), dict(policy_rbf=9),
+                dict(policy_rbf=-1), dict(policy_rbf=2.5), dict(policy_rbf_width=0.0),
+                dict(solve_every=0), dict(solve_every=1.5), dict(alpha_tau=-1.0)):  # fmt: skip
         with pytest.raises(UsageError):
             RobustNACConfig(**bad)
     with pytest.raises(ValueError, match="needs a RobustNACConfig"):
         RobustNAC(NACConfig(), 1)
 
 
-def test_resume_from_a_mid_run_checkpoint_is_bit_identical(tmp_path):
+@pytest.mark.parametrize(
+    "learner",
+    [RobustNACConfig(), RobustNACConfig(policy_rbf=3, solve_every=3, alpha_tau=300.0)],
+    ids=["defaults", "policy-rbf3-every3-tau"],
+)
+def test_resume_from_a_mid_run_checkpoint_is_bit_identical(tmp_path, learner):
     """A run killed after its step-800 checkpoint (the newest generation, at step 1000,
-    removed) resumes from step 800 to the same rewards and learner state, bit for bit."""
+    removed) resumes from step 800 to the same rewards and learner state, bit for bit
+    (with policy_rbf, theta (2, 12); with solve_every / alpha_tau, the row's step count)."""
     from rlsnac.rundir import generations
     from rlsnac.statefile import read_state
 
-    cfg = TrainConfig(algo="nac-robust", trials=3, steps=1000, seed=5, learner=RobustNACConfig())
+    cfg = TrainConfig(algo="nac-robust", trials=3, steps=1000, seed=5, learner=learner)
     plain = train(cfg)
     train(cfg, run_dir=tmp_path, checkpoint_every=400)
     folder = tmp_path / "checkpoints" / "unit-000"
@@ -210,6 +301,37 @@ def test_trains_on_mujoco_step_by_step():
     )
     assert np.isfinite(res.rewards).all() and not res.events
     assert res.learner_state["0"]["m"].shape == (2, 18, 18)
+    learner = RobustNACConfig(policy_rbf=2, solve_every=2)
+    res = train(
+        TrainConfig(sim="mujoco", algo="nac-robust", trials=2, steps=60, learner=learner),
+        workers=1,
+    )
+    assert np.isfinite(res.rewards).all() and not res.events
+    assert res.theta.shape == (2, 2, 7) and res.learner_state["0"]["m"].shape == (2, 26, 26)
+    assert np.abs(res.theta).max() > 0
+
+
+def test_policy_npz_and_policy_actions_with_rbf_policy(tmp_path):
+    """policy.npz of a policy_rbf run holds theta (N, 2, F) and the features; the registry's
+    `policy_actions` replays trial k's policy: the same actions as the learner's act kernel."""
+    from rlsnac import spec
+    from rlsnac.nac_robust import policy_actions
+    from rlsnac.rundir import write_run
+
+    learner = RobustNACConfig(policy_rbf=3, policy_rbf_width=0.8, solve_every=4)
+    res = train(TrainConfig(algo="nac-robust", trials=2, steps=2000, seed=1, learner=learner))
+    write_run(res, tmp_path)
+    with np.load(tmp_path / "policy.npz") as f:
+        assert f["theta"].shape == (2, 2, 12)
+        assert list(f["policy_rbf"]) == [3, 3] and list(f["policy_rbf_width"]) == [0.8, 0.8]
+    act = policy_actions(tmp_path, trial=1, seed=3)
+    replay = RobustNAC(learner, 1)
+    replay.theta[0] = res.theta[1]
+    rng = np.random.default_rng(np.random.SeedSequence(3))
+    for obs in np.random.default_rng(0).uniform(-1, 1, size=(50, 2)):
+        s = spec.features(obs[None, :])
+        expected = replay.act(s, rng.random((1, 2)))[0]
+        np.testing.assert_array_equal(act(obs), expected)
 
 
 def test_paper_learner_unchanged_committed_fig1_regenerates_exactly():

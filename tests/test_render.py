@@ -222,3 +222,24 @@ def test_fixed_camera_is_not_the_tracking_camera(gl, tmp_path):
     # in the fixed view over 8 steps, < 1 px in the tracking one.
     assert xs["fixed"][-1] - xs["fixed"][0] > 5.0, xs["fixed"]
     assert abs(xs["tracking"][-1] - xs["tracking"][0]) < 3.0, xs["tracking"]
+
+
+def test_render_policy_of_a_nac_robust_run_with_rbf_policy(tmp_path, capsys):
+    """render.py --policy films a nac-robust run whose policy is over RBF features
+    (theta 2 x 7 in policy.npz, replayed through the registry's policy_actions)."""
+    from rlsnac.cli import train_main
+
+    run = tmp_path / "run"
+    argv = ["--sim", "kinematic", "--algo", "nac-robust", "--policy-rbf", "2", "--trials", "2",
+            "--steps", "300", "--out", str(run), "--quiet"]  # fmt: skip
+    assert train_main(argv) == 0
+    with np.load(run / "policy.npz") as f:
+        assert f["theta"].shape == (2, 2, 7)
+    capsys.readouterr()
+    out = tmp_path / "policy.gif"
+    argv = ["--policy", str(run), "--trial", "1", "--steps", "3", "--out", str(out),
+            "--width", "160", "--height", "120", "--frames-per-step", "4", "--quiet"]  # fmt: skip
+    assert render_main(argv) == 0
+    printed = capsys.readouterr().out
+    assert f"policy {run} trial 1 (trained on kinematic) on kinematic: 3 steps" in printed
+    _assert_kinematic_scene(iio.imread(out))
