@@ -216,9 +216,25 @@ MUTANTS = [
     Mutant(
         "robust-never-unhealthy",
         "nac-robust's health check always says yes: an overflowing critic runs on",
-        (("rlsnac/nac_robust.py", "return row_within(state[_TH : _TH + k * k + 2 * k], limit)",
+        (("rlsnac/nac_robust.py", "return row_within(state[th : th + k * k + 2 * k], limit)",
           "return True"),),
         ("tests/test_fused.py::test_compiled_loop_equals_step_by_step[nac-robust-windup]",),
+    ),
+    Mutant(
+        "robust-policy-grad-sign",
+        "the RBF policy's compatible features have the wrong sign (p_i - (a_i + 1) / 2)",
+        (("rlsnac/nac_robust.py", "        policy.grad_row(psi, a, p, g)\n",
+          "        policy.grad_row(psi, a, p, g)\n        g *= -1.0\n"),),
+        ("tests/test_nac_robust.py::test_policy_compatible_features_are_finite_differences_of_log_pi"
+         "[3-0.7]",),
+    ),
+    Mutant(
+        "robust-policy-width-ignored",
+        "the RBF policy acts with width 1 whatever policy_rbf_width says",
+        (("rlsnac/nac_robust.py", "value_features_row(s_t, n, cfg[POLICY_WIDTH], psi)",
+          "value_features_row(s_t, n, 1.0, psi)"),),
+        ("tests/test_nac_robust.py::test_policy_compatible_features_are_finite_differences_of_log_pi"
+         "[3-0.7]",),
     ),
     # --- issue 13: checkpoints, faults, concurrent runs, sweep resume, Ray --------------
     Mutant(
