@@ -26,15 +26,24 @@ from rlsnac.rundir import resolved_config, velocity_stats
 from rlsnac.train import train
 
 #: (label, algo, learner config) per row: the defaults, each departure off in turn, all off,
-#: the capped step (off by default) on, and the paper's learner for reference.
+#: the decaying step (off by default) on, the main branch's defaults (the paper's policy
+#: class, lambda = 0.9) and the paper's learner for reference.
+_ALL_OFF = dict(reg=0.0, rbf=0, policy_rbf=0, max_step=0.0, solve_every=1)
 ROWS = [
     ("nac-robust, defaults", "nac-robust", RobustNACConfig()),
     ("  reg = 0 (the paper's forgetting)", "nac-robust", RobustNACConfig(reg=0.0)),
     ("  rbf = 0 (the paper's φ(s) = s)", "nac-robust", RobustNACConfig(rbf=0)),
-    ("  reg = 0 and rbf = 0 (all off)", "nac-robust", RobustNACConfig(reg=0.0, rbf=0)),
-    ("  max_step = 0.02 (capped step on)", "nac-robust", RobustNACConfig(max_step=0.02)),
+    ("  policy_rbf = 0 (the paper's policy, θ 2 × 3)", "nac-robust", RobustNACConfig(policy_rbf=0)),
+    ("  max_step = 0 (the paper's uncapped step)", "nac-robust", RobustNACConfig(max_step=0.0)),
+    ("  solve_every = 1 (the critic solved every step)", "nac-robust",
+     RobustNACConfig(solve_every=1)),
+    ("  all off (the paper's algorithm at λ = 1, α = 1e-3)", "nac-robust",
+     RobustNACConfig(**_ALL_OFF)),
+    ("  alpha_tau = 50000 (decaying step on)", "nac-robust", RobustNACConfig(alpha_tau=50_000.0)),
+    ("nac-robust, the main branch's defaults (λ = 0.9, θ 2 × 3)", "nac-robust",
+     RobustNACConfig(lam=0.9, policy_rbf=0, max_step=0.0, solve_every=1)),
     ("nac, the paper's parameters", "nac", NACConfig()),
-]
+]  # fmt: skip
 
 #: (label, sim, trials, steps, learner overrides, workers) per column.
 COLUMNS = [
@@ -130,7 +139,8 @@ def fig1_robust(sim: str, out_dir: str | Path, *, trials: int = 10, steps: int =
     write_json_atomic(Path(f"{stem}.json"), meta)
     title = f"{sim} crawler: mean of {trials} trials, each learner with its defaults"
     names = {"nac": "RLS-NAC, the paper's parameters (λ = 0.5)",
-             "nac-robust": "RLS-NAC robust, its defaults (λ = 0.9)", "sga": "sga"}  # fmt: skip
+             "nac-robust": "RLS-NAC robust, its defaults (λ = 1, RBF policy)",
+             "sga": "sga"}  # fmt: skip
     curves = {names[a]: r for a, r in rewards.items()}
     plot_fig1(curves, Path(f"{stem}.png"), smooth=smooth, title=title, limit=meta["limit"])
     return meta

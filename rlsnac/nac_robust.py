@@ -109,7 +109,7 @@ class RobustNACConfig:
     """RLS forgetting factor for the data, in (0, 1]; 1 = no forgetting."""
     gamma: float = 0.99
     """Discount rate, in (0, 1)."""
-    lam: float = 0.9
+    lam: float = 1.0
     """Eligibility trace decay lambda, in [0, 1]."""
     delta: float = 10.0
     """Regulariser: M_0 = delta I + z_0 d_0^T, > 0."""
@@ -123,17 +123,16 @@ class RobustNACConfig:
     to phi(s) = s; 0 = the paper's phi(s) = s (else 2..8)."""
     rbf_width: float = 1.0
     """RBF width sigma in grid spacings, > 0."""
-    max_step: float = 0.0
+    max_step: float = 0.02
     """Cap on the actor step's length |alpha w|; 0 = the paper's uncapped step."""
-    policy_rbf: int = 0
-    """Policy features: a logistic policy per joint over psi(s) = [x1, x2, 1, Gaussian RBFs
-    on a policy_rbf x policy_rbf grid], theta (2, 3 + policy_rbf^2); 0 = the paper's policy
-    over s (else 2..8)."""
+    policy_rbf: int = 3
+    """Policy: logistic over psi = [s, RBFs on a policy_rbf^2 grid]; 0 = the paper's, over s.
+    Else 2..8: theta is (2, 3 + policy_rbf^2), and the compatible features follow from it."""
     policy_rbf_width: float = 1.0
     """Policy RBF width sigma in grid spacings, > 0."""
-    solve_every: int = 1
-    """Critic: solve M_t [v; w] = b_t every solve_every steps (M_t, b_t are updated every
-    step; the actor steps with the latest w); 1 = every step, as the paper's critic."""
+    solve_every: int = 8
+    """Critic: solve M_t [v; w] = b_t every solve_every steps; 1 = every step (the paper's).
+    M_t and b_t are updated every step, and the actor steps with the latest w."""
     alpha_tau: float = 0.0
     """Decaying actor step: alpha_t = alpha / (1 + t / alpha_tau), >= 0; 0 = constant alpha."""
 

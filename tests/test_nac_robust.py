@@ -43,10 +43,18 @@ def _phi(s, n, width):
         dict(),
         dict(lam=0.5, rbf=4, rbf_width=0.7, reg=0.3, beta=0.95),
         dict(lam=0.0, rbf=0, reg=1.0, beta=1.0),
+        dict(policy_rbf=0, solve_every=1, max_step=0.0),
         dict(policy_rbf=3, policy_rbf_width=0.8),
         dict(lam=0.5, policy_rbf=2, policy_rbf_width=1.3, solve_every=3, alpha_tau=40.0),
     ],
-    ids=["defaults", "rbf4-reg", "no-rbf-no-forgetting", "policy-rbf3", "policy-rbf2-every3"],
+    ids=[
+        "defaults",
+        "rbf4-reg",
+        "no-rbf-no-forgetting",
+        "paper-policy",
+        "policy-rbf3",
+        "policy-rbf2-every3",
+    ],  # fmt: skip
 )
 def test_critic_equals_direct_solve_of_its_normal_equations(kw):
     """M_0 = delta I + z_0 d_0^T, M_t = beta M_{t-1} + (1 - beta) reg delta I + z_t d_t^T,
@@ -86,7 +94,10 @@ def test_critic_equals_direct_solve_of_its_normal_equations(kw):
             direct = np.linalg.solve(m, b)
         worst = max(worst, np.abs(learner.vw[0] - direct).max() / np.abs(direct).max())
         alpha_t = cfg.alpha / (1.0 + t / cfg.alpha_tau) if cfg.alpha_tau else cfg.alpha
-        step = np.clip(theta_t[0] + alpha_t * direct[-cfg.theta_dim :].reshape(2, -1), -100, 100)
+        w = direct[-cfg.theta_dim :]
+        if cfg.max_step and alpha_t * np.linalg.norm(w) > cfg.max_step:
+            alpha_t = cfg.max_step / np.linalg.norm(w)
+        step = np.clip(theta_t[0] + alpha_t * w.reshape(2, -1), -100, 100)
         np.testing.assert_allclose(learner.theta[0], step, rtol=1e-7, atol=1e-9)
         np.testing.assert_allclose(learner.z[0], z, rtol=1e-12, atol=1e-12)
     assert worst < 1e-8
@@ -152,10 +163,21 @@ MAIN_BRANCH_REWARDS = {
 }
 
 
+#: The main branch's defaults where they differ from today's (the rest are unchanged).
+MAIN_DEFAULTS = dict(lam=0.9, max_step=0.0, policy_rbf=0, solve_every=1, alpha_tau=0.0)
+
+
 def _reference_run(name):
     learner, trials, steps, seed = {
-        "defaults": (RobustNACConfig(), 3, 4000, 5),
-        "lam05_rbf4": (RobustNACConfig(lam=0.5, rbf=4, rbf_width=0.7, max_step=0.002), 2, 3000, 7),
+        "defaults": (RobustNACConfig(**MAIN_DEFAULTS), 3, 4000, 5),
+        "lam05_rbf4": (
+            RobustNACConfig(
+                **{**MAIN_DEFAULTS, "lam": 0.5, "rbf": 4, "rbf_width": 0.7, "max_step": 0.002}
+            ),
+            2,
+            3000,
+            7,
+        ),  # fmt: skip
     }[name]
     cfg = TrainConfig(algo="nac-robust", trials=trials, steps=steps, seed=seed, learner=learner)
     return train(cfg).rewards
@@ -185,7 +207,7 @@ def test_value_features_are_the_formula():
 def test_all_departures_off_is_the_papers_critic_and_actor():
     """reg = 0, rbf = 0, max_step = 0: the paper's RLS-NAC (direct solve vs Sherman-Morrison)."""
     kw = dict(alpha=0.01, beta=0.97, gamma=0.99, lam=0.7, delta=10.0, bound=100.0)
-    robust = RobustNAC(RobustNACConfig(reg=0.0, rbf=0, max_step=0.0, **kw), 3)
+    robust = RobustNAC(RobustNACConfig(reg=0.0, rbf=0, max_step=0.0, **PAPER_POLICY, **kw), 3)
     paper = RLSNAC(NACConfig(**kw), 3)
     rng = np.random.default_rng(8)
     s, r, u = _random_stream(rng, 3, 200)
@@ -200,10 +222,14 @@ def test_all_departures_off_is_the_papers_critic_and_actor():
     )
 
 
+#: The paper's policy (theta 2 x 3), the critic solved every step.
+PAPER_POLICY = dict(policy_rbf=0, solve_every=1)
+
+
 def test_actor_step_length_is_capped():
     cap = 0.01
-    learner = RobustNAC(RobustNACConfig(alpha=5.0, max_step=cap), 2)
-    free = RobustNAC(RobustNACConfig(alpha=5.0, max_step=0.0), 2)
+    learner = RobustNAC(RobustNACConfig(alpha=5.0, max_step=cap, **PAPER_POLICY), 2)
+    free = RobustNAC(RobustNACConfig(alpha=5.0, max_step=0.0, **PAPER_POLICY), 2)
     rng = np.random.default_rng(2)
     s, r, u = _random_stream(rng, 2, 100)
     capped = 0
@@ -250,7 +276,7 @@ def _deterministic_stretch(cfg, steps):
 def test_no_wind_up_over_a_long_deterministic_stretch():
     """20,000 steps (beta^t = 1e-87): the paper's forgetting (reg = 0) lets M decay to 0 in
     the unexcited directions and the critic blows up; reg > 0 keeps M >= reg delta I there."""
-    kw = dict(alpha=1e-9, rbf=0, max_step=0.0)
+    kw = dict(alpha=1e-9, rbf=0, max_step=0.0, **PAPER_POLICY)
     worst, healthy, t = _deterministic_stretch(RobustNACConfig(reg=0.0, **kw), 20_000)
     assert not healthy  # the test really has wind-up to prevent
     worst, healthy, t = _deterministic_stretch(RobustNACConfig(reg=0.001, **kw), 20_000)
@@ -300,7 +326,7 @@ def test_trains_on_mujoco_step_by_step():
         workers=1,
     )
     assert np.isfinite(res.rewards).all() and not res.events
-    assert res.learner_state["0"]["m"].shape == (2, 18, 18)
+    assert res.learner_state["0"]["m"].shape == (2, 36, 36)
     learner = RobustNACConfig(policy_rbf=2, solve_every=2)
     res = train(
         TrainConfig(sim="mujoco", algo="nac-robust", trials=2, steps=60, learner=learner),
