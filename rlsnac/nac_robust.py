@@ -1,14 +1,15 @@
-r"""RLS-NAC made robust: the paper's algorithm with three named, switchable departures.
+r"""RLS-NAC made robust: the paper's algorithm with six named, switchable departures.
 
 The paper: J. Park, J. Kim, D. Kang, "An RLS-Based Natural Actor-Critic Algorithm
 for Locomotion of a Two-Linked Robot Arm", Computational Intelligence and Security
 (CIS 2005), LNAI 3801, Springer, 2005, pp. 65-72 (`rlsnac.nac` is it, exactly).
 
-Same policy class (the paper's logistic policy, theta 2 x 3, `rlsnac.policy`), same
-trace, same least-squares problem, same actor rule up to the step's length. Each
-departure has its own config field, and its "off" value gives back the paper's
-algorithm (with all three off this learner computes the same critic as `nac`, by a
-direct solve instead of Sherman-Morrison; tested):
+Same trace, same least-squares problem, the natural gradient w as the actor's
+direction; optionally the paper's policy class (logistic over s, theta 2 x 3,
+`rlsnac.policy`) or a richer one. Each departure has its own config field, and its
+"off" value gives back the paper's algorithm (with all off -- reg = rbf = policy_rbf =
+max_step = alpha_tau = 0, solve_every = 1 -- this learner computes the same critic as
+`nac`, by a direct solve instead of Sherman-Morrison; tested):
 
 1. **Forgetting that cannot wind up** (`reg`, off = 0). The paper's forgetting
    weights the data *and* its regulariser delta I by beta^t:
@@ -62,20 +63,74 @@ direct solve instead of Sherman-Morrison; tested):
    joint (the logistic's Fisher information is p (1 - p) s s^T <= s s^T / 4), the
    fixed-KL view of the natural-gradient step of Peters & Schaal, "Natural
    Actor-Critic", Neurocomputing 71 (2008). max_step = 0 is the paper's alpha w.
-   Measured, it did not earn its place at the defaults (the ablation's
-   "max_step = 0.02" row is the defaults' within noise), so it is off by default.
+   With the paper's policy at lambda = 0.9 it changed nothing measurable; at
+   lambda = 1 with the RBF policy it is what keeps a trial from freezing: without
+   it, seed 3 (10 x 20k kinematic) has one trial whose early steps throw theta
+   into a deterministic corner by step ~1,500 (velocity 0 for ever; mean 1.539),
+   with max_step = 0.02 none of seeds 0-3 does (1.718, 1.712, 1.717, 1.711).
+   On by default (0.02).
 
-The defaults, one set for both simulators, are lambda = 0.9, alpha = 1e-3, reg =
-0.001, rbf = 3 (beta, gamma, delta, M the paper's); docs/robust.md has the
-ablation table (each departure off in turn) and the lambda x alpha grid. With
-reg = 1 the ridge (delta = 10) shrinks w so much that learning slows to 0.60
-cm/step at 20k steps; with 0.001, M^-1 tends to 1 / (reg delta) = 100 in unexcited
-directions, and learning is not slowed.
+4. **A richer policy class** (`policy_rbf`, `policy_rbf_width`, off = 0). The
+   paper's policy is logistic in s = [x1, x2, 1] per joint: each joint's decision
+   boundary is a straight line in the angle plane, and the best such policy is
+   worth 1.7066 cm/step kinematic (cross-entropy search, docs/limits.md) against
+   the optimum 1.742 -- a cap of the class, not of natural gradients. Here
 
-State row per trial (`rlsnac.learner.RowLearner`): theta (6), M (K, K), b (K),
-[v; w] (K), z (K), with K = 3 + rbf^2 + 6 (v first, then w). The step for one trial
-is `robust_row`; `robust_step` / `robust_healthy` are its fixed-signature kernels,
-run by the compiled kinematic loop and step by step alike.
+       pi(a_i = +1 | s) = sigmoid(theta_i^T psi(s)),
+       psi(s) = [x1, x2, 1, rbf_11(s), ..., rbf_nn(s)]     (F = 3 + n^2 features),
+
+   the RBFs of `value_features_row` (Gaussian bumps on an n x n grid over [-1, 1]^2,
+   sigma = `policy_rbf_width` grid spacings), theta (2, F). The joints' actions are
+   independent given s, so log pi(a | s) = sum_i log sigmoid(a_i theta_i^T psi) and
+
+       g = grad_theta log pi(a | s) = [((a_i + 1) / 2 - pi(a_i = +1 | s)) psi(s)]_i
+
+   (2 F,), the compatible features of this policy (R. S. Sutton, D. McAllester,
+   S. Singh, Y. Mansour, "Policy gradient methods for reinforcement learning with
+   function approximation", NIPS 12, 2000: an advantage A_w = g^T w fitted by least
+   squares gives the exact policy gradient; S. Kakade, "A natural policy gradient",
+   NIPS 14, 2001: its w is then the natural gradient F^-1 grad J). The critic keeps
+   the advantage part on exactly these features, so w is still the natural gradient
+   and the actor rule theta <- theta + alpha w is unchanged; K grows to
+   3 + rbf^2 + 2 F. The policy kernel is `robust_act` (the learner's act kernel,
+   called by the compiled loop and step by step alike). Measured (seed 0, kinematic
+   10 trials, final velocity): at 20k steps 1.718 with policy_rbf = 3 against 1.691
+   for the paper's class at the main branch's defaults; at 100k 1.725 against 1.703.
+   The learned RBF policies (100k steps, lambda = 1, no cap) run at 1.730 in their
+   greedy versions (5,000 steps each, 10 policies), their stochastic selves at
+   1.720: much of the gap to 1.742 is exploration that the natural gradient retires
+   only slowly. policy_rbf = 4 froze
+   a trial (widths 1) or gave the same 1.725-1.727 (width 1.5) at 1.5-2 x the cost.
+   policy_rbf = 0 is the paper's policy over s itself (bit for bit the same code).
+
+5. **The critic solved every R steps** (`solve_every`, off = 1). With the RBF
+   policy K = 3 + 9 + 24 = 36, and the direct solve (K^3 / 3 flops) is ~90 % of a
+   step: every step, 10 x 20k kinematic took 7.4 s (1.713). M_t and b_t are still
+   updated every step (K^2), exactly as in 1., but [v; w] = M_t^-1 b_t is solved
+   only at t = 0, R, 2R, ...; the actor steps every step with the latest w. It is
+   the same least-squares estimate, R - 1 steps stale at worst (beta = 0.99
+   remembers ~100 steps, so w moves little in 8 steps). Measured at lambda = 0.9:
+   R = 1, 4, 8 give 1.713, 1.712, 1.712 at 20k (7.4 s, 1.7 s, 1.0 s). On by default
+   (8).
+
+6. **A decaying actor step** (`alpha_tau`, off = 0): alpha_t = alpha / (1 + t / tau),
+   the Robbins-Monro schedule, to stop theta random-walking late in a long run.
+   Measured, it did not earn its place (100k kinematic: tau = 50,000 gives 1.727
+   against 1.725, within noise; 20k: 1.717 against 1.721), so it is off.
+
+The defaults, one set for both simulators, are lambda = 1, alpha = 1e-3, reg =
+0.001, rbf = 3, max_step = 0.02, policy_rbf = 3, solve_every = 8 (beta, gamma,
+delta, M the paper's); docs/robust.md has the ablation table (each departure off in
+turn) and the lambda x alpha grid. With reg = 1 the ridge (delta = 10) shrinks w so
+much that learning slows to 0.60 cm/step at 20k steps; with 0.001, M^-1 tends to
+1 / (reg delta) = 100 in unexcited directions, and learning is not slowed; reg =
+1e-4 froze trials (100k: mean 1.028), as did beta = 0.995 (1.554).
+
+State row per trial (`rlsnac.learner.RowLearner`): theta (2 F), M (K, K), b (K),
+[v; w] (K), z (K), and the step count t (1) if solve_every > 1 or alpha_tau > 0,
+with F = 3 + policy_rbf^2 and K = 3 + rbf^2 + 2 F (v first, then w). The step for
+one trial is `robust_row`; `robust_act` / `robust_step` / `robust_healthy` are its
+fixed-signature kernels, run by the compiled kinematic loop and step by step alike.
 """
 
 from __future__ import annotations
