@@ -133,7 +133,8 @@ def policy_actions(theta: np.ndarray, seed: int = 0) -> Callable[[np.ndarray], n
 
 def run_policy_actions(run_dir: Path, trial: int, seed: int = 0):
     """(act, the run's sim) for trial `trial` of a scripts/train.py run, whatever its learner:
-    the registry entry's `policy_actions` if it has one, else the logistic theta."""
+    the registry entry's `policy_actions` if it has one (e.g. nac-robust's, whose policy may
+    be over RBF features), else the paper's logistic theta (2, 3)."""
     from rlsnac.registry import LEARNERS
     from rlsnac.rundir import load_policy
 

@@ -59,7 +59,8 @@ class TrainResult:
     rewards: np.ndarray
     """(trials, steps) float64, cm per step; NaN after a trial stopped."""
     theta: np.ndarray
-    """(trials, 2, 3) final logistic-policy parameters (None for a learner without them)."""
+    """(trials, 2, F) final logistic-policy parameters (F = 3 for the paper's policy over s,
+    3 + policy_rbf^2 for nac-robust's RBF policy; None for a learner without them)."""
     learner_state: dict
     """Final learner state per unit, keyed by the unit's first trial."""
     events: list[dict]
@@ -392,7 +393,8 @@ def write_run(result: TrainResult, out_dir: str | Path) -> dict:
 
 
 def load_policy(run_dir: str | Path, trial: int = 0) -> np.ndarray:
-    """theta (2, 3) of `trial` from a run's policy.npz."""
+    """theta (2, F) of `trial` from a run's policy.npz (F = 3: the paper's policy over s;
+    a nac-robust run's policy.npz also holds the features, see its `policy_actions`)."""
     path = Path(run_dir) / "policy.npz"
     if not path.is_file():
         raise ValueError(
