@@ -183,7 +183,7 @@ class RobustNACConfig:
     policy_rbf: int = 3
     """Policy: logistic over psi = [s, RBFs on a policy_rbf^2 grid]; 0 = the paper's, over s.
     Else 2..8: theta is (2, 3 + policy_rbf^2), and the compatible features follow from it."""
-    policy_rbf_width: float = 1.0
+    policy_rbf_width: float = 1.5
     """Policy RBF width sigma in grid spacings, > 0."""
     solve_every: int = 8
     """Critic: solve M_t [v; w] = b_t every solve_every steps; 1 = every step (the paper's).

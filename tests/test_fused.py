@@ -46,7 +46,9 @@ CASES = {
         trials=6,
         steps=3000,
         seed=0,
-        learner=RobustNACConfig(alpha=0.01, beta=0.8, reg=0.0, rbf=0),
+        learner=RobustNACConfig(
+            alpha=0.01, beta=0.8, reg=0.0, rbf=0, policy_rbf=0, solve_every=1, max_step=0.0
+        ),
     ),
     # The logistic policy over RBF features (theta 2 x 12), the critic solved every 3 steps
     # and a decaying actor step.
@@ -65,7 +67,9 @@ CASES = {
         trials=6,
         steps=3000,
         seed=0,
-        learner=RobustNACConfig(alpha=0.01, beta=0.8, reg=0.0, rbf=0, policy_rbf=2),
+        learner=RobustNACConfig(
+            alpha=0.01, beta=0.8, reg=0.0, rbf=0, policy_rbf=2, solve_every=1, max_step=0.0
+        ),
     ),
     # A tight bound on |theta| stops SGA trials at different steps.
     "sga-bound": TrainConfig(
