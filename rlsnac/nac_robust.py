@@ -94,13 +94,17 @@ max_step = alpha_tau = 0, solve_every = 1 -- this learner computes the same crit
    and the actor rule theta <- theta + alpha w is unchanged; K grows to
    3 + rbf^2 + 2 F. The policy kernel is `robust_act` (the learner's act kernel,
    called by the compiled loop and step by step alike). Measured (seed 0, kinematic
-   10 trials, final velocity): at 20k steps 1.718 with policy_rbf = 3 against 1.691
-   for the paper's class at the main branch's defaults; at 100k 1.725 against 1.703.
+   10 trials, final velocity): at 20k steps 1.713 with policy_rbf = 3 (width 1.5;
+   1.718 with width 1) against 1.691 for the paper's class at the main branch's
+   defaults; at 100k 1.722 (1.725) against 1.703. Width 1.5, not 1, because at
+   lambda = 1, alpha = 1e-3 width 1 collapsed 3 of 4 trials to velocity 0 between
+   150k and 300k steps of a 1M-step run (0.431 ± 0.862), width 1.5 none (1.720 ±
+   0.007, no 50k-step block below 1.63 after the first).
    The learned RBF policies (100k steps, lambda = 1, no cap) run at 1.730 in their
    greedy versions (5,000 steps each, 10 policies), their stochastic selves at
    1.720: much of the gap to 1.742 is exploration that the natural gradient retires
    only slowly. policy_rbf = 4 froze
-   a trial (widths 1) or gave the same 1.725-1.727 (width 1.5) at 1.5-2 x the cost.
+   a trial (width 1) or gave the same 1.725-1.727 (width 1.5) at 1.5-2 x the cost.
    policy_rbf = 0 is the paper's policy over s itself (bit for bit the same code).
 
 5. **The critic solved every R steps** (`solve_every`, off = 1). With the RBF
@@ -119,7 +123,8 @@ max_step = alpha_tau = 0, solve_every = 1 -- this learner computes the same crit
    against 1.725, within noise; 20k: 1.717 against 1.721), so it is off.
 
 The defaults, one set for both simulators, are lambda = 1, alpha = 1e-3, reg =
-0.001, rbf = 3, max_step = 0.02, policy_rbf = 3, solve_every = 8 (beta, gamma,
+0.001, rbf = 3, max_step = 0.02, policy_rbf = 3, policy_rbf_width = 1.5,
+solve_every = 8 (beta, gamma,
 delta, M the paper's); docs/robust.md has the ablation table (each departure off in
 turn) and the lambda x alpha grid. With reg = 1 the ridge (delta = 10) shrinks w so
 much that learning slows to 0.60 cm/step at 20k steps; with 0.001, M^-1 tends to
