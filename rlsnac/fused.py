@@ -8,7 +8,8 @@ Compiled, a trial-step of RLS-NAC costs about 1.2 us and of SGA 0.8 us
 each step t0 <= t < t1:
 
     s_t   = [x(angles), 1]                          (spec.normalize_angles)
-    a_t   ~ pi_theta(. | s_t)                       (the learner's `act_kernel`, uniforms u_pol)
+    a_t   ~ pi_theta(. | s_t)                       (the learner's `act_kernel`, uniforms u_pol;
+                                                     the paper's `policy.act_row` inlined)
     eps_t = 4 deg (2 u_env - 1)  (0 without noise)  (KinematicCrawler.draw_eps)
     angles, r_t = move_row, displacement_row        (the kinematic motor and contact)
     learner row update                              (the learner's `step_kernel`)
@@ -30,7 +31,8 @@ from numba import njit
 
 from rlsnac import spec
 from rlsnac.kinematic import Geometry, KinematicCrawler, displacement_row, move_row
-from rlsnac.learner import Learner, RowLearner
+from rlsnac.learner import Learner, RowLearner, logistic_act
+from rlsnac.policy import act_row
 from rlsnac.rng import BlockUniform
 
 _normalized = njit(spec.normalized_angle, cache=True, error_model="numpy")
@@ -57,10 +59,12 @@ def _move(g: Geometry, noise: bool, angles, u_env, a_t):
 
 
 @njit(cache=True, error_model="numpy")
-def _chunk(g, noise, t0, angles, body_x, u_env, u_pol, act, step, healthy, state, cfg, limit,
-           active, rewards, broken_at):  # fmt: skip
+def _chunk(g, noise, t0, angles, body_x, u_env, u_pol, paper, act, step, healthy, state, cfg,
+           limit, active, rewards, broken_at):  # fmt: skip
     """Steps t0 + j, 0 <= j < m, of every active trial; `act` / `step` / `healthy` are the
-    learner's row kernels (first-class functions, so this one loop serves every learner)."""
+    learner's row kernels (first-class functions, so this one loop serves every learner).
+    `paper`: the learner's `act` is `learner.logistic_act`, which is inlined here as
+    `policy.act_row` on the row's theta (2, 3) (the same arithmetic, ~10 % faster for SGA)."""
     s_t, s_tp1, a_t, prob_t = np.empty(3), np.empty(3), np.empty(2), np.empty(2)
     for k in range(angles.shape[0]):
         if not active[k]:
@@ -68,7 +72,10 @@ def _chunk(g, noise, t0, angles, body_x, u_env, u_pol, act, step, healthy, state
         row = state[k]
         _features(g, angles[k], s_t)
         for j in range(u_env.shape[1]):
-            act(row, cfg, s_t, u_pol[k, j], a_t, prob_t)
+            if paper:
+                act_row(row[:6].reshape((2, 3)), s_t, u_pol[k, j], a_t, prob_t)
+            else:
+                act(row, cfg, s_t, u_pol[k, j], a_t, prob_t)
             r_t = _move(g, noise, angles[k], u_env[k, j], a_t)
             body_x[k] += r_t
             rewards[k, j] = r_t
@@ -119,7 +126,8 @@ def advance(
     angles = np.ascontiguousarray(sim.angles_deg, dtype=np.float64)
     body_x = np.ascontiguousarray(sim.body_x_cm, dtype=np.float64)
     _chunk(
-        sim.geometry, sim.noise, t0, angles, body_x, u_env, u_pol, learner.act_kernel,
+        sim.geometry, sim.noise, t0, angles, body_x, u_env, u_pol,
+        learner.act_kernel is logistic_act, learner.act_kernel,
         learner.step_kernel, learner.healthy_kernel, learner.state, learner.cfg, float(limit),
         active, rewards, broken_at,
     )  # fmt: skip
