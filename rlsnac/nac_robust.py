@@ -1,14 +1,15 @@
-r"""RLS-NAC made robust: the paper's algorithm with three named, switchable departures.
+r"""RLS-NAC made robust: the paper's algorithm with six named, switchable departures.
 
 The paper: J. Park, J. Kim, D. Kang, "An RLS-Based Natural Actor-Critic Algorithm
 for Locomotion of a Two-Linked Robot Arm", Computational Intelligence and Security
 (CIS 2005), LNAI 3801, Springer, 2005, pp. 65-72 (`rlsnac.nac` is it, exactly).
 
-Same policy class (the paper's logistic policy, theta 2 x 3, `rlsnac.policy`), same
-trace, same least-squares problem, same actor rule up to the step's length. Each
-departure has its own config field, and its "off" value gives back the paper's
-algorithm (with all three off this learner computes the same critic as `nac`, by a
-direct solve instead of Sherman-Morrison; tested):
+Same trace, same least-squares problem, the natural gradient w as the actor's
+direction; optionally the paper's policy class (logistic over s, theta 2 x 3,
+`rlsnac.policy`) or a richer one. Each departure has its own config field, and its
+"off" value gives back the paper's algorithm (with all off -- reg = rbf = policy_rbf =
+max_step = alpha_tau = 0, solve_every = 1 -- this learner computes the same critic as
+`nac`, by a direct solve instead of Sherman-Morrison; tested):
 
 1. **Forgetting that cannot wind up** (`reg`, off = 0). The paper's forgetting
    weights the data *and* its regulariser delta I by beta^t:
@@ -62,20 +63,79 @@ direct solve instead of Sherman-Morrison; tested):
    joint (the logistic's Fisher information is p (1 - p) s s^T <= s s^T / 4), the
    fixed-KL view of the natural-gradient step of Peters & Schaal, "Natural
    Actor-Critic", Neurocomputing 71 (2008). max_step = 0 is the paper's alpha w.
-   Measured, it did not earn its place at the defaults (the ablation's
-   "max_step = 0.02" row is the defaults' within noise), so it is off by default.
+   With the paper's policy at lambda = 0.9 it changed nothing measurable; at
+   lambda = 1 with the RBF policy it is what keeps a trial from freezing: without
+   it, seed 3 (10 x 20k kinematic) has one trial whose early steps throw theta
+   into a deterministic corner by step ~1,500 (velocity 0 for ever; mean 1.539),
+   with max_step = 0.02 none of seeds 0-3 does (1.718, 1.712, 1.717, 1.711).
+   On by default (0.02).
 
-The defaults, one set for both simulators, are lambda = 0.9, alpha = 1e-3, reg =
-0.001, rbf = 3 (beta, gamma, delta, M the paper's); docs/robust.md has the
-ablation table (each departure off in turn) and the lambda x alpha grid. With
-reg = 1 the ridge (delta = 10) shrinks w so much that learning slows to 0.60
-cm/step at 20k steps; with 0.001, M^-1 tends to 1 / (reg delta) = 100 in unexcited
-directions, and learning is not slowed.
+4. **A richer policy class** (`policy_rbf`, `policy_rbf_width`, off = 0). The
+   paper's policy is logistic in s = [x1, x2, 1] per joint: each joint's decision
+   boundary is a straight line in the angle plane, and the best such policy is
+   worth 1.7066 cm/step kinematic (cross-entropy search, docs/limits.md) against
+   the optimum 1.742 -- a cap of the class, not of natural gradients. Here
 
-State row per trial (`rlsnac.learner.RowLearner`): theta (6), M (K, K), b (K),
-[v; w] (K), z (K), with K = 3 + rbf^2 + 6 (v first, then w). The step for one trial
-is `robust_row`; `robust_step` / `robust_healthy` are its fixed-signature kernels,
-run by the compiled kinematic loop and step by step alike.
+       pi(a_i = +1 | s) = sigmoid(theta_i^T psi(s)),
+       psi(s) = [x1, x2, 1, rbf_11(s), ..., rbf_nn(s)]     (F = 3 + n^2 features),
+
+   the RBFs of `value_features_row` (Gaussian bumps on an n x n grid over [-1, 1]^2,
+   sigma = `policy_rbf_width` grid spacings), theta (2, F). The joints' actions are
+   independent given s, so log pi(a | s) = sum_i log sigmoid(a_i theta_i^T psi) and
+
+       g = grad_theta log pi(a | s) = [((a_i + 1) / 2 - pi(a_i = +1 | s)) psi(s)]_i
+
+   (2 F,), the compatible features of this policy (R. S. Sutton, D. McAllester,
+   S. Singh, Y. Mansour, "Policy gradient methods for reinforcement learning with
+   function approximation", NIPS 12, 2000: an advantage A_w = g^T w fitted by least
+   squares gives the exact policy gradient; S. Kakade, "A natural policy gradient",
+   NIPS 14, 2001: its w is then the natural gradient F^-1 grad J). The critic keeps
+   the advantage part on exactly these features, so w is still the natural gradient
+   and the actor rule theta <- theta + alpha w is unchanged; K grows to
+   3 + rbf^2 + 2 F. The policy kernel is `robust_act` (the learner's act kernel,
+   called by the compiled loop and step by step alike). Measured (seed 0, kinematic
+   10 trials, final velocity): at 20k steps 1.713 with policy_rbf = 3 (width 1.5;
+   1.718 with width 1) against 1.691 for the paper's class at the main branch's
+   defaults; at 100k 1.722 (1.725) against 1.703. Width 1.5, not 1, because at
+   lambda = 1, alpha = 1e-3 width 1 collapsed 3 of 4 trials to velocity 0 between
+   150k and 300k steps of a 1M-step run (0.431 ± 0.862), width 1.5 none (1.720 ±
+   0.007, no 50k-step block below 1.63 after the first).
+   The learned RBF policies (100k steps, lambda = 1, no cap) run at 1.730 in their
+   greedy versions (5,000 steps each, 10 policies), their stochastic selves at
+   1.720: much of the gap to 1.742 is exploration that the natural gradient retires
+   only slowly. policy_rbf = 4 froze
+   a trial (width 1) or gave the same 1.725-1.727 (width 1.5) at 1.5-2 x the cost.
+   policy_rbf = 0 is the paper's policy over s itself (bit for bit the same code).
+
+5. **The critic solved every R steps** (`solve_every`, off = 1). With the RBF
+   policy K = 3 + 9 + 24 = 36, and the direct solve (K^3 / 3 flops) is ~90 % of a
+   step: every step, 10 x 20k kinematic took 7.4 s (1.713). M_t and b_t are still
+   updated every step (K^2), exactly as in 1., but [v; w] = M_t^-1 b_t is solved
+   only at t = 0, R, 2R, ...; the actor steps every step with the latest w. It is
+   the same least-squares estimate, R - 1 steps stale at worst (beta = 0.99
+   remembers ~100 steps, so w moves little in 8 steps). Measured at lambda = 0.9:
+   R = 1, 4, 8 give 1.713, 1.712, 1.712 at 20k (7.4 s, 1.7 s, 1.0 s). On by default
+   (8).
+
+6. **A decaying actor step** (`alpha_tau`, off = 0): alpha_t = alpha / (1 + t / tau),
+   the Robbins-Monro schedule, to stop theta random-walking late in a long run.
+   Measured, it did not earn its place (100k kinematic: tau = 50,000 gives 1.727
+   against 1.725, within noise; 20k: 1.717 against 1.721), so it is off.
+
+The defaults, one set for both simulators, are lambda = 1, alpha = 1e-3, reg =
+0.001, rbf = 3, max_step = 0.02, policy_rbf = 3, policy_rbf_width = 1.5,
+solve_every = 8 (beta, gamma,
+delta, M the paper's); docs/robust.md has the ablation table (each departure off in
+turn) and the lambda x alpha grid. With reg = 1 the ridge (delta = 10) shrinks w so
+much that learning slows to 0.60 cm/step at 20k steps; with 0.001, M^-1 tends to
+1 / (reg delta) = 100 in unexcited directions, and learning is not slowed; reg =
+1e-4 froze trials (100k: mean 1.028), as did beta = 0.995 (1.554).
+
+State row per trial (`rlsnac.learner.RowLearner`): theta (2 F), M (K, K), b (K),
+[v; w] (K), z (K), and the step count t (1) if solve_every > 1 or alpha_tau > 0,
+with F = 3 + policy_rbf^2 and K = 3 + rbf^2 + 2 F (v first, then w). The step for
+one trial is `robust_row`; `robust_act` / `robust_step` / `robust_healthy` are its
+fixed-signature kernels, run by the compiled kinematic loop and step by step alike.
 """
 
 from __future__ import annotations
@@ -87,7 +147,13 @@ from numba import cfunc, njit
 
 from rlsnac import policy, validate
 from rlsnac.errors import UsageError
-from rlsnac.learner import HEALTHY_SIGNATURE, STEP_SIGNATURE, RowLearner, row_within
+from rlsnac.learner import (
+    ACT_SIGNATURE,
+    HEALTHY_SIGNATURE,
+    STEP_SIGNATURE,
+    RowLearner,
+    row_within,
+)
 from rlsnac.nac import check_paper_fields
 from rlsnac.spec import NUM_JOINTS, STATE_DIM
 
@@ -103,7 +169,7 @@ class RobustNACConfig:
     """RLS forgetting factor for the data, in (0, 1]; 1 = no forgetting."""
     gamma: float = 0.99
     """Discount rate, in (0, 1)."""
-    lam: float = 0.9
+    lam: float = 1.0
     """Eligibility trace decay lambda, in [0, 1]."""
     delta: float = 10.0
     """Regulariser: M_0 = delta I + z_0 d_0^T, > 0."""
@@ -117,8 +183,18 @@ class RobustNACConfig:
     to phi(s) = s; 0 = the paper's phi(s) = s (else 2..8)."""
     rbf_width: float = 1.0
     """RBF width sigma in grid spacings, > 0."""
-    max_step: float = 0.0
+    max_step: float = 0.02
     """Cap on the actor step's length |alpha w|; 0 = the paper's uncapped step."""
+    policy_rbf: int = 3
+    """Policy: logistic over psi = [s, RBFs on a policy_rbf^2 grid]; 0 = the paper's, over s.
+    Else 2..8: theta is (2, 3 + policy_rbf^2), and the compatible features follow from it."""
+    policy_rbf_width: float = 1.5
+    """Policy RBF width sigma in grid spacings, > 0."""
+    solve_every: int = 8
+    """Critic: solve M_t [v; w] = b_t every solve_every steps; 1 = every step (the paper's).
+    M_t and b_t are updated every step, and the actor steps with the latest w."""
+    alpha_tau: float = 0.0
+    """Decaying actor step: alpha_t = alpha / (1 + t / alpha_tau), >= 0; 0 = constant alpha."""
 
     def __post_init__(self):
         check_paper_fields(self)
@@ -128,6 +204,12 @@ class RobustNACConfig:
             raise UsageError(f"rbf={self.rbf!r} is not 0 or in 2..8")
         validate.positive("rbf_width", self.rbf_width)
         validate.in_range("max_step", self.max_step, 0.0, np.inf, False, True)
+        validate.nonneg_int("policy_rbf", self.policy_rbf)
+        if self.policy_rbf == 1 or self.policy_rbf > 8:
+            raise UsageError(f"policy_rbf={self.policy_rbf!r} is not 0 or in 2..8")
+        validate.positive("policy_rbf_width", self.policy_rbf_width)
+        validate.positive_int("solve_every", self.solve_every)
+        validate.in_range("alpha_tau", self.alpha_tau, 0.0, np.inf, False, True)
 
     @property
     def value_dim(self) -> int:
@@ -135,9 +217,19 @@ class RobustNACConfig:
         return STATE_DIM + self.rbf**2
 
     @property
+    def policy_dim(self) -> int:
+        """Number of policy features per joint: 3 + policy_rbf^2 (3 = the paper's s)."""
+        return STATE_DIM + self.policy_rbf**2
+
+    @property
+    def theta_dim(self) -> int:
+        """Policy parameters = compatible features: 2 (3 + policy_rbf^2)."""
+        return NUM_JOINTS * self.policy_dim
+
+    @property
     def critic_dim(self) -> int:
-        """K = value features + compatible features (6)."""
-        return self.value_dim + policy.THETA_DIM
+        """K = value features + compatible features (theta_dim; 6 for the paper's policy)."""
+        return self.value_dim + self.theta_dim
 
 
 @njit(cache=True, error_model="numpy")
@@ -155,6 +247,20 @@ def value_features_row(s: np.ndarray, n: int, width: float, phi: np.ndarray) -> 
         for j in range(n):
             d2 = s[1] - (-1.0 + h * j)
             phi[s.shape[0] + i * n + j] = np.exp(-(d1 * d1 + d2 * d2) * inv)
+
+
+@njit(cache=True, error_model="numpy")
+def compatible_row(s, a, p, n, width, psi, g) -> None:
+    """g = grad_theta log pi(a | s) (2 F,) of the logistic policy over psi(s) (F,), the
+    features `value_features_row(s, n, width)` (psi = s for n = 0); p = pi(a_i = +1 | s).
+
+    log pi(a | s) = sum_i log sigmoid(a_i theta_i^T psi), so the gradient in theta_i is
+    ((a_i + 1) / 2 - p_i) psi (`policy.grad_row` over psi)."""
+    if n == 0:
+        policy.grad_row(s, a, p, g)
+    else:
+        value_features_row(s, n, width, psi)
+        policy.grad_row(psi, a, p, g)
 
 
 @njit(cache=True, error_model="numpy")
@@ -194,12 +300,15 @@ def solve_row(m: np.ndarray, b: np.ndarray, x: np.ndarray) -> None:
 @njit(cache=True, error_model="numpy")
 def robust_row(
     theta, m, b, vw, z, s_t, a_t, prob_t, r_t, s_tp1, first,
-    gamma, lam, beta, alpha, bound, delta, reg, n_rbf, width, max_step,
+    gamma, lam, beta, alpha, bound, delta, reg, n_rbf, width, max_step, n_pol, pol_width,
+    solve,
 ):  # fmt: skip
     """One step for one trial, in place: critic (regularised forgetting, direct solve),
-    then the actor's capped natural-gradient step. theta (2, 3), m (K, K), b, vw, z (K,)."""
+    then the actor's capped natural-gradient step. theta (2, F), m (K, K), b, vw, z (K,)."""
     k = z.shape[0]
-    nv = k - policy.THETA_DIM
+    n_th = theta.shape[0] * theta.shape[1]
+    nv = k - n_th
+    psi = np.empty(theta.shape[1])
     x_t = np.empty(k)
     d_t = np.empty(k)
     phi1 = np.empty(nv)
@@ -207,7 +316,7 @@ def robust_row(
     value_features_row(s_tp1, n_rbf, width, phi1)
     for j in range(nv):
         d_t[j] = x_t[j] - gamma * phi1[j]
-    policy.grad_row(s_t, a_t, prob_t, x_t[nv:])
+    compatible_row(s_t, a_t, prob_t, n_pol, pol_width, psi, x_t[nv:])
     d_t[nv:] = x_t[nv:]
     if first:
         z[:] = x_t
@@ -223,16 +332,17 @@ def robust_row(
             m[i, j] = b_f * m[i, j] + z[i] * d_t[j]
         m[i, i] += ridge
         b[i] = b_f * b[i] + z[i] * r_t
-    solve_row(m, b, vw)
+    if solve:
+        solve_row(m, b, vw)
     norm = 0.0
-    for q in range(policy.THETA_DIM):
+    for q in range(n_th):
         norm += vw[nv + q] * vw[nv + q]
     scale = alpha
     if max_step > 0.0:
         length = alpha * np.sqrt(norm)
         if length > max_step:
             scale = max_step / np.sqrt(norm)
-    m_s = s_t.shape[0]
+    m_s = theta.shape[1]
     for i in range(theta.shape[0]):
         for j in range(m_s):
             step = scale * vw[nv + i * m_s + j]
@@ -240,41 +350,68 @@ def robust_row(
 
 
 #: Where each constant of `robust_row` sits in the learner's `cfg` array.
-GAMMA, LAM, BETA, ALPHA, BOUND, DELTA, REG, RBF, WIDTH, MAX_STEP, DIM = range(11)
-_TH = policy.THETA_DIM
+(GAMMA, LAM, BETA, ALPHA, BOUND, DELTA, REG, RBF, WIDTH, MAX_STEP, DIM, POLICY_RBF,
+ POLICY_WIDTH, SOLVE_EVERY, ALPHA_TAU) = range(15)  # fmt: skip
+
+
+@cfunc(ACT_SIGNATURE, cache=True, error_model="numpy")
+def robust_act(state, cfg, s_t, u_t, a_t, prob_t):
+    """a_t ~ pi(. | s_t), the logistic policy over psi(s_t) with theta = the row's first
+    2 F entries (policy_rbf = 0: the paper's `policy.act_row` over s_t itself)."""
+    n = int(cfg[POLICY_RBF])
+    f = STATE_DIM + n * n
+    theta = state[: NUM_JOINTS * f].reshape((NUM_JOINTS, f))
+    if n == 0:
+        policy.act_row(theta, s_t, u_t, a_t, prob_t)
+    else:
+        psi = np.empty(f)
+        value_features_row(s_t, n, cfg[POLICY_WIDTH], psi)
+        policy.act_row(theta, psi, u_t, a_t, prob_t)
 
 
 @cfunc(STEP_SIGNATURE, cache=True, error_model="numpy")
 def robust_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
-    """`robust_row` on one trial's row: theta (6), M (K, K), b (K), [v; w] (K), z (K)."""
+    """`robust_row` on one trial's row: theta (2 F), M (K, K), b (K), [v; w] (K), z (K)."""
     k = int(cfg[DIM])
-    m0 = _TH + k * k
+    n_pol = int(cfg[POLICY_RBF])
+    f = STATE_DIM + n_pol * n_pol
+    th = NUM_JOINTS * f
+    m0 = th + k * k
+    solve_every, tau = int(cfg[SOLVE_EVERY]), cfg[ALPHA_TAU]
+    solve, alpha = True, cfg[ALPHA]
+    if solve_every > 1 or tau > 0.0:  # the row ends with the step count t
+        t = state[m0 + 3 * k]
+        solve = first or int(t) % solve_every == 0
+        if tau > 0.0:
+            alpha = alpha / (1.0 + t / tau)
+        state[m0 + 3 * k] = t + 1.0
     robust_row(
-        state[:_TH].reshape((NUM_JOINTS, STATE_DIM)),
-        state[_TH:m0].reshape((k, k)),
+        state[:th].reshape((NUM_JOINTS, f)),
+        state[th:m0].reshape((k, k)),
         state[m0 : m0 + k],
         state[m0 + k : m0 + 2 * k],
         state[m0 + 2 * k : m0 + 3 * k],
         s_t, a_t, prob_t, r_t, s_tp1, first,
-        cfg[GAMMA], cfg[LAM], cfg[BETA], cfg[ALPHA], cfg[BOUND], cfg[DELTA], cfg[REG],
-        int(cfg[RBF]), cfg[WIDTH], cfg[MAX_STEP],
+        cfg[GAMMA], cfg[LAM], cfg[BETA], alpha, cfg[BOUND], cfg[DELTA], cfg[REG],
+        int(cfg[RBF]), cfg[WIDTH], cfg[MAX_STEP], n_pol, cfg[POLICY_WIDTH], solve,
     )  # fmt: skip
 
 
 @cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
-def robust_healthy(state, limit):
+def robust_healthy(state, cfg, limit):
     """M, b and [v; w] finite and <= limit (z is bounded: |features| <= 1, so
-    |z| <= 1 / (1 - gamma lambda); theta is clipped and non-finite only if w is).
-    The row's length gives K: 6 + K^2 + 3 K."""
-    n = state.shape[0] - _TH
-    k = int((-3.0 + np.sqrt(9.0 + 4.0 * n)) / 2.0 + 0.5)
-    return row_within(state[_TH : _TH + k * k + 2 * k], limit)
+    |z| <= 1 / (1 - gamma lambda); theta is clipped and non-finite only if w is)."""
+    k = int(cfg[DIM])
+    n_pol = int(cfg[POLICY_RBF])
+    th = NUM_JOINTS * (STATE_DIM + n_pol * n_pol)
+    return row_within(state[th : th + k * k + 2 * k], limit)
 
 
 class RobustNAC(RowLearner):
     """N independent robust RLS-NAC learners (see the module docstring)."""
 
     config_type = RobustNACConfig
+    act_kernel = robust_act
     step_kernel = robust_step
     healthy_kernel = robust_healthy
 
@@ -282,24 +419,66 @@ class RobustNAC(RowLearner):
         if isinstance(config, RobustNACConfig):
             k = config.critic_dim
             self.layout = {
-                "theta": (NUM_JOINTS, STATE_DIM),
+                "theta": (NUM_JOINTS, config.policy_dim),
                 "m": (k, k),
                 "b": (k,),
                 "vw": (k,),
                 "z": (k,),
             }
+            if config.solve_every > 1 or config.alpha_tau > 0.0:
+                self.layout["count"] = ()
         super().__init__(config, num_trials)
 
     @property
     def kernel_config(self) -> tuple[float, ...]:
-        """In the order GAMMA, LAM, BETA, ALPHA, BOUND, DELTA, REG, RBF, WIDTH, MAX_STEP, DIM."""
+        """In the order GAMMA, LAM, BETA, ALPHA, BOUND, DELTA, REG, RBF, WIDTH, MAX_STEP, DIM,
+        POLICY_RBF, POLICY_WIDTH."""
         c = self.config
         return (c.gamma, c.lam, c.beta, c.alpha, c.bound, c.delta, c.reg, float(c.rbf),
-                c.rbf_width, c.max_step, float(c.critic_dim))  # fmt: skip
+                c.rbf_width, c.max_step, float(c.critic_dim), float(c.policy_rbf),
+                c.policy_rbf_width, float(c.solve_every), c.alpha_tau)  # fmt: skip
 
     def initial_row(self) -> np.ndarray:
         """theta_0 = 0, M_{-1} = delta I, b_{-1} = 0, [v; w]_{-1} = 0, z = 0."""
-        k = self.config.critic_dim
-        row = np.zeros(_TH + k * k + 3 * k)
-        row[_TH : _TH + k * k] = (self.config.delta * np.eye(k)).ravel()
+        k, th = self.config.critic_dim, self.config.theta_dim
+        row = np.zeros(th + k * k + 3 * k + ("count" in self.layout))
+        row[th : th + k * k] = (self.config.delta * np.eye(k)).ravel()
         return row
+
+    def policy_arrays(self) -> dict[str, np.ndarray]:
+        """What policy.npz holds: theta (N, 2, F) and, per trial, the policy's features
+        (policy_rbf, policy_rbf_width), so that `policy_actions` can rebuild psi(s)."""
+        n, c = self.num_trials, self.config
+        return {
+            "theta": self.theta.copy(),
+            "policy_rbf": np.full(n, c.policy_rbf, dtype=np.int64),
+            "policy_rbf_width": np.full(n, c.policy_rbf_width),
+        }
+
+
+def policy_actions(run_dir, trial: int = 0, seed: int = 0):
+    """act(obs (2,)) -> directions (2,): trial `trial`'s policy of a nac-robust run
+    (its policy.npz), sampled through `robust_act` with a generator seeded by `seed`."""
+    from pathlib import Path
+
+    from rlsnac import spec
+
+    path = Path(run_dir) / "policy.npz"
+    with np.load(path) as f:
+        theta = np.asarray(f["theta"], dtype=np.float64)
+        n_pol = int(f["policy_rbf"][trial]) if "policy_rbf" in f else 0
+        width = float(f["policy_rbf_width"][trial]) if "policy_rbf_width" in f else 1.0
+    if not 0 <= trial < theta.shape[0]:
+        raise ValueError(f"trial={trial} is outside 0..{theta.shape[0] - 1} for {path}")
+    config = RobustNACConfig(policy_rbf=n_pol, policy_rbf_width=width)
+    if theta.shape[1:] != (NUM_JOINTS, config.policy_dim):
+        raise ValueError(f"{path}: theta {theta.shape[1:]} does not fit policy_rbf={n_pol}")
+    learner = RobustNAC(config, 1)
+    learner.theta[0] = theta[trial]
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        s = spec.features(np.asarray(obs, dtype=np.float64)[None, :])
+        return learner.act(s, rng.random((1, NUM_JOINTS)))[0]
+
+    return act
