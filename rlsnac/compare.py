@@ -277,10 +277,16 @@ def table(meta: dict) -> str:
             f"| {v['label']} | {v['trials']} | " + " | ".join(cells)
             + f" | {reach} | {v['wall_s_per_100k']:.1f} | {v['failed']} |"
         )  # fmt: skip
+    procs = sorted({v["workers"] for v in meta["learners"].values()})
+    if len(procs) == 1:
+        where = f"{procs[0]} worker process(es)"
+    else:
+        where = "worker processes " + ", ".join(
+            f"{v['label']} {v['workers']}" for v in meta["learners"].values()
+        )
     lines += ["", "Steps to 90 %: median over the trials that reach it (how many do). "
               "s per 100k steps: wall time of the learner's run over its trial-steps × 100k, "
-              f"on this machine with {meta['learners'][next(iter(meta['learners']))]['workers']}"
-              " worker process(es) (2 shared cores)."]  # fmt: skip
+              f"on this machine (2 cores shared with other jobs), {where}."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
