@@ -213,19 +213,26 @@ def compare(
 FIG1_KEYS = ("nac", "nac_robust", "sga", "ppo")
 
 
-def draw_fig1(data_paths: list[str | Path], out: str | Path, keys=FIG1_KEYS) -> Path:
+def _load(data_path: str | Path, keys=None) -> tuple[dict, dict[str, np.ndarray]]:
+    """(metadata, {legend label: curves}) of a saved comparison, for `keys` (None: all)."""
+    data_path = Path(data_path)
+    meta_path = data_path.with_suffix(".json")
+    if not data_path.is_file() or not meta_path.is_file():
+        raise UsageError(f"{data_path} or {meta_path} is missing; run scripts/compare.py first")
+    meta = json.loads(meta_path.read_text())
+    keys = list(meta["learners"]) if keys is None else keys
+    with np.load(data_path) as f:
+        curves = {meta["learners"][k]["label"] + f" ({f[k].shape[0]} trials)": f[k]
+                  for k in keys if k in f.files and k in meta["learners"]}  # fmt: skip
+    return meta, curves
+
+
+def draw_fig1_learners(data_paths: list[str | Path], out: str | Path, keys=FIG1_KEYS) -> Path:
     """The paper's Fig. 1 look (linear step axis, one panel per simulator) for `keys`, from
     saved comparisons (`compare_<sim>.npz` + `.json`); no training. Returns the PNG path."""
     panels = []
     for data_path in data_paths:
-        data_path = Path(data_path)
-        meta_path = data_path.with_suffix(".json")
-        if not data_path.is_file() or not meta_path.is_file():
-            raise UsageError(f"{data_path} or {meta_path} is missing; run scripts/compare.py")
-        meta = json.loads(meta_path.read_text())
-        with np.load(data_path) as f:
-            curves = {meta["learners"][k]["label"] + f" ({f[k].shape[0]} trials)": f[k]
-                      for k in keys if k in f.files and k in meta["learners"]}  # fmt: skip
+        meta, curves = _load(data_path, keys)
         if not curves:
             raise UsageError(f"{data_path} holds none of the learners {', '.join(keys)}")
         panels.append({"title": f"{meta['sim']} crawler", "curves": curves,
@@ -293,14 +300,8 @@ def table(meta: dict) -> str:
 def draw(data_path: str | Path) -> tuple[Path, Path]:
     """Redraws the PNG and the Markdown table from the `.npz` and `.json` (no training)."""
     data_path = Path(data_path)
-    meta_path = data_path.with_suffix(".json")
-    if not data_path.is_file() or not meta_path.is_file():
-        raise UsageError(f"{data_path} or {meta_path} is missing; run scripts/compare.py first")
-    meta = json.loads(meta_path.read_text())
+    meta, curves = _load(data_path)
     every = int(meta["curve_every"])
-    with np.load(data_path) as f:
-        curves = {meta["learners"][k]["label"] + f" ({f[k].shape[0]} trials)": f[k]
-                  for k in meta["learners"] if k in f.files}  # fmt: skip
     png = data_path.with_suffix(".png")
     title = f"{meta['sim']} crawler: all learners, mean ± std over trials"
     ylabel = f"velocity, cm/step (trailing mean over {meta['window']} steps)"

@@ -100,6 +100,17 @@ def plot_fig1(
     _save(fig, path)
 
 
+def _mean_band(ax, sm: np.ndarray, every: int, label: str, lw: float) -> int:
+    """The mean over trials of smoothed curves sm (trials, m), sampled every `every` steps,
+    and its ±1 std band; returns the last step drawn."""
+    steps = every * np.arange(1, sm.shape[1] + 1)
+    m = np.nanmean(sm, axis=0)
+    s = np.nanstd(sm, axis=0, ddof=1) if sm.shape[0] > 1 else np.zeros_like(m)
+    (line,) = ax.plot(steps, m, lw=lw, label=label)
+    ax.fill_between(steps, m - s, m + s, color=line.get_color(), alpha=0.15, lw=0)
+    return int(steps[-1])
+
+
 def plot_smoothed(
     curves: dict[str, np.ndarray],
     every: int,
@@ -113,14 +124,7 @@ def plot_smoothed(
     """Already-smoothed curves (trials, m) sampled at steps every, 2 every, ...: the mean
     over trials and a ±1 std band, on a log-scaled step axis; writes a PNG atomically."""
     fig, ax = new_figure(figsize=(7.5, 4.6), dpi=120)
-    end = 1
-    for label, sm in curves.items():
-        steps = every * np.arange(1, sm.shape[1] + 1)
-        end = max(end, int(steps[-1]))
-        m = np.nanmean(sm, axis=0)
-        s = np.nanstd(sm, axis=0, ddof=1) if sm.shape[0] > 1 else np.zeros_like(m)
-        (line,) = ax.plot(steps, m, lw=1.5, label=label)
-        ax.fill_between(steps, m - s, m + s, color=line.get_color(), alpha=0.15, lw=0)
+    end = max([_mean_band(ax, sm, every, label, lw=1.5) for label, sm in curves.items()] + [1])
     if limit is not None:
         ax.axhline(limit, color="k", lw=1.0, ls=":", label=f"{limit_label} ({limit:.2f})")
     ax.set_xscale("log")
@@ -182,14 +186,9 @@ def plot_panels(
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(panels), squeeze=False)[0]
     for ax, panel in zip(axes, panels, strict=True):
-        every, end = panel["every"], 1
-        for label, sm in panel["curves"].items():
-            steps = every * np.arange(1, sm.shape[1] + 1)
-            end = max(end, int(steps[-1]))
-            m = np.nanmean(sm, axis=0)
-            s = np.nanstd(sm, axis=0, ddof=1) if sm.shape[0] > 1 else np.zeros_like(m)
-            (line,) = ax.plot(steps, m, lw=1.4, label=label)
-            ax.fill_between(steps, m - s, m + s, color=line.get_color(), alpha=0.15, lw=0)
+        every = panel["every"]
+        end = max([_mean_band(ax, sm, every, label, lw=1.4)
+                   for label, sm in panel["curves"].items()] + [1])  # fmt: skip
         if panel.get("limit") is not None:
             lim = panel["limit"]
             ax.axhline(lim, color="k", lw=1.0, ls=":", label=f"best achievable ({lim:.3f})")

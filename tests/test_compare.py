@@ -52,11 +52,11 @@ def test_compare_writes_and_redraws(tmp_path):
     assert (tmp_path / "compare_kinematic.md").read_text() == md
     # the Fig. 1-style figure draws the learners it is given, from the same data
     npz = tmp_path / "compare_kinematic.npz"
-    a = compare.draw_fig1([npz], tmp_path / "a.png").read_bytes()
-    b = compare.draw_fig1([npz], tmp_path / "b.png", keys=("nac",)).read_bytes()
+    a = compare.draw_fig1_learners([npz], tmp_path / "a.png").read_bytes()
+    b = compare.draw_fig1_learners([npz], tmp_path / "b.png", keys=("nac",)).read_bytes()
     assert a[:8] == b"\x89PNG\r\n\x1a\n" and a != b
     with pytest.raises(ValueError, match="none of the learners"):
-        compare.draw_fig1([npz], tmp_path / "c.png", keys=("ppo",))
+        compare.draw_fig1_learners([npz], tmp_path / "c.png", keys=("ppo",))
 
 
 def test_learner_runs_are_run_dirs_reused_when_finished(tmp_path):

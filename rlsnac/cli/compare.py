@@ -50,9 +50,9 @@ def compare_main(argv: list[str] | None = None) -> int:
     try:
         args = p.parse_args(argv)
         if args.fig1 is not None:
-            from rlsnac.compare import draw_fig1
+            from rlsnac.compare import draw_fig1_learners
 
-            print(f"drew {draw_fig1(args.fig1, args.out / 'fig1_learners.png')}")
+            print(f"drew {draw_fig1_learners(args.fig1, args.out / 'fig1_learners.png')}")
             return 0
         if args.from_data is not None:
             png, md = draw(args.from_data)
