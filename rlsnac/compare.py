@@ -118,21 +118,17 @@ def _run_learner(
     learner's wall time covers only what it ran after the resume.
     """
     wanted = resolved_config(cfg)["config"]  # not the versions or the git commit
-
-    def same_config() -> bool:
-        path = run / "config.json"
-        return path.is_file() and json.loads(path.read_text()).get("config") == wanted
-
-    if run is not None and (run / "summary.json").is_file():
-        if same_config():
-            summary = json.loads((run / "summary.json").read_text())
-            rewards = np.load(run / "rewards.npy", allow_pickle=False)
-            failed = len({e["trial"] for e in summary["events"]})
-            wall = float(summary["wall_time_s"])
-            return rewards, wall, failed, int(summary["workers"]), "reused"
+    path = None if run is None else run / "config.json"
+    same = (
+        path is not None and path.is_file() and json.loads(path.read_text()).get("config") == wanted
+    )
+    if same and (run / "summary.json").is_file():
+        summary = json.loads((run / "summary.json").read_text())
+        rewards = np.load(run / "rewards.npy", allow_pickle=False)
+        failed = len({e["trial"] for e in summary["events"]})
+        return rewards, float(summary["wall_time_s"]), failed, int(summary["workers"]), "reused"
     resume = False
     if run is not None:
-        same = same_config()
         if not same and run.exists() and any(run.iterdir()):
             raise UsageError(
                 f"{run} holds another run (its config.json differs from this comparison's "

@@ -375,7 +375,8 @@ MUTANTS = [
     Mutant(
         "compare-retrains-finished-learner",
         "a comparison ignores a finished learner's run directory and trains it again",
-        (("rlsnac/compare.py", "        if same_config():\n", "        if False:\n"),),
+        (("rlsnac/compare.py", '    if same and (run / "summary.json").is_file():\n',
+          "    if False:\n"),),
         ("tests/test_compare.py::test_learner_runs_are_run_dirs_reused_when_finished",),
     ),
     Mutant(
