@@ -304,8 +304,12 @@ def train_trial(
     }
 
 
-def policy_actions(run_dir, trial: int, seed: int = 0) -> Callable[[np.ndarray], np.ndarray]:
-    """act(obs (2,)) -> turn directions (2,), from trial `trial`'s saved SB3 model."""
+def policy_actions(
+    run_dir, trial: int, seed: int = 0, greedy: bool = False
+) -> Callable[[np.ndarray], np.ndarray]:
+    """act(obs (2,)) -> turn directions (2,), from trial `trial`'s saved SB3 model: sampled
+    as trained (PPO, A2C), or its most likely action for `greedy` (and always for DQN,
+    whose policy is the greedy one; its epsilon is training's)."""
     torch, sb3 = import_torch()
     from pathlib import Path
 
@@ -321,7 +325,7 @@ def policy_actions(run_dir, trial: int, seed: int = 0) -> Callable[[np.ndarray],
     cls = {"ppo": sb3.PPO, "a2c": sb3.A2C, "dqn": sb3.DQN}[algo]
     model = cls.load(io.BytesIO(data), device="cpu")
     torch.manual_seed(seed)
-    deterministic = algo == "dqn"
+    deterministic = greedy or algo == "dqn"
 
     def act(obs: np.ndarray) -> np.ndarray:
         a, _ = model.predict(np.asarray(obs, dtype=np.float64), deterministic=deterministic)

@@ -38,6 +38,7 @@ from rlsnac.errors import UsageError
 from rlsnac.io import write_bytes_atomic, write_json_atomic, write_npz_atomic
 from rlsnac.limit.store import known_limit
 from rlsnac.plots import plot_panels, plot_smoothed, trailing_mean
+from rlsnac.registry import learner_entry
 from rlsnac.rundir import resolved_config, start_run, write_run
 from rlsnac.train import train
 
@@ -52,7 +53,6 @@ LEARNER_SET: dict[str, tuple[str, dict, str]] = {
     "a2c": ("a2c", {}, "A2C (SB3)"),
     "dqn": ("dqn", {}, "DQN (SB3)"),
 }
-SB3_KEYS = ("ppo", "a2c", "dqn")
 WINDOW = 1000
 CURVE_EVERY = 100
 CHECKPOINTS = (5_000, 20_000, 100_000)
@@ -182,14 +182,14 @@ def compare(
         with np.load(f"{stem}.npz") as f:
             curves = {k: f[k] for k in meta["learners"]}
     for i, key in enumerate(keys):
-        n = (sb3_trials or trials) if key in SB3_KEYS else trials
+        # Learners that own their env loop (Stable-Baselines3) keep no checkpoints.
+        whole_trials = learner_entry(LEARNER_SET[key][0]).trial_trainer is not None
+        n = (sb3_trials or trials) if whole_trials else trials
         cfg = _config(key, sim, n, steps, seed)
         if log is not None:
             log(f"compare: {key}/{sim}, {n} trials x {steps} steps ({i + 1} of {len(keys)})")
         run = None if runs_dir is None else Path(runs_dir) / key
-        rewards, wall, failed, procs, used = _run_learner(
-            cfg, run, key in SB3_KEYS, progress, workers
-        )
+        rewards, wall, failed, procs, used = _run_learner(cfg, run, whole_trials, progress, workers)
         if log is not None and run is not None:
             log(f"compare: {key}/{sim} {'reused' if used == 'reused' else 'written'}: {run}")
         stats = row_stats(rewards, meta["limit"], wall, failed)

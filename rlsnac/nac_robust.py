@@ -456,9 +456,10 @@ class RobustNAC(RowLearner):
         }
 
 
-def policy_actions(run_dir, trial: int = 0, seed: int = 0):
+def policy_actions(run_dir, trial: int = 0, seed: int = 0, greedy: bool = False):
     """act(obs (2,)) -> directions (2,): trial `trial`'s policy of a nac-robust run
-    (its policy.npz), sampled through `robust_act` with a generator seeded by `seed`."""
+    (its policy.npz), sampled through `robust_act` with a generator seeded by `seed`
+    (greedy: its most likely action, `rlsnac.policy.greedy_uniforms`)."""
     from pathlib import Path
 
     from rlsnac import spec
@@ -475,10 +476,10 @@ def policy_actions(run_dir, trial: int = 0, seed: int = 0):
         raise ValueError(f"{path}: theta {theta.shape[1:]} does not fit policy_rbf={n_pol}")
     learner = RobustNAC(config, 1)
     learner.theta[0] = theta[trial]
-    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    uniforms = policy.greedy_uniforms(seed, greedy)
 
     def act(obs: np.ndarray) -> np.ndarray:
         s = spec.features(np.asarray(obs, dtype=np.float64)[None, :])
-        return learner.act(s, rng.random((1, NUM_JOINTS)))[0]
+        return learner.act(s, uniforms())[0]
 
     return act

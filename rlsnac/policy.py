@@ -13,6 +13,8 @@ Shapes: theta (N, 2, 3), s (N, 3), a (N, 2), for N trials at once.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numba import njit
 
@@ -193,3 +195,12 @@ class LogisticActor:
         if active.shape != (n,):
             raise ValueError(f"active has shape {active.shape}; expected ({n},)")
         return s_t, a_t, r_t, s_tp1, active
+
+
+def greedy_uniforms(seed: int, greedy: bool) -> Callable[[], np.ndarray]:
+    """The uniforms (1, 2) a logistic policy samples with: fresh ones from `seed`, or, for
+    `greedy`, 0.5 each -- a_i = +1 iff u_i < p_i, so u = 0.5 picks the likelier action."""
+    if greedy:
+        return lambda: np.full((1, NUM_JOINTS), 0.5)
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    return lambda: rng.random((1, NUM_JOINTS))

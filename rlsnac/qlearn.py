@@ -121,9 +121,12 @@ class QLearner:
         self.t = int(state["t"])
 
 
-def policy_actions(run_dir, trial: int, seed: int = 0) -> Callable[[np.ndarray], np.ndarray]:
-    """act(obs (2,)) -> directions (2,): the greedy policy of trial `trial`'s table."""
-    del seed
+def policy_actions(
+    run_dir, trial: int, seed: int = 0, greedy: bool = True
+) -> Callable[[np.ndarray], np.ndarray]:
+    """act(obs (2,)) -> directions (2,): the greedy policy of trial `trial`'s table (greedy
+    either way: the learned policy is the table's argmax; exploration is training's)."""
+    del seed, greedy
     from pathlib import Path
 
     path = Path(run_dir) / "policy.npz"

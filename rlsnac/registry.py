@@ -51,8 +51,9 @@ class LearnerEntry:
     env_seed, learner_seed, stop, report) runs one whole trial (see `rlsnac.wholetrial`);
     `learner` is then unused. None: a lock-step `Learner` built by `learner`."""
     policy_actions: Callable[..., Callable] | None = None
-    """policy_actions(run_dir, trial, seed) -> act(obs) -> directions, for the videos; None:
-    the logistic policy theta of policy.npz (`rlsnac.rundir.load_policy`)."""
+    """policy_actions(run_dir, trial, seed, greedy=False) -> act(obs) -> directions, for the
+    videos and the replays (greedy: the most likely action instead of a sample); None: the
+    logistic policy theta of policy.npz (`rlsnac.rundir.load_policy`)."""
 
     @property
     def resumable(self) -> bool:

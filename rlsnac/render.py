@@ -117,24 +117,28 @@ def gait_actions(name: str, seed: int = 0) -> Callable[[np.ndarray], np.ndarray]
     raise ValueError(f"gait {name!r} is not one of crawl, random")
 
 
-def policy_actions(theta: np.ndarray, seed: int = 0) -> Callable[[np.ndarray], np.ndarray]:
-    """Samples the logistic policy theta (2, 3) given normalized joint angles (2,)."""
+def policy_actions(
+    theta: np.ndarray, seed: int = 0, greedy: bool = False
+) -> Callable[[np.ndarray], np.ndarray]:
+    """Samples the logistic policy theta (2, 3) given normalized joint angles (2,); greedy:
+    its most likely action instead (`rlsnac.policy.greedy_uniforms`)."""
     from rlsnac import policy
 
     theta = np.asarray(theta, dtype=np.float64).reshape(1, spec.NUM_JOINTS, spec.STATE_DIM)
-    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    uniforms = policy.greedy_uniforms(seed, greedy)
 
     def act(obs: np.ndarray) -> np.ndarray:
         s = spec.features(np.asarray(obs)[None, :])
-        return policy.sample(theta, s, rng.random((1, spec.NUM_JOINTS)))[0]
+        return policy.sample(theta, s, uniforms())[0]
 
     return act
 
 
-def run_policy_actions(run_dir: Path, trial: int, seed: int = 0):
+def run_policy_actions(run_dir: Path, trial: int, seed: int = 0, greedy: bool = False):
     """(act, the run's sim) for trial `trial` of a scripts/train.py run, whatever its learner:
     the registry entry's `policy_actions` if it has one (e.g. nac-robust's, whose policy may
-    be over RBF features), else the paper's logistic theta (2, 3)."""
+    be over RBF features), else the paper's logistic theta (2, 3). greedy: each policy's
+    most likely action instead of a sample (Q-learning's is greedy either way)."""
     from rlsnac.registry import LEARNERS
     from rlsnac.rundir import load_policy
 
@@ -147,8 +151,8 @@ def run_policy_actions(run_dir: Path, trial: int, seed: int = 0):
         run_sim, algo = str(f["sim"]), str(f["algo"])
     entry = LEARNERS.get(algo)
     if entry is not None and entry.policy_actions is not None:
-        return entry.policy_actions(run_dir, trial, seed), run_sim
-    return policy_actions(load_policy(run_dir, trial), seed=seed), run_sim
+        return entry.policy_actions(run_dir, trial, seed, greedy=greedy), run_sim
+    return policy_actions(load_policy(run_dir, trial), seed=seed, greedy=greedy), run_sim
 
 
 # --- MuJoCo ----------------------------------------------------------------------------

@@ -67,3 +67,25 @@ def test_replay_bad_input_is_one_line(planted_run, tmp_path, capsys):
     assert limit_main(["--sim", "mujoco", "--replay", str(planted_run)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--sim kinematic run" in err
+
+
+def test_greedy_replay_plays_the_likelier_action(planted_run, tmp_path):
+    """A softened copy of the best theta (x 0.05: it samples the wrong turn often) is slow
+    sampled but as fast as the best theta greedily: greedy keeps only the sign of each
+    logit. Stored under its own key."""
+    soft = tmp_path / "soft"
+    shutil.copytree(planted_run, soft)
+    with np.load(soft / "policy.npz") as f:
+        arrays = dict(f)
+    arrays["theta"] = arrays["theta"] * 0.05
+    np.savez(soft / "policy.npz", **arrays)
+    sampled = replay_runs([soft], "kinematic", SMALL, seed=1)["runs"][str(soft)]["per_trial"]
+    greedy = ReplaySettings(**{**SMALL.__dict__, "greedy": True})
+    r = replay_runs([soft], "kinematic", greedy, seed=1)
+    fast = r["runs"][str(soft)]["per_trial"][0]
+    assert sampled[0] < 1.5 and fast == pytest.approx(1.7066, abs=0.03)
+    path = tmp_path / "limits.json"
+    shutil.copy(LIMITS_FILE, path)
+    store_replay(r, path)
+    stored = json.loads(path.read_text())["kinematic"]["replays"]["learned_nac_greedy"]
+    assert stored["greedy"] is True and stored["noisy"] == r["best"]["mean"]

@@ -51,6 +51,10 @@ def limit_parser() -> argparse.ArgumentParser:
         "(rlsnac/limit/replay.py); with --update-limits it raises the limit if faster",
     )  # fmt: skip
     p.add_argument(
+        "--greedy", action="store_true",
+        help="--replay: play each policy's most likely action instead of sampling it",
+    )  # fmt: skip
+    p.add_argument(
         "--update-limits",
         action="store_true",
         help=f"store the result's summary under the sim's key in {LIMITS_FILE.name}",
@@ -67,6 +71,8 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.sim == "kinematic" and (args.max_len is not None or args.kinematic_json):
         bad = "--max-len" if args.max_len is not None else "--kinematic-json"
         raise UsageError(f"{bad} applies to --sim mujoco, not kinematic")
+    if args.greedy and args.replay is None:
+        raise UsageError("--greedy applies to --replay (the searches' policies are deterministic)")
     if args.replay is not None:
         bad = [str(r) for r in args.replay if not r.is_dir()]
         if bad:
@@ -132,8 +138,8 @@ def _replay(args: argparse.Namespace, prog: str) -> int:
 
     try:
         result = replay_runs(
-            args.replay, args.sim, ReplaySettings(workers=args.workers), seed=args.seed,
-            log=lambda m: print(m, file=sys.stderr, flush=True),
+            args.replay, args.sim, ReplaySettings(workers=args.workers, greedy=args.greedy),
+            seed=args.seed, log=lambda m: print(m, file=sys.stderr, flush=True),
         )  # fmt: skip
     except (UsageError, ValueError) as err:
         print(f"{prog}: error: {err}", file=sys.stderr)

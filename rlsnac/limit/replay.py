@@ -7,6 +7,7 @@ videos play them) in the simulator with motor noise, and measures its velocity:
 
 1. screening: each trial's policy over `screen_seeds` fresh noise seeds x `steps`
    control steps after `warmup` steps (the gait settles from the home pose);
+   With `greedy`, each policy plays its most likely action instead of a sample;
 2. the fastest policy of all the runs is measured again over `final_seeds` seeds it has
    not seen (the maximum of noisy screening means is biased upwards; this one is not)
    and reported as mean +- s.e. over those seeds.
@@ -50,11 +51,14 @@ class ReplaySettings:
     """Control steps from the home pose before the measurement starts."""
     workers: int = 2
     """Processes."""
+    greedy: bool = False
+    """Play each policy's most likely action instead of sampling it (a learner's stochastic
+    policy explores; its greedy version may be faster, and is a policy all the same)."""
 
 
-def _measure(job: tuple[str, int, int, int, int]) -> float:
+def _measure(job: tuple[str, int, int, int, int, bool]) -> float:
     """Mean reward of trial `trial`'s policy of `run_dir` over `steps` steps after `warmup`."""
-    run_dir, trial, seed, steps, warmup = job
+    run_dir, trial, seed, steps, warmup, greedy = job
     from rlsnac.registry import make_env
     from rlsnac.render import run_policy_actions
 
@@ -62,7 +66,7 @@ def _measure(job: tuple[str, int, int, int, int]) -> float:
     # env's GL libraries (docs/baselines.md, the triton/EGL crash).
     root = np.random.SeedSequence(seed)
     pol_seed, env_seed = root.spawn(2)
-    act, sim = run_policy_actions(Path(run_dir), trial, seed=int_seed(pol_seed))
+    act, sim = run_policy_actions(Path(run_dir), trial, seed=int_seed(pol_seed), greedy=greedy)
     env = make_env(sim, seed=env_seed)
     ts = env.reset()
     total = 0.0
@@ -104,7 +108,8 @@ def replay_runs(
         meta[r] = (algo, trials)
     screen_ss, final_ss = child_seeds_of(seed, 2)
     screen_seeds = [int_seed(s) for s in screen_ss.spawn(settings.screen_seeds)]
-    jobs = [(str(r), k, s, settings.steps, settings.warmup)
+    how = (settings.steps, settings.warmup, settings.greedy)
+    jobs = [(str(r), k, s, *how)
             for r, (_, n) in meta.items() for k in range(n) for s in screen_seeds]  # fmt: skip
     values = _pool_map(jobs, settings.workers, log, "screening")
     out: dict = {"sim": sim, "seed": seed, "settings": asdict(settings), "runs": {}}
@@ -118,7 +123,7 @@ def replay_runs(
             best = (per_trial[k], r, k)
     _, run, trial = best
     final_seeds = [int_seed(s) for s in final_ss.spawn(settings.final_seeds)]
-    final = _pool_map([(str(run), trial, s, settings.steps, settings.warmup) for s in final_seeds],
+    final = _pool_map([(str(run), trial, s, *how) for s in final_seeds],
                       settings.workers, log, "re-measure")  # fmt: skip
     out["best"] = {"run": str(run), "algo": meta[run][0], "trial": trial,
                    "screening": best[0], "per_seed": final, **mean_se(final)}  # fmt: skip
@@ -137,8 +142,9 @@ def _pool_map(jobs: list, workers: int, log: Callable[[str], None] | None, what:
 
 
 def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
-    """Adds the replay's best as "learned_<algo>" to the sim's entry in limits.json, and
-    makes it the limit if it is faster; returns the updated entry."""
+    """Adds the replay's best as "learned_<algo>" ("learned_<algo>_greedy" for a greedy
+    replay) to the sim's entry in limits.json, and makes it the limit if it is faster;
+    returns the updated entry."""
     from rlsnac.io import write_json_atomic
     from rlsnac.limit.store import LIMITS_FILE
 
@@ -149,11 +155,12 @@ def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
     if not entry:
         raise UsageError(f"{path} has no {result['sim']} entry; run scripts/limit.py first")
     best = result["best"]
-    key = f"learned_{best['algo']}"
+    greedy = result["settings"].get("greedy", False)
+    key = f"learned_{best['algo']}" + ("_greedy" if greedy else "")
     entry.setdefault("replays", {})[key] = {
         "noisy": best["mean"], "noisy_se": best["se"], "run": best["run"],
         "trial": best["trial"], "seeds": len(best["per_seed"]),
-        "steps": result["settings"]["steps"],
+        "steps": result["settings"]["steps"], "greedy": greedy,
     }  # fmt: skip
     if best["mean"] > entry["limit"]:
         entry["limit"] = best["mean"]

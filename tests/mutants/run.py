@@ -392,6 +392,13 @@ MUTANTS = [
           "run_policy_actions(Path(run_dir), 0,"),),
         ("tests/test_limit_replay.py::test_replay_measures_each_policy_and_re_measures_the_best",),
     ),
+    Mutant(
+        "greedy-replay-samples",
+        "limit.py --replay --greedy still samples the logistic policies",
+        (("rlsnac/policy.py", "    if greedy:\n        return lambda: np.full",
+          "    if False:\n        return lambda: np.full"),),
+        ("tests/test_limit_replay.py::test_greedy_replay_plays_the_likelier_action",),
+    ),
 ]  # fmt: skip
 
 
