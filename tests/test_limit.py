@@ -304,7 +304,7 @@ def test_known_limit_reads_the_committed_file(monkeypatch, tmp_path, noise_free)
     committed = {
         ("kinematic", True): 1.7421198767694266,
         ("kinematic", False): 1.7549692137482005,
-        ("mujoco", True): 1.910466556097071,  # PPO's best policy replayed (limit.py --replay)
+        ("mujoco", True): 1.9110314765183354,  # PPO's best, greedy (limit.py --replay --greedy)
         ("mujoco", False): 1.844294777223991,
     }
     for (sim, noise), value in committed.items():
