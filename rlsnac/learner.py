@@ -105,6 +105,39 @@ def _batch_act(act, state, cfg, s_t, u_t, a_t, prob_t):
         act(state[k], cfg, s_t[k], u_t[k], a_t[k], prob_t[k])
 
 
+#: (batch dispatcher, argument kinds) -> the compiled overload's entry point.
+_ENTRY_POINTS: dict[tuple, object] = {}
+
+
+def _arg_kind(x) -> object:
+    """What the compiled overload of a batch function depends on: an array's dtype,
+    dimensions and flags, the kernel object itself, or a scalar's type."""
+    if isinstance(x, np.ndarray):
+        f = x.flags
+        return (x.dtype.num, x.ndim, f.c_contiguous, f.writeable, f.aligned)
+    if isinstance(x, bool | int | float):
+        return type(x)
+    return x
+
+
+def _call_batch(dispatcher, *args) -> None:
+    """dispatcher(*args), through its compiled overload's entry point once it is known.
+
+    The dispatcher re-types the first-class kernel argument (a numba FunctionType) on every
+    call: ~20 us per call, three calls per step, most of a one-trial learner step from
+    Python (a worker's MuJoCo trial pays it every step). The entry point of the overload
+    for the same argument kinds runs the same machine code without that typing."""
+    key = (dispatcher, *map(_arg_kind, args))
+    entry = _ENTRY_POINTS.get(key)
+    if entry is not None:
+        entry(*args)
+        return
+    dispatcher(*args)  # compiles or loads the overload, and does this call's work
+    cres = dispatcher.overloads.get(tuple(dispatcher.typeof_pyval(a) for a in args))
+    if cres is not None:
+        _ENTRY_POINTS[key] = cres.entry_point
+
+
 @njit(cache=True, error_model="numpy")
 def row_within(x: np.ndarray, limit: float) -> bool:
     """Every entry of x is finite and <= limit in magnitude (NaN compares False)."""
@@ -185,7 +218,7 @@ class RowLearner(policy.LogisticActor):
         if u.shape != (n, NUM_JOINTS):
             raise ValueError(f"uniforms have shape {u.shape}; expected {(n, NUM_JOINTS)}")
         a, p = np.empty((n, NUM_JOINTS)), np.empty((n, NUM_JOINTS))
-        _batch_act(self.act_kernel, self.state, self.cfg, s, u, a, p)
+        _call_batch(_batch_act, self.act_kernel, self.state, self.cfg, s, u, a, p)
         return a, p
 
     def prob_plus(self, s_t: np.ndarray) -> np.ndarray:
@@ -207,16 +240,16 @@ class RowLearner(policy.LogisticActor):
         """
         prob_t = self.prob_t(s_t)
         s_t, a_t, r_t, s_tp1, active = self._check_transition(s_t, a_t, r_t, s_tp1, active)
-        _batch_step(
-            self.step_kernel, self.state, self.cfg, s_t, a_t, prob_t, r_t, s_tp1, active,
-            self.t == 0,
+        _call_batch(
+            _batch_step, self.step_kernel, self.state, self.cfg, s_t, a_t, prob_t, r_t, s_tp1,
+            active, self.t == 0,
         )  # fmt: skip
         self.stepped(self.t + 1)
 
     def healthy(self, limit: float) -> np.ndarray:
         """(N,) bool: the trial's learner state is finite and <= limit where checked."""
         ok = np.empty(self.num_trials, dtype=bool)
-        _batch_healthy(self.healthy_kernel, self.state, self.cfg, float(limit), ok)
+        _call_batch(_batch_healthy, self.healthy_kernel, self.state, self.cfg, float(limit), ok)
         return ok
 
     def get_state(self) -> dict[str, np.ndarray]:

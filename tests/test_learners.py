@@ -189,3 +189,38 @@ def test_rls_update_is_sherman_morrison_of_the_direct_update():
     np.testing.assert_array_equal(p_tm1, np.linalg.inv(m))
     with pytest.raises(ValueError, match="do not agree"):
         rls_update(p_tm1[:, :3], vw_tm1, z, d, r, beta)
+
+
+def _interleaved_states(monkeypatch, through_dispatcher: bool) -> list[np.ndarray]:
+    """Three row learners of different kinds stepped in turn in one process; their states."""
+    from rlsnac import learner as learner_mod
+    from rlsnac.registry import learner_entry
+
+    learner_mod._ENTRY_POINTS.clear()
+    if through_dispatcher:
+        monkeypatch.setattr(learner_mod, "_call_batch", lambda dispatcher, *a: dispatcher(*a))
+    rng = np.random.default_rng(7)
+    s, r, u = _random_stream(rng, 2, 60)
+    learners = []
+    for algo in ("nac", "sga", "nac-robust"):
+        e = learner_entry(algo)
+        learners.append(e.learner(e.config(), 2))
+    for t in range(60):
+        for lr in learners:
+            a = lr.act(s[t], u[t])
+            lr.update(s[t], a, r[t], s[t + 1])
+            assert lr.healthy(1e100).all()
+    return [lr.state.copy() for lr in learners]
+
+
+def test_cached_entry_points_equal_the_dispatcher_bit_for_bit(monkeypatch):
+    """`learner._call_batch` skips the dispatcher's typing once an overload is known; with
+    learners of three kinds interleaved, each must still run its own kernel."""
+    fast = _interleaved_states(monkeypatch, through_dispatcher=False)
+    from rlsnac import learner as learner_mod
+
+    # step and healthy of each kind, act of two (nac and sga share the paper's policy)
+    assert len(learner_mod._ENTRY_POINTS) == 8
+    slow = _interleaved_states(monkeypatch, through_dispatcher=True)
+    for f, s in zip(fast, slow, strict=True):
+        np.testing.assert_array_equal(f, s)

@@ -399,6 +399,13 @@ MUTANTS = [
           "    if False:\n        return lambda: np.full"),),
         ("tests/test_limit_replay.py::test_greedy_replay_plays_the_likelier_action",),
     ),
+    Mutant(
+        "entry-point-ignores-kernel",
+        "the cached entry points are keyed without the kernel: one learner runs another's",
+        (("rlsnac/learner.py", "    key = (dispatcher, *map(_arg_kind, args))",
+          "    key = (dispatcher, *map(_arg_kind, args[1:]))"),),
+        ("tests/test_learners.py::test_cached_entry_points_equal_the_dispatcher_bit_for_bit",),
+    ),
 ]  # fmt: skip
 
 
