@@ -15,7 +15,7 @@ import os
 import platform
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -358,9 +358,10 @@ def _row_count(quick: bool, cores: int) -> int:
 class _Table:
     """The result rows, and a progress line with the time left after each one."""
 
-    def __init__(self, quick: bool, cores: int, log: Callable[[str], None] | None):
+    def __init__(self, quick: bool, cores: int, log: Callable[[str], None] | None,
+                 known_count: bool = True):  # fmt: skip
         self.out: dict = {"machine": machine(), "quick": quick, "rows": []}
-        self.n_rows = _row_count(quick, cores)
+        self.n_rows = _row_count(quick, cores) if known_count else None
         self.started = time.perf_counter()
         self.log = log
 
@@ -371,7 +372,7 @@ class _Table:
     def eta(self) -> str:
         done = len(self.out["rows"])
         spent = time.perf_counter() - self.started
-        if done == 0:
+        if done == 0 or self.n_rows is None:
             return f"{spent:.0f} s so far"
         left = spent / done * max(self.n_rows - done, 0)
         return f"{spent:.0f} s so far, about {left / 60:.1f} min left"
@@ -379,7 +380,8 @@ class _Table:
     def row(self, name: str, value: dict, unit: str, target: str = "", note: str = "") -> float:
         rows = self.out["rows"]
         rows.append({"name": name, **value, "unit": unit, "target": target, "note": note})
-        self.say(f"benchmark: [{len(rows)}/{self.n_rows}] {name}: {value['median']:.4g} {unit} "
+        of = self.n_rows or "?"
+        self.say(f"benchmark: [{len(rows)}/{of}] {name}: {value['median']:.4g} {unit} "
                  f"({self.eta()})")  # fmt: skip
         return value["median"]
 
@@ -506,26 +508,48 @@ def _fig1_rows(t: _Table, quick: bool, full: bool, repeats: int, rates: dict) ->
             t.row(label, s, "s", "", "python scripts/reproduce_fig1.py, fresh process")
 
 
+#: The table's sections, in order; `run(only=...)` measures some of them.
+SECTIONS = ("simulators", "learners", "training", "render", "fig1", "scale")
+#: What a section's rows are computed from (the learners' share of a control step needs
+#: the env's rate; the Fig. 1 estimates need both training rates).
+_NEEDS = {"learners": {"simulators"}, "fig1": {"training", "render"}}
+
+
 def run(
     quick: bool = False,
     full: bool = False,
     repeats: int = 3,
     log: Callable[[str], None] | None = None,
+    only: Sequence[str] | None = None,
 ) -> dict:
-    """All measurements; `quick` shortens them (for tests), `full` times real Fig. 1 runs.
+    """All measurements, or the sections `only` (names in SECTIONS, with the sections
+    they need); `quick` shortens them (for tests), `full` times real Fig. 1 runs.
 
     `log(line)` gets a line per measurement and before each long one, with the time
     spent and an estimate of the time left (rows so far, averaged; the estimate is rough
     because the rows differ in cost, and the Fig. 1 rows of --full are the longest).
     """
+    unknown = sorted(set(only or ()) - set(SECTIONS))
+    if unknown:
+        raise ValueError(f"section(s) {', '.join(unknown)} not in {', '.join(SECTIONS)}")
+    chosen = set(SECTIONS if not only else only)
+    for name in list(chosen):
+        chosen |= _NEEDS.get(name, set())
     cores = os.cpu_count() or 1
-    t = _Table(quick, cores, log)
-    env_rate = _env_rows(t, quick, repeats)
-    _learner_rows(t, quick, repeats, cores, env_rate)
-    mujoco_rate = _mujoco_training_rows(t, quick, full, repeats, cores)
-    kinematic_rate = _render_and_kinematic_rows(t, quick, repeats)
-    _fig1_rows(t, quick, full, repeats, {"kinematic": kinematic_rate, "mujoco": mujoco_rate})
-    scale_rows(t.row, t.say, quick, full, cores)
+    t = _Table(quick, cores, log, known_count=chosen == set(SECTIONS))
+    env_rate = mujoco_rate = kinematic_rate = None
+    if "simulators" in chosen:
+        env_rate = _env_rows(t, quick, repeats)
+    if "learners" in chosen:
+        _learner_rows(t, quick, repeats, cores, env_rate)
+    if "training" in chosen:
+        mujoco_rate = _mujoco_training_rows(t, quick, full, repeats, cores)
+    if "render" in chosen:
+        kinematic_rate = _render_and_kinematic_rows(t, quick, repeats)
+    if "fig1" in chosen:
+        _fig1_rows(t, quick, full, repeats, {"kinematic": kinematic_rate, "mujoco": mujoco_rate})
+    if "scale" in chosen:
+        scale_rows(t.row, t.say, quick, full, cores)
     return t.out
 
 

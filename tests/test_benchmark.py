@@ -32,3 +32,17 @@ def test_benchmark_quick_prints_table_and_json(gl, tmp_path, capsys):
     err = captured.err
     assert len(rows) == _row_count(quick=True, cores=os.cpu_count() or 1)
     assert f"[{len(rows)}/{len(rows)}]" in err and "min left" in err
+
+
+def test_benchmark_only_runs_the_sections_asked_for_and_what_they_need(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert benchmark_main(["--quick", "--repeats", "1", "--only", "learners",
+                           "--json", str(out)]) == 0  # fmt: skip
+    names = [r["name"] for r in json.loads(out.read_text())["rows"]]
+    # the learners' share of a control step needs the env's rate: the simulators too
+    assert any("mujoco env.step" in n for n in names)
+    assert any("act+update" in n for n in names)
+    assert not any(k in n for n in names for k in ("render", "speed-up", "Fig. 1", "checkpoint"))
+    assert "/?]" in capsys.readouterr().err  # no time-left estimate for a partial table
+    assert benchmark_main(["--only", "nope"]) == 2
+    assert "invalid choice: 'nope'" in capsys.readouterr().err

@@ -10,7 +10,7 @@ from rlsnac.cli._args import Parser, UsageError, positive_int
 
 def benchmark_main(argv: list[str] | None = None) -> int:
     """`scripts/benchmark.py`: the speed table (and --json)."""
-    from rlsnac.benchmark import format_table, run
+    from rlsnac.benchmark import SECTIONS, format_table, run
     from rlsnac.io import write_json_atomic
 
     p = Parser(prog="benchmark.py", description="Speed of the simulators, learners and renderer.")
@@ -18,6 +18,10 @@ def benchmark_main(argv: list[str] | None = None) -> int:
     p.add_argument("--full", action="store_true", help="also time full Fig. 1 reproductions")
     p.add_argument("--repeats", type=positive_int, default=3, help="repeats per figure (3)")
     p.add_argument("--json", type=Path, help="also write the results here")
+    p.add_argument(
+        "--only", nargs="+", choices=SECTIONS, metavar="SECTION",
+        help=f"only these sections ({', '.join(SECTIONS)}; with what they need)",
+    )  # fmt: skip
     try:
         args = p.parse_args(argv)
     except UsageError as err:
@@ -31,7 +35,7 @@ def benchmark_main(argv: list[str] | None = None) -> int:
     def log(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    result = run(quick=args.quick, full=args.full, repeats=args.repeats, log=log)
+    result = run(quick=args.quick, full=args.full, repeats=args.repeats, log=log, only=args.only)
     print(format_table(result))
     if args.json is not None:
         write_json_atomic(args.json, result)
