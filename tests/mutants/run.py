@@ -102,7 +102,7 @@ MUTANTS = [
     Mutant(
         "mujoco-limit-changed",
         "the committed MuJoCo limit changes",
-        (("rlsnac/data/limits.json", '"limit": 1.8915892453202536,', '"limit": 1.9,'),),
+        (("rlsnac/data/limits.json", '"limit": 1.9110314765183354,', '"limit": 1.9,'),),
         ("tests/test_limit.py::test_known_limit_reads_the_committed_file",),
     ),
     Mutant(
