@@ -115,7 +115,7 @@ def _arg_kind(x) -> object:
     if isinstance(x, np.ndarray):
         f = x.flags
         return (x.dtype.num, x.ndim, f.c_contiguous, f.writeable, f.aligned)
-    if isinstance(x, bool | int | float):
+    if isinstance(x, bool | int | float | np.generic):  # by type, never by value
         return type(x)
     return x
 
