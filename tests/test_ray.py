@@ -82,6 +82,16 @@ def _ray_unit_pids() -> list[int]:
     return out
 
 
+def _sigkill_a_ray_unit_once_it_checkpointed(unit_dir: Path, thread, box: dict) -> None:
+    """While `thread` trains: once `unit_dir` holds a checkpoint and a Ray unit runs,
+    SIGKILLs that unit's worker process."""
+    t0 = time.time()
+    while not generations(unit_dir) or not _ray_unit_pids():
+        assert thread.is_alive() and time.time() - t0 < 180, box
+        time.sleep(0.05)
+    os.kill(_ray_unit_pids()[0], signal.SIGKILL)
+
+
 def test_sigkilled_ray_worker_restarts_from_its_checkpoint(cluster, tmp_path):
     mujoco_or_skip()
     cfg = TrainConfig(sim="mujoco", trials=2, steps=1500, seed=8)
@@ -97,12 +107,7 @@ def test_sigkilled_ray_worker_restarts_from_its_checkpoint(cluster, tmp_path):
 
     thread = threading.Thread(target=run)
     thread.start()
-    t0 = time.time()
-    while not generations(tmp_path / "checkpoints" / "unit-001") or not _ray_unit_pids():
-        assert thread.is_alive() and time.time() - t0 < 180, box
-        time.sleep(0.05)
-    victim = _ray_unit_pids()[0]
-    os.kill(victim, signal.SIGKILL)
+    _sigkill_a_ray_unit_once_it_checkpointed(tmp_path / "checkpoints" / "unit-001", thread, box)
     thread.join(timeout=300)
     assert "error" not in box, box
     result = box["result"]
@@ -192,11 +197,7 @@ def test_exhausted_restarts_on_ray_then_resume_on_ray(cluster, tmp_path, capsys)
 
     thread = threading.Thread(target=go)
     thread.start()
-    t0 = time.time()
-    while not generations(run / "checkpoints" / "unit-001") or not _ray_unit_pids():
-        assert thread.is_alive() and time.time() - t0 < 180, box
-        time.sleep(0.05)
-    os.kill(_ray_unit_pids()[0], signal.SIGKILL)
+    _sigkill_a_ray_unit_once_it_checkpointed(run / "checkpoints" / "unit-001", thread, box)
     thread.join(timeout=300)
     assert box == {"code": 1}
     lines = capsys.readouterr().err.strip().splitlines()
