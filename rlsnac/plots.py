@@ -179,12 +179,7 @@ def plot_panels(
     """Side-by-side panels of already-smoothed curves on a linear step axis (the paper's
     Fig. 1 look): each panel {"title", "curves" {label: (trials, m)}, "every", "limit"};
     the mean over trials and a ±1 std band; writes a PNG atomically."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(5.2 * len(panels), 4.4), dpi=120)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    fig, axes = new_figure((5.2 * len(panels), 4.4), 120, panels=len(panels))
     for ax, panel in zip(axes, panels, strict=True):
         every = panel["every"]
         end = max([_mean_band(ax, sm, every, label, lw=1.4)
@@ -204,15 +199,18 @@ def plot_panels(
     _save(fig, path)
 
 
-def new_figure(figsize: tuple[float, float], dpi: int):
+def new_figure(figsize: tuple[float, float], dpi: int, panels: int | None = None):
     """A figure and its axes on the Agg canvas, without pyplot: no global figure
-    registry to close, no backend selection, and ~0.4 s less import time."""
+    registry to close, no backend selection, and ~0.4 s less import time. With `panels`,
+    the axes are that many side by side (an array)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=figsize, dpi=dpi)
     FigureCanvasAgg(fig)
-    return fig, fig.add_subplot()
+    if panels is None:
+        return fig, fig.add_subplot()
+    return fig, fig.subplots(1, panels, squeeze=False)[0]
 
 
 def _save(fig, path: str | Path) -> None:
