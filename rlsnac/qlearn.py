@@ -122,7 +122,7 @@ class QLearner:
 
 
 def policy_actions(
-    run_dir, trial: int, seed: int = 0, greedy: bool = True
+    run_dir, trial: int, seed: int = 0, greedy: bool = False
 ) -> Callable[[np.ndarray], np.ndarray]:
     """act(obs (2,)) -> directions (2,): the greedy policy of trial `trial`'s table (greedy
     either way: the learned policy is the table's argmax; exploration is training's)."""
