@@ -28,7 +28,8 @@ from rlsnac.train import train
 #: (label, algo, learner config) per row: the defaults, each departure off in turn, all off,
 #: the decaying step (off by default) on, the main branch's defaults (the paper's policy
 #: class, lambda = 0.9) and the paper's learner for reference.
-_ALL_OFF = dict(reg=0.0, rbf=0, policy_rbf=0, max_step=0.0, solve_every=1)
+_PAPER_RLS = dict(beta=0.99, bound=100.0)
+_ALL_OFF = dict(reg=0.0, rbf=0, policy_rbf=0, max_step=0.0, solve_every=1, **_PAPER_RLS)
 ROWS = [
     ("nac-robust, defaults", "nac-robust", RobustNACConfig()),
     ("  reg = 0 (the paper's forgetting)", "nac-robust", RobustNACConfig(reg=0.0)),
@@ -37,11 +38,14 @@ ROWS = [
     ("  max_step = 0 (the paper's uncapped step)", "nac-robust", RobustNACConfig(max_step=0.0)),
     ("  solve_every = 1 (the critic solved every step)", "nac-robust",
      RobustNACConfig(solve_every=1)),
+    ("  beta = 0.99 (the paper's memory)", "nac-robust", RobustNACConfig(beta=0.99)),
+    ("  beta = 0.99, bound = 100 (the paper's memory and bound)", "nac-robust",
+     RobustNACConfig(**_PAPER_RLS)),
     ("  all off (the paper's algorithm at λ = 1, α = 1e-3)", "nac-robust",
      RobustNACConfig(**_ALL_OFF)),
     ("  alpha_tau = 50000 (decaying step on)", "nac-robust", RobustNACConfig(alpha_tau=50_000.0)),
     ("nac-robust, the main branch's defaults (λ = 0.9, θ 2 × 3)", "nac-robust",
-     RobustNACConfig(lam=0.9, policy_rbf=0, max_step=0.0, solve_every=1)),
+     RobustNACConfig(lam=0.9, policy_rbf=0, max_step=0.0, solve_every=1, **_PAPER_RLS)),
     ("nac, the paper's parameters", "nac", NACConfig()),
 ]  # fmt: skip
 

@@ -1,4 +1,4 @@
-r"""RLS-NAC made robust: the paper's algorithm with six named, switchable departures.
+r"""RLS-NAC made robust: the paper's algorithm with seven named, switchable departures.
 
 The paper: J. Park, J. Kim, D. Kang, "An RLS-Based Natural Actor-Critic Algorithm
 for Locomotion of a Two-Linked Robot Arm", Computational Intelligence and Security
@@ -8,8 +8,9 @@ Same trace, same least-squares problem, the natural gradient w as the actor's
 direction; optionally the paper's policy class (logistic over s, theta 2 x 3,
 `rlsnac.policy`) or a richer one. Each departure has its own config field, and its
 "off" value gives back the paper's algorithm (with all off -- reg = rbf = policy_rbf =
-max_step = alpha_tau = 0, solve_every = 1 -- this learner computes the same critic as
-`nac`, by a direct solve instead of Sherman-Morrison; tested):
+max_step = alpha_tau = 0, solve_every = 1, beta = 0.99, bound = 100 -- this learner
+computes the same critic as `nac`, by a direct solve instead of Sherman-Morrison;
+tested):
 
 1. **Forgetting that cannot wind up** (`reg`, off = 0). The paper's forgetting
    weights the data *and* its regulariser delta I by beta^t:
@@ -112,8 +113,8 @@ max_step = alpha_tau = 0, solve_every = 1 -- this learner computes the same crit
    step: every step, 10 x 20k kinematic took 7.4 s (1.713). M_t and b_t are still
    updated every step (K^2), exactly as in 1., but [v; w] = M_t^-1 b_t is solved
    only at t = 0, R, 2R, ...; the actor steps every step with the latest w. It is
-   the same least-squares estimate, R - 1 steps stale at worst (beta = 0.99
-   remembers ~100 steps, so w moves little in 8 steps). Measured at lambda = 0.9:
+   the same least-squares estimate, R - 1 steps stale at worst (beta = 0.995
+   remembers ~200 steps, so w moves little in 8 steps). Measured at lambda = 0.9:
    R = 1, 4, 8 give 1.713, 1.712, 1.712 at 20k (7.4 s, 1.7 s, 1.0 s). On by default
    (8).
 
@@ -122,14 +123,35 @@ max_step = alpha_tau = 0, solve_every = 1 -- this learner computes the same crit
    Measured, it did not earn its place (100k kinematic: tau = 50,000 gives 1.727
    against 1.725, within noise; 20k: 1.717 against 1.721), so it is off.
 
+7. **A longer critic memory, and a bound on theta that does not bind** (`beta`,
+   `bound`; the paper's 0.99 and 100). The least-squares critic forgets with beta:
+   it remembers ~1 / (1 - beta) steps, 100 at the paper's 0.99, for K = 36 unknowns
+   with the RBF policy, so w is the solution of a problem with ~3 samples per
+   unknown and random-walks theta. beta = 0.995 doubles the memory; the actor's
+   steps are capped (3.), so the policy moves little in 200 steps and the older data
+   still describes it. Measured (kinematic 10 x 100k, seeds 0-5): 1.7267, 1.7219,
+   1.7257, 1.7202, 1.7213, 1.7238 (mean 1.7233) against 1.7224, 1.7170, 1.7239,
+   1.7176, 1.7186, 1.7127 (mean 1.7187) at 0.99: better at every seed, because the
+   quieter w lets the policy sharpen. It also lets theta grow further, and there the
+   paper's per-coordinate bound M = 100 bites: the broad policy RBFs are strongly
+   correlated, so the learned logit is a difference of large weights (|theta| up to
+   ~220 after 1M steps), and clipping single coordinates at 100 turns the policy away
+   from the one learned. At lambda = 1, alpha = 1e-3 over 4 x 1M steps, beta = 0.995
+   with M = 100 collapsed one trial to velocity 0 from step ~560,000 for good (mean
+   1.292 +- 0.746); with M = 1000, which no run here reaches, none (1.732 +- 0.010,
+   no 50k-step block below 1.67 after the first). At 100k steps the bound changes
+   nothing (M = 300 and 1000 give the same rewards bit for bit). With beta = 0.995
+   and reg twice as large (0.002, the same ridge relative to the data) the gain is
+   gone (mean 1.7208 over seeds 0-5); beta = 0.997 / 0.998 gave 1.7219 / a collapsed
+   trial.
+
 The defaults, one set for both simulators, are lambda = 1, alpha = 1e-3, reg =
 0.001, rbf = 3, max_step = 0.02, policy_rbf = 3, policy_rbf_width = 1.5,
-solve_every = 8 (beta, gamma,
-delta, M the paper's); docs/robust.md has the ablation table (each departure off in
+solve_every = 8, beta = 0.995, M = 1000 (gamma and delta the paper's); docs/robust.md has the ablation table (each departure off in
 turn) and the lambda x alpha grid. With reg = 1 the ridge (delta = 10) shrinks w so
 much that learning slows to 0.60 cm/step at 20k steps; with 0.001, M^-1 tends to
 1 / (reg delta) = 100 in unexcited directions, and learning is not slowed; reg =
-1e-4 froze trials (100k: mean 1.028), as did beta = 0.995 (1.554).
+1e-4 froze trials (100k: mean 1.028; measured with the paper's policy class).
 
 State row per trial (`rlsnac.learner.RowLearner`): theta (2 F), M (K, K), b (K),
 [v; w] (K), z (K), and the step count t (1) if solve_every > 1 or alpha_tau > 0,
@@ -165,16 +187,18 @@ class RobustNACConfig:
 
     alpha: float = 1e-3
     """Actor learning rate: theta <- theta + alpha w (eq. 3, length capped by max_step). > 0."""
-    beta: float = 0.99
-    """RLS forgetting factor for the data, in (0, 1]; 1 = no forgetting."""
+    beta: float = 0.995
+    """RLS forgetting factor for the data, in (0, 1]; 1 = no forgetting. The paper's is 0.99;
+    0.995 (a memory of ~200 steps for K = 36 unknowns) is departure 7 of the module docstring."""
     gamma: float = 0.99
     """Discount rate, in (0, 1)."""
     lam: float = 1.0
     """Eligibility trace decay lambda, in [0, 1]."""
     delta: float = 10.0
     """Regulariser: M_0 = delta I + z_0 d_0^T, > 0."""
-    bound: float = 100.0
-    """Bound M on the magnitude of each actor parameter, > 0."""
+    bound: float = 1000.0
+    """Bound M on the magnitude of each actor parameter, > 0. The paper's is 100, which the
+    RBF policy's weights outgrow in long runs (departure 7 of the module docstring)."""
     reg: float = 0.001
     """Wind-up-free forgetting: the regulariser kept for ever is reg * delta I, in [0, 1];
     0 = the paper's (it decays like beta^t)."""

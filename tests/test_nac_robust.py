@@ -164,7 +164,9 @@ MAIN_BRANCH_REWARDS = {
 
 
 #: The main branch's defaults where they differ from today's (the rest are unchanged).
-MAIN_DEFAULTS = dict(lam=0.9, max_step=0.0, policy_rbf=0, solve_every=1, alpha_tau=0.0)
+MAIN_DEFAULTS = dict(
+    lam=0.9, max_step=0.0, policy_rbf=0, solve_every=1, alpha_tau=0.0, beta=0.99, bound=100.0
+)
 
 
 def _reference_run(name):
@@ -185,7 +187,8 @@ def _reference_run(name):
 
 @pytest.mark.parametrize("name", list(MAIN_BRANCH_REWARDS))
 def test_new_departures_off_are_the_main_branch_learner_bit_for_bit(name):
-    """policy_rbf = 0, solve_every = 1, alpha_tau = 0 give today's nac-robust exactly."""
+    """policy_rbf = 0, solve_every = 1, alpha_tau = 0, beta = 0.99, bound = 100 give the main
+    branch's nac-robust exactly."""
     import hashlib
 
     r = np.ascontiguousarray(_reference_run(name))
@@ -276,7 +279,7 @@ def _deterministic_stretch(cfg, steps):
 def test_no_wind_up_over_a_long_deterministic_stretch():
     """20,000 steps (beta^t = 1e-87): the paper's forgetting (reg = 0) lets M decay to 0 in
     the unexcited directions and the critic blows up; reg > 0 keeps M >= reg delta I there."""
-    kw = dict(alpha=1e-9, rbf=0, max_step=0.0, **PAPER_POLICY)
+    kw = dict(alpha=1e-9, rbf=0, max_step=0.0, beta=0.99, **PAPER_POLICY)
     worst, healthy, t = _deterministic_stretch(RobustNACConfig(reg=0.0, **kw), 20_000)
     assert not healthy  # the test really has wind-up to prevent
     worst, healthy, t = _deterministic_stretch(RobustNACConfig(reg=0.001, **kw), 20_000)
