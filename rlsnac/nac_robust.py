@@ -147,11 +147,12 @@ tested):
 
 The defaults, one set for both simulators, are lambda = 1, alpha = 1e-3, reg =
 0.001, rbf = 3, max_step = 0.02, policy_rbf = 3, policy_rbf_width = 1.5,
-solve_every = 8, beta = 0.995, M = 1000 (gamma and delta the paper's); docs/robust.md has the ablation table (each departure off in
-turn) and the lambda x alpha grid. With reg = 1 the ridge (delta = 10) shrinks w so
-much that learning slows to 0.60 cm/step at 20k steps; with 0.001, M^-1 tends to
-1 / (reg delta) = 100 in unexcited directions, and learning is not slowed; reg =
-1e-4 froze trials (100k: mean 1.028; measured with the paper's policy class).
+solve_every = 8, beta = 0.995, M = 1000 (gamma and delta the paper's); docs/robust.md
+has the ablation table (each departure off in turn) and the lambda x alpha grid.
+With reg = 1 the ridge (delta = 10) shrinks w so much that learning slows to 0.60
+cm/step at 20k steps; with 0.001, M^-1 tends to 1 / (reg delta) = 100 in unexcited
+directions, and learning is not slowed; reg = 1e-4 froze trials (100k: mean 1.028, at
+the defaults of the time).
 
 State row per trial (`rlsnac.learner.RowLearner`): theta (2 F), M (K, K), b (K),
 [v; w] (K), z (K), and the step count t (1) if solve_every > 1 or alpha_tau > 0,

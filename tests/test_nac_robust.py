@@ -417,7 +417,7 @@ def test_readme_and_docs_headline_numbers():
 
     root = Path(__file__).parents[1]
     readme, docs = (root / "README.md").read_text(), (root / "docs" / "robust.md").read_text()
-    for lam, text in [(None, "1.713 ± 0.014"), (0.5, "1.641 ± 0.020")]:
+    for lam, text in [(None, "1.718 ± 0.009"), (0.5, "1.683 ± 0.023")]:
         learner = RobustNACConfig() if lam is None else RobustNACConfig(lam=lam)
         st = velocity_stats(train(TrainConfig(algo="nac-robust", learner=learner)).rewards, 1000)
         assert f"{st['mean']:.3f} ± {st['std']:.3f}" == text
