@@ -410,6 +410,17 @@ def test_fig1_robust_writes_the_three_learners(tmp_path):
     assert (tmp_path / "fig1_robust_kinematic.png").stat().st_size > 10_000
 
 
+def test_default_bound_does_not_bind_where_the_papers_would():
+    """Departure 7: with beta = 0.995 the RBF policy's weights outgrow the paper's bound
+    M = 100 within 200k steps (clipping coordinates there turned long runs away from the
+    learned policy, docs/robust.md); the default bound stays far out of reach."""
+    cfg = RobustNACConfig()
+    res = train(TrainConfig(algo="nac-robust", trials=2, steps=200_000, seed=0, learner=cfg))
+    reach = np.abs(res.theta).reshape(2, -1).max(axis=1)
+    assert (reach > 100.0).all(), reach  # the paper's M would have clipped every trial
+    assert (reach < 0.5 * cfg.bound).all(), reach
+
+
 def test_readme_and_docs_headline_numbers():
     """The kinematic headline (10 x 20k, seed 0, defaults; and --lam 0.5) as README and
     docs/robust.md print it."""

@@ -195,6 +195,12 @@ MUTANTS = [
          "tests/test_nac_robust.py::test_no_wind_up_over_a_long_deterministic_stretch"),
     ),
     Mutant(
+        "robust-paper-bound",
+        "nac-robust's default bound on theta is back to the paper's M = 100 (it binds)",
+        (("rlsnac/nac_robust.py", "    bound: float = 1000.0", "    bound: float = 100.0"),),
+        ("tests/test_nac_robust.py::test_default_bound_does_not_bind_where_the_papers_would",),
+    ),
+    Mutant(
         "robust-rbf-grid-transposed",
         "the RBF centres' second coordinate uses the first index (a diagonal, not a grid)",
         (("rlsnac/nac_robust.py", "d2 = s[1] - (-1.0 + h * j)", "d2 = s[1] - (-1.0 + h * i)"),),
