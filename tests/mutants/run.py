@@ -201,6 +201,12 @@ MUTANTS = [
         ("tests/test_nac_robust.py::test_default_bound_does_not_bind_where_the_papers_would",),
     ),
     Mutant(
+        "robust-paper-beta",
+        "nac-robust's default forgetting is back to the paper's beta = 0.99 (the docs' numbers)",
+        (("rlsnac/nac_robust.py", "    beta: float = 0.995", "    beta: float = 0.99"),),
+        ("tests/test_nac_robust.py::test_readme_and_docs_headline_numbers",),
+    ),
+    Mutant(
         "robust-rbf-grid-transposed",
         "the RBF centres' second coordinate uses the first index (a diagonal, not a grid)",
         (("rlsnac/nac_robust.py", "d2 = s[1] - (-1.0 + h * j)", "d2 = s[1] - (-1.0 + h * i)"),),
