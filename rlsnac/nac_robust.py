@@ -137,8 +137,8 @@ tested):
    correlated, so the learned logit is a difference of large weights (|theta| up to
    ~220 after 1M steps), and clipping single coordinates at 100 turns the policy away
    from the one learned. At lambda = 1, alpha = 1e-3 over 4 x 1M steps, beta = 0.995
-   with M = 100 collapsed one trial to velocity 0 from step ~560,000 for good (mean
-   1.292 +- 0.746); with M = 1000, which no run here reaches, none (1.732 +- 0.010,
+   with M = 100 collapsed one trial to velocity 0 from step ~600,000 for good (mean
+   1.292 +- 0.862); with M = 1000, which no run here reaches, none (1.732 +- 0.012,
    no 50k-step block below 1.67 after the first). At 100k steps the bound changes
    nothing (M = 300 and 1000 give the same rewards bit for bit). With beta = 0.995
    and reg twice as large (0.002, the same ridge relative to the data) the gain is
