@@ -142,8 +142,8 @@ tested):
    no 50k-step block below 1.67 after the first). At 100k steps the bound changes
    nothing (M = 300 and 1000 give the same rewards bit for bit). With beta = 0.995
    and reg twice as large (0.002, the same ridge relative to the data) the gain is
-   gone (mean 1.7208 over seeds 0-5); beta = 0.997 / 0.998 gave 1.7219 / a collapsed
-   trial.
+   gone (mean 1.7208 over seeds 0-5); beta = 0.997 gave 1.7219, and 0.998 (with M = 100)
+   trials that collapsed within 100k steps.
 
 The defaults, one set for both simulators, are lambda = 1, alpha = 1e-3, reg =
 0.001, rbf = 3, max_step = 0.02, policy_rbf = 3, policy_rbf_width = 1.5,
