@@ -25,9 +25,10 @@ from rlsnac.plots import plot_fig1
 from rlsnac.rundir import resolved_config, velocity_stats
 from rlsnac.train import train
 
-#: (label, algo, learner config) per row: the defaults, each departure off in turn, all off,
-#: the decaying step (off by default) on, the main branch's defaults (the paper's policy
-#: class, lambda = 0.9) and the paper's learner for reference.
+#: (label, algo, learner config) per row: the defaults, each departure off in turn (the
+#: paper's beta alone, then with its bound), all off, the decaying step (off by default)
+#: on, the main branch's defaults (the paper's policy class, lambda = 0.9) and the paper's
+#: learner for reference.
 _PAPER_RLS = dict(beta=0.99, bound=100.0)
 _ALL_OFF = dict(reg=0.0, rbf=0, policy_rbf=0, max_step=0.0, solve_every=1, **_PAPER_RLS)
 ROWS = [
