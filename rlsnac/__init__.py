@@ -1,4 +1,15 @@
-"""rlsnac: RLS-based natural actor-critic (Park, Kim & Kang 2005) on a crawling two-link arm."""
+"""rlsnac: RLS-based natural actor-critic (Park, Kim & Kang 2005) on a crawling two-link arm.
+
+The package's folders are its layers, lowest first; a module imports only from its own
+layer or below (`tests/test_layers.py` reads this tuple and the folders):
+
+    core/         errors, config checks, the robot's spec, atomic files, seeds, state files
+    sims/         the simulators (kinematic, MuJoCo), batches of them, the Gymnasium env
+    learners/     the learners and their registry
+    training/     the run config, the trainer, run directories, process pool and Ray
+    experiments/  Fig. 1, the comparison, sweeps, plots, videos, benchmarks, the limit
+    cli/          the command line (`scripts/*.py` are thin wrappers)
+"""
 
 import os
 
@@ -7,8 +18,11 @@ import os
 # (Mesa llvmpipe); a backend the user chose is kept.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from rlsnac.gym_env import register as _register_gym  # noqa: E402
-from rlsnac.registry import make_env  # noqa: E402
+#: The layers, lowest first: one folder each.
+LAYERS = ("core", "sims", "learners", "training", "experiments", "cli")
+
+from rlsnac.sims.gym_env import register as _register_gym  # noqa: E402
+from rlsnac.sims.registry import make_env  # noqa: E402
 
 # gymnasium.make("rlsnac/Crawler-v0", sim=...): registered by name only (the entry point is
 # a string), so this imports neither MuJoCo nor torch.

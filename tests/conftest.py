@@ -12,11 +12,11 @@ collect_ignore = ["mutants"]
 @pytest.fixture(scope="session")
 def gl():
     """Skips a rendering test only when offscreen GL was tried here and failed."""
-    from rlsnac import render
+    from rlsnac.experiments.fig1 import videos
 
     try:
-        render.check_gl()
-    except render.RenderError as err:
+        videos.check_gl()
+    except videos.RenderError as err:
         pytest.skip(f"no OpenGL backend for offscreen rendering: {err}")
 
 

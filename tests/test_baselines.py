@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlsnac import qlearn
-from rlsnac.config import TrainConfig
-from rlsnac.registry import LEARNERS, learner_config
-from rlsnac.train import train
+from rlsnac.learners import qlearn
+from rlsnac.learners.registry import LEARNERS, learner_config
+from rlsnac.training.run_config import TrainConfig
+from rlsnac.training.trainer import train
 
 ROOT = Path(__file__).resolve().parents[1]
 SB3 = ["ppo", "a2c", "dqn"]
@@ -170,10 +170,10 @@ env = rlsnac.make_env("mujoco", seed=0)
 env.reset()
 assert env.physics.render(height=48, width=64).std() > 0
 assert "torch" not in sys.modules
-from rlsnac.config import TrainConfig
-from rlsnac.registry import learner_config
-from rlsnac.rundir import write_run
-from rlsnac.train import train
+from rlsnac.training.run_config import TrainConfig
+from rlsnac.learners.registry import learner_config
+from rlsnac.training.run_dir import write_run
+from rlsnac.training.trainer import train
 cfg = TrainConfig(sim="mujoco", algo="ppo", trials=1, steps=150,
                   learner=learner_config("ppo", n_steps=64, batch_size=32, n_epochs=2))
 res = train(cfg, workers=1)

@@ -27,7 +27,7 @@ def test_benchmark_quick_prints_table_and_json(gl, tmp_path, capsys):
         assert any(needle in n for n in names), needle
     assert all(r["median"] > 0 for r in rows)
     # The progress lines count the rows against the number the time-left estimate expects.
-    from rlsnac.benchmark import _row_count
+    from rlsnac.experiments.benchmark import _row_count
 
     err = captured.err
     assert len(rows) == _row_count(quick=True, cores=os.cpu_count() or 1)

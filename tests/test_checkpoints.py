@@ -12,10 +12,10 @@ import pytest
 from conftest import mujoco_or_skip
 
 from rlsnac.cli import train_main
-from rlsnac.config import TrainConfig
-from rlsnac.rundir import generations
-from rlsnac.statefile import StateFileError, read_state, state_bytes, write_state
-from rlsnac.train import train
+from rlsnac.core.state_files import StateFileError, read_state, state_bytes, write_state
+from rlsnac.training.run_config import TrainConfig
+from rlsnac.training.run_dir import generations
+from rlsnac.training.trainer import train
 
 
 def test_state_file_round_trips_rng_states_bit_for_bit(tmp_path):

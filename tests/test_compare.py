@@ -1,4 +1,4 @@
-"""scripts/compare.py: the table's numbers, the files, the redraw, and the committed result."""
+"""scripts/comparison.py: the table's numbers, the files, the redraw, and the committed result."""
 
 import json
 import subprocess
@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlsnac import compare
-from rlsnac.limit.store import known_limit
+from rlsnac.core.limits_file import known_limit
+from rlsnac.experiments.fig1 import comparison
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -20,7 +20,7 @@ def test_row_stats_steps_to_target():
     r[0, 2000:] = 1.0  # trailing 1000-step mean reaches 0.9 at step 2900
     r[1, :] = 1.0  # reaches it from the start, counted once a full window exists: 1000
     r[2, 3000:] = np.nan  # stopped, never reaches it
-    st = compare.row_stats(r, limit=1.0, wall=6.0, failed=1)
+    st = comparison.row_stats(r, limit=1.0, wall=6.0, failed=1)
     assert st["steps_to_90pct"]["per_trial"] == [2900, 1000, None]
     assert st["steps_to_90pct"]["reached"] == 2 and st["steps_to_90pct"]["median"] == 1950
     assert (
@@ -31,39 +31,39 @@ def test_row_stats_steps_to_target():
 
 
 def test_compare_writes_and_redraws(tmp_path):
-    meta = compare.compare("kinematic", tmp_path, trials=2, steps=1500,
+    meta = comparison.compare("kinematic", tmp_path, trials=2, steps=1500,
                            learners=["sga", "qlearn"])  # fmt: skip
     assert list(meta["learners"]) == ["sga", "qlearn"]
     for ext in ("png", "md", "npz", "json"):
         assert (tmp_path / f"compare_kinematic.{ext}").is_file()
     with np.load(tmp_path / "compare_kinematic.npz") as f:
-        assert f["sga"].shape == (2, 1500 // compare.CURVE_EVERY)
+        assert f["sga"].shape == (2, 1500 // comparison.CURVE_EVERY)
     # merge adds a learner and keeps the others; the order is the table's
-    compare.compare("kinematic", tmp_path, trials=2, steps=1500, learners=["nac"], merge=True)
+    comparison.compare("kinematic", tmp_path, trials=2, steps=1500, learners=["nac"], merge=True)
     meta = json.loads((tmp_path / "compare_kinematic.json").read_text())
     assert list(meta["learners"]) == ["nac", "sga", "qlearn"]
     md = (tmp_path / "compare_kinematic.md").read_text()
     (tmp_path / "compare_kinematic.md").unlink()
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "compare.py"), "--from-data",
+        [sys.executable, str(ROOT / "scripts" / "comparison.py"), "--from-data",
          str(tmp_path / "compare_kinematic.npz")], capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "compare_kinematic.md").read_text() == md
     # the Fig. 1-style figure draws the learners it is given, from the same data
     npz = tmp_path / "compare_kinematic.npz"
-    a = compare.draw_fig1_learners([npz], tmp_path / "a.png").read_bytes()
-    b = compare.draw_fig1_learners([npz], tmp_path / "b.png", keys=("nac",)).read_bytes()
+    a = comparison.draw_fig1_learners([npz], tmp_path / "a.png").read_bytes()
+    b = comparison.draw_fig1_learners([npz], tmp_path / "b.png", keys=("nac",)).read_bytes()
     assert a[:8] == b"\x89PNG\r\n\x1a\n" and a != b
     with pytest.raises(ValueError, match="none of the learners"):
-        compare.draw_fig1_learners([npz], tmp_path / "c.png", keys=("ppo",))
+        comparison.draw_fig1_learners([npz], tmp_path / "c.png", keys=("ppo",))
 
 
 def test_learner_runs_are_run_dirs_reused_when_finished(tmp_path):
     runs = tmp_path / "runs"
     kw = {"trials": 2, "steps": 1200, "learners": ["sga"]}
-    mem = compare.compare("kinematic", tmp_path / "mem", **kw)
-    first = compare.compare("kinematic", tmp_path / "a", runs_dir=runs, **kw)
+    mem = comparison.compare("kinematic", tmp_path / "mem", **kw)
+    first = comparison.compare("kinematic", tmp_path / "a", runs_dir=runs, **kw)
     assert first["learners"]["sga"]["run"] == "trained"
     for name in ("config.json", "rewards.npy", "policy.npz", "summary.json"):
         assert (runs / "sga" / name).is_file()
@@ -71,21 +71,21 @@ def test_learner_runs_are_run_dirs_reused_when_finished(tmp_path):
     # a second comparison takes the finished run's rewards instead of training again
     r = np.load(runs / "sga" / "rewards.npy")
     np.save(runs / "sga" / "rewards.npy", r + 1.0)
-    again = compare.compare("kinematic", tmp_path / "b", runs_dir=runs, **kw)
+    again = comparison.compare("kinematic", tmp_path / "b", runs_dir=runs, **kw)
     assert again["learners"]["sga"]["run"] == "reused"
     assert again["learners"]["sga"]["final_per_trial"] == pytest.approx(
         [v + 1.0 for v in mem["learners"]["sga"]["final_per_trial"]]
     )
     # another config in the same folder is refused, and the finished run is kept
     with pytest.raises(ValueError, match="holds another run"):
-        compare.compare("kinematic", tmp_path / "c", runs_dir=runs, trials=3, steps=1200,
+        comparison.compare("kinematic", tmp_path / "c", runs_dir=runs, trials=3, steps=1200,
                         learners=["sga"])  # fmt: skip
     assert (runs / "sga" / "summary.json").is_file()
 
 
 def test_bad_learner_name_is_one_line(tmp_path):
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "compare.py"), "--learners", "trpo",
+        [sys.executable, str(ROOT / "scripts" / "comparison.py"), "--learners", "trpo",
          "--out", str(tmp_path)], capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "trpo" in proc.stderr

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rlsnac.cli import fig1_main, sweep_main
-from rlsnac.plots import curve_stats, t95, trailing_mean
+from rlsnac.experiments.plots import curve_stats, t95, trailing_mean
 
 
 def test_trailing_mean_equals_obvious_loop():
@@ -84,15 +84,15 @@ def test_fig1_tag_with_a_dot_keeps_the_whole_name(tmp_path):
 
 
 def _direct_velocity(config) -> dict:
-    from rlsnac.train import train, velocity_stats
+    from rlsnac.training.trainer import train, velocity_stats
 
     return velocity_stats(train(config, workers=1).rewards, config.window)
 
 
 def test_sweep_cells_are_direct_runs_of_their_configs():
     """Each cell's numbers are those of `train` on that cell's config (the grid is used)."""
-    from rlsnac.config import SGAConfig, TrainConfig
-    from rlsnac.sweep import grid_configs, sweep
+    from rlsnac.experiments.sweep import grid_configs, sweep
+    from rlsnac.training.run_config import SGAConfig, TrainConfig
 
     base = TrainConfig(algo="sga", trials=2, steps=400, seed=1, learner=SGAConfig())
     grid = {"alpha": [0.005, 0.05], "trace": [0.5, 0.95]}
@@ -109,8 +109,8 @@ def test_sweep_cells_are_direct_runs_of_their_configs():
 
 
 def test_sweep_with_two_workers_equals_one(tmp_path):
-    from rlsnac.config import NACConfig, TrainConfig
-    from rlsnac.sweep import sweep
+    from rlsnac.experiments.sweep import sweep
+    from rlsnac.training.run_config import NACConfig, TrainConfig
 
     base = TrainConfig(algo="nac", trials=2, steps=300, seed=2, learner=NACConfig())
     grid = {"lam": [0.5, 0.9], "alpha": [3e-4, 1e-3]}
@@ -122,8 +122,8 @@ def test_sweep_with_two_workers_equals_one(tmp_path):
 def test_fig1_curves_are_direct_runs_of_both_configs(tmp_path):
     """Fig. 1's two curves are RLS-NAC with --lam and SGA with its defaults, not one learner
     twice: the saved per-trial rewards equal direct `train` runs (steps > the 1,000 window)."""
-    from rlsnac.config import NACConfig, SGAConfig, TrainConfig
-    from rlsnac.train import train
+    from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig
+    from rlsnac.training.trainer import train
 
     argv = ["--trials", "2", "--steps", "1200", "--smooth", "50", "--lam", "0.9", "--seed", "3",
             "--out", str(tmp_path), "--quiet", "--workers", "1"]  # fmt: skip

@@ -1,4 +1,4 @@
-"""The compiled kinematic loop (rlsnac.fused) against the step-by-step trainer.
+"""The compiled kinematic loop (rlsnac.training.kinematic_loop) against the step-by-step trainer.
 
 The step-by-step loop is the readable one: learner.act, sim.step, learner.update,
 learner.healthy, one step at a time (it is what MuJoCo units run). The compiled
@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlsnac import spec
-from rlsnac.config import NACConfig, SGAConfig, TrainConfig
-from rlsnac.kinematic import GEOMETRY, KinematicCrawler
-from rlsnac.nac_robust import RobustNACConfig
-from rlsnac.rng import BLOCK, BlockUniform, trial_seeds
-from rlsnac.train import train
+from rlsnac.core import robot
+from rlsnac.core.seeding import BLOCK, BlockUniform, trial_seeds
+from rlsnac.learners.nac_robust import RobustNACConfig
+from rlsnac.sims.kinematic import GEOMETRY, KinematicCrawler
+from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.training.trainer import train
 
 CASES = {
     "nac": TrainConfig(algo="nac", trials=4, steps=1500, seed=3, learner=NACConfig(lam=0.9)),
@@ -118,15 +118,15 @@ def test_block_take_equals_single_draws():
 
 def test_kernel_geometry_is_the_spec():
     """The kernels take their constants as an argument (numba's cache would freeze
-    globals); they must be the robot of rlsnac.spec."""
+    globals); they must be the robot of rlsnac.core.robot."""
     assert (GEOMETRY.z0, GEOMETRY.l1, GEOMETRY.l2) == (
-        spec.SHOULDER_CM[1],
-        spec.UPPER_ARM_CM,
-        spec.FOREARM_CM,
+        robot.SHOULDER_CM[1],
+        robot.UPPER_ARM_CM,
+        robot.FOREARM_CM,
     )
-    assert (GEOMETRY.lo1, GEOMETRY.lo2) == tuple(spec.JOINT_LOWER_DEG)
-    assert (GEOMETRY.hi1, GEOMETRY.hi2) == tuple(spec.JOINT_UPPER_DEG)
-    assert (GEOMETRY.step_deg, GEOMETRY.noise_deg) == (spec.STEP_DEG, spec.NOISE_DEG)
+    assert (GEOMETRY.lo1, GEOMETRY.lo2) == tuple(robot.JOINT_LOWER_DEG)
+    assert (GEOMETRY.hi1, GEOMETRY.hi2) == tuple(robot.JOINT_UPPER_DEG)
+    assert (GEOMETRY.step_deg, GEOMETRY.noise_deg) == (robot.STEP_DEG, robot.NOISE_DEG)
     sim = KinematicCrawler([np.random.SeedSequence(0)], substeps=64)
     assert sim.geometry.substeps == 64 and sim.geometry._replace(substeps=32) == GEOMETRY
 
@@ -136,18 +136,18 @@ def test_kernel_geometry_is_the_spec():
 def test_warm_up_compiles_what_a_run_calls(sim, algo):
     """After `warm_up`, a run compiles nothing more: the argument types (layouts
     included) are the run's, so compile time stays out of the run's timing."""
-    from rlsnac import fused
+    from rlsnac.training import kinematic_loop
 
     cfg = TrainConfig(sim=sim, algo=algo, trials=3, steps=70, learner=CASES[algo].learner)
-    from rlsnac.train import make_learner
+    from rlsnac.training.trainer import make_learner
 
-    jit = fused.warm_up(lambda n: make_learner(cfg, n), kinematic=sim == "kinematic")
+    jit = kinematic_loop.warm_up(lambda n: make_learner(cfg, n), kinematic=sim == "kinematic")
     assert set(jit) == {"seconds", "compiled"}  # what it does: test_warm_up_from_a_cold_cache
 
     def misses():
-        return sum(len(d.stats.cache_misses) for d in fused._dispatchers())
+        return sum(len(d.stats.cache_misses) for d in kinematic_loop._dispatchers())
 
-    assert len(fused._dispatchers()) >= 15  # the count covers the package's kernels
+    assert len(kinematic_loop._dispatchers()) >= 15  # the count covers the package's kernels
     before = misses()
     res = train(cfg, workers=1)
     assert misses() == before
@@ -163,25 +163,25 @@ ROOT = Path(__file__).resolve().parents[1]
 
 _PROBE = """
 import json, sys
-from rlsnac import fused
-from rlsnac.config import NACConfig, SGAConfig, TrainConfig
-from rlsnac.train import make_learner, train
+from rlsnac.training import kinematic_loop
+from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.training.trainer import make_learner, train
 
 sim, algo = sys.argv[1], sys.argv[2]
 learner = NACConfig(lam=0.9) if algo == "nac" else SGAConfig()
 
 
 def misses():
-    return sum(len(d.stats.cache_misses) for d in fused._dispatchers())
+    return sum(len(d.stats.cache_misses) for d in kinematic_loop._dispatchers())
 
 
 def signatures():
     return {f"{d.py_func.__module__}.{d.__name__}": sorted(map(str, d.signatures))
-            for d in fused._dispatchers()}
+            for d in kinematic_loop._dispatchers()}
 
 
 cfg = TrainConfig(sim=sim, algo=algo, trials=3, steps=70, learner=learner)
-jit = fused.warm_up(lambda n: make_learner(cfg, n), kinematic=sim == "kinematic")
+jit = kinematic_loop.warm_up(lambda n: make_learner(cfg, n), kinematic=sim == "kinematic")
 warm, before = signatures(), misses()
 res = train(cfg, workers=1)
 print(json.dumps({"jit": jit, "warm": warm, "run": signatures(),
@@ -204,7 +204,10 @@ def _probe(sim: str, algo: str, cache: Path) -> dict:
 
 @pytest.mark.parametrize(
     "sim,algo,kernel",
-    [("kinematic", "nac", "rlsnac.fused._chunk"), ("mujoco", "sga", "rlsnac.learner._batch_step")],
+    [
+        ("kinematic", "nac", "rlsnac.training.kinematic_loop._chunk"),
+        ("mujoco", "sga", "rlsnac.learners.base._batch_step"),
+    ],
 )
 def test_warm_up_from_a_cold_cache(sim, algo, kernel, tmp_path):
     """With an empty cache warm_up compiles the run's kernels for the run's argument types:

@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-import rlsnac.train as train_mod
+import rlsnac.training.trainer as train_mod
 from rlsnac.cli import train_main
-from rlsnac.config import NACConfig, TrainConfig
-from rlsnac.envs import MujocoBatch
-from rlsnac.train import summarize, train, write_run
+from rlsnac.sims.batch import MujocoBatch
+from rlsnac.training.run_config import NACConfig, TrainConfig
+from rlsnac.training.trainer import summarize, train, write_run
 
 # Strong forgetting (beta = 0.8) winds up P once the policy turns deterministic:
 # P grows like beta^-t in the directions the data no longer excite, so some

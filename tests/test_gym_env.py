@@ -10,7 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rlsnac
-from rlsnac import gym_env
+from rlsnac.sims import gym_env
 
 SIMS = ["kinematic", "mujoco"]
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from rlsnac import spec
-from rlsnac.kinematic import KinematicCrawler, KinematicEnv, body_displacement, tip_position
-from rlsnac.rng import BlockUniform, trial_seeds
+from rlsnac.core import robot
+from rlsnac.core.seeding import BlockUniform, trial_seeds
+from rlsnac.sims.kinematic import KinematicCrawler, KinematicEnv, body_displacement, tip_position
 
 
 def test_tip_formula_at_known_angles():
@@ -45,7 +45,7 @@ def test_displacement_matches_fine_sampling_oracle(start, end):
 
 def test_displacement_does_not_change_with_finer_sampling():
     rng = np.random.default_rng(1)
-    lo, hi = spec.JOINT_LOWER_DEG, spec.JOINT_UPPER_DEG
+    lo, hi = robot.JOINT_LOWER_DEG, robot.JOINT_UPPER_DEG
     start = rng.uniform(lo, hi, size=(500, 2))
     start[:, 0] = rng.uniform(-4, 6, size=500)  # near the ground, where contact happens
     end = np.clip(start + rng.choice([-1, 1], size=(500, 2)) * rng.uniform(8, 16, (500, 2)), lo, hi)
@@ -89,7 +89,7 @@ def test_clipping_at_both_ends_of_both_ranges(joint, direction):
     a[0, joint] = direction
     for _ in range(20):  # far more than the range / 8 deg needs
         sim.step(a)
-    limit = spec.JOINT_UPPER_DEG if direction > 0 else spec.JOINT_LOWER_DEG
+    limit = robot.JOINT_UPPER_DEG if direction > 0 else robot.JOINT_LOWER_DEG
     assert sim.angles_deg[0, joint] == limit[joint]
     assert sim.observe()[0, joint] == direction
 
@@ -111,7 +111,7 @@ def test_step_is_12_deg_plus_noise_in_commanded_direction():
 def test_noise_free_step_is_exactly_12_deg():
     sim = KinematicCrawler([np.random.SeedSequence(5)], noise=False)
     sim.step(np.array([[1.0, -1.0]]))
-    np.testing.assert_array_equal(sim.angles_deg[0], spec.JOINT_HOME_DEG + [12.0, -12.0])
+    np.testing.assert_array_equal(sim.angles_deg[0], robot.JOINT_HOME_DEG + [12.0, -12.0])
 
 
 def test_block_draws_equal_single_draws():

@@ -1,7 +1,9 @@
-"""The package's layers, lowest first; a module imports only from its own layer or below.
+"""The package's layers are its folders (`rlsnac.LAYERS`, lowest first); a module imports
+only from its own layer or below.
 
 Parsed from the source (function-level imports included), so a lazy import that
-reaches up a layer, or closes a cycle, fails here before it confuses anyone.
+reaches up a layer, or closes a cycle, fails here before it confuses anyone. A new
+module needs no edit here: its folder is its layer.
 """
 
 import ast
@@ -11,29 +13,22 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "rlsnac"
 
-#: module (dotted, without "rlsnac.") or package prefix ending in "." -> layer.
-LAYERS = {
-    # base: robot and config primitives
-    "errors": 0, "spec": 0, "io": 0, "rng": 0, "validate": 0, "limit.store": 0,
-    "statefile": 0,
-    # simulators
-    "kinematic": 1, "crawler": 1, "envs": 1, "stickfigure": 1, "gym_env": 1,
-    # learners
-    "policy": 2, "learner": 2, "nac": 2, "nac_robust": 2, "sga": 2, "qlearn": 2,
-    "baselines": 2,
-    # composition: the compiled loop, the registry, the run config
-    "fused": 3, "registry": 3, "config": 3,
-    # training
-    "train": 4, "rundir": 4, "execution": 4, "workerinit": 4, "wholetrial": 4,
-    # experiments
-    "experiments": 5, "ablation": 5, "compare": 5, "sweep": 5, "plots": 5, "render": 5,
-    "benchmark": 5, "limit": 5, "limit.": 5,
-    # command line
-    "cli": 6, "cli.": 6,
-    # the package root only sets MUJOCO_GL, registers the Gymnasium env, re-exports make_env
-    "__init__": 3,
-}  # fmt: skip
-NAMES = ["base", "simulators", "learners", "composition", "training", "experiments", "cli"]
+
+def _declared_layers() -> tuple[str, ...]:
+    """`rlsnac.LAYERS`, read from the source (the package is not imported)."""
+    tree = ast.parse((PACKAGE / "__init__.py").read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and [getattr(t, "id", "") for t in node.targets] == [
+            "LAYERS"
+        ]:
+            return tuple(ast.literal_eval(node.value))
+    raise AssertionError("rlsnac/__init__.py defines no LAYERS")
+
+
+NAMES = _declared_layers()
+#: The package root re-exports the env factory and registers the Gymnasium env: it sits
+#: with the simulators, so only core/ and sims/ may be imported by it.
+ROOT_LAYER = NAMES.index("sims")
 
 
 def _module_name(path: Path) -> str:
@@ -45,12 +40,16 @@ def _module_name(path: Path) -> str:
 
 
 def layer_of(name: str) -> int:
-    if name in LAYERS:
-        return LAYERS[name]
-    prefixes = [p for p in LAYERS if p.endswith(".") and name.startswith(p)]
-    if not prefixes:
-        raise KeyError(f"rlsnac.{name} has no layer in tests/test_layers.py: add it")
-    return LAYERS[max(prefixes, key=len)]
+    """The layer of rlsnac.<name>: the index of its top folder in `rlsnac.LAYERS`."""
+    if name == "__init__":
+        return ROOT_LAYER
+    top = name.split(".")[0]
+    if top not in NAMES:
+        raise KeyError(
+            f"rlsnac.{name} is in no layer folder: move it into one of {', '.join(NAMES)} "
+            "(or add its folder to rlsnac.LAYERS)"
+        )
+    return NAMES.index(top)
 
 
 def imports_of(path: Path) -> set[str]:
@@ -133,6 +132,16 @@ def test_the_checker_sees_planted_violations(tmp_path):
     src = tmp_path / "m.py"
     src.write_text("def f():\n    from rlsnac.cli import train_main\n    from rlsnac import nac\n")
     assert imports_of(src) == {"cli", "nac"}
-    assert layer_of("cli.train") > layer_of("spec")
-    with pytest.raises(KeyError, match="no layer"):
+    assert layer_of("cli.train") > layer_of("core.robot")
+    assert layer_of("learners.brand_new") == NAMES.index("learners")
+    with pytest.raises(KeyError, match="no layer folder"):
         layer_of("brand_new_module")
+
+
+def test_the_layers_are_the_folders_in_order():
+    """Every folder of the package is a layer, and the layers are the ones a reader sees."""
+    folders = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file()}
+    assert folders == set(NAMES)
+    assert NAMES == ("core", "sims", "learners", "training", "experiments", "cli")
+    loose = sorted(p.name for p in PACKAGE.glob("*.py") if p.name != "__init__.py")
+    assert not loose, f"modules outside the layer folders: {loose}"

@@ -1,4 +1,4 @@
-"""The physical limit (rlsnac.limit.*): exact cycle search, value iteration, oracles, CLI."""
+"""The physical limit (rlsnac.experiments.limit.*): exact cycle search, value iteration, oracles, CLI."""
 
 import json
 import math
@@ -6,26 +6,36 @@ import math
 import numpy as np
 import pytest
 
-from rlsnac import spec
 from rlsnac.cli.limit import limit_main
-from rlsnac.kinematic import KinematicCrawler, body_displacement, next_angles
-from rlsnac.limit import store
-from rlsnac.limit.common import ACTIONS
-from rlsnac.limit.cycles import canonical_cycle, lyndon_words, settled_gait, target_transient
-from rlsnac.limit.graph import _tight_cycle, cycle_mean, graph_value_iteration, max_mean_cycle
-from rlsnac.limit.grid import expected_reward, joint_grid, joint_transition, solve_grid
-from rlsnac.limit.jobs import MujocoJob, run_mujoco_job, run_mujoco_jobs
-from rlsnac.limit.kinematic import (
+from rlsnac.core import robot
+from rlsnac.core.limits_file import known_limit
+from rlsnac.core.seeding import trial_seeds
+from rlsnac.experiments.limit import store
+from rlsnac.experiments.limit.common import ACTIONS
+from rlsnac.experiments.limit.cycles import (
+    canonical_cycle,
+    lyndon_words,
+    settled_gait,
+    target_transient,
+)
+from rlsnac.experiments.limit.graph import (
+    _tight_cycle,
+    cycle_mean,
+    graph_value_iteration,
+    max_mean_cycle,
+)
+from rlsnac.experiments.limit.grid import expected_reward, joint_grid, joint_transition, solve_grid
+from rlsnac.experiments.limit.jobs import MujocoJob, run_mujoco_job, run_mujoco_jobs
+from rlsnac.experiments.limit.kinematic import (
     QUICK_KINEMATIC,
     noise_free_limit,
     noisy_limit,
     reachable_graph,
     replay_cycle,
 )
-from rlsnac.limit.mujoco import QUICK_MUJOCO, mujoco_limits
-from rlsnac.limit.search import THETA_BOUND, _scale_to_box, evaluate_thetas
-from rlsnac.limit.store import known_limit
-from rlsnac.rng import trial_seeds
+from rlsnac.experiments.limit.mujoco import QUICK_MUJOCO, mujoco_limits
+from rlsnac.experiments.limit.search import THETA_BOUND, _scale_to_box, evaluate_thetas
+from rlsnac.sims.kinematic import KinematicCrawler, body_displacement, next_angles
 
 # --------------------------------------------------------------------------------------------
 # Maximum mean cycle against a brute-force oracle.
@@ -93,7 +103,7 @@ def noise_free():
 
 def test_reachable_graph_is_closed_and_uses_the_exact_motor():
     g = reachable_graph()
-    assert np.array_equal(g.angles_deg[0], spec.JOINT_HOME_DEG)
+    assert np.array_equal(g.angles_deg[0], robot.JOINT_HOME_DEG)
     zeros = np.zeros(2)
     for u in range(0, len(g.angles_deg), 7):
         for a, act in enumerate(ACTIONS):
@@ -102,7 +112,7 @@ def test_reachable_graph_is_closed_and_uses_the_exact_motor():
             expect = body_displacement(g.angles_deg[u][None], nxt[None])[0]
             assert g.reward[u, a] == expect
     # Clipping puts states off the 12-degree lattice of the start.
-    off = (g.angles_deg - spec.JOINT_HOME_DEG) % spec.STEP_DEG != 0
+    off = (g.angles_deg - robot.JOINT_HOME_DEG) % robot.STEP_DEG != 0
     assert off.any()
     # All states distinct.
     assert len({tuple(x) for x in g.angles_deg}) == len(g.angles_deg)
@@ -156,22 +166,22 @@ def _expected_clip_uniform(lo, hi, a, b):
 @pytest.mark.parametrize("direction", [-1.0, 1.0])
 def test_joint_transition_is_exact_for_linear_functions(res, joint, direction):
     pts = joint_grid(res)[joint]
-    p = joint_transition(pts, direction, spec.NOISE_DEG)
+    p = joint_transition(pts, direction, robot.NOISE_DEG)
     assert (p >= -1e-15).all()
     np.testing.assert_allclose(p.sum(axis=1), 1.0, atol=1e-12)
     # Linear interpolation reproduces f(y) = y, so P @ points = E[clip(next)] exactly.
-    centre = pts + direction * spec.STEP_DEG
+    centre = pts + direction * robot.STEP_DEG
     expect = _expected_clip_uniform(
-        pts[0], pts[-1], centre - spec.NOISE_DEG, centre + spec.NOISE_DEG
+        pts[0], pts[-1], centre - robot.NOISE_DEG, centre + robot.NOISE_DEG
     )
     np.testing.assert_allclose(p @ pts, expect, atol=1e-10)
 
 
 def test_expected_reward_skips_only_states_without_contact():
     g1, g2 = joint_grid(3.0)
-    got = expected_reward(g1, g2, spec.NOISE_DEG, quad_nodes=3)
+    got = expected_reward(g1, g2, robot.NOISE_DEG, quad_nodes=3)
     xi, wq = np.polynomial.legendre.leggauss(3)
-    xi, wq = spec.NOISE_DEG * xi, wq / 2
+    xi, wq = robot.NOISE_DEG * xi, wq / 2
     rng = np.random.default_rng(0)
     for _ in range(60):
         i, k, a = rng.integers(len(g1)), rng.integers(len(g2)), rng.integers(4)
@@ -284,7 +294,7 @@ def test_target_transient_reaches_the_periodic_targets():
     trans = target_transient(words)
     zeros = np.zeros(2)
     for w, tr in zip(words, trans, strict=True):
-        x = spec.JOINT_HOME_DEG.copy()
+        x = robot.JOINT_HOME_DEG.copy()
         seq = []
         for _ in range(tr + 2):
             seq.append(x.copy())
@@ -447,19 +457,19 @@ def test_importing_the_package_loads_only_the_store():
     import sys
 
     code = (
-        "import sys, rlsnac.limit; "
-        "print(sorted(m for m in sys.modules if m.startswith('rlsnac.limit')))"
+        "import sys, rlsnac.experiments.limit; "
+        "print(sorted(m for m in sys.modules if m.startswith('rlsnac.experiments.limit')))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "['rlsnac.limit', 'rlsnac.limit.store']"
+    assert out.stdout.strip() == "['rlsnac.experiments.limit', 'rlsnac.core.limits_file']"
 
 
 def test_no_limit_module_imports_the_cli():
     import pathlib
 
-    import rlsnac.limit
+    import rlsnac.experiments.limit
 
-    for path in pathlib.Path(rlsnac.limit.__file__).parent.glob("*.py"):
+    for path in pathlib.Path(rlsnac.experiments.limit.__file__).parent.glob("*.py"):
         assert "rlsnac.cli" not in path.read_text().replace("(`rlsnac.cli.limit`)", ""), path
 
 
@@ -475,7 +485,7 @@ def test_a_bad_kinematic_json_is_refused_before_the_search(tmp_path, capsys):
 def test_progress_lines_report_the_time_left():
     import itertools
 
-    from rlsnac.limit.progress import Progress, time_left
+    from rlsnac.experiments.limit.progress import Progress, time_left
 
     clock = itertools.count(0, 4).__next__  # every item takes 4 s
     lines: list[str] = []

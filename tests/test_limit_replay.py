@@ -8,8 +8,8 @@ import pytest
 
 from rlsnac.cli.limit import limit_main
 from rlsnac.cli.train import train_main
-from rlsnac.limit.replay import ReplaySettings, replay_runs, store_replay
-from rlsnac.limit.store import LIMITS_FILE
+from rlsnac.core.limits_file import LIMITS_FILE
+from rlsnac.experiments.limit.replay import ReplaySettings, replay_runs, store_replay
 
 SMALL = ReplaySettings(screen_seeds=2, final_seeds=3, steps=400, warmup=40, workers=1)
 

@@ -1,4 +1,4 @@
-"""MuJoCo crawler: compiled model, actuation, contacts, failures (models/crawler.xml).
+"""MuJoCo crawler: compiled model, actuation, contacts, failures (models/mujoco_crawler.xml).
 
 Thresholds come from the project brief (joint limits +-1 deg, tracking 2 deg, tip slip 3 % of
 the body's travel, gait >= 1 cm per control step), not from recorded runs.
@@ -18,10 +18,11 @@ import numpy as np
 import pytest
 from _helpers import rollout
 
-from rlsnac import crawler, spec
+from rlsnac.core import robot
+from rlsnac.sims import mujoco_crawler
 
 DEG = np.pi / 180.0
-LO, HI = spec.JOINT_LOWER_DEG, spec.JOINT_UPPER_DEG
+LO, HI = robot.JOINT_LOWER_DEG, robot.JOINT_UPPER_DEG
 
 
 def _random_actions(n: int, seed: int) -> np.ndarray:
@@ -29,11 +30,13 @@ def _random_actions(n: int, seed: int) -> np.ndarray:
 
 
 def _gait_actions(n: int) -> np.ndarray:
-    gait = np.array(crawler.CRAWL_GAIT, dtype=np.float64)
+    gait = np.array(mujoco_crawler.CRAWL_GAIT, dtype=np.float64)
     return gait[np.arange(n) % len(gait)]
 
 
-def _substeps(env: crawler.CrawlerEnv, action: np.ndarray) -> Iterator[crawler.Physics]:
+def _substeps(
+    env: mujoco_crawler.CrawlerEnv, action: np.ndarray
+) -> Iterator[mujoco_crawler.Physics]:
     """One control step, yielding the physics after every substep.
 
     Runs the env's own ramp (`before_step` + `phase_ctrls` / `phase_steps`) one substep at a
@@ -48,8 +51,8 @@ def _substeps(env: crawler.CrawlerEnv, action: np.ndarray) -> Iterator[crawler.P
 
 
 def _variant(tmp_path: Path, name: str, *subs: tuple[str, str]) -> str:
-    """models/crawler.xml with regex substitutions, written to tmp_path; returns the path."""
-    xml = crawler.MODEL_PATH.read_text()
+    """models/mujoco_crawler.xml with regex substitutions, written to tmp_path; returns the path."""
+    xml = mujoco_crawler.MODEL_PATH.read_text()
     for pattern, repl in subs:
         xml, n = re.subn(pattern, repl, xml)
         assert n > 0, f"pattern {pattern!r} not in the model"
@@ -60,14 +63,14 @@ def _variant(tmp_path: Path, name: str, *subs: tuple[str, str]) -> str:
 
 @pytest.fixture(scope="module")
 def model() -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_path(str(crawler.MODEL_PATH))
+    return mujoco.MjModel.from_xml_path(str(mujoco_crawler.MODEL_PATH))
 
 
 # --- the compiled model ---------------------------------------------------------------------
 
 
 def test_joint_ranges_match_spec(model):
-    for i, name in enumerate(spec.JOINT_NAMES):
+    for i, name in enumerate(robot.JOINT_NAMES):
         jnt = model.joint(name)
         assert jnt.type[0] == mujoco.mjtJoint.mjJNT_HINGE
         assert jnt.limited[0]
@@ -123,7 +126,7 @@ def test_hinges_turn_up_for_positive_angles(model):
     tip = model.geom("tip").id
     mujoco.mj_forward(model, data)
     z0 = data.geom_xpos[tip, 2]
-    for name in spec.JOINT_NAMES:
+    for name in robot.JOINT_NAMES:
         data.qpos[:] = 0.0
         data.qpos[model.joint(name).qposadr[0]] = 5 * DEG
         mujoco.mj_forward(model, data)
@@ -137,25 +140,25 @@ def test_tip_matches_spec_kinematics(model):
     for _ in range(20):
         q = rng.uniform(LO, HI)
         data.qpos[:] = 0.0
-        for name, angle in zip(spec.JOINT_NAMES, q, strict=True):
+        for name, angle in zip(robot.JOINT_NAMES, q, strict=True):
             data.qpos[model.joint(name).qposadr[0]] = angle * DEG
         mujoco.mj_forward(model, data)
         j1, j12 = q[0] * DEG, (q[0] + q[1]) * DEG
-        x = spec.SHOULDER_CM[0] + spec.UPPER_ARM_CM * np.cos(j1) + spec.FOREARM_CM * np.cos(j12)
-        z = spec.SHOULDER_CM[1] + spec.UPPER_ARM_CM * np.sin(j1) + spec.FOREARM_CM * np.sin(j12)
+        x = robot.SHOULDER_CM[0] + robot.UPPER_ARM_CM * np.cos(j1) + robot.FOREARM_CM * np.cos(j12)
+        z = robot.SHOULDER_CM[1] + robot.UPPER_ARM_CM * np.sin(j1) + robot.FOREARM_CM * np.sin(j12)
         np.testing.assert_allclose(data.geom_xpos[model.geom("tip").id][[0, 2]] * 100, [x, z])
 
 
 def test_home_keyframe_is_mid_range_and_settles_on_the_floor(model):
     key = model.key("home")
-    for name, home in zip(spec.JOINT_NAMES, spec.JOINT_HOME_DEG, strict=True):
+    for name, home in zip(robot.JOINT_NAMES, robot.JOINT_HOME_DEG, strict=True):
         assert key.qpos[model.joint(name).qposadr[0]] == pytest.approx(home * DEG, abs=1e-12)
         assert key.act[model.actuator(name).actadr[0]] == pytest.approx(home * DEG, abs=1e-12)
-    env = crawler.load(0)
+    env = mujoco_crawler.load(0)
     ts = env.reset()
     physics = env.physics
     np.testing.assert_allclose(ts.observation["joint_angles"], [0.0, 0.0], atol=1e-2)
-    np.testing.assert_allclose(physics.joint_targets_deg(), spec.JOINT_HOME_DEG, atol=1e-12)
+    np.testing.assert_allclose(physics.joint_targets_deg(), robot.JOINT_HOME_DEG, atol=1e-12)
     assert abs(physics.named.data.qpos["root_z"].item()) < 1e-3  # resting, not falling
     assert abs(physics.body_pitch_deg()) < 0.5
     assert np.abs(physics.data.qvel).max() < 1e-3
@@ -169,21 +172,21 @@ def test_home_keyframe_is_mid_range_and_settles_on_the_floor(model):
 def test_targets_advance_by_turn_and_clip_to_range():
     """The servo target moves by a (12 deg + eps), clipped; eps is the seed's U[-4, 4] stream."""
     n, seed = 400, 5
-    env = crawler.load(seed)
+    env = mujoco_crawler.load(seed)
     env.reset()
     eps = np.random.RandomState(np.random.MT19937(np.random.SeedSequence(seed))).uniform(
-        -spec.NOISE_DEG, spec.NOISE_DEG, size=(n, 2)
+        -robot.NOISE_DEG, robot.NOISE_DEG, size=(n, 2)
     )
     # One (n, 2) draw is the same stream as n single (2,) draws, as the task relies on.
     singles = np.random.RandomState(np.random.MT19937(np.random.SeedSequence(seed)))
     np.testing.assert_array_equal(
-        eps, [singles.uniform(-spec.NOISE_DEG, spec.NOISE_DEG, 2) for _ in range(n)]
+        eps, [singles.uniform(-robot.NOISE_DEG, robot.NOISE_DEG, 2) for _ in range(n)]
     )
-    target = spec.JOINT_HOME_DEG.copy()
+    target = robot.JOINT_HOME_DEG.copy()
     clipped = 0
     for a, e in zip(_random_actions(n, 1), eps, strict=True):
         env.step(a)
-        unclipped = target + a * (spec.STEP_DEG + e)
+        unclipped = target + a * (robot.STEP_DEG + e)
         target = np.clip(unclipped, LO, HI)
         clipped += int(np.any(unclipped != target))
         np.testing.assert_allclose(env.physics.joint_targets_deg(), target, rtol=0, atol=1e-9)
@@ -192,7 +195,7 @@ def test_targets_advance_by_turn_and_clip_to_range():
 
 def test_substep_driver_follows_env_step_exactly():
     """The per-substep tests below measure the very trajectory `env.step` produces."""
-    bulk, fine = crawler.load(3), crawler.load(3)
+    bulk, fine = mujoco_crawler.load(3), mujoco_crawler.load(3)
     bulk.reset()
     fine.reset()
     for a in _random_actions(40, 0):
@@ -205,7 +208,7 @@ def test_substep_driver_follows_env_step_exactly():
 
 def test_joint_limits_hold_at_every_substep():
     worst = np.zeros(2)
-    env = crawler.load(11)
+    env = mujoco_crawler.load(11)
     env.reset()
     for a in _random_actions(2000, 2):
         for physics in _substeps(env, a):
@@ -218,7 +221,7 @@ def test_joint_limits_hold_at_every_substep():
 def test_joint_reaches_target_by_end_of_step():
     errors = []
     for actions, seed in ((_random_actions(600, 3), 0), (_gait_actions(110), 1)):
-        env = crawler.load(seed)
+        env = mujoco_crawler.load(seed)
         env.reset()
         for a in actions:
             env.step(a)
@@ -234,8 +237,8 @@ def test_joint_reaches_target_by_end_of_step():
 
 @pytest.mark.parametrize("noise", [False, True])
 def test_gait_crawls_and_tip_does_not_slip(noise):
-    n = 10 * len(crawler.CRAWL_GAIT)
-    env = crawler.load(7, noise=noise)
+    n = 10 * len(mujoco_crawler.CRAWL_GAIT)
+    env = mujoco_crawler.load(7, noise=noise)
     env.reset()
     physics = env.physics
     dt = physics.model.opt.timestep
@@ -256,8 +259,8 @@ def test_gait_crawls_and_tip_does_not_slip(noise):
 
 @pytest.mark.parametrize("noise", [False, True])
 def test_gait_rewards_are_forward_cm(noise):
-    n = 5 * len(crawler.CRAWL_GAIT)
-    env = crawler.load(3, noise=noise)
+    n = 5 * len(mujoco_crawler.CRAWL_GAIT)
+    env = mujoco_crawler.load(3, noise=noise)
     env.reset()
     x0 = env.physics.body_x()
     rewards = [env.step(a).reward for a in _gait_actions(n)]
@@ -266,7 +269,7 @@ def test_gait_rewards_are_forward_cm(noise):
 
 
 def test_random_policy_does_not_crawl():
-    env = crawler.load(4)
+    env = mujoco_crawler.load(4)
     env.reset()
     rewards = [env.step(a).reward for a in _random_actions(1500, 4)]
     print(f"random policy: {np.mean(rewards):+.3f} cm/step")
@@ -274,7 +277,7 @@ def test_random_policy_does_not_crawl():
 
 
 def test_no_warnings_in_10000_random_steps():
-    env = crawler.load(12)
+    env = mujoco_crawler.load(12)
     env.reset()
     obs, rewards = [], []
     for a in _random_actions(10_000, 12):
@@ -290,7 +293,7 @@ def test_no_warnings_in_10000_random_steps():
 
 
 def test_fast_observation_is_bit_identical_to_spec_normalization():
-    env = crawler.load(0)
+    env = mujoco_crawler.load(0)
     env.reset()
     physics = env.physics
     rng = np.random.default_rng(0)
@@ -299,14 +302,14 @@ def test_fast_observation_is_bit_identical_to_spec_normalization():
         [rng.uniform(LO - 2.0, HI + 2.0, size=(500, 2)), [LO, HI, LO - 0.5, HI + 0.5]]
     )
     for q in angles:
-        physics.named.data.qpos[list(spec.JOINT_NAMES)] = np.deg2rad(q)
-        expected = np.clip(spec.normalize_angles(physics.joint_angles_deg()), -1.0, 1.0)
+        physics.named.data.qpos[list(robot.JOINT_NAMES)] = np.deg2rad(q)
+        expected = np.clip(robot.normalize_angles(physics.joint_angles_deg()), -1.0, 1.0)
         np.testing.assert_array_equal(physics._observation_fast(), expected)
         np.testing.assert_array_equal(env.task.get_observation(physics)["joint_angles"], expected)
 
 
 def test_accessors_agree_with_mujoco():
-    env = crawler.load(0)
+    env = mujoco_crawler.load(0)
     env.reset()
     physics = env.physics
     checked = 0
@@ -316,7 +319,7 @@ def test_accessors_agree_with_mujoco():
         assert physics._body_x_fast() == physics.body_x()
         np.testing.assert_array_equal(
             physics._observation_fast(),
-            np.clip(spec.normalize_angles(physics.joint_angles_deg()), -1.0, 1.0),
+            np.clip(robot.normalize_angles(physics.joint_angles_deg()), -1.0, 1.0),
         )
         assert physics.body_x() == physics.named.data.xpos["torso", "x"]
         # Contact and contact-point slip velocity against MuJoCo's own constraint rows.
@@ -343,18 +346,18 @@ def test_accessors_agree_with_mujoco():
 
 def test_same_seed_bit_identical_different_seed_differs():
     actions = _random_actions(60, 5)
-    o1, r1 = rollout(crawler.load(21), actions)
-    o2, r2 = rollout(crawler.load(np.random.SeedSequence(21)), actions)
+    o1, r1 = rollout(mujoco_crawler.load(21), actions)
+    o2, r2 = rollout(mujoco_crawler.load(np.random.SeedSequence(21)), actions)
     np.testing.assert_array_equal(o1, o2)
     np.testing.assert_array_equal(r1, r2)
-    o3, r3 = rollout(crawler.load(22), actions)
+    o3, r3 = rollout(mujoco_crawler.load(22), actions)
     assert not np.array_equal(o1, o3) and not np.array_equal(r1, r3)
 
 
 def test_reset_seed_reseeds_and_plain_reset_continues_the_stream():
     actions = _random_actions(40, 6)
-    fresh = rollout(crawler.load(9), actions)
-    env = crawler.load(0)
+    fresh = rollout(mujoco_crawler.load(9), actions)
+    env = mujoco_crawler.load(0)
     first = rollout(env, actions)
     second = rollout(env, actions)  # plain reset: same start, new noise
     assert not np.array_equal(first[0], second[0])
@@ -368,13 +371,13 @@ def test_reset_seed_reseeds_and_plain_reset_continues_the_stream():
 
 def test_get_state_set_state_continues_bit_for_bit():
     actions = _random_actions(600, 13)
-    env = crawler.load(5)
+    env = mujoco_crawler.load(5)
     env.reset()
     for a in actions[:300]:
         env.step(a)
     state = pickle.loads(pickle.dumps(env.get_state()))  # as a checkpoint would
     expected = [env.step(a) for a in actions[300:]]  # crosses a noise-block refill
-    restored = crawler.load(5)
+    restored = mujoco_crawler.load(5)
     restored.set_state(state)
     got = [restored.step(a) for a in actions[300:]]
     assert [ts.reward for ts in got] == [ts.reward for ts in expected]
@@ -387,8 +390,8 @@ def test_get_state_set_state_continues_bit_for_bit():
 
 def test_noise_free_does_not_depend_on_seed():
     actions = _random_actions(30, 7)
-    o1, r1 = rollout(crawler.load(1, noise=False), actions)
-    o2, r2 = rollout(crawler.load(2, noise=False), actions)
+    o1, r1 = rollout(mujoco_crawler.load(1, noise=False), actions)
+    o2, r2 = rollout(mujoco_crawler.load(2, noise=False), actions)
     np.testing.assert_array_equal(o1, o2)
     np.testing.assert_array_equal(r1, r2)
 
@@ -407,7 +410,7 @@ def test_noise_free_does_not_depend_on_seed():
     ids=["shape3", "above", "nan", "below", "bool", "nested", "str"],
 )
 def test_invalid_action_raises_value_error(bad):
-    env = crawler.load(0)
+    env = mujoco_crawler.load(0)
     env.reset()
     t0 = env.physics.data.time
     with pytest.raises(ValueError, match="action"):
@@ -428,19 +431,21 @@ def test_invalid_action_raises_value_error(bad):
     ],
 )
 def test_action_shortcut_agrees_with_spec(action):
-    np.testing.assert_array_equal(crawler._validate_action(action), spec.validate_action(action))
+    np.testing.assert_array_equal(
+        mujoco_crawler._validate_action(action), robot.validate_action(action)
+    )
 
 
 def test_specs_and_time_limit():
-    env = crawler.load(0, time_limit=10 * crawler.CONTROL_TIMESTEP)
+    env = mujoco_crawler.load(0, time_limit=10 * mujoco_crawler.CONTROL_TIMESTEP)
     assert env.action_spec().shape == (2,)
     assert env.observation_spec()["joint_angles"].shape == (2,)
-    assert env.control_timestep() == pytest.approx(crawler.CONTROL_TIMESTEP)
+    assert env.control_timestep() == pytest.approx(mujoco_crawler.CONTROL_TIMESTEP)
     env.reset()
     types = [env.step(np.array([1.0, 1.0])).step_type for _ in range(11)]
     assert types[:9] == [dm_env.StepType.MID] * 9
     assert types[9:] == [dm_env.StepType.LAST, dm_env.StepType.FIRST]
-    endless = crawler.load(0)
+    endless = mujoco_crawler.load(0)
     endless.reset()
     assert all(endless.step(np.array([-1.0, 1.0])).mid() for _ in range(30))
 
@@ -449,12 +454,12 @@ def test_specs_and_time_limit():
 
 
 def test_huge_velocity_raises_physics_failure_and_env_resets():
-    env = crawler.load(0)
+    env = mujoco_crawler.load(0)
     env.reset()
     for a in _gait_actions(3):
         env.step(a)
     env.physics.named.data.qvel["elbow"] = 1e12
-    with pytest.raises(crawler.PhysicsFailure, match="mjWARN_BADQVEL") as info:
+    with pytest.raises(mujoco_crawler.PhysicsFailure, match="mjWARN_BADQVEL") as info:
         env.step(np.array([1.0, 1.0]))
     assert isinstance(info.value, RuntimeError)
     assert "t=1.2000 s" in str(info.value)  # when: the failed step started after 3 steps
@@ -471,8 +476,8 @@ def test_absurd_gains_raise_physics_failure(tmp_path):
         (r'kp="\d+"', 'kp="1000000"'),
         (r'forcerange="[^"]*"', 'forcerange="-1e12 1e12"'),
     )
-    env = crawler.load(0, model_path=path)
-    with pytest.raises(crawler.PhysicsFailure, match="mjWARN_BADQ"):
+    env = mujoco_crawler.load(0, model_path=path)
+    with pytest.raises(mujoco_crawler.PhysicsFailure, match="mjWARN_BADQ"):
         env.reset()  # already the settling at the home keyframe diverges
         for a in _random_actions(20, 8):
             env.step(a)
@@ -500,14 +505,14 @@ def _bad_model(tmp_path: Path, kind: str) -> str:
 def test_bad_model_file_raises_value_error_naming_the_path(tmp_path, kind):
     path = _bad_model(tmp_path, kind)
     with pytest.raises(ValueError) as info:
-        crawler.load(0, model_path=path)
+        mujoco_crawler.load(0, model_path=path)
     message = str(info.value)
     assert path in message
     assert "\n" not in message
 
 
 def test_packaged_model_is_the_repository_model(tmp_path):
-    """A wheel carries rlsnac/models/crawler.xml (a symlink in git, package data in
+    """A wheel carries rlsnac/sims/models/mujoco_crawler.xml (a symlink in git, package data in
     pyproject) as a real file, so a non-editable install finds the very model the
     repository holds: build a wheel, install it elsewhere, load the model from there."""
     import shutil
@@ -515,7 +520,7 @@ def test_packaged_model_is_the_repository_model(tmp_path):
     import sys
 
     root = Path(__file__).resolve().parents[1]
-    assert (root / "rlsnac" / "models" / "crawler.xml").is_symlink()
+    assert (root / "rlsnac" / "models" / "mujoco_crawler.xml").is_symlink()
     # Build from a copy, so the checkout gets no build/ or *.egg-info.
     src = tmp_path / "src"
     shutil.copytree(
@@ -530,12 +535,12 @@ def test_packaged_model_is_the_repository_model(tmp_path):
     site = tmp_path / "site"
     subprocess.run([*pip, "install", "--no-deps", "--target", str(site), str(wheel)],
                    check=True, capture_output=True, timeout=300)  # fmt: skip
-    packaged = site / "rlsnac" / "models" / "crawler.xml"
+    packaged = site / "rlsnac" / "models" / "mujoco_crawler.xml"
     assert packaged.is_file() and not packaged.is_symlink()
-    assert packaged.read_bytes() == (root / "models" / "crawler.xml").read_bytes()
+    assert packaged.read_bytes() == (root / "models" / "mujoco_crawler.xml").read_bytes()
     # Outside the checkout, the installed package loads its own copy.
     code = (
-        "import mujoco, rlsnac.crawler as c; print(c.MODEL_PATH); "
+        "import mujoco, rlsnac.sims.mujoco_crawler as c; print(c.MODEL_PATH); "
         "m = mujoco.MjModel.from_xml_path(str(c.MODEL_PATH)); print(m.nbody)"
     )
     env = {**os.environ, "PYTHONPATH": str(site)}

@@ -1,4 +1,4 @@
-"""The robust RLS-NAC (rlsnac.nac_robust): each departure from the paper against an oracle.
+"""The robust RLS-NAC (rlsnac.learners.nac_robust): each departure from the paper against an oracle.
 
 The critic against a direct solve of its own normal equations (built here in numpy
 from the same stream), the value features against their formula, the all-off learner
@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlsnac.config import NACConfig, TrainConfig
-from rlsnac.errors import UsageError
-from rlsnac.nac import RLSNAC
-from rlsnac.nac_robust import RobustNAC, RobustNACConfig
-from rlsnac.train import train
+from rlsnac.core.errors import UsageError
+from rlsnac.learners.nac import RLSNAC
+from rlsnac.learners.nac_robust import RobustNAC, RobustNACConfig
+from rlsnac.training.run_config import NACConfig, TrainConfig
+from rlsnac.training.trainer import train
 
 
 def _random_stream(rng, n, steps):
@@ -128,7 +128,7 @@ def test_policy_compatible_features_are_finite_differences_of_log_pi(n, width):
     """The learner's own kernels: pi(a_i = +1 | s) from its act kernel (`robust_act`) and
     g from `compatible_row` (what the critic regresses on), against central differences
     of log pi(a | s) over theta (2, 3 + n^2), for every action and random theta, s."""
-    from rlsnac.nac_robust import compatible_row
+    from rlsnac.learners.nac_robust import compatible_row
 
     cfg = RobustNACConfig(policy_rbf=n, policy_rbf_width=width)
     learner = RobustNAC(cfg, 1)
@@ -196,7 +196,7 @@ def test_new_departures_off_are_the_main_branch_learner_bit_for_bit(name):
 
 
 def test_value_features_are_the_formula():
-    from rlsnac.nac_robust import value_features_row
+    from rlsnac.learners.nac_robust import value_features_row
 
     rng = np.random.default_rng(4)
     for n, width in [(0, 1.0), (2, 0.5), (3, 1.0), (5, 1.7)]:
@@ -306,8 +306,8 @@ def test_resume_from_a_mid_run_checkpoint_is_bit_identical(tmp_path, learner):
     """A run killed after its step-800 checkpoint (the newest generation, at step 1000,
     removed) resumes from step 800 to the same rewards and learner state, bit for bit
     (with policy_rbf, theta (2, 12); with solve_every / alpha_tau, the row's step count)."""
-    from rlsnac.rundir import generations
-    from rlsnac.statefile import read_state
+    from rlsnac.core.state_files import read_state
+    from rlsnac.training.run_dir import generations
 
     cfg = TrainConfig(algo="nac-robust", trials=3, steps=1000, seed=5, learner=learner)
     plain = train(cfg)
@@ -343,9 +343,9 @@ def test_trains_on_mujoco_step_by_step():
 def test_policy_npz_and_policy_actions_with_rbf_policy(tmp_path):
     """policy.npz of a policy_rbf run holds theta (N, 2, F) and the features; the registry's
     `policy_actions` replays trial k's policy: the same actions as the learner's act kernel."""
-    from rlsnac import spec
-    from rlsnac.nac_robust import policy_actions
-    from rlsnac.rundir import write_run
+    from rlsnac.core import robot
+    from rlsnac.learners.nac_robust import policy_actions
+    from rlsnac.training.run_dir import write_run
 
     learner = RobustNACConfig(policy_rbf=3, policy_rbf_width=0.8, solve_every=4)
     res = train(TrainConfig(algo="nac-robust", trials=2, steps=2000, seed=1, learner=learner))
@@ -358,7 +358,7 @@ def test_policy_npz_and_policy_actions_with_rbf_policy(tmp_path):
     replay.theta[0] = res.theta[1]
     rng = np.random.default_rng(np.random.SeedSequence(3))
     for obs in np.random.default_rng(0).uniform(-1, 1, size=(50, 2)):
-        s = spec.features(obs[None, :])
+        s = robot.features(obs[None, :])
         expected = replay.act(s, rng.random((1, 2)))[0]
         np.testing.assert_array_equal(act(obs), expected)
 
@@ -367,7 +367,7 @@ def test_paper_learner_unchanged_committed_fig1_regenerates_exactly():
     """`--algo nac` is the paper, untouched: renders/fig1_kinematic.json's final velocities."""
     import json
 
-    from rlsnac.rundir import velocity_stats
+    from rlsnac.training.run_dir import velocity_stats
 
     meta = json.loads((Path(__file__).parents[1] / "renders" / "fig1_kinematic.json").read_text())
     cfg = TrainConfig.from_dict(meta["configs"]["nac"]["config"])
@@ -382,8 +382,8 @@ def test_ablation_cells_are_direct_runs_with_the_column_overrides(tmp_path):
     import dataclasses
     import json
 
-    from rlsnac import ablation
-    from rlsnac.rundir import velocity_stats
+    from rlsnac.experiments.fig1 import ablation
+    from rlsnac.training.run_dir import velocity_stats
 
     cols = [("k", "kinematic", 2, 300, {"lam": 0.5, "alpha": 1e-3}, 1)]
     rows = ablation.ablation(cols, rows=[ablation.ROWS[1], ablation.ROWS[-1]], progress=None)
@@ -399,7 +399,7 @@ def test_ablation_cells_are_direct_runs_with_the_column_overrides(tmp_path):
 
 
 def test_fig1_robust_writes_the_three_learners(tmp_path):
-    from rlsnac import ablation
+    from rlsnac.experiments.fig1 import ablation
 
     meta = ablation.fig1_robust("kinematic", tmp_path, trials=2, steps=300, smooth=50)
     assert set(meta["final_velocity"]) == {"nac", "nac-robust", "sga"}
@@ -424,7 +424,7 @@ def test_default_bound_does_not_bind_where_the_papers_would():
 def test_readme_and_docs_headline_numbers():
     """The kinematic headline (10 x 20k, seed 0, defaults; and --lam 0.5) as README and
     docs/robust.md print it."""
-    from rlsnac.rundir import velocity_stats
+    from rlsnac.training.run_dir import velocity_stats
 
     root = Path(__file__).parents[1]
     readme, docs = (root / "README.md").read_text(), (root / "docs" / "robust.md").read_text()

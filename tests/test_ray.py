@@ -22,9 +22,9 @@ from conftest import mujoco_or_skip
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
 
 from rlsnac.cli import sweep_main, train_main  # noqa: E402
-from rlsnac.config import TrainConfig  # noqa: E402
-from rlsnac.rundir import checkpoint_step, generations  # noqa: E402
-from rlsnac.train import train  # noqa: E402
+from rlsnac.training.run_config import TrainConfig  # noqa: E402
+from rlsnac.training.run_dir import checkpoint_step, generations  # noqa: E402
+from rlsnac.training.trainer import train  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -289,17 +289,17 @@ def test_mujoco_limit_search_on_ray_equals_local(cluster, monkeypatch):
     mujoco_or_skip()
     import dataclasses
 
-    from rlsnac import execution
-    from rlsnac.limit.mujoco import QUICK_MUJOCO, mujoco_limits
+    from rlsnac.experiments.limit.mujoco import QUICK_MUJOCO, mujoco_limits
+    from rlsnac.training import backends
 
     on_ray = []
-    imap = execution.ray_imap
+    imap = backends.ray_imap
 
     def counted(fn, items, chunksize=1):
         on_ray.extend(items)
         return imap(fn, items, chunksize)
 
-    monkeypatch.setattr(execution, "ray_imap", counted)
+    monkeypatch.setattr(backends, "ray_imap", counted)
 
     tiny = dataclasses.replace(
         QUICK_MUJOCO, max_len=2, local_search_rounds=0, noisy_top=1, replay_steps=10,

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from rlsnac.cli import train_main
-from rlsnac.config import NACConfig, SGAConfig, TrainConfig
-from rlsnac.statefile import read_state
-from rlsnac.train import train, velocity_stats
+from rlsnac.core.state_files import read_state
+from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.training.trainer import train, velocity_stats
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMITS = json.loads((ROOT / "rlsnac" / "data" / "limits.json").read_text())

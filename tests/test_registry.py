@@ -1,5 +1,5 @@
 """A new learner is one module plus one registry line: a toy learner, added through
-`rlsnac.registry.LEARNERS` alone, trains on both simulators, through the compiled
+`rlsnac.learners.registry.LEARNERS` alone, trains on both simulators, through the compiled
 kinematic loop and step by step, and gets its CLI flags from its config dataclass."""
 
 import json
@@ -9,11 +9,13 @@ import numpy as np
 import pytest
 from numba import cfunc
 
-from rlsnac import fused, policy, registry
+from rlsnac import registry
 from rlsnac.cli import train_main
-from rlsnac.config import TrainConfig
-from rlsnac.learner import HEALTHY_SIGNATURE, STEP_SIGNATURE, RowLearner, row_within
-from rlsnac.train import train
+from rlsnac.learners import logistic_policy
+from rlsnac.learners.base import HEALTHY_SIGNATURE, STEP_SIGNATURE, RowLearner, row_within
+from rlsnac.training import kinematic_loop
+from rlsnac.training.run_config import TrainConfig
+from rlsnac.training.trainer import train
 
 
 @dataclass(frozen=True)
@@ -27,7 +29,7 @@ class ToyConfig:
 @cfunc(STEP_SIGNATURE)
 def toy_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
     g = np.empty(6)
-    policy.grad_row(s_t, a_t, prob_t, g)
+    logistic_policy.grad_row(s_t, a_t, prob_t, g)
     for q in range(6):
         state[q] += cfg[0] * r_t * g[q]
     state[6] += 1.0  # steps seen, so the test can tell the learner really ran
@@ -74,7 +76,7 @@ def test_toy_learner_trains_on_every_simulator(toy, sim):
 
 def test_toy_learner_runs_compiled_and_step_by_step_alike(toy):
     cfg = TrainConfig(sim="kinematic", algo=toy, trials=3, steps=200, learner=ToyConfig())
-    assert fused.supports(Toy(ToyConfig(), 1))
+    assert kinematic_loop.supports(Toy(ToyConfig(), 1))
     fast = train(cfg, compiled=True)
     slow = train(cfg, compiled=False)
     np.testing.assert_array_equal(fast.rewards, slow.rewards)

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import rlsnac
-from rlsnac import render
 from rlsnac.cli import render_main
+from rlsnac.experiments.fig1 import videos
 
 
 def _synthetic(n, h=48, w=64):
@@ -19,7 +19,7 @@ def _synthetic(n, h=48, w=64):
 @pytest.mark.parametrize("ext", [".mp4", ".gif"])
 def test_write_video_synthetic_frames_round_trip(tmp_path, ext):
     path = tmp_path / f"bars{ext}"
-    assert render.write_video(_synthetic(12), path, fps=10) == 12
+    assert videos.write_video(_synthetic(12), path, fps=10) == 12
     frames = iio.imread(path)
     assert frames.shape[0] == 12 and frames.shape[1:3] == (48, 64)
     assert not np.array_equal(frames[0], frames[1])
@@ -28,11 +28,11 @@ def test_write_video_synthetic_frames_round_trip(tmp_path, ext):
 
 def test_write_video_rejects_bad_input(tmp_path):
     with pytest.raises(ValueError, match=r"\.avi"):
-        render.write_video(_synthetic(2), tmp_path / "x.avi", fps=10)
+        videos.write_video(_synthetic(2), tmp_path / "x.avi", fps=10)
     with pytest.raises(ValueError, match="uint8"):
-        render.write_video([np.zeros((4, 4, 3), np.float32)], tmp_path / "x.gif", fps=10)
+        videos.write_video([np.zeros((4, 4, 3), np.float32)], tmp_path / "x.gif", fps=10)
     with pytest.raises(ValueError, match="no frames"):
-        render.write_video([], tmp_path / "x.gif", fps=10)
+        videos.write_video([], tmp_path / "x.gif", fps=10)
     assert not list(tmp_path.iterdir())  # nothing half-written is left
 
 
@@ -68,7 +68,7 @@ def test_filmed_trajectory_is_the_trained_one(gl):
     expected = [env.step(a).reward for a in actions]
     filmed = []
     it = iter(actions)
-    frames = render.mujoco_frames(
+    frames = videos.mujoco_frames(
         rlsnac.make_env("mujoco", seed=5), lambda obs: next(it), len(actions),
         width=32, height=24, frames_per_step=4, on_step=lambda t, r: filmed.append(r),
     )  # fmt: skip
@@ -107,11 +107,11 @@ def test_no_gl_backend_is_a_clear_one_line_error(tmp_path, script):
     root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
     probe = subprocess.run(
-        [sys.executable, "-c", "from rlsnac import render; render.check_gl()"],
+        [sys.executable, "-c", "from rlsnac import render; videos.check_gl()"],
         capture_output=True, text=True, timeout=120, env=env, cwd=root,
     )  # fmt: skip
     if probe.returncode == 0:
-        pytest.skip("render.check_gl() succeeds with MUJOCO_GL=osmesa here: no failure to show")
+        pytest.skip("videos.check_gl() succeeds with MUJOCO_GL=osmesa here: no failure to show")
     out = tmp_path / ("v.mp4" if script == "render" else "run")
     argv = {
         "render": ["--gait", "crawl", "--steps", "1", "--out", str(out)],
@@ -131,7 +131,7 @@ def test_no_gl_backend_is_a_clear_one_line_error(tmp_path, script):
 
 
 # --- what the frames show, overlay text masked -----------------------------------------
-# The overlay (render.overlay: two lines of text, top left) and the kinematic figure's title
+# The overlay (videos.overlay: two lines of text, top left) and the kinematic figure's title
 # change every frame, so "frames differ" says nothing about the scene: these look below them.
 
 
@@ -179,7 +179,7 @@ def _assert_kinematic_scene(frames: np.ndarray) -> None:
 
 @pytest.mark.parametrize("sim", ["kinematic", "mujoco"])
 def test_render_policy_of_a_trained_run(sim, tmp_path, capsys, request):
-    """render.py --policy RUN films a run's learned policy in the run's simulator."""
+    """videos.py --policy RUN films a run's learned policy in the run's simulator."""
     from rlsnac.cli import train_main
 
     if sim == "mujoco":
@@ -225,7 +225,7 @@ def test_fixed_camera_is_not_the_tracking_camera(gl, tmp_path):
 
 
 def test_render_policy_of_a_nac_robust_run_with_rbf_policy(tmp_path, capsys):
-    """render.py --policy films a nac-robust run whose policy is over RBF features
+    """videos.py --policy films a nac-robust run whose policy is over RBF features
     (theta 2 x 7 in policy.npz, replayed through the registry's policy_actions)."""
     from rlsnac.cli import train_main
 

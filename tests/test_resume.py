@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from rlsnac.cli import train_main
-from rlsnac.rundir import checkpoint_step, generations
+from rlsnac.training.run_dir import checkpoint_step, generations
 
 ROOT = Path(__file__).resolve().parents[1]
 TRAIN = [sys.executable, str(ROOT / "scripts" / "train.py")]

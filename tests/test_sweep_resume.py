@@ -6,8 +6,8 @@ import sys
 import time
 from pathlib import Path
 
-from rlsnac import sweep as sweep_mod
 from rlsnac.cli import sweep_main
+from rlsnac.experiments.fig1 import sweep as sweep_mod
 
 ROOT = Path(__file__).resolve().parents[1]
 # 6 cells of ~0.5 s each: slow enough to kill the sweep between cells.
@@ -55,7 +55,7 @@ def test_killed_sweep_recomputes_only_unfinished_cells(tmp_path, monkeypatch, ca
 
 
 def test_a_cell_of_another_config_is_not_reused(tmp_path):
-    from rlsnac.config import TrainConfig
+    from rlsnac.training.run_config import TrainConfig
 
     base = TrainConfig(trials=2, steps=300)
     grid = {"alpha": [0.001, 0.002]}

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from rlsnac.cli import train_main
-from rlsnac.config import NACConfig, SGAConfig, TrainConfig
-from rlsnac.train import final_velocity, load_policy, train
+from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.training.trainer import final_velocity, load_policy, train
 
 
 def test_same_seed_identical_and_different_seed_different():
@@ -110,7 +110,7 @@ def test_demo_preset_resolves_to_a_learning_config():
     """--preset demo is lambda = 0.9 on MuJoCo (the paper's 0.5 freezes there), filmed;
     an explicit flag wins over the preset; --preset paper is the paper's Section 3."""
     from rlsnac.cli.train import _parse, train_parser
-    from rlsnac.nac import NACConfig
+    from rlsnac.learners.nac import NACConfig
 
     args, cfg, out = _parse(train_parser(), ["--preset", "demo"])
     assert (cfg.sim, cfg.algo, cfg.trials, cfg.steps) == ("mujoco", "nac", 2, 12_000)

@@ -3,7 +3,7 @@
 One module per command. Usage errors print one line on stderr
 (`<prog>: error: <what is wrong>`) and exit with status 2, before anything is
 written. The library below never imports this package; where it rejects user
-input it raises `rlsnac.errors.UsageError`, which the commands print.
+input it raises `rlsnac.core.errors.UsageError`, which the commands print.
 """
 
 from rlsnac.cli.benchmark import benchmark_main
@@ -13,7 +13,7 @@ from rlsnac.cli.limit import limit_main
 from rlsnac.cli.render import render_main
 from rlsnac.cli.sweep import sweep_main
 from rlsnac.cli.train import train_main
-from rlsnac.errors import UsageError
+from rlsnac.core.errors import UsageError
 
 __all__ = [
     "UsageError",

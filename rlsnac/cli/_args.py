@@ -10,7 +10,7 @@ import argparse
 import math
 import os
 
-from rlsnac.errors import UsageError
+from rlsnac.core.errors import UsageError
 
 __all__ = ["Parser", "UsageError", "finite_float", "nonneg_int", "positive_int"]
 

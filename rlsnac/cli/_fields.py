@@ -1,4 +1,4 @@
-"""CLI flags built from the learners' config dataclasses (`rlsnac.registry.LEARNERS`).
+"""CLI flags built from the learners' config dataclasses (`rlsnac.learners.registry.LEARNERS`).
 
 Each field of each learner's frozen dataclass becomes `--<field-name>`; the help
 text is the docstring written under the field, read from the source (Python
@@ -15,7 +15,7 @@ import inspect
 import textwrap
 
 from rlsnac.cli._args import Parser, finite_float, nonneg_int
-from rlsnac.registry import LEARNERS
+from rlsnac.learners.registry import LEARNERS
 
 
 @functools.cache

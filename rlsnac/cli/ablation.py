@@ -10,8 +10,8 @@ from rlsnac.cli._args import Parser, UsageError, positive_int
 
 
 def ablation_main(argv: list[str] | None = None) -> int:
-    """Writes renders/ablation_nac_robust.{md,json} (see rlsnac.ablation)."""
-    from rlsnac import ablation
+    """Writes renders/ablation_nac_robust.{md,json} (see rlsnac.experiments.ablation)."""
+    from rlsnac.experiments.fig1 import ablation
 
     p = Parser(
         prog="ablation.py",

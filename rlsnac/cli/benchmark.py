@@ -10,8 +10,8 @@ from rlsnac.cli._args import Parser, UsageError, positive_int
 
 def benchmark_main(argv: list[str] | None = None) -> int:
     """`scripts/benchmark.py`: the speed table (and --json)."""
-    from rlsnac.benchmark import SECTIONS, format_table, run
-    from rlsnac.io import write_json_atomic
+    from rlsnac.core.atomic_files import write_json_atomic
+    from rlsnac.experiments.benchmark import SECTIONS, format_table, run
 
     p = Parser(prog="benchmark.py", description="Speed of the simulators, learners and renderer.")
     p.add_argument("--quick", action="store_true", help="short measurements (a smoke test)")

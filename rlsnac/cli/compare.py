@@ -6,12 +6,12 @@ import sys
 from pathlib import Path
 
 from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
-from rlsnac.registry import SIMULATORS
+from rlsnac.sims.registry import SIMULATORS
 
 
 def compare_main(argv: list[str] | None = None) -> int:
     """`scripts/compare.py`; returns the exit status."""
-    from rlsnac.compare import LEARNER_SET, compare, draw
+    from rlsnac.experiments.comparison import LEARNER_SET, compare, draw
 
     p = Parser(
         prog="compare.py",
@@ -50,7 +50,7 @@ def compare_main(argv: list[str] | None = None) -> int:
     try:
         args = p.parse_args(argv)
         if args.fig1 is not None:
-            from rlsnac.compare import draw_fig1_learners
+            from rlsnac.experiments.comparison import draw_fig1_learners
 
             print(f"drew {draw_fig1_learners(args.fig1, args.out / 'fig1_learners.png')}")
             return 0
@@ -62,7 +62,7 @@ def compare_main(argv: list[str] | None = None) -> int:
         if unknown:
             raise UsageError(f"--learners {' '.join(unknown)}: not one of {', '.join(LEARNER_SET)}")
         if any(k in ("ppo", "a2c", "dqn") for k in args.learners or list(LEARNER_SET)):
-            from rlsnac.baselines import check_installed
+            from rlsnac.learners.sb3 import check_installed
 
             try:
                 check_installed()
@@ -80,7 +80,7 @@ def compare_main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError) as err:
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
-    from rlsnac.compare import table
+    from rlsnac.experiments.comparison import table
 
     print(table(meta), end="")
     print(f"wrote {args.out / f'compare_{args.sim}'}.{{png,md,npz,json}}")

@@ -13,13 +13,13 @@ from rlsnac.cli._args import (
     note_workers,
     positive_int,
 )
-from rlsnac.nac import NACConfig
-from rlsnac.registry import SIMULATORS
+from rlsnac.learners.nac import NACConfig
+from rlsnac.sims.registry import SIMULATORS
 
 
 def fig1_main(argv: list[str] | None = None) -> int:
     """`scripts/reproduce_fig1.py`: both learners, Fig. 1 PNG + data; or redraw from data."""
-    from rlsnac.experiments import draw_fig1, reproduce_fig1
+    from rlsnac.experiments.fig1 import draw_fig1, reproduce_fig1
 
     p = Parser(prog="reproduce_fig1.py", description="Reproduce the paper's Fig. 1.")
     p.add_argument(
@@ -44,7 +44,7 @@ def fig1_main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError) as err:
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
-    if not SIMULATORS[args.sim].fused:
+    if not SIMULATORS[args.sim].compiled_loop:
         note_workers(args.workers, min(args.workers or 1, args.trials),
                      f"at most one process per trial, and there are {args.trials}")  # fmt: skip
     elif args.workers is not None and args.workers > 1:

@@ -1,4 +1,4 @@
-"""`scripts/limit.py`: the best achievable velocity of each simulator (`rlsnac.limit`)."""
+"""`scripts/limit.py`: the best achievable velocity of each simulator (`rlsnac.experiments.limit`)."""
 
 from __future__ import annotations
 
@@ -16,14 +16,14 @@ from rlsnac.cli._args import (
     nonneg_int,
     positive_int,
 )
-from rlsnac.limit.store import LIMITS_FILE, SIMS
+from rlsnac.core.limits_file import LIMITS_FILE, SIMS
 
 
 def limit_parser() -> argparse.ArgumentParser:
     p = Parser(
         prog="limit.py",
         description="The best achievable average forward velocity (cm per control step) of "
-        "the crawler in each simulator; see rlsnac/limit/ for the methods.",
+        "the crawler in each simulator; see rlsnac/experiments/limit/ for the methods.",
     )
     p.add_argument("--sim", choices=SIMS, required=True, help="simulator")
     p.add_argument("--json", type=Path, default=None, help="write the full result here")
@@ -48,7 +48,7 @@ def limit_parser() -> argparse.ArgumentParser:
         "--replay", nargs="+", type=Path, metavar="RUN_DIR",
         help="instead of the searches: replay every trial's final policy of these "
         "scripts/train.py runs under motor noise and re-measure the fastest "
-        "(rlsnac/limit/replay.py); with --update-limits it raises the limit if faster",
+        "(rlsnac/experiments/limit/replay.py); with --update-limits it raises the limit if faster",
     )  # fmt: skip
     p.add_argument(
         "--greedy", action="store_true",
@@ -98,22 +98,26 @@ def _check_args(args: argparse.Namespace) -> None:
 
 def _run(args: argparse.Namespace) -> tuple[dict, str]:
     """Runs the search of `args.sim`; (the JSON-ready result, its text table)."""
-    from rlsnac.limit.progress import Progress
+    from rlsnac.experiments.limit.progress import Progress
 
     def write(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
     progress = Progress(write, bars=sys.stderr.isatty())
     if args.sim == "kinematic":
-        from rlsnac.limit.kinematic import QUICK_KINEMATIC, KinematicSettings, kinematic_limits
-        from rlsnac.limit.report import format_kinematic
+        from rlsnac.experiments.limit.kinematic import (
+            QUICK_KINEMATIC,
+            KinematicSettings,
+            kinematic_limits,
+        )
+        from rlsnac.experiments.limit.report import format_kinematic
 
         settings = QUICK_KINEMATIC if args.quick else KinematicSettings()
         settings = dataclasses.replace(settings, workers=args.workers)
         result = kinematic_limits(settings, seed=args.seed, log=progress)
         return result, format_kinematic(result)
-    from rlsnac.limit.mujoco import QUICK_MUJOCO, MujocoSettings, mujoco_limits
-    from rlsnac.limit.report import format_mujoco
+    from rlsnac.experiments.limit.mujoco import QUICK_MUJOCO, MujocoSettings, mujoco_limits
+    from rlsnac.experiments.limit.report import format_mujoco
 
     settings_m = QUICK_MUJOCO if args.quick else MujocoSettings()
     settings_m = dataclasses.replace(settings_m, workers=args.workers, backend=args.backend)
@@ -121,7 +125,7 @@ def _run(args: argparse.Namespace) -> tuple[dict, str]:
         settings_m = dataclasses.replace(settings_m, max_len=args.max_len)
     with contextlib.ExitStack() as stack:
         if args.backend == "ray":
-            from rlsnac.execution import ray_session
+            from rlsnac.training.backends import ray_session
 
             stack.enter_context(ray_session(args.address))
         result = mujoco_limits(
@@ -132,9 +136,9 @@ def _run(args: argparse.Namespace) -> tuple[dict, str]:
 
 def _replay(args: argparse.Namespace, prog: str) -> int:
     """`--replay`: measure learned policies; print a table; store the best if asked."""
-    from rlsnac.io import write_json_atomic
-    from rlsnac.limit.replay import ReplaySettings, replay_runs, store_replay
-    from rlsnac.limit.store import known_limit
+    from rlsnac.core.atomic_files import write_json_atomic
+    from rlsnac.core.limits_file import known_limit
+    from rlsnac.experiments.limit.replay import ReplaySettings, replay_runs, store_replay
 
     try:
         result = replay_runs(
@@ -169,8 +173,8 @@ def limit_main(argv: list[str] | None = None) -> int:
     except UsageError as err:
         print(f"{parser.prog}: error: {err}", file=sys.stderr)
         return 2
-    from rlsnac.io import write_json_atomic
-    from rlsnac.limit.store import update_limits_file
+    from rlsnac.core.atomic_files import write_json_atomic
+    from rlsnac.core.limits_file import update_limits_file
 
     if args.replay is not None:
         return _replay(args, parser.prog)

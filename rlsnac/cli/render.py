@@ -1,4 +1,4 @@
-"""`scripts/render.py`: a trained policy or a scripted gait to .mp4/.gif."""
+"""`scripts/videos.py`: a trained policy or a scripted gait to .mp4/.gif."""
 
 from __future__ import annotations
 
@@ -6,11 +6,11 @@ import sys
 from pathlib import Path
 
 from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
-from rlsnac.registry import SIMULATORS
+from rlsnac.sims.registry import SIMULATORS
 
 
 def render_parser() -> Parser:
-    p = Parser(prog="render.py", description="Record the crawler's gait to a video.")
+    p = Parser(prog="videos.py", description="Record the crawler's gait to a video.")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--policy", type=Path, metavar="RUN_DIR", help="a scripts/train.py run")
     src.add_argument("--gait", choices=("crawl", "random"), help="a scripted gait instead")
@@ -34,13 +34,13 @@ def render_parser() -> Parser:
 
 
 def render_main(argv: list[str] | None = None) -> int:
-    """`scripts/render.py`; returns the exit status."""
-    from rlsnac import render
+    """`scripts/videos.py`; returns the exit status."""
+    from rlsnac.experiments.fig1 import videos
 
     p = render_parser()
     try:
         args = p.parse_args(argv)
-        summary = render.film(
+        summary = videos.film(
             args.out, policy_run=args.policy, trial=args.trial, gait=args.gait, sim=args.sim,
             steps=args.steps, camera=args.camera, width=args.width, height=args.height,
             fps=args.fps, frames_per_step=args.frames_per_step, seed=args.seed,

@@ -17,8 +17,9 @@ from rlsnac.cli._args import (
     note_workers,
     positive_int,
 )
-from rlsnac.nac import NACConfig
-from rlsnac.registry import LEARNERS, SIMULATORS, learner_config
+from rlsnac.learners.nac import NACConfig
+from rlsnac.learners.registry import LEARNERS, learner_config
+from rlsnac.sims.registry import SIMULATORS
 
 
 def _grid_item(text: str) -> tuple[str, list[float]]:
@@ -32,7 +33,7 @@ def _grid_item(text: str) -> tuple[str, list[float]]:
 
 def sweep_main(argv: list[str] | None = None) -> int:
     """`scripts/sweep.py`: RLS-NAC sensitivity to lambda and alpha, or any learner grid."""
-    from rlsnac.experiments import ALPHAS, LAMBDAS, grid_sweep, sensitivity
+    from rlsnac.experiments.fig1 import ALPHAS, LAMBDAS, grid_sweep, sensitivity
 
     p = Parser(
         prog="sweep.py",

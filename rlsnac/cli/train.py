@@ -28,8 +28,9 @@ from rlsnac.cli._args import (
     positive_int,
 )
 from rlsnac.cli._fields import add_learner_flags, hyper_flags
-from rlsnac.config import TrainConfig
-from rlsnac.registry import LEARNERS, SIMULATORS, learner_config
+from rlsnac.learners.registry import LEARNERS, learner_config
+from rlsnac.sims.registry import SIMULATORS
+from rlsnac.training.run_config import TrainConfig
 
 #: name -> (flag values it sets, one line saying what it is).
 PRESETS: dict[str, tuple[dict, str]] = {
@@ -174,7 +175,7 @@ def _default_out(config: TrainConfig, preset: str | None) -> Path:
 
 
 def _resume_target(args: argparse.Namespace):
-    from rlsnac.rundir import load_config
+    from rlsnac.training.run_dir import load_config
 
     given = [f for f in _experiment_flags() if getattr(args, f) not in (None, False)]
     if given:
@@ -214,7 +215,7 @@ def _video_trial(text: str | None, trials: int) -> int | str:
 
 def _parse(parser: Parser, argv: list[str] | None):
     """(args, config, out) or UsageError; nothing is written."""
-    from rlsnac.rundir import holds_run
+    from rlsnac.training.run_dir import holds_run
 
     args = parser.parse_args(argv)
     args.address = backend_address(args)
@@ -238,7 +239,7 @@ def _parse(parser: Parser, argv: list[str] | None):
 
 def _workers_note(args: argparse.Namespace, config: TrainConfig) -> None:
     """Says so when the run will not use the --workers that was asked for."""
-    from rlsnac.train import units_for
+    from rlsnac.training.trainer import units_for
 
     if args.workers is None:
         return
@@ -246,7 +247,7 @@ def _workers_note(args: argparse.Namespace, config: TrainConfig) -> None:
     if used < args.workers:
         why = (
             f"{config.sim} runs all trials in one compiled process"
-            if SIMULATORS[config.sim].fused
+            if SIMULATORS[config.sim].compiled_loop
             else f"at most one process per trial, and there are {config.trials}"
         )
         print(f"note: --workers {args.workers} reduced to {used}: {why}", file=sys.stderr)
@@ -263,7 +264,7 @@ def _preflight(prog: str, args, config: TrainConfig) -> int:
     """Fails (exit 1) before anything is written if MuJoCo, the video or the learner's
     libraries (Stable-Baselines3) cannot work here."""
     if LEARNERS[config.algo].trial_trainer is not None:
-        from rlsnac.baselines import check_installed
+        from rlsnac.learners.sb3 import check_installed
 
         try:
             check_installed()
@@ -273,10 +274,10 @@ def _preflight(prog: str, args, config: TrainConfig) -> int:
     if config.sim != "mujoco":
         return 0
     try:
-        import rlsnac.crawler  # noqa: F401
+        import rlsnac.sims.mujoco_crawler  # noqa: F401
 
         if args.video:
-            from rlsnac.render import check_gl
+            from rlsnac.experiments.videos import check_gl
 
             check_gl()
     except (ImportError, RuntimeError) as err:
@@ -287,8 +288,8 @@ def _preflight(prog: str, args, config: TrainConfig) -> int:
 
 def train_main(argv: list[str] | None = None) -> int:
     """`scripts/train.py`; returns the exit status."""
-    from rlsnac.rundir import CheckpointError, create_unique, start_run
-    from rlsnac.train import Interrupted, WorkerFailed, train
+    from rlsnac.training.run_dir import CheckpointError, create_unique, start_run
+    from rlsnac.training.trainer import Interrupted, WorkerFailed, train
 
     parser = train_parser()
     try:
@@ -369,7 +370,7 @@ def _resume_command(args, out: Path) -> str:
 
 def _report(prog: str, args, config: TrainConfig, result, out: Path) -> int:
     """Writes the run's files, prints the summary line, films the video if asked."""
-    from rlsnac.rundir import write_run
+    from rlsnac.training.run_dir import write_run
 
     summary = write_run(result, out)
     if summary.get("kernels_compiled"):
@@ -401,14 +402,14 @@ def _report(prog: str, args, config: TrainConfig, result, out: Path) -> int:
 
 
 def _film(prog: str, args, config: TrainConfig, summary: dict, out: Path) -> int:
-    from rlsnac import render
+    from rlsnac.experiments.fig1 import videos
 
     trial = args.video_trial
     if trial == "best":
         finals = [(v, k) for k, v in enumerate(summary["final_velocity"]) if v is not None]
         trial = max(finals)[1]
     try:
-        line = render.film(
+        line = videos.film(
             out / "video.mp4", policy_run=out, trial=trial, sim=config.sim,
             steps=args.video_steps or 100, seed=config.seed, noise=config.noise,
             progress=not args.quiet and sys.stderr.isatty(),
@@ -422,7 +423,7 @@ def _film(prog: str, args, config: TrainConfig, summary: dict, out: Path) -> int
 
 def _clear_run(out: Path) -> None:
     """--overwrite: remove the old run's files (only ours), so no stale checkpoint is resumed."""
-    from rlsnac.rundir import CHECKPOINT_DIR, RESULT_FILES
+    from rlsnac.training.run_dir import CHECKPOINT_DIR, RESULT_FILES
 
     for name in RESULT_FILES:
         (out / name).unlink(missing_ok=True)

@@ -1,0 +1,307 @@
+"""All learners side by side: RLS-NAC (paper's λ, λ = 0.9, robust), SGA, Q-learning, PPO, A2C, DQN.
+
+    python scripts/compare.py --sim kinematic        # renders/compare_kinematic.{png,md,npz,json}
+    python scripts/compare.py --from-data renders/compare_kinematic.npz   # redraw, no training
+    python scripts/compare.py --fig1 renders/compare_kinematic.npz renders/compare_mujoco.npz
+                                           # renders/fig1_learners.png (nac, robust, sga, ppo)
+
+Every learner trains `trials` trials of `steps` steps from the same root seed (trial k
+of every learner meets the same motor-noise stream), with its package defaults (SB3's
+from the sweep in docs/baselines.md). The velocity of a trial at step t is its trailing
+mean online reward over the 1,000 steps before t (cm/step). The table per learner:
+
+* velocity at 5k / 20k / 100k steps (mean ± std over trials) and its share of the limit;
+* steps to first reach 90 % of the limit (median over the trials that reach it, and how
+  many do), from the same trailing mean at full resolution;
+* wall time per 100k trial-steps (this machine, `workers` processes; the run's wall time
+  over its trial-steps), and the trials that failed (a physics or learner event).
+
+Data: `.npz` holds each learner's trailing-mean curves every `CURVE_EVERY` steps
+(trials, steps / CURVE_EVERY), not the raw rewards (10 trials x 100k steps x 7 learners
+would be ~56 MB); `.json` the resolved configs, the table and the wall times. Learners
+are trained one after the other and the files are rewritten after each, so a long run
+keeps what it finished; `learners=` and `merge=True` add learners to existing files.
+
+Layer: experiments.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from rlsnac.core.atomic_files import write_bytes_atomic, write_json_atomic, write_npz_atomic
+from rlsnac.core.errors import UsageError
+from rlsnac.core.limits_file import known_limit
+from rlsnac.experiments.plots import plot_panels, plot_smoothed, trailing_mean
+from rlsnac.learners.registry import learner_entry
+from rlsnac.training.run_config import TrainConfig, learner_config
+from rlsnac.training.run_dir import resolved_config, start_run, write_run
+from rlsnac.training.trainer import train
+
+#: key -> (algo, config overrides, label).
+LEARNER_SET: dict[str, tuple[str, dict, str]] = {
+    "nac": ("nac", {}, "RLS-NAC, paper (λ = 0.5)"),
+    "nac_lam0.9": ("nac", {"lam": 0.9}, "RLS-NAC, λ = 0.9"),
+    "nac_robust": ("nac-robust", {}, "RLS-NAC, robust (docs/robust.md)"),
+    "sga": ("sga", {}, "SGA"),
+    "qlearn": ("qlearn", {}, "Q-learning"),
+    "ppo": ("ppo", {}, "PPO (SB3)"),
+    "a2c": ("a2c", {}, "A2C (SB3)"),
+    "dqn": ("dqn", {}, "DQN (SB3)"),
+}
+WINDOW = 1000
+CURVE_EVERY = 100
+CHECKPOINTS = (5_000, 20_000, 100_000)
+TARGET = 0.9
+
+
+def _config(key: str, sim: str, trials: int, steps: int, seed: int) -> TrainConfig:
+    algo, overrides, _ = LEARNER_SET[key]
+    return TrainConfig(
+        sim=sim, algo=algo, trials=trials, steps=steps, seed=seed,
+        learner=learner_config(algo, **overrides),
+    )  # fmt: skip
+
+
+def row_stats(rewards: np.ndarray, limit: float | None, wall: float, failed: int) -> dict:
+    """The table's numbers for one learner from its rewards (trials, steps)."""
+    sm = trailing_mean(rewards, WINDOW)
+    steps = rewards.shape[1]
+    at = {}
+    for c in CHECKPOINTS:
+        if c <= steps:
+            v = sm[:, c - 1]
+            ok = v[np.isfinite(v)]
+            at[str(c)] = {
+                "mean": float(ok.mean()) if ok.size else None,
+                "std": float(ok.std(ddof=1)) if ok.size > 1 else None,
+                "per_trial": [float(x) if np.isfinite(x) else None for x in v],
+            }
+    reach = None
+    if limit is not None:
+        # Only once a full window exists: the first entries average fewer steps.
+        hit = np.where(np.isfinite(sm) & (sm >= TARGET * limit), 1, 0)
+        hit[:, : WINDOW - 1] = 0
+        first = [int(np.argmax(h)) + 1 if h.any() else None for h in hit]
+        got = [f for f in first if f is not None]
+        reach = {"per_trial": first, "median": float(np.median(got)) if got else None,
+                 "reached": len(got)}  # fmt: skip
+    final = sm[:, -1]
+    return {
+        "at": at,
+        "steps_to_90pct": reach,
+        "final_per_trial": [float(x) if np.isfinite(x) else None for x in final],
+        "wall_s": wall,
+        "wall_s_per_100k": wall * 100_000 / (rewards.shape[0] * steps),
+        "failed": failed,
+        "trials": rewards.shape[0],
+    }
+
+
+def _run_learner(
+    cfg: TrainConfig, run: Path | None, whole_trials: bool, progress: bool, workers: int | None
+) -> tuple[np.ndarray, float, int, int, str]:
+    """(rewards, wall seconds, failed trials, worker processes, "trained" | "resumed" |
+    "reused") of one learner.
+
+    With a run directory the learner's run is a normal `scripts/train.py` run directory
+    (config.json, rewards.npy, policy.npz, summary.json; `scripts/render.py --policy`
+    films it, `scripts/limit.py --replay` measures it): a finished one with the same
+    resolved config is reused, an unfinished one is resumed from its checkpoints
+    (whole-trial SB3 learners have none: started again); "the same" compares the
+    experiment's config, not the library versions or git commit beside it. So a killed
+    comparison loses at most what ran since a learner's last checkpoint. A resumed
+    learner's wall time covers only what it ran after the resume.
+    """
+    wanted = resolved_config(cfg)["config"]  # not the versions or the git commit
+    path = None if run is None else run / "config.json"
+    same = (
+        path is not None and path.is_file() and json.loads(path.read_text()).get("config") == wanted
+    )
+    if same and (run / "summary.json").is_file():
+        summary = json.loads((run / "summary.json").read_text())
+        rewards = np.load(run / "rewards.npy", allow_pickle=False)
+        failed = len({e["trial"] for e in summary["events"]})
+        return rewards, float(summary["wall_time_s"]), failed, int(summary["workers"]), "reused"
+    resume = False
+    if run is not None:
+        if not same and run.exists() and any(run.iterdir()):
+            raise UsageError(
+                f"{run} holds another run (its config.json differs from this comparison's "
+                "learner); move it away or choose another runs folder"
+            )
+        resume = same and not whole_trials and (run / "checkpoints").is_dir()
+        start_run(cfg, run)
+    res = train(cfg, progress=progress, workers=workers, run_dir=None if whole_trials else run,
+                resume=resume, checkpoint_seconds=0.0 if run is None else 30.0)  # fmt: skip
+    wall = res.wall_time_s
+    if run is not None:
+        write_run(res, run)
+    failed = len({e["trial"] for e in res.events})
+    return res.rewards, wall, failed, res.workers, "resumed" if resume else "trained"
+
+
+def compare(
+    sim: str,
+    out_dir: str | Path,
+    *,
+    trials: int = 10,
+    sb3_trials: int | None = None,
+    steps: int = 100_000,
+    seed: int = 0,
+    workers: int | None = None,
+    learners: list[str] | None = None,
+    merge: bool = False,
+    runs_dir: str | Path | None = None,
+    progress: bool = False,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """Trains the learners, writes compare_<sim>.{npz,json,md,png}; returns the metadata.
+
+    `runs_dir`: each learner's run directory goes to `<runs_dir>/<key>/` (see
+    `_run_learner`: reused when finished, resumed when not); None = in memory only.
+    """
+    keys = list(LEARNER_SET) if learners is None else list(learners)
+    unknown = [k for k in keys if k not in LEARNER_SET]
+    if unknown:
+        raise UsageError(f"learner(s) {', '.join(unknown)} not one of {', '.join(LEARNER_SET)}")
+    stem = Path(out_dir) / f"compare_{sim}"
+    curves: dict[str, np.ndarray] = {}
+    meta = {"sim": sim, "steps": steps, "seed": seed, "window": WINDOW,
+            "curve_every": CURVE_EVERY, "limit": known_limit(sim), "learners": {}}  # fmt: skip
+    if merge and Path(f"{stem}.json").is_file():
+        old = json.loads(Path(f"{stem}.json").read_text())
+        if old["steps"] != steps or old["seed"] != seed:
+            raise UsageError(f"{stem}.json has steps={old['steps']}, seed={old['seed']}; "
+                             f"cannot merge steps={steps}, seed={seed}")  # fmt: skip
+        meta["learners"] = {k: v for k, v in old["learners"].items() if k not in keys}
+        with np.load(f"{stem}.npz") as f:
+            curves = {k: f[k] for k in meta["learners"]}
+    for i, key in enumerate(keys):
+        # Learners that own their env loop (Stable-Baselines3) keep no checkpoints.
+        whole_trials = learner_entry(LEARNER_SET[key][0]).trial_trainer is not None
+        n = (sb3_trials or trials) if whole_trials else trials
+        cfg = _config(key, sim, n, steps, seed)
+        if log is not None:
+            log(f"compare: {key}/{sim}, {n} trials x {steps} steps ({i + 1} of {len(keys)})")
+        run = None if runs_dir is None else Path(runs_dir) / key
+        rewards, wall, failed, procs, used = _run_learner(cfg, run, whole_trials, progress, workers)
+        if log is not None and run is not None:
+            log(f"compare: {key}/{sim} {'reused' if used == 'reused' else 'written'}: {run}")
+        stats = row_stats(rewards, meta["limit"], wall, failed)
+        meta["learners"][key] = {"label": LEARNER_SET[key][2], "config": resolved_config(cfg),
+                                 "workers": procs, "run": used, **stats}  # fmt: skip
+        sm = trailing_mean(rewards, WINDOW)[:, CURVE_EVERY - 1 :: CURVE_EVERY]
+        curves[key] = sm
+        order = [k for k in LEARNER_SET if k in curves]
+        meta["learners"] = {k: meta["learners"][k] for k in order}
+        write_npz_atomic(Path(f"{stem}.npz"), **{k: curves[k] for k in order})
+        write_json_atomic(Path(f"{stem}.json"), meta)
+        draw(Path(f"{stem}.npz"))
+    return meta
+
+
+#: The learners of the Fig. 1-style figure: the paper's two, the robust NAC, and PPO.
+FIG1_KEYS = ("nac", "nac_robust", "sga", "ppo")
+
+
+def _load(data_path: str | Path, keys=None) -> tuple[dict, dict[str, np.ndarray]]:
+    """(metadata, {legend label: curves}) of a saved comparison, for `keys` (None: all)."""
+    data_path = Path(data_path)
+    meta_path = data_path.with_suffix(".json")
+    if not data_path.is_file() or not meta_path.is_file():
+        raise UsageError(f"{data_path} or {meta_path} is missing; run scripts/compare.py first")
+    meta = json.loads(meta_path.read_text())
+    keys = list(meta["learners"]) if keys is None else keys
+    with np.load(data_path) as f:
+        curves = {meta["learners"][k]["label"] + f" ({f[k].shape[0]} trials)": f[k]
+                  for k in keys if k in f.files and k in meta["learners"]}  # fmt: skip
+    return meta, curves
+
+
+def draw_fig1_learners(data_paths: list[str | Path], out: str | Path, keys=FIG1_KEYS) -> Path:
+    """The paper's Fig. 1 look (linear step axis, one panel per simulator) for `keys`, from
+    saved comparisons (`compare_<sim>.npz` + `.json`); no training. Returns the PNG path."""
+    panels = []
+    for data_path in data_paths:
+        meta, curves = _load(data_path, keys)
+        if not curves:
+            raise UsageError(f"{data_path} holds none of the learners {', '.join(keys)}")
+        panels.append({"title": f"{meta['sim']} crawler", "curves": curves,
+                       "every": int(meta["curve_every"]), "limit": meta.get("limit")})  # fmt: skip
+    ylabel = f"velocity, cm/step (trailing mean over {WINDOW} steps)"
+    title = "Fig. 1 style: RLS-NAC (paper and robust), SGA and PPO, seed 0"
+    plot_panels(panels, out, ylabel=ylabel, suptitle=title)
+    return Path(out)
+
+
+def _fmt(x: float | None, digits: int = 3) -> str:
+    return "n/a" if x is None else f"{x:.{digits}f}"
+
+
+def table(meta: dict) -> str:
+    """The Markdown table of a comparison's metadata."""
+    limit = meta.get("limit")
+    trials = sorted({v["trials"] for v in meta["learners"].values()})
+    tr = " or ".join(str(t) for t in trials)
+    cols = [c for c in CHECKPOINTS if c <= meta["steps"]]
+    lines = [
+        f"Comparison on the {meta['sim']} crawler: {tr} trials per learner (see the table) × "
+        f"{meta['steps']:,} steps, seed {meta['seed']}. Velocity = trailing mean online "
+        f"reward over {meta['window']:,} steps, cm/step, mean ± std over trials; limit "
+        f"{_fmt(limit)} (docs/limits.md).",
+        "",
+        "| learner | trials | " + " | ".join(f"at {c // 1000}k" for c in cols)
+        + " | steps to 90 % of the limit | s per 100k steps | failed |",
+        "| --- | --- | " + " | ".join("---" for _ in cols) + " | --- | --- | --- |",
+    ]  # fmt: skip
+    for v in meta["learners"].values():
+        cells = []
+        for c in cols:
+            a = v["at"].get(str(c))
+            if a is None or a["mean"] is None:
+                cells.append("n/a")
+                continue
+            share = "" if not limit else f" ({100 * a['mean'] / limit:.0f} %)"
+            std = "" if a["std"] is None else f" ± {a['std']:.3f}"
+            cells.append(f"{a['mean']:.3f}{std}{share}")
+        r = v["steps_to_90pct"]
+        if r is None:
+            reach = "n/a"
+        elif r["reached"] == 0:
+            reach = "never"
+        else:
+            reach = f"{r['median']:,.0f} ({r['reached']}/{v['trials']})"
+        lines.append(
+            f"| {v['label']} | {v['trials']} | " + " | ".join(cells)
+            + f" | {reach} | {v['wall_s_per_100k']:.1f} | {v['failed']} |"
+        )  # fmt: skip
+    procs = sorted({v["workers"] for v in meta["learners"].values()})
+    if len(procs) == 1:
+        where = f"{procs[0]} worker process(es)"
+    else:
+        where = "worker processes " + ", ".join(
+            f"{v['label']} {v['workers']}" for v in meta["learners"].values()
+        )
+    lines += ["", "Steps to 90 %: median over the trials that reach it (how many do). "
+              "s per 100k steps: wall time of the learner's run over its trial-steps × 100k, "
+              f"on this machine (2 cores shared with other jobs), {where}."]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def draw(data_path: str | Path) -> tuple[Path, Path]:
+    """Redraws the PNG and the Markdown table from the `.npz` and `.json` (no training)."""
+    data_path = Path(data_path)
+    meta, curves = _load(data_path)
+    every = int(meta["curve_every"])
+    png = data_path.with_suffix(".png")
+    title = f"{meta['sim']} crawler: all learners, mean ± std over trials"
+    ylabel = f"velocity, cm/step (trailing mean over {meta['window']} steps)"
+    plot_smoothed(curves, every, png, title=title, limit=meta.get("limit"), ylabel=ylabel)
+    md = data_path.with_suffix(".md")
+    write_bytes_atomic(md, table(meta).encode())
+    return png, md

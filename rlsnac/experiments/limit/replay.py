@@ -1,0 +1,169 @@
+"""Learned policies replayed: the limit must be at least what any learner achieves.
+
+`scripts/limit.py --sim mujoco --replay RUN_DIR ...` plays every trial's final policy
+of each `scripts/train.py` run directory (any learner: RLS-NAC's logistic theta,
+Q-learning's greedy table, an SB3 zip; `rlsnac.experiments.videos.run_policy_actions`, as the
+videos play them) in the simulator with motor noise, and measures its velocity:
+
+1. screening: each trial's policy over `screen_seeds` fresh noise seeds x `steps`
+   control steps after `warmup` steps (the gait settles from the home pose);
+   With `greedy`, each policy plays its most likely action instead of a sample;
+2. the fastest policy of all the runs is measured again over `final_seeds` seeds it has
+   not seen (the maximum of noisy screening means is biased upwards; this one is not)
+   and reported as mean +- s.e. over those seeds.
+
+With `--update-limits` the re-measured best enters `rlsnac/data/limits.json` as the
+replay "learned_<algo>", and becomes the sim's limit if it beats the value on file.
+So the "best achievable" velocity is never below a policy a learner found: it is a
+lower bound on the true best (docs/limits.md), raised by whatever is measured faster.
+
+Each (run, trial, seed) measurement is an independent job; they run in a process pool.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rlsnac.core.errors import UsageError
+from rlsnac.experiments.limit.common import child_seeds_of, int_seed, mean_se
+
+__all__ = ["ReplaySettings", "replay_runs", "store_replay"]
+
+
+@dataclass(frozen=True)
+class ReplaySettings:
+    screen_seeds: int = 2
+    """Noise seeds per trial's policy in the screening."""
+    final_seeds: int = 8
+    """Fresh noise seeds for the re-measure of the best policy."""
+    steps: int = 2000
+    """Measured control steps per seed."""
+    warmup: int = 100
+    """Control steps from the home pose before the measurement starts."""
+    workers: int = 2
+    """Processes."""
+    greedy: bool = False
+    """Play each policy's most likely action instead of sampling it (a learner's stochastic
+    policy explores; its greedy version may be faster, and is a policy all the same)."""
+
+
+def _measure(job: tuple[str, int, int, int, int, bool]) -> float:
+    """Mean reward of trial `trial`'s policy of `run_dir` over `steps` steps after `warmup`."""
+    run_dir, trial, seed, steps, warmup, greedy = job
+    from rlsnac.experiments.videos import run_policy_actions
+    from rlsnac.sims.registry import make_env
+
+    # The policy first: an SB3 policy imports torch, which must come before the MuJoCo
+    # env's GL libraries (docs/baselines.md, the triton/EGL crash).
+    root = np.random.SeedSequence(seed)
+    pol_seed, env_seed = root.spawn(2)
+    act, sim = run_policy_actions(Path(run_dir), trial, seed=int_seed(pol_seed), greedy=greedy)
+    env = make_env(sim, seed=env_seed)
+    ts = env.reset()
+    total = 0.0
+    for t in range(warmup + steps):
+        ts = env.step(act(ts.observation["joint_angles"]))
+        if t >= warmup:
+            total += float(ts.reward)
+    return total / steps
+
+
+def _run_meta(run_dir: Path) -> tuple[str, str, int]:
+    """(sim, algo, trials) of a scripts/train.py run directory; UsageError if it is not one."""
+    cfg_path, pol = run_dir / "config.json", run_dir / "policy.npz"
+    if not cfg_path.is_file() or not pol.is_file():
+        raise UsageError(
+            f"{run_dir} is not a finished scripts/train.py run (needs config.json and policy.npz)"
+        )
+    cfg = json.loads(cfg_path.read_text())["config"]
+    return str(cfg["sim"]), str(cfg["algo"]), int(cfg["trials"])
+
+
+def replay_runs(
+    run_dirs: Sequence[str | Path],
+    sim: str,
+    settings: ReplaySettings = ReplaySettings(),
+    seed: int = 0,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """Screens every trial's policy of `run_dirs` on `sim`, re-measures the best; a JSON-ready
+    {"runs": {run: {"algo", "per_trial"}}, "best": {...}, "settings", "seed"}."""
+    runs = [Path(r) for r in run_dirs]
+    if not runs:
+        raise UsageError("--replay needs at least one run directory")
+    meta = {}
+    for r in runs:
+        run_sim, algo, trials = _run_meta(r)
+        if run_sim != sim:
+            raise UsageError(f"{r} is a --sim {run_sim} run; this replay is for --sim {sim}")
+        meta[r] = (algo, trials)
+    screen_ss, final_ss = child_seeds_of(seed, 2)
+    screen_seeds = [int_seed(s) for s in screen_ss.spawn(settings.screen_seeds)]
+    how = (settings.steps, settings.warmup, settings.greedy)
+    jobs = [(str(r), k, s, *how)
+            for r, (_, n) in meta.items() for k in range(n) for s in screen_seeds]  # fmt: skip
+    values = _pool_map(jobs, settings.workers, log, "screening")
+    out: dict = {"sim": sim, "seed": seed, "settings": asdict(settings), "runs": {}}
+    it = iter(values)
+    best = (-math.inf, None, -1)
+    for r, (algo, n) in meta.items():
+        per_trial = [float(np.mean([next(it) for _ in screen_seeds])) for _ in range(n)]
+        out["runs"][str(r)] = {"algo": algo, "per_trial": per_trial}
+        k = int(np.argmax(per_trial))
+        if per_trial[k] > best[0]:
+            best = (per_trial[k], r, k)
+    _, run, trial = best
+    final_seeds = [int_seed(s) for s in final_ss.spawn(settings.final_seeds)]
+    final = _pool_map([(str(run), trial, s, *how) for s in final_seeds],
+                      settings.workers, log, "re-measure")  # fmt: skip
+    out["best"] = {"run": str(run), "algo": meta[run][0], "trial": trial,
+                   "screening": best[0], "per_seed": final, **mean_se(final)}  # fmt: skip
+    return out
+
+
+def _pool_map(jobs: list, workers: int, log: Callable[[str], None] | None, what: str) -> list:
+    if log is not None:
+        log(f"replay: {what}, {len(jobs)} runs of a policy")
+    if workers <= 1 or len(jobs) == 1:
+        return [_measure(j) for j in jobs]
+    # forkserver: a fresh interpreter per worker (no inherited GL or torch state).
+    ctx = multiprocessing.get_context("forkserver" if os.name == "posix" else "spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+        return list(pool.map(_measure, jobs))
+
+
+def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
+    """Adds the replay's best as "learned_<algo>" ("learned_<algo>_greedy" for a greedy
+    replay) to the sim's entry in limits.json, and makes it the limit if it is faster;
+    returns the updated entry."""
+    from rlsnac.core.atomic_files import write_json_atomic
+    from rlsnac.core.limits_file import LIMITS_FILE
+
+    path = LIMITS_FILE if path is None else path
+    with open(path) as f:
+        data = json.load(f)
+    entry = data.get(result["sim"])
+    if not entry:
+        raise UsageError(f"{path} has no {result['sim']} entry; run scripts/limit.py first")
+    best = result["best"]
+    greedy = result["settings"].get("greedy", False)
+    key = f"learned_{best['algo']}" + ("_greedy" if greedy else "")
+    entry.setdefault("replays", {})[key] = {
+        "noisy": best["mean"], "noisy_se": best["se"], "run": best["run"],
+        "trial": best["trial"], "seeds": len(best["per_seed"]),
+        "steps": result["settings"]["steps"], "greedy": greedy,
+    }  # fmt: skip
+    if best["mean"] > entry["limit"]:
+        entry["limit"] = best["mean"]
+        entry["limit_source"] = key
+    write_json_atomic(path, data)
+    return entry

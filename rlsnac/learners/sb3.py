@@ -1,0 +1,336 @@
+"""Stable-Baselines3's PPO, A2C and DQN as learners of the package (`--algo ppo|a2c|dqn`).
+
+They own their env loop, so they do not step in lock-step with the trainer like a
+`rlsnac.learners.base.Learner`: each trial is one whole SB3 run (`train_trial`), run by
+`rlsnac.training.whole_trials` in the trainer's processes. What they share with the other
+learners: the env (the Gymnasium adapter `rlsnac.sims.gym_env` over the same dm_env
+simulators, Discrete(4) actions = the four direction pairs), the seeding (trial k's
+env seed is `trial_seeds(seed, trials)[k][0]`, the same motor-noise stream as the
+other learners' trial k; SB3's own seed comes from `[k][1]`), the reward record
+(`rewards.npy` holds the online training reward of every step, as for the others),
+the run directory and the summary. Each trial is one continuing episode that is
+never reset (`rlsnac.sims.gym_env`), exactly `steps` env steps long.
+
+The saved policy is SB3's own zip, one per trial, stored as bytes in policy.npz
+(`sb3_zip_<k>`); `policy_actions` loads it for `scripts/render.py` (sampling the
+stochastic policy for PPO/A2C, greedy for DQN, as SB3's `predict`).
+
+Install: `pip install -e ".[baselines]"` (torch 2.13.0 CPU, stable-baselines3 2.9.2).
+torch is imported only by `train_trial` and `policy_actions` (`import_torch`), and
+before the trial's env exists: importing torch's compiler stack (triton, with its own
+LLVM) after Mesa's llvmpipe (EGL, its own LLVM) is loaded can crash with SIGSEGV;
+`import_torch` also makes triton unimportable in the process, so the order does not
+matter either (docs/design.md, "torch and GL").
+
+Layer: learners (imports the simulators' Gymnasium env and the base).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import sys
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from rlsnac.core import validation
+
+#: What SB3 calls each algorithm here.
+ALGOS = ("ppo", "a2c", "dqn")
+
+
+def _check_common(cfg) -> None:
+    validation.positive("learning_rate", cfg.learning_rate)
+    validation.in_range("gamma", cfg.gamma, 0.0, 1.0, False, False)
+    validation.positive_int("hidden", cfg.hidden)
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """SB3 PPO with an MLP policy over the Gymnasium env; learning_rate and n_steps from
+    the sweep in docs/baselines.md, the rest SB3's defaults (SB3's own: learning_rate
+    3e-4, n_steps 2048, batch_size 64, n_epochs 10, gae_lambda 0.95, clip_range 0.2)."""
+
+    learning_rate: float = 1e-3
+    """Adam learning rate of the SB3 learners (PPO, A2C, DQN). Must be > 0."""
+    n_steps: int = 512
+    """Env steps per rollout (PPO, A2C) before each update."""
+    batch_size: int = 64
+    """Minibatch size of each gradient step (PPO, DQN)."""
+    n_epochs: int = 10
+    """PPO: passes over each rollout."""
+    gamma: float = 0.99
+    """Discount factor, in [0, 1]."""
+    gae_lambda: float = 0.95
+    """GAE lambda of the advantage estimate (PPO, A2C), in [0, 1]."""
+    clip_range: float = 0.2
+    """PPO: clip range of the probability ratio, > 0."""
+    ent_coef: float = 0.0
+    """Entropy bonus coefficient (PPO, A2C), >= 0."""
+    hidden: int = 64
+    """Units in each of the two hidden layers of the SB3 networks."""
+
+    def __post_init__(self):
+        _check_common(self)
+        validation.positive_int("n_steps", self.n_steps)
+        validation.positive_int("batch_size", self.batch_size)
+        validation.positive_int("n_epochs", self.n_epochs)
+        validation.in_range("gae_lambda", self.gae_lambda, 0.0, 1.0, False, False)
+        validation.positive("clip_range", self.clip_range)
+        validation.in_range("ent_coef", self.ent_coef, 0.0, float("inf"), False, True)
+        if self.n_steps < 2:
+            raise validation.UsageError(f"n_steps={self.n_steps} is less than 2 (PPO normalizes)")
+
+
+@dataclass(frozen=True)
+class A2CConfig:
+    """SB3 A2C with an MLP policy; learning_rate and n_steps from the sweep in
+    docs/baselines.md (SB3's defaults: learning_rate 7e-4, n_steps 5, gae_lambda 1)."""
+
+    learning_rate: float = 1e-3
+    """Adam learning rate of the SB3 learners (PPO, A2C, DQN). Must be > 0."""
+    n_steps: int = 32
+    """Env steps per rollout (PPO, A2C) before each update."""
+    gamma: float = 0.99
+    """Discount factor, in [0, 1]."""
+    gae_lambda: float = 1.0
+    """GAE lambda of the advantage estimate (PPO, A2C), in [0, 1]."""
+    ent_coef: float = 0.0
+    """Entropy bonus coefficient (PPO, A2C), >= 0."""
+    hidden: int = 64
+    """Units in each of the two hidden layers of the SB3 networks."""
+
+    def __post_init__(self):
+        _check_common(self)
+        validation.positive_int("n_steps", self.n_steps)
+        validation.in_range("gae_lambda", self.gae_lambda, 0.0, 1.0, False, False)
+        validation.in_range("ent_coef", self.ent_coef, 0.0, float("inf"), False, True)
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """SB3 DQN with an MLP Q-network; learning_rate, learning_starts and
+    target_update_interval from the sweep in docs/baselines.md (SB3's defaults:
+    learning_rate 1e-4, learning_starts 100, batch_size 32, train_freq 4,
+    target_update_interval 10000, exploration_fraction 0.1, exploration_final_eps 0.05,
+    buffer 1e6)."""
+
+    learning_rate: float = 5e-4
+    """Adam learning rate of the SB3 learners (PPO, A2C, DQN). Must be > 0."""
+    batch_size: int = 32
+    """Minibatch size of each gradient step (PPO, DQN)."""
+    gamma: float = 0.99
+    """Discount factor, in [0, 1]."""
+    learning_starts: int = 1000
+    """DQN: env steps before the first gradient step."""
+    train_freq: int = 4
+    """DQN: env steps between gradient steps."""
+    target_update_interval: int = 1000
+    """DQN: env steps between target-network updates."""
+    exploration_fraction: float = 0.1
+    """DQN: share of the run over which epsilon decays from 1 to its final value, (0, 1]."""
+    exploration_final_eps: float = 0.05
+    """DQN: final epsilon of the epsilon-greedy exploration, in [0, 1]."""
+    buffer_size: int = 1_000_000
+    """DQN: replay buffer size (transitions)."""
+    hidden: int = 64
+    """Units in each of the two hidden layers of the SB3 networks."""
+
+    def __post_init__(self):
+        _check_common(self)
+        validation.positive_int("batch_size", self.batch_size)
+        validation.nonneg_int("learning_starts", self.learning_starts)
+        validation.positive_int("train_freq", self.train_freq)
+        validation.positive_int("target_update_interval", self.target_update_interval)
+        validation.in_range(
+            "exploration_fraction", self.exploration_fraction, 0.0, 1.0, True, False
+        )
+        validation.in_range("exploration_final_eps", self.exploration_final_eps, 0, 1, False, False)
+        validation.positive_int("buffer_size", self.buffer_size)
+
+
+CONFIGS = {"ppo": PPOConfig, "a2c": A2CConfig, "dqn": DQNConfig}
+
+
+def unavailable(config, num_trials):
+    """The registry's `learner` slot: SB3 learners are not lock-step learners."""
+    raise TypeError(
+        f"{type(config).__name__} is a whole-trial learner: train it through "
+        "rlsnac.training.trainer.train (rlsnac.training.whole_trials), not step by step"
+    )
+
+
+def check_installed() -> None:
+    """ImportError (saying how to install them) unless torch and SB3 are installed;
+    imports neither."""
+    import importlib.util
+
+    missing = [m for m in ("torch", "stable_baselines3") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise ImportError(
+            f"--algo ppo/a2c/dqn need {' and '.join(missing)}; "
+            'install them with: pip install -e ".[baselines]"'
+        )
+
+
+def import_torch():
+    """torch and stable_baselines3, imported first (see the module docstring), or an
+    ImportError saying how to install them.
+
+    Immunity to the GL/LLVM crash, whatever torch build is installed: torch's compiler
+    stack (dynamo, inductor, and through them triton with its own LLVM) is loaded lazily,
+    by the first optimizer step. Here triton is made unimportable for this process
+    (`sys.modules["triton"] = None`: torch then sees no triton; SB3 trains on the CPU and
+    never compiles), dynamo is disabled, and one tiny Adam step loads the rest of the
+    stack now, before this process builds any GL/MuJoCo state.
+    """
+    os.environ.setdefault("TORCHDYNAMO_DISABLE", "1")
+    sys.modules.setdefault("triton", None)  # type: ignore[arg-type]
+    try:
+        import stable_baselines3
+        import torch
+    except ImportError as err:
+        raise ImportError(
+            f"--algo ppo/a2c/dqn need Stable-Baselines3 ({err}); "
+            'install them with: pip install -e ".[baselines]"'
+        ) from None
+    torch.set_num_threads(1)  # trials are the parallelism; one thread is also deterministic
+    layer = torch.nn.Linear(1, 1)
+    opt = torch.optim.Adam(layer.parameters())
+    layer(torch.ones(1)).sum().backward()
+    opt.step()  # loads the optimizer's lazily imported compiler stack (see above)
+    return torch, stable_baselines3
+
+
+def _algo_name(config) -> str:
+    for name, cls in CONFIGS.items():
+        if isinstance(config, cls):
+            return name
+    raise ValueError(f"{type(config).__name__} is not an SB3 learner config")
+
+
+def sb3_kwargs(config) -> dict:
+    """The SB3 constructor arguments of a config (everything but `hidden`)."""
+    kw = asdict(config)
+    hidden = kw.pop("hidden")
+    kw["policy_kwargs"] = {"net_arch": [hidden, hidden]}
+    return kw
+
+
+class _Stop(Exception):
+    """Raised inside SB3's loop to end a trial (physics failure)."""
+
+
+def _int_seed(seed: np.random.SeedSequence) -> int:
+    return int(seed.generate_state(1, np.uint32)[0])
+
+
+def train_trial(
+    train_config,
+    env_seed: np.random.SeedSequence,
+    learner_seed: np.random.SeedSequence,
+    stop=None,
+    report: Callable[[int], None] | None = None,
+) -> dict:
+    """One trial: SB3 learns on one continuing episode of exactly `steps` env steps.
+
+    Returns {"rewards" (steps,) with NaN after a failure, "policy" {name: uint8 array},
+    "events", "t" (steps done), "interrupted"}.
+    """
+    torch, sb3 = import_torch()  # before the env: no GL/MuJoCo state exists yet
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from rlsnac.sims.gym_env import CrawlerGymEnv
+
+    name = _algo_name(train_config.learner)
+    steps = int(train_config.steps)
+    rewards = np.full(steps, np.nan)
+    events: list[dict] = []
+    env = CrawlerGymEnv(train_config.sim, noise=train_config.noise, dm_seed=env_seed)
+    failure: tuple = ()
+    if train_config.sim == "mujoco":
+        from rlsnac.sims.mujoco_crawler import PhysicsFailure
+
+        failure = (PhysicsFailure,)
+
+    state = {"t": 0, "interrupted": False}
+    step_env = env.step
+
+    def recording_step(action):
+        t = state["t"]
+        try:
+            out = step_env(action)
+        except failure as err:
+            events.append({"trial": None, "step": t, "what": "physics", "message": str(err)})
+            raise _Stop from err
+        if t < steps:
+            rewards[t] = out[1]
+        state["t"] = t + 1
+        return out
+
+    env.step = recording_step
+
+    class Progress(BaseCallback):
+        def _on_step(self) -> bool:
+            t = state["t"]
+            if report is not None and t % 64 == 0:
+                report(t)
+            if stop is not None and t % 64 == 0 and stop.is_set():
+                state["interrupted"] = True
+                return False
+            return t < steps
+
+    seed = _int_seed(learner_seed)
+    cls = {"ppo": sb3.PPO, "a2c": sb3.A2C, "dqn": sb3.DQN}[name]
+    model = cls(
+        "MlpPolicy", env, seed=seed, device="cpu", verbose=0, **sb3_kwargs(train_config.learner)
+    )
+    # SB3 resets the env once at the start of learn(); the trial's single episode starts here.
+    try:
+        model.learn(total_timesteps=steps + 1, callback=Progress(), progress_bar=False)
+    except _Stop:
+        pass
+    if report is not None:
+        report(state["t"])
+    buf = io.BytesIO()
+    model.save(buf)
+    env.close()
+    return {
+        "rewards": rewards,
+        "policy": np.frombuffer(buf.getvalue(), dtype=np.uint8).copy(),
+        "events": events,
+        "t": min(state["t"], steps),
+        "interrupted": state["interrupted"],
+    }
+
+
+def policy_actions(
+    run_dir, trial: int, seed: int = 0, greedy: bool = False
+) -> Callable[[np.ndarray], np.ndarray]:
+    """act(obs (2,)) -> turn directions (2,), from trial `trial`'s saved SB3 model: sampled
+    as trained (PPO, A2C), or its most likely action for `greedy` (and always for DQN,
+    whose policy is the greedy one; its epsilon is training's)."""
+    torch, sb3 = import_torch()
+    from pathlib import Path
+
+    from rlsnac.sims.gym_env import directions_of
+
+    path = Path(run_dir) / "policy.npz"
+    with np.load(path) as f:
+        algo, key = str(f["algo"]), f"sb3_zip_{trial}"
+        if key not in f:
+            n = sum(k.startswith("sb3_zip_") for k in f.files)
+            raise ValueError(f"trial={trial} is outside 0..{n - 1} for {path}")
+        data = f[key].tobytes()
+    cls = {"ppo": sb3.PPO, "a2c": sb3.A2C, "dqn": sb3.DQN}[algo]
+    model = cls.load(io.BytesIO(data), device="cpu")
+    torch.manual_seed(seed)
+    deterministic = greedy or algo == "dqn"
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        a, _ = model.predict(np.asarray(obs, dtype=np.float64), deterministic=deterministic)
+        return directions_of(int(a))
+
+    return act

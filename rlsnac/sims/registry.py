@@ -1,0 +1,137 @@
+"""The simulators by name: a new simulator is one module plus one entry in `SIMULATORS`.
+
+    SIMULATORS["mujoco"].make_env(seed, **options)  -> a dm_env.Environment (one trial)
+    SIMULATORS["kinematic"].make_batch(seeds, noise) -> a `rlsnac.sims.batch.BatchSimulator`
+
+Everything that offers a choice of simulator reads it from here: the CLI's `--sim`,
+the run config, the Gymnasium env, the videos, the baselines and the limits file.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import dm_env
+import numpy as np
+
+from rlsnac.core.errors import UsageError
+from rlsnac.core.robot import as_seed_sequence
+from rlsnac.sims.batch import BatchSimulator, KinematicBatch, MujocoBatch
+from rlsnac.sims.kinematic import KinematicEnv
+
+
+@dataclass(frozen=True)
+class SimulatorEntry:
+    """What the rest of the package needs to know about a simulator."""
+
+    make_env: Callable[..., dm_env.Environment]
+    """make_env(seed_sequence, **options) -> one trial's dm_env environment."""
+    env_options: Callable[[], list[str]]
+    """The keyword options make_env accepts (for a clear error on a wrong one)."""
+    make_batch: Callable[..., BatchSimulator]
+    """make_batch(seeds, noise=...) -> N trials stepped together by the trainer."""
+    description: str
+    """One line for --help."""
+    compiled_loop: bool = False
+    """Its batch's `crawler` runs through the compiled loop `rlsnac.training.kinematic_loop`
+    (many steps per call); False: the trainer steps the batch one step at a time."""
+    frames: Callable[..., Iterator[np.ndarray]] | None = None
+    """frames(act, steps, *, seed, noise, width, height, frames_per_step, camera, on_step)
+    -> video frames of one trial (`rlsnac.experiments.videos`); None: no videos."""
+    needs_gl: bool = False
+    """Its frames need an OpenGL context (checked before a video file is opened)."""
+    physics_failure: tuple[type[BaseException], ...] | Callable[[], tuple] = ()
+    """The exception types its env raises when the physics fails (a stopped trial, not a
+    crash); a callable is called on use, so a heavy import happens only when needed."""
+
+    def failures(self) -> tuple[type[BaseException], ...]:
+        f = self.physics_failure
+        return f() if callable(f) else f
+
+
+def _keyword_only(factory: Callable) -> list[str]:
+    return [
+        name
+        for name, p in inspect.signature(factory).parameters.items()
+        if p.kind is inspect.Parameter.KEYWORD_ONLY
+    ]
+
+
+# MuJoCo and dm_control are imported only when a MuJoCo simulator is asked for.
+def _mujoco_env(seed: np.random.SeedSequence, **options) -> dm_env.Environment:
+    from rlsnac.sims import mujoco_crawler
+
+    return mujoco_crawler.load(seed, **options)
+
+
+def _mujoco_env_options() -> list[str]:
+    from rlsnac.sims import mujoco_crawler
+
+    return _keyword_only(mujoco_crawler.load)
+
+
+def _mujoco_frames(act, steps, **kwargs) -> Iterator[np.ndarray]:
+    from rlsnac.sims import mujoco_camera
+
+    return mujoco_camera.film(act, steps, **kwargs)
+
+
+def _kinematic_frames(act, steps, **kwargs) -> Iterator[np.ndarray]:
+    from rlsnac.sims import stick_figure
+
+    return stick_figure.film(act, steps, **kwargs)
+
+
+def _mujoco_failures() -> tuple:
+    from rlsnac.sims.mujoco_crawler import PhysicsFailure
+
+    return (PhysicsFailure,)
+
+
+SIMULATORS: dict[str, SimulatorEntry] = {
+    "kinematic": SimulatorEntry(
+        KinematicEnv, lambda: _keyword_only(KinematicEnv), KinematicBatch,
+        "the paper's rule, compiled (the body slides, never lifts)",
+        compiled_loop=True, frames=_kinematic_frames,
+    ),
+    "mujoco": SimulatorEntry(
+        _mujoco_env, _mujoco_env_options, MujocoBatch, "models/crawler.xml in dm_control",
+        frames=_mujoco_frames, needs_gl=True, physics_failure=_mujoco_failures,
+    ),
+}  # fmt: skip
+
+
+def lookup(table: dict, kind: str, name: str):
+    """table[name], or a one-line UsageError naming the allowed names."""
+    if name not in table:
+        raise UsageError(f"{kind}={name!r} is not one of {', '.join(table)}")
+    return table[name]
+
+
+def simulator_entry(sim: str) -> SimulatorEntry:
+    """SIMULATORS[sim], or a one-line UsageError naming the allowed names."""
+    return lookup(SIMULATORS, "sim", sim)
+
+
+def make_env(sim: str, seed: int | np.random.SeedSequence = 0, **options) -> dm_env.Environment:
+    """A single-trial environment: `sim` is a name in SIMULATORS ("kinematic", "mujoco").
+
+    Options go to the simulator's factory (`rlsnac.sims.kinematic.KinematicEnv` or
+    `rlsnac.sims.mujoco_crawler.load`), for example `noise=False`.
+    """
+    entry = simulator_entry(sim)
+    allowed = entry.env_options()
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise UsageError(
+            f"option(s) {', '.join(unknown)} not known for sim={sim!r}; "
+            f"allowed: {', '.join(allowed)}"
+        )
+    return entry.make_env(as_seed_sequence(seed), **options)
+
+
+def make_batch(sim: str, seeds: list[np.random.SeedSequence], noise: bool = True):
+    """The batch simulator for `sim` with one env seed per trial."""
+    return simulator_entry(sim).make_batch(seeds, noise=noise)

@@ -1,0 +1,83 @@
+"""The run config (`TrainConfig`), and each learner's config re-exported.
+
+Every field is validated at construction; a bad value raises
+`rlsnac.core.errors.UsageError` (a ValueError) with a one-line message naming the
+field, the value and what is allowed. Each learner's frozen dataclass lives
+in its own module (`rlsnac.learners.nac.NACConfig`, `rlsnac.learners.nac_robust.RobustNACConfig`,
+`rlsnac.learners.sga.SGAConfig`) and is
+found through `rlsnac.learners.registry.LEARNERS`.
+
+Layer: with the registry, above the simulators and learners.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from rlsnac.core import validation
+from rlsnac.core.errors import UsageError
+from rlsnac.learners.nac import NACConfig
+from rlsnac.learners.nac_robust import RobustNACConfig
+from rlsnac.learners.registry import LEARNERS, learner_config, learner_entry
+from rlsnac.learners.sga import SGAConfig
+from rlsnac.sims.registry import SIMULATORS, simulator_entry
+
+__all__ = [
+    "NACConfig",
+    "RobustNACConfig",
+    "SGAConfig",
+    "TrainConfig",
+    "learner_config",
+    "LEARNERS",
+    "SIMULATORS",
+]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run: `trials` independent learners on `sim`, `steps` steps each."""
+
+    sim: str = "kinematic"
+    """Simulator, a name in `rlsnac.sims.registry.SIMULATORS` ("kinematic", "mujoco")."""
+    algo: str = "nac"
+    """Learner, a name in `rlsnac.learners.registry.LEARNERS` ("nac" = RLS-NAC, "sga")."""
+    trials: int = 10
+    """Independent trials (the paper averages 10)."""
+    steps: int = 20_000
+    """Control steps per trial (the paper runs 20,000)."""
+    seed: int = 0
+    """Root seed; trial k uses SeedSequence(seed).spawn(trials)[k]."""
+    noise: bool = True
+    """Motor noise eps ~ U[-4, 4] deg; False sets eps = 0."""
+    window: int = 1000
+    """Trailing window (steps) for final_velocity (mean reward over the last `window` steps)."""
+    max_abs_state: float = 1e100
+    """Numerical guard: a trial whose learner state (theta, critic, P or trace) has an
+    entry larger than this in magnitude, or a non-finite one, stops at that step and
+    the event is recorded. With the paper's parameters |P| stays below ~1e6."""
+    learner: object = field(default_factory=NACConfig)
+    """The learner's hyperparameters: an instance of LEARNERS[algo].config."""
+
+    def __post_init__(self):
+        simulator_entry(self.sim)
+        expected = learner_entry(self.algo).config
+        validation.positive_int("trials", self.trials)
+        validation.positive_int("steps", self.steps)
+        validation.nonneg_int("seed", self.seed)
+        validation.positive_int("window", self.window)
+        validation.positive("max_abs_state", self.max_abs_state)
+        if not isinstance(self.learner, expected):
+            raise UsageError(
+                f"learner config {type(self.learner).__name__} does not match "
+                f"algo={self.algo!r}; expected {expected.__name__}"
+            )
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrainConfig:
+        d = dict(d)
+        d["learner"] = learner_entry(d.get("algo", "nac")).config(**d.get("learner", {}))
+        return cls(**d)

@@ -1,0 +1,424 @@
+"""The run directory: result files, checkpoints, and what a run's summary says.
+
+    <run>/config.json     the resolved config, library versions, git commit (written first)
+    <run>/rewards.npy     float64 (trials, steps), cm per step; NaN after a trial stopped
+    <run>/policy.npz      final theta per trial and what is needed to reload it
+    <run>/summary.json    final velocities, events, speed (written last: marks a complete run)
+    <run>/checkpoints/    units.json (the trial grouping) and one folder per unit:
+        unit-XXX/state-<t>.npz           a generation: every state needed to continue from
+                                         step t, no pickle (`rlsnac.core.state_files`); the newest
+                                         two are kept
+        unit-XXX/rewards-<a>-<b>.npy     the rewards of steps a <= t < b, written once
+                                         (a checkpoint costs O(new steps), not O(t))
+
+Every file is written atomically (temp file + rename). A generation lists its reward
+chunks with their CRC-32; `select_checkpoint` takes the newest generation that reads
+back whole and falls back to the one before (with a warning) when it does not.
+
+Layer: training.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import subprocess
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from rlsnac.core import robot
+from rlsnac.core.atomic_files import (
+    write_json_atomic,
+    write_npy_atomic,
+    write_npz_atomic,
+    write_stream_atomic,
+)
+from rlsnac.core.errors import UsageError
+from rlsnac.core.limits_file import known_limit
+from rlsnac.core.state_files import StateFileError, parse_npy, read_state, write_state
+from rlsnac.learners.registry import learner_entry
+from rlsnac.training.run_config import TrainConfig
+
+RESULT_FILES = ("config.json", "rewards.npy", "summary.json", "policy.npz")
+CHECKPOINT_DIR = "checkpoints"
+_CKPT_VERSION = 2
+#: Generations of a unit's checkpoint kept on disk (the newest, and one to fall back to).
+GENERATIONS = 2
+
+
+class CheckpointError(UsageError):
+    """A run directory whose checkpoints cannot be used (corrupt, foreign, or pickles)."""
+
+
+@dataclasses.dataclass
+class TrainResult:
+    config: TrainConfig
+    rewards: np.ndarray
+    """(trials, steps) float64, cm per step; NaN after a trial stopped."""
+    theta: np.ndarray
+    """(trials, 2, F) final logistic-policy parameters (F = 3 for the paper's policy over s,
+    3 + policy_rbf^2 for nac-robust's RBF policy; None for a learner without them)."""
+    learner_state: dict
+    """Final learner state per unit, keyed by the unit's first trial."""
+    events: list[dict]
+    wall_time_s: float
+    workers: int = 1
+    trial_steps_run: int | None = None
+    """Trial-steps computed by this call (fewer than trials x steps after a resume)."""
+    jit: dict | None = None
+    """`fused.warm_up`'s {"seconds", "compiled"}: kernel compile/load time, not in wall_time_s."""
+    resumed_from_step: list[int] | None = None
+    """Per trial: the step this call started from (0, or its unit's checkpoint on a resume)."""
+    worker_restarts: list[dict] | None = None
+    """Pool restarts after a worker died: {"restart", "died", "units"} each."""
+    policy: dict | None = None
+    """The arrays policy.npz holds for the learner ({"theta": theta} for RLS-NAC and SGA,
+    {"q": ...} for Q-learning, SB3's zip bytes per trial); None = {"theta": theta}."""
+
+
+def unit_dir(run_dir: Path | None, unit_index: int) -> str | None:
+    """The folder of unit `unit_index`'s checkpoint generations and reward chunks."""
+    if run_dir is None:
+        return None
+    return str(Path(run_dir) / CHECKPOINT_DIR / f"unit-{unit_index:03d}")
+
+
+def _generation(t: int) -> str:
+    return f"state-{t:012d}.npz"
+
+
+def generations(folder: str | Path) -> list[Path]:
+    """The unit's checkpoint generations, newest first."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted(folder.glob("state-*.npz"), reverse=True)
+
+
+def _crc(data: bytes) -> int:
+    return zlib.crc32(data) & 0xFFFFFFFF
+
+
+class _CRCWriter:
+    """Writes an array as .npy to a file, keeping the CRC-32 of the bytes written."""
+
+    def __init__(self):
+        self.crc, self._f = 0, None
+
+    def write(self, data) -> int:
+        self.crc = zlib.crc32(data, self.crc) & 0xFFFFFFFF
+        return self._f.write(data)
+
+    def save(self, f, array: np.ndarray) -> None:
+        self._f = f
+        np.save(self, array, allow_pickle=False)
+
+
+def save_checkpoint(folder: str | Path, state: dict, rewards: np.ndarray, chunks: list) -> None:
+    """Writes one generation of a unit at step `state["t"]`.
+
+    `rewards` (n, steps) holds the unit's rewards; `chunks` ([a, b, file, crc], in step
+    order, updated in place) the chunks already on disk. Only the steps after the last
+    chunk are written, as a new chunk; then the generation; then generations beyond the
+    newest GENERATIONS and chunks that no kept generation lists are removed.
+    """
+    folder = Path(folder)
+    t = int(state["t"])
+    a = chunks[-1][1] if chunks else 0
+    if t > a:
+        name = f"rewards-{a:012d}-{t:012d}.npy"
+        out = _CRCWriter()
+        # Streamed in numpy's buffered pieces: no copy of the chunk in memory.
+        write_stream_atomic(folder / name, lambda f: out.save(f, rewards[:, a:t]), fsync=False)
+        chunks.append([a, t, name, out.crc])
+    write_state(folder / _generation(t), {**state, "chunks": [list(c) for c in chunks]})
+    for old in generations(folder)[GENERATIONS:]:
+        old.unlink(missing_ok=True)
+    # The kept generations list prefixes of `chunks`; any other chunk is stale (written
+    # past a generation that a resume fell back from, or by a killed writer).
+    listed = {name for _, _, name, _ in chunks}
+    for f in folder.glob("rewards-*.npy"):
+        if f.name not in listed:
+            f.unlink(missing_ok=True)
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """One generation, with `rewards` (n, t) assembled from its chunks; never unpickles.
+
+    Raises CheckpointError if the generation or one of its chunks does not read back whole.
+    """
+    path = Path(path)
+    try:
+        state = read_state(path)
+    except StateFileError as err:
+        raise CheckpointError(str(err)) from None
+    if not isinstance(state, dict) or state.get("version") != _CKPT_VERSION:
+        raise CheckpointError(f"{path} is not a version-{_CKPT_VERSION} rlsnac checkpoint")
+    try:
+        t, chunks, n = int(state["t"]), state["chunks"], len(state["trial_ids"])
+        parts, end = [], 0
+        for a, b, name, crc in chunks:
+            if a != end or b <= a or "/" in name or "\\" in name:
+                raise CheckpointError(f"{path}: its reward chunks are not contiguous")
+            chunk = path.parent / name
+            try:
+                data = chunk.read_bytes()
+            except OSError as err:
+                raise CheckpointError(f"{chunk} cannot be read ({err})") from None
+            if _crc(data) != crc:
+                raise CheckpointError(f"{chunk} is corrupt (CRC-32 mismatch)")
+            part = parse_npy(data, str(chunk))
+            if part.shape != (n, b - a) or part.dtype != np.float64:
+                raise CheckpointError(f"{chunk} has shape {part.shape}; expected {(n, b - a)}")
+            parts.append(part)
+            end = b
+        if end != t:
+            raise CheckpointError(f"{path}: its reward chunks end at {end}, not at step {t}")
+    except StateFileError as err:
+        raise CheckpointError(str(err)) from None
+    except (KeyError, TypeError, ValueError) as err:
+        if isinstance(err, CheckpointError):
+            raise
+        raise CheckpointError(f"{path} is not a valid rlsnac checkpoint ({err})") from None
+    state["rewards"] = np.concatenate(parts, axis=1) if parts else np.empty((n, 0))
+    return state
+
+
+def refuse_pickles(run_dir: Path) -> None:
+    """Old runs' checkpoints were pickles, which can run code when loaded: refused."""
+    old = sorted((Path(run_dir) / CHECKPOINT_DIR).glob("unit-*.pkl"))
+    if old:
+        raise CheckpointError(
+            f"{old[0]} is a pickle checkpoint of an older rlsnac; pickles can run code when "
+            "loaded, so they are not read any more: train the run again"
+        )
+
+
+def select_checkpoint(folder: str | None, warn=None) -> str | None:
+    """The newest generation in `folder` that reads back whole (None if there is none).
+
+    A generation that does not read back is renamed `*.corrupt` and the one before it
+    is tried, with one line to `warn`; CheckpointError if none reads back.
+    """
+    if folder is None:
+        return None
+    gens = generations(folder)
+    bad = []
+    for gen in gens:
+        try:
+            ck = load_checkpoint(gen)
+        except CheckpointError as err:
+            bad.append((gen, err))
+            continue
+        for g, err in bad:
+            g.replace(g.with_name(g.name + ".corrupt"))
+            if warn is not None:
+                warn(
+                    f"warning: checkpoint {g} cannot be used ({err}); continuing from the "
+                    f"previous generation, step {int(ck['t'])} (same results)"
+                )
+        return str(gen)
+    if bad:
+        raise CheckpointError(
+            f"no usable checkpoint in {folder}: {bad[0][1]}"
+            + ("" if len(bad) < 2 else f" (and {len(bad) - 1} older generation(s) too)")
+        )
+    return None
+
+
+def checkpoint_step(folder: str | Path) -> int:
+    """The step of a unit's newest generation (0 if it has none)."""
+    gens = generations(folder)
+    return int(gens[0].name[6:18]) if gens else 0
+
+
+def final_velocity(rewards: np.ndarray, window: int) -> np.ndarray:
+    """Per trial: mean reward over the last `window` steps (NaN if the trial stopped)."""
+    return rewards[:, -min(window, rewards.shape[1]) :].mean(axis=1)
+
+
+def velocity_stats(rewards: np.ndarray, window: int) -> dict:
+    """Final velocity per trial and over the trials that did not stop (None where undefined)."""
+    v = final_velocity(rewards, window)
+    ok = v[np.isfinite(v)]
+    std = float(ok.std(ddof=1)) if ok.size > 1 else None
+    return {
+        "per_trial": [float(x) if np.isfinite(x) else None for x in v],
+        "mean": float(ok.mean()) if ok.size else None,
+        "std": std,
+        "sem": None if std is None else std / float(np.sqrt(ok.size)),
+        "trials_ok": int(ok.size),
+        "window": min(window, rewards.shape[1]),
+    }
+
+
+def summarize(result: TrainResult) -> dict:
+    st = velocity_stats(result.rewards, result.config.window)
+    summary = {
+        "sim": result.config.sim,
+        "algo": result.config.algo,
+        "trials": result.config.trials,
+        "steps": result.config.steps,
+        "window": st["window"],
+        "final_velocity": st["per_trial"],
+        "final_velocity_mean": st["mean"],
+        "final_velocity_std": st["std"],
+        "trials_ok": st["trials_ok"],
+        "events": result.events,
+        "wall_time_s": result.wall_time_s,
+        "workers": result.workers,
+        # This call's own work over its own time: a resumed run counts only what it ran.
+        "steps_per_s": (
+            result.config.trials * result.config.steps
+            if result.trial_steps_run is None
+            else result.trial_steps_run
+        )
+        / max(result.wall_time_s, 1e-9),
+        "units": {"final_velocity": "cm per control step"},
+    }
+    if result.resumed_from_step is not None:
+        summary["resumed_from_step"] = result.resumed_from_step
+    if result.worker_restarts is not None:
+        summary["worker_restarts"] = result.worker_restarts
+    if result.jit is not None:
+        summary["kernel_warmup_s"] = result.jit["seconds"]
+        summary["kernels_compiled"] = result.jit["compiled"]
+    if result.events:
+        summary["note"] = (
+            "rewards.npy holds NaN for a stopped trial from the step after its event on; "
+            "final_velocity is null for such trials and the mean/std are over the others"
+        )
+    limit = known_limit(result.config.sim, noise=result.config.noise)
+    if limit is not None:
+        summary["velocity_limit"] = limit
+        if summary["final_velocity_mean"] is not None:
+            summary["final_velocity_fraction_of_limit"] = summary["final_velocity_mean"] / limit
+    return summary
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return (out.stdout.strip() or None) if out.returncode == 0 else None
+
+
+def versions(*extra: str) -> dict:
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version()}
+    for pkg in ("numpy", "numba", "mujoco", "dm-control", "dm-env", "gymnasium", *extra):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def resolved_config(config: TrainConfig) -> dict:
+    # The libraries a whole-trial learner (Stable-Baselines3) runs on, too.
+    sb3 = learner_entry(config.algo).trial_trainer is not None
+    extra = ("torch", "stable-baselines3") if sb3 else ()
+    return {
+        "config": config.to_dict(),
+        "learner_class": type(config.learner).__name__,
+        "versions": versions(*extra),
+        "git_commit": _git_commit(),
+    }
+
+
+def holds_run(out_dir: Path) -> bool:
+    return any((out_dir / name).exists() for name in RESULT_FILES)
+
+
+def create_unique(base: str | Path) -> Path:
+    """Creates and returns a new, empty directory `base`, else `base-2`, `base-3`, ...
+
+    Exclusive (mkdir fails if the name exists), so runs started at the same moment
+    never share a directory.
+    """
+    base = Path(base)
+    base.parent.mkdir(parents=True, exist_ok=True)
+    for k in range(1, 10_000):
+        path = base if k == 1 else base.with_name(f"{base.name}-{k}")
+        try:
+            path.mkdir()
+        except FileExistsError:
+            continue
+        return path
+    raise FileExistsError(f"{base}: 10,000 run directories of this name exist")
+
+
+def start_run(config: TrainConfig, out_dir: str | Path) -> None:
+    """Writes config.json before training, so that a killed run can be resumed."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "config.json", resolved_config(config))
+
+
+def write_run(result: TrainResult, out_dir: str | Path) -> dict:
+    """Writes config.json (if missing), rewards.npy, policy.npz, summary.json atomically.
+
+    Returns the summary. summary.json is written last: it marks a complete run.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(result)
+    if not (out / "config.json").exists():
+        write_json_atomic(out / "config.json", resolved_config(result.config))
+    write_npy_atomic(out / "rewards.npy", result.rewards)
+    policy = result.policy if result.policy is not None else {"theta": result.theta}
+    write_npz_atomic(
+        out / "policy.npz",
+        **policy,
+        sim=np.array(result.config.sim),
+        algo=np.array(result.config.algo),
+        seed=np.array(result.config.seed),
+        features=np.array("s = [x1, x2, 1], x_i = 2 (j_i - lo_i) / (hi_i - lo_i) - 1"),
+        joint_lower_deg=robot.JOINT_LOWER_DEG,
+        joint_upper_deg=robot.JOINT_UPPER_DEG,
+    )
+    write_json_atomic(out / "summary.json", summary)
+    return summary
+
+
+def load_policy(run_dir: str | Path, trial: int = 0) -> np.ndarray:
+    """theta (2, F) of `trial` from a run's policy.npz (F = 3: the paper's policy over s;
+    a nac-robust run's policy.npz also holds the features, see its `policy_actions`)."""
+    path = Path(run_dir) / "policy.npz"
+    if not path.is_file():
+        raise ValueError(
+            f"{path} does not exist; expected the policy.npz of a scripts/train.py run"
+        )
+    with np.load(path) as f:
+        if "theta" not in f:
+            raise ValueError(
+                f"{path} holds the policy of --algo {f['algo']}, which has no theta; "
+                "load it through rlsnac.learners.registry.LEARNERS[algo].policy_actions"
+            )
+        theta = f["theta"]
+    if not 0 <= trial < theta.shape[0]:
+        raise ValueError(f"trial={trial} is outside 0..{theta.shape[0] - 1} for {path}")
+    return theta[trial]
+
+
+def load_config(run_dir: str | Path) -> TrainConfig:
+    """The TrainConfig saved in a run directory's config.json."""
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise ValueError(f"{path} does not exist; expected a run directory of scripts/train.py")
+    try:
+        with open(path) as f:
+            return TrainConfig.from_dict(json.load(f)["config"])
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ValueError(f"{path} is not a valid run config: {err}") from None

@@ -1,0 +1,488 @@
+"""Training: T steps of N independent trials of a learner on a simulator.
+
+    result = train(TrainConfig(sim="kinematic", algo="nac", trials=10, steps=20_000))
+    write_run(result, "runs/nac")
+
+Each step t, for all trials of a *unit* at once:
+
+    a_t ~ pi_theta_t(. | s_t)
+    r_t, s_{t+1} = sim.step(a_t)
+    learner.update(s_t, a_t, r_t, s_{t+1})
+
+Units. Trials are independent, and each trial's numbers do not depend on
+which other trials share its arrays (tested), so the trainer may group them
+freely: the kinematic simulator runs all trials as one vectorized unit in one
+process; MuJoCo runs one unit per trial, spread over `workers` processes.
+Results are bit-identical whatever the number of workers.
+
+Checkpoints. Every `checkpoint_every` steps, or (when that is 0) every
+`checkpoint_seconds` of wall time at a multiple of 64 steps, each unit atomically writes
+everything needed to continue exactly (learner, simulator and RNG states, no pickle)
+and the rewards since its last checkpoint to `<run>/checkpoints/unit-XXX/`
+(`rlsnac.training.run_dir`); `train(..., resume=True)` continues each unit from its newest
+generation that reads back whole, so a run killed at any moment and resumed gives the
+same rewards as an uninterrupted one. A stop request (SIGINT) is honoured at a step
+boundary: each unit checkpoints and returns. Where the steps are cut into chunks
+never changes the rewards (tested), so wall-time checkpoints keep results bit-identical.
+
+Faults. A pool worker that dies (SIGKILL, OOM) is noticed by `rlsnac.training.backends`; its
+unit (and any unit the broken pool took with it) restarts from its last checkpoint, at
+most `max_restarts` times; `summary.json` lists the restarts. Past that, `WorkerFailed`.
+
+Guards. A trial whose simulator fails (MuJoCo warning or PhysicsError) or
+whose learner state turns non-finite or larger than `max_abs_state` stops at
+that step: its rewards are NaN from then on, the event (trial, step, what,
+message) goes into `summary.json`, and the other trials go on.
+
+Where things are: this module is the loop; `rlsnac.training.run_dir` the run directory
+and checkpoints; `rlsnac.training.backends` runs units inline or in worker processes;
+`rlsnac.training.kinematic_loop` is the compiled kinematic loop. Layer: training.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rlsnac.core import robot
+from rlsnac.core.atomic_files import write_json_atomic
+from rlsnac.core.seeding import BlockUniform, trial_seeds
+from rlsnac.learners.base import Learner, policy_arrays
+from rlsnac.learners.registry import learner_entry
+from rlsnac.sims.registry import make_batch, simulator_entry
+from rlsnac.training import backends, kinematic_loop
+from rlsnac.training.backends import WorkerFailed
+from rlsnac.training.run_config import NACConfig, TrainConfig
+from rlsnac.training.run_dir import (
+    _CKPT_VERSION,
+    CHECKPOINT_DIR,
+    RESULT_FILES,
+    CheckpointError,
+    TrainResult,
+    final_velocity,
+    load_checkpoint,
+    load_config,
+    load_policy,
+    refuse_pickles,
+    save_checkpoint,
+    select_checkpoint,
+    summarize,
+    unit_dir,
+    velocity_stats,
+    write_run,
+)
+
+#: How often (steps) a unit looks at the stop flag and reports progress.
+_POLL = 64
+
+
+class Interrupted(Exception):
+    """Training stopped on request (SIGINT) after writing checkpoints."""
+
+    def __init__(self, step: int):
+        super().__init__(f"interrupted at step {step}")
+        self.step = step
+
+
+def make_learner(config: TrainConfig, num_trials: int | None = None) -> Learner:
+    """The learner of `config.algo` (from the registry) for `num_trials` trials."""
+    n = config.trials if num_trials is None else num_trials
+    return learner_entry(config.algo).learner(config.learner, n)
+
+
+def units_for(config: TrainConfig, workers: int) -> list[list[int]]:
+    """How trials are grouped into units that step in lock-step.
+
+    A simulator run by the compiled loop: one vectorized unit. Otherwise (MuJoCo):
+    `workers` balanced groups of consecutive trials, so that each process batches its
+    learners (one RLS-NAC update for 5 trials costs about what one for 1 trial costs).
+    Results do not depend on the grouping; a resumed run keeps the grouping it started
+    with.
+    """
+    if (
+        simulator_entry(config.sim).compiled_loop
+        and learner_entry(config.algo).trial_trainer is None
+    ):
+        return [list(range(config.trials))]
+    groups = np.array_split(np.arange(config.trials), min(workers, config.trials))
+    return [[int(k) for k in g] for g in groups]
+
+
+def _saved_units(run_dir: Path | None, config: TrainConfig) -> list[list[int]] | None:
+    path = None if run_dir is None else run_dir / CHECKPOINT_DIR / "units.json"
+    if path is None or not path.is_file():
+        return None
+    units = json.loads(path.read_text())["units"]
+    if sorted(k for u in units for k in u) != list(range(config.trials)):
+        raise ValueError(f"{path} does not cover trials 0..{config.trials - 1}")
+    return units
+
+
+@dataclasses.dataclass
+class _Job:
+    config: TrainConfig
+    trial_ids: list[int]
+    checkpoint: str | None
+    """The unit's checkpoint folder (None: no checkpoints)."""
+    checkpoint_every: int
+    restore_from: str | None
+    """The generation to continue from (chosen by the parent), or None: from step 0."""
+    compiled: bool = True
+    learner_cls: type | None = None
+    """The registry's learner class, resolved in the parent: a learner registered at
+    run time (a test's toy learner) need not be registered in a spawned worker too."""
+    checkpoint_seconds: float = 0.0
+    """With checkpoint_every = 0: wall time between checkpoints (0 = only at the end)."""
+
+
+class _Unit:
+    """One unit's simulator, learner, random streams and results, stepped from t0."""
+
+    def __init__(self, job: _Job):
+        config, ids = job.config, job.trial_ids
+        self.job, self.config, self.ids = job, config, list(ids)
+        seeds = trial_seeds(config.seed, config.trials)
+        self.sim = make_batch(config.sim, [seeds[k][0] for k in ids], noise=config.noise)
+        n = len(ids)
+        cls = job.learner_cls or learner_entry(config.algo).learner
+        self.learner = cls(config.learner, n)
+        self.uniforms = BlockUniform([seeds[k][1] for k in ids], (robot.NUM_JOINTS,))
+        self.rewards = np.full((n, config.steps), np.nan)
+        self.active = np.ones(n, dtype=bool)
+        self.events: list[dict] = []
+        self.t0 = 0
+        self.chunks: list = []
+        self.compiled = (
+            job.compiled
+            and simulator_entry(config.sim).compiled_loop
+            and kinematic_loop.supports(self.learner)
+        )
+
+    def state_at(self, t: int) -> dict:
+        return {
+            "version": _CKPT_VERSION,
+            "config": self.config.to_dict(),
+            "trial_ids": self.ids,
+            "t": t,
+            "active": self.active.copy(),
+            "events": list(self.events),
+            "learner": self.learner.get_state(),
+            "sim": self.sim.get_state(),
+            "uniforms": self.uniforms.get_state(),
+        }
+
+    def restore(self, path: str) -> None:
+        ck = load_checkpoint(path)
+        if ck["config"] != self.config.to_dict() or ck["trial_ids"] != self.ids:
+            raise ValueError(f"checkpoint {path} belongs to another experiment or trial grouping")
+        self.t0 = int(ck["t"])
+        self.rewards[:, : self.t0] = ck["rewards"]
+        self.chunks = [list(c) for c in ck["chunks"]]
+        self.active[:] = ck["active"]
+        self.events = list(ck["events"])
+        self.learner.set_state(ck["learner"])
+        self.sim.set_state(ck["sim"])
+        self.uniforms.set_state(ck["uniforms"])
+
+    def stop_trials(self, broken: dict[int, int]) -> None:
+        for k, step in broken.items():
+            trial = self.ids[k]
+            self.events.append(
+                {
+                    "trial": trial,
+                    "step": step,
+                    "what": "learner",
+                    "message": (
+                        f"learner state of trial {trial} became non-finite or exceeded "
+                        f"{self.config.max_abs_state:g} in magnitude at step {step}; "
+                        "trial stopped"
+                    ),
+                }
+            )
+
+    def advance(self, t_a: int, t_b: int) -> None:
+        """Steps t_a <= t < t_b; rewards, events and `active` are updated."""
+        limit = self.config.max_abs_state
+        if self.compiled:
+            broken = kinematic_loop.advance(
+                self.learner, self.sim.crawler, self.uniforms, t_a, t_b, limit, self.active,
+                self.rewards[:, t_a:t_b],
+            )  # fmt: skip
+            self.stop_trials(broken)
+            return
+        sim, learner, active = self.sim, self.learner, self.active
+        s_t = robot.features(sim.observe())
+        for t in range(t_a, t_b):
+            a_t = learner.act(s_t, self.uniforms.next())
+            r_t = sim.step(a_t, t)
+            s_tp1 = robot.features(sim.observe())
+            self.events.extend({**ev, "trial": self.ids[ev["trial"]]} for ev in sim.events)
+            sim.events.clear()
+            active &= sim.alive
+            learner.update(s_t, a_t, np.where(active, r_t, 0.0), s_tp1, active=active)
+            broken = active & ~learner.healthy(limit)
+            self.stop_trials({int(k): t for k in np.flatnonzero(broken)})
+            self.rewards[:, t] = np.where(active, r_t, np.nan)
+            active &= ~broken
+            sim.alive &= active
+            s_t = s_tp1
+
+
+def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> dict:
+    """Runs (or continues) one unit to the end, or until `stop` is set.
+
+    Progress (steps done) goes to `on_progress(unit_index, t)` when given, else
+    (inside a pool worker) to the pool's shared counters.
+    """
+    unit = _Unit(job)
+    stop = stop if stop is not None else backends.pool_stop()
+    if job.restore_from is not None:
+        unit.restore(job.restore_from)
+    unit.sim.alive &= unit.active
+    report = backends.progress_reporter(unit_index, on_progress)
+
+    # Steps run in chunks that end at every multiple of _POLL and of checkpoint_every,
+    # so the stop flag and the checkpoints are seen at the same steps on either path.
+    every = job.checkpoint_every if job.checkpoint else 0
+    seconds = job.checkpoint_seconds if job.checkpoint and not every else 0.0
+    interrupted = False
+    t, t0, steps = unit.t0, unit.t0, job.config.steps
+    last_save = time.monotonic()
+
+    def save(t: int) -> None:
+        nonlocal last_save
+        save_checkpoint(job.checkpoint, unit.state_at(t), unit.rewards, unit.chunks)
+        last_save = time.monotonic()
+
+    while t < steps:
+        if t % _POLL == 0:
+            report(t)
+            if stop is not None and stop.is_set() and t > t0:
+                interrupted = True
+                break
+            if seconds and t > t0 and time.monotonic() - last_save >= seconds:
+                save(t)
+        if every and t > t0 and t % every == 0:
+            save(t)
+        t_next = min(steps, (t // _POLL + 1) * _POLL)
+        if every:
+            t_next = min(t_next, (t // every + 1) * every)
+        unit.advance(t, t_next)
+        t = t_next
+    report(t)
+    if job.checkpoint:
+        save(t)
+    return {
+        "trial_ids": unit.ids,
+        "t": t,
+        "t_start": t0,
+        "interrupted": interrupted,
+        "rewards": unit.rewards,
+        "policy": policy_arrays(unit.learner),
+        "learner": unit.learner.get_state(),
+        "events": unit.events,
+    }
+
+
+def _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restarts) -> None:
+    if workers is not None and (isinstance(workers, bool) or int(workers) < 1):
+        raise ValueError(f"workers={workers!r} is not a positive integer")
+    if isinstance(checkpoint_every, bool) or int(checkpoint_every) < 0:
+        raise ValueError(f"checkpoint_every={checkpoint_every!r} is not an integer >= 0")
+    if not float(checkpoint_seconds) >= 0:
+        raise ValueError(f"checkpoint_seconds={checkpoint_seconds!r} is not a number >= 0")
+    if isinstance(max_restarts, bool) or int(max_restarts) < 0:
+        raise ValueError(f"max_restarts={max_restarts!r} is not an integer >= 0")
+
+
+def _warn(line: str) -> None:
+    print(line, file=sys.stderr)
+
+
+def train(
+    config: TrainConfig,
+    progress: bool = False,
+    workers: int | None = None,
+    run_dir: str | Path | None = None,
+    checkpoint_every: int = 0,
+    resume: bool = False,
+    compiled: bool = True,
+    checkpoint_seconds: float = 0.0,
+    max_restarts: int = 3,
+    backend: str = "local",
+    address: str | None = None,
+) -> TrainResult:
+    """Runs the experiment `config` and returns its rewards and final state.
+
+    Args:
+      progress: show a tqdm bar on stderr.
+      workers: processes for MuJoCo units (default: all cores; 1 = in this process).
+      run_dir: where checkpoints go (`<run_dir>/checkpoints/`); None = no checkpoints.
+      checkpoint_every: steps between checkpoints (0 = by `checkpoint_seconds`).
+      resume: continue each unit from its checkpoint in `run_dir`, if there is one.
+      compiled: run kinematic units through the compiled loop of `rlsnac.training.kinematic_loop`
+        (False: the step-by-step loop MuJoCo units use; same rewards bit for bit).
+      checkpoint_seconds: with checkpoint_every = 0, wall time between checkpoints
+        (0 = only at the end or on a stop). Either way the rewards do not change.
+      max_restarts: how often the pool may be restarted after a worker died.
+      backend: "local" (this process or a process pool) or "ray" (each unit a Ray task;
+        joins `address` / $RAY_ADDRESS, else starts a local Ray for the run). Workers
+        default to the cluster's CPUs. Same results either way.
+
+    Raises:
+      Interrupted: on SIGINT, after every unit wrote a checkpoint (needs `run_dir`
+        to be resumable).
+      CheckpointError: `resume` and a unit's checkpoints are all unusable (or pickles).
+      WorkerFailed: a worker died after `max_restarts` restarts (checkpoints are kept).
+    """
+    _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restarts)
+    trainer = learner_entry(config.algo).trial_trainer
+    if trainer is not None:  # owns its env loop (Stable-Baselines3): one whole trial per unit
+        from rlsnac.training import whole_trials
+
+        result, stopped_at = whole_trials.train(config, progress, workers, resume, trainer)
+        if result is None:
+            raise Interrupted(stopped_at)
+        return result
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend={backend!r}; expected 'local' or 'ray'")
+    if backend == "ray":
+        with backends.ray_session(address):
+            return _train(config, progress, workers or backends.ray_cpus(), run_dir,
+                          checkpoint_every, resume, compiled, checkpoint_seconds, max_restarts,
+                          backend)  # fmt: skip
+    return _train(config, progress, workers, run_dir, checkpoint_every, resume, compiled,
+                  checkpoint_seconds, max_restarts, backend)  # fmt: skip
+
+
+def _train(config, progress, workers, run_dir, checkpoint_every, resume, compiled,
+           checkpoint_seconds, max_restarts, backend) -> TrainResult:  # fmt: skip
+    workers = int(workers or os.cpu_count() or 1)
+    run_dir = Path(run_dir) if run_dir is not None else None
+    if resume and run_dir is not None:
+        refuse_pickles(run_dir)
+    units = (_saved_units(run_dir, config) if resume else None) or units_for(config, workers)
+    if run_dir is not None:
+        write_json_atomic(run_dir / CHECKPOINT_DIR / "units.json", {"units": units})
+        for stale in (run_dir / CHECKPOINT_DIR).glob("**/.*.tmp"):  # from a killed writer
+            stale.unlink(missing_ok=True)
+    workers = min(workers, len(units))
+    cls = learner_entry(config.algo).learner
+    jobs = []
+    for i, ids in enumerate(units):
+        folder = unit_dir(run_dir, i)
+        jobs.append(
+            _Job(config, ids, folder, int(checkpoint_every),
+                 select_checkpoint(folder, _warn) if resume else None, compiled, cls,
+                 float(checkpoint_seconds))
+        )  # fmt: skip
+
+    def retry(i: int, job: _Job) -> _Job:
+        """A unit whose worker died continues from its newest usable generation."""
+        return dataclasses.replace(job, restore_from=select_checkpoint(job.checkpoint, _warn))
+
+    if backend == "local" and workers > 1:
+        backends.prestart_pool()  # its imports overlap the warm-up below
+    # Compile or load the kernels before the clock starts (see `kinematic_loop.warm_up`).
+    jit = kinematic_loop.warm_up(
+        lambda n: cls(config.learner, n), kinematic=simulator_entry(config.sim).compiled_loop
+    )
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        total = config.trials * config.steps
+        bar = tqdm(total=total, desc=f"{config.algo}/{config.sim}", unit="step", file=sys.stderr)
+    start = time.perf_counter()
+    restarts: list[dict] = []
+    t_start = [_start_step(j) for j in jobs]
+    try:
+        outs = backends.run_units(
+            _run_unit,
+            jobs,
+            workers,
+            bar,
+            config.steps,
+            retry,
+            int(max_restarts),
+            restarts,
+            backend,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    for i, o in enumerate(outs):  # a Ray unit stopped before it began: still at its start
+        if o["t"] is None:
+            o["t"] = t_start[i]
+    restarted = {i for r in restarts for i in r["units"]}
+    for i in restarted:  # a restarted unit: where this call began, not where it restarted
+        outs[i]["t_start"] = t_start[i]
+    stopped = [o["t"] for o in outs if o["interrupted"]]
+    if stopped:
+        raise Interrupted(min(stopped))
+    result = _collect(config, outs, time.perf_counter() - start, workers, jit)
+    result.worker_restarts = restarts
+    return result
+
+
+def _start_step(job: _Job) -> int:
+    if job.restore_from is None:
+        return 0
+    return int(Path(job.restore_from).name[6:18])
+
+
+def _collect(config: TrainConfig, outs: list[dict], wall: float, workers: int, jit) -> TrainResult:
+    rewards = np.full((config.trials, config.steps), np.nan)
+    policy: dict[str, np.ndarray] = {}
+    events: list[dict] = []
+    resumed_from = [0] * config.trials
+    for o in outs:
+        for k in o["trial_ids"]:
+            resumed_from[k] = int(o["t_start"])
+        rewards[o["trial_ids"]] = o["rewards"]
+        for name, value in o["policy"].items():
+            if name not in policy:
+                policy[name] = np.zeros((config.trials, *value.shape[1:]), value.dtype)
+            policy[name][o["trial_ids"]] = value
+        events.extend(o["events"])
+    events.sort(key=lambda e: (e["step"], e["trial"]))
+    return TrainResult(
+        config=config,
+        rewards=rewards,
+        theta=policy.get("theta"),
+        learner_state={str(o["trial_ids"][0]): o["learner"] for o in outs},
+        events=events,
+        wall_time_s=wall,
+        workers=workers,
+        trial_steps_run=sum((o["t"] - o["t_start"]) * len(o["trial_ids"]) for o in outs),
+        jit=jit,
+        resumed_from_step=resumed_from,
+        policy=policy,
+    )
+
+
+__all__ = [
+    "CHECKPOINT_DIR",
+    "CheckpointError",
+    "WorkerFailed",
+    "RESULT_FILES",
+    "Interrupted",
+    "NACConfig",
+    "TrainConfig",
+    "TrainResult",
+    "final_velocity",
+    "load_config",
+    "load_policy",
+    "make_learner",
+    "summarize",
+    "train",
+    "units_for",
+    "velocity_stats",
+    "write_run",
+]
