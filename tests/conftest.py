@@ -12,7 +12,7 @@ collect_ignore = ["mutants"]
 @pytest.fixture(scope="session")
 def gl():
     """Skips a rendering test only when offscreen GL was tried here and failed."""
-    from rlsnac.experiments.fig1 import videos
+    from rlsnac.experiments import videos
 
     try:
         videos.check_gl()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rlsnac.core.limits_file import known_limit
-from rlsnac.experiments.fig1 import comparison
+from rlsnac.experiments import comparison
 
 ROOT = Path(__file__).resolve().parents[1]
 

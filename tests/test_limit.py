@@ -1,4 +1,4 @@
-"""The physical limit (rlsnac.experiments.limit.*): exact cycle search, value iteration, oracles, CLI."""
+"""The physical limit (`rlsnac.experiments.limit`): cycle search, value iteration, oracles, CLI."""
 
 import json
 import math

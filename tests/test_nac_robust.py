@@ -382,7 +382,7 @@ def test_ablation_cells_are_direct_runs_with_the_column_overrides(tmp_path):
     import dataclasses
     import json
 
-    from rlsnac.experiments.fig1 import ablation
+    from rlsnac.experiments import ablation
     from rlsnac.training.run_dir import velocity_stats
 
     cols = [("k", "kinematic", 2, 300, {"lam": 0.5, "alpha": 1e-3}, 1)]
@@ -399,7 +399,7 @@ def test_ablation_cells_are_direct_runs_with_the_column_overrides(tmp_path):
 
 
 def test_fig1_robust_writes_the_three_learners(tmp_path):
-    from rlsnac.experiments.fig1 import ablation
+    from rlsnac.experiments import ablation
 
     meta = ablation.fig1_robust("kinematic", tmp_path, trials=2, steps=300, smooth=50)
     assert set(meta["final_velocity"]) == {"nac", "nac-robust", "sga"}

@@ -6,7 +6,7 @@ import pytest
 
 import rlsnac
 from rlsnac.cli import render_main
-from rlsnac.experiments.fig1 import videos
+from rlsnac.experiments import videos
 
 
 def _synthetic(n, h=48, w=64):
@@ -107,7 +107,7 @@ def test_no_gl_backend_is_a_clear_one_line_error(tmp_path, script):
     root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
     probe = subprocess.run(
-        [sys.executable, "-c", "from rlsnac import render; videos.check_gl()"],
+        [sys.executable, "-c", "from rlsnac.experiments import videos; videos.check_gl()"],
         capture_output=True, text=True, timeout=120, env=env, cwd=root,
     )  # fmt: skip
     if probe.returncode == 0:

@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from rlsnac.cli import sweep_main
-from rlsnac.experiments.fig1 import sweep as sweep_mod
+from rlsnac.experiments import sweep as sweep_mod
 
 ROOT = Path(__file__).resolve().parents[1]
 # 6 cells of ~0.5 s each: slow enough to kill the sweep between cells.

@@ -11,7 +11,7 @@ from rlsnac.cli._args import Parser, UsageError, positive_int
 
 def ablation_main(argv: list[str] | None = None) -> int:
     """Writes renders/ablation_nac_robust.{md,json} (see rlsnac.experiments.ablation)."""
-    from rlsnac.experiments.fig1 import ablation
+    from rlsnac.experiments import ablation
 
     p = Parser(
         prog="ablation.py",

@@ -1,4 +1,7 @@
-"""`scripts/limit.py`: the best achievable velocity of each simulator (`rlsnac.experiments.limit`)."""
+"""`scripts/limit.py`: the best achievable velocity of each simulator.
+
+The searches are `rlsnac.experiments.limit`.
+"""
 
 from __future__ import annotations
 

@@ -20,7 +20,11 @@ def render_parser() -> Parser:
     )
     p.add_argument("--steps", type=positive_int, default=60, help="control steps (60)")
     p.add_argument("--out", type=Path, required=True, help="output .mp4 or .gif")
-    p.add_argument("--camera", choices=("tracking", "fixed"), default="tracking")
+    cameras = sorted({c for e in SIMULATORS.values() for c in e.cameras})
+    p.add_argument(
+        "--camera", choices=cameras, default=None,
+        help="camera of the simulator (default: its first; the kinematic figure has none)",
+    )  # fmt: skip
     p.add_argument("--width", type=positive_int, default=640, help="pixels (640)")
     p.add_argument("--height", type=positive_int, default=480, help="pixels (480)")
     p.add_argument("--fps", type=positive_int, default=20, help="frames per second of video (20)")
@@ -35,7 +39,7 @@ def render_parser() -> Parser:
 
 def render_main(argv: list[str] | None = None) -> int:
     """`scripts/videos.py`; returns the exit status."""
-    from rlsnac.experiments.fig1 import videos
+    from rlsnac.experiments import videos
 
     p = render_parser()
     try:

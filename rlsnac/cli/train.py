@@ -402,7 +402,7 @@ def _report(prog: str, args, config: TrainConfig, result, out: Path) -> int:
 
 
 def _film(prog: str, args, config: TrainConfig, summary: dict, out: Path) -> int:
-    from rlsnac.experiments.fig1 import videos
+    from rlsnac.experiments import videos
 
     trial = args.video_trial
     if trial == "best":

@@ -1,6 +1,7 @@
 """The robot of Park, Kim & Kang (2005), Section 3, shared by both simulators.
 
-Conventions (used by `rlsnac.sims.kinematic`, `models/crawler.xml` and `rlsnac.sims.mujoco_crawler`):
+Conventions (used by `rlsnac.sims.kinematic`, `models/crawler.xml` and
+`rlsnac.sims.mujoco_crawler`):
 
 * Body frame: origin at the body's bottom-rear corner, +x forward, +z up. The
   body is a 40 cm long box; its bottom rests on the ground.

@@ -213,7 +213,7 @@ def fig1_cli_time(sim: str, steps: int) -> float:
     import tempfile
     from pathlib import Path
 
-    script = Path(__file__).resolve().parents[1] / "scripts" / "reproduce_fig1.py"
+    script = Path(__file__).resolve().parents[2] / "scripts" / "reproduce_fig1.py"
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, str(script), "--sim", sim, "--steps", str(steps), "--out", tmp]
         t0 = time.perf_counter()
@@ -256,7 +256,7 @@ def cli_train_time(args: list[str]) -> float:
     import tempfile
     from pathlib import Path
 
-    script = Path(__file__).resolve().parents[1] / "scripts" / "train.py"
+    script = Path(__file__).resolve().parents[2] / "scripts" / "train.py"
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, str(script), *args, "--quiet", "--out", f"{tmp}/run"]
         t0 = time.perf_counter()

@@ -3,15 +3,10 @@
     python scripts/render.py --gait crawl --steps 40 --out renders/crawl.mp4
     python scripts/render.py --policy runs/RUN --trial 0 --steps 200 --out renders/learned.gif
 
-MuJoCo frames come from dm_control's `physics.render` (one renderer kind per
-process: mixing it with `mujoco.Renderer` gave garbage frames here) with the
-EGL backend unless the user set `MUJOCO_GL` (`rlsnac/__init__.py` sets the
-default before dm_control is imported). Frames are sampled at a fixed rate
-of *simulated* time, several per control step, by cutting the control step's
-substeps at frame boundaries; this runs exactly the same substeps as
-`env.step`, so the filmed trajectory is the trained one (tested).
-
-Every frame carries a small overlay: step, distance travelled, and the action.
+Each simulator films itself (`SIMULATORS[sim].frames`: `rlsnac.sims.mujoco_camera`,
+`rlsnac.sims.stick_figure`); every frame carries the step, the distance travelled and
+the action. Here: which policy to film, the checks before anything is written, and
+the file.
 Output by extension: `.mp4` (imageio-ffmpeg, H.264) or `.gif` (Pillow).
 """
 
@@ -20,19 +15,20 @@ from __future__ import annotations
 import itertools
 import os
 import sys
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
 
 from rlsnac.core import robot
+from rlsnac.core.errors import UsageError
+from rlsnac.sims.mujoco_camera import RenderError, check_gl, mujoco_frames, overlay
+from rlsnac.sims.registry import simulator_entry
+from rlsnac.sims.stick_figure import film as kinematic_frames
+
+__all__ = ["RenderError", "check_gl", "film", "kinematic_frames", "mujoco_frames", "overlay"]
 
 VIDEO_EXTENSIONS = (".mp4", ".gif")
-CAMERAS = ("tracking", "fixed")
-
-
-class RenderError(RuntimeError):
-    """Offscreen rendering is not available (no working OpenGL backend)."""
 
 
 def check_video_path(path: str | Path) -> Path:
@@ -87,23 +83,6 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float) -> i
     return count
 
 
-def overlay(frame: np.ndarray, lines: list[str]) -> np.ndarray:
-    """Draws text lines in the frame's top-left corner (Pillow's default font)."""
-    from PIL import Image, ImageDraw
-
-    img = Image.fromarray(frame)
-    draw = ImageDraw.Draw(img)
-    h = max(12, frame.shape[0] // 32)
-    for i, line in enumerate(lines):
-        xy = (6, 4 + i * (h + 2))
-        draw.text((xy[0] + 1, xy[1] + 1), line, fill=(0, 0, 0))
-        draw.text(xy, line, fill=(255, 255, 255))
-    return np.asarray(img)
-
-
-# --- actions ---------------------------------------------------------------------------
-
-
 def gait_actions(name: str, seed: int = 0) -> Callable[[np.ndarray], np.ndarray]:
     """An action source for a scripted gait: "crawl" (the tests' gait) or "random"."""
     if name == "crawl":
@@ -155,172 +134,6 @@ def run_policy_actions(run_dir: Path, trial: int, seed: int = 0, greedy: bool = 
     return policy_actions(load_policy(run_dir, trial), seed=seed, greedy=greedy), run_sim
 
 
-# --- MuJoCo ----------------------------------------------------------------------------
-
-
-def mujoco_frames(
-    env,
-    act: Callable[[np.ndarray], np.ndarray],
-    steps: int,
-    *,
-    width: int = 640,
-    height: int = 480,
-    camera: str = "tracking",
-    frames_per_step: int = 8,
-    on_step: Callable[[int, float], None] | None = None,
-) -> Iterator[np.ndarray]:
-    """Frames of `steps` control steps of a crawler env, `frames_per_step` per step.
-
-    The first frame shows the reset pose. `on_step(t, reward)` is called after each
-    control step (progress bars, tests).
-    """
-    if camera not in CAMERAS:
-        raise ValueError(f"camera {camera!r} is not one of {', '.join(CAMERAS)}")
-    physics, task = env.physics, env.task
-    ts = env.reset()
-    obs = ts.observation["joint_angles"]
-    x0 = physics.body_x()
-    substeps = task.substeps
-    if substeps % frames_per_step:
-        raise ValueError(
-            f"frames_per_step={frames_per_step} does not divide the {substeps} substeps "
-            "of a control step"
-        )
-    every = substeps // frames_per_step
-    cam = physics.model.name2id(camera, "camera")
-
-    def frame(t: int, a: np.ndarray | None) -> np.ndarray:
-        try:
-            img = physics.render(height=height, width=width, camera_id=cam)
-        except Exception as err:  # dm_control raises various GL errors
-            raise RenderError(_gl_message(err)) from err
-        label = "" if a is None else f"  action ({int(a[0]):+d}, {int(a[1]):+d})"
-        dist = 100.0 * (physics.body_x() - x0)
-        # The simulated time makes every frame distinct (GIF writers merge equal frames).
-        return overlay(
-            img, [f"step {t}{label}", f"travelled {dist:6.1f} cm   t = {physics.data.time:5.2f} s"]
-        )
-
-    yield frame(0, None)
-    for t in range(1, steps + 1):
-        a = robot.validate_action(act(obs))
-        task.before_step(a, physics)
-        done = 0
-        for ctrl, n in zip(task.phase_ctrls, task.phase_steps, strict=True):
-            while n > 0:
-                chunk = min(n, every - done % every)
-                physics.step_segments(ctrl[None, :], (chunk,), what=f"control step {t}")
-                done += chunk
-                n -= chunk
-                if done % every == 0:
-                    yield frame(t, a)
-        reward = task.get_reward(physics)
-        obs = task.get_observation(physics)["joint_angles"]
-        if on_step is not None:
-            on_step(t, reward)
-
-
-def _gl_message(err: Exception) -> str:
-    backend = os.environ.get("MUJOCO_GL", "(unset)")
-    first_line = str(err).splitlines()[0].rstrip(".") if str(err) else ""
-    return (
-        f"offscreen rendering failed with MUJOCO_GL={backend}: {type(err).__name__}: "
-        f"{first_line}. Tried: {backend}. "
-        "Set MUJOCO_GL=egl (needs libEGL, e.g. Mesa's llvmpipe) or MUJOCO_GL=osmesa "
-        "before starting Python."
-    )
-
-
-def check_gl() -> None:
-    """Raises RenderError with a clear message when no GL context can be made.
-
-    A failed context still runs dm_control's `ContextBase.__del__` later, which
-    then fails too and prints a traceback from the finalizer at interpreter exit,
-    after our one-line message. So the half-made context is collected here, at
-    once, with that one expected finalizer error silenced (and nothing else).
-    """
-    try:
-        from dm_control import _render
-
-        ctx = _render.Renderer(max_width=16, max_height=16)
-        ctx.free()
-    except Exception as err:
-        message = _gl_message(err)
-        _collect_failed_context(err)
-        del err
-        raise RenderError(message) from None
-
-
-def _collect_failed_context(err: BaseException) -> None:
-    """Frees what a failed `_render.Renderer(...)` left behind, silencing its finalizer."""
-    import gc
-    import sys
-    import traceback
-
-    previous = sys.unraisablehook
-
-    def hook(unraisable) -> None:
-        owner = getattr(unraisable.object, "__qualname__", "")
-        module = getattr(unraisable.object, "__module__", "") or ""
-        if not (owner.endswith("__del__") and module.startswith("dm_control._render")):
-            previous(unraisable)
-
-    sys.unraisablehook = hook
-    try:
-        traceback.clear_frames(err.__traceback__)  # the frames hold the half-made context
-        err.__traceback__ = None
-        gc.collect()
-    finally:
-        sys.unraisablehook = previous
-
-
-# --- kinematic -------------------------------------------------------------------------
-
-
-def kinematic_frames(
-    act: Callable[[np.ndarray], np.ndarray],
-    steps: int,
-    *,
-    seed: int = 0,
-    noise: bool = True,
-    width: int = 640,
-    height: int = 480,
-    frames_per_step: int = 8,
-    on_step: Callable[[int, float], None] | None = None,
-) -> Iterator[np.ndarray]:
-    """Stick-figure frames of the kinematic crawler (matplotlib, no OpenGL).
-
-    Within a step both joints move linearly (the model's own rule), and the body's
-    position at each frame is the contact integral up to that fraction of the move.
-    """
-    from rlsnac.sims.kinematic import KinematicEnv, body_displacement
-    from rlsnac.sims.stick_figure import StickFigure
-
-    env = KinematicEnv(seed, noise=noise)
-    ts = env.reset()
-    obs = ts.observation["joint_angles"]
-    figure = StickFigure(width, height)
-
-    def draw(angles: np.ndarray, body_x: float, t: int, a, k: int) -> np.ndarray:
-        action = "" if a is None else f"   action ({int(a[0]):+d}, {int(a[1]):+d})"
-        title = f"kinematic crawler   step {t}{action}\ntravelled {body_x:.1f} cm   frame {k}"
-        return figure.draw(angles, body_x, title)
-
-    yield draw(env.angles_deg, env.body_x_cm, 0, None, 0)
-    for t in range(1, steps + 1):
-        a = robot.validate_action(act(obs))
-        start, x_start = env.angles_deg, env.body_x_cm
-        ts = env.step(a)
-        end = env.angles_deg
-        for f in np.arange(1, frames_per_step + 1) / frames_per_step:
-            mid = start + f * (end - start)
-            x = x_start + float(body_displacement(start[None], mid[None])[0])
-            yield draw(mid, x, t, a, (t - 1) * frames_per_step + round(f * frames_per_step))
-        obs = ts.observation["joint_angles"]
-        if on_step is not None:
-            on_step(t, float(ts.reward))
-
-
 # --- one call: a run's policy or a scripted gait, to a video file --------------------------
 
 
@@ -345,7 +158,7 @@ def film(
     gait: str | None = None,
     sim: str | None = None,
     steps: int = 60,
-    camera: str = "tracking",
+    camera: str | None = None,
     width: int = 640,
     height: int = 480,
     fps: int = 20,
@@ -362,12 +175,16 @@ def film(
     """
     out = check_video_path(out)
     if out.suffix.lower() == ".mp4" and (width % 2 or height % 2):
-        from rlsnac.core.errors import UsageError
-
         raise UsageError(f"--width {width} --height {height}: H.264 needs even sizes")
     act, run_sim, what = _film_source(policy_run, trial, gait, seed)
     sim = sim or run_sim
-    if sim == "mujoco":
+    entry = simulator_entry(sim)
+    if entry.frames is None:
+        raise UsageError(f"sim={sim!r} cannot be filmed (its registry entry has no frames)")
+    if camera is not None and camera not in entry.cameras:
+        allowed = ", ".join(entry.cameras) or "none"
+        raise UsageError(f"camera={camera!r} is not a camera of sim={sim!r}; allowed: {allowed}")
+    if entry.needs_gl:
         check_gl()  # before anything is written
     bar = None
     if progress:
@@ -381,15 +198,11 @@ def film(
         if bar is not None:
             bar.update(1)
 
-    common = dict(width=width, height=height, frames_per_step=frames_per_step, on_step=on_step)
     try:
-        if sim == "mujoco":
-            from rlsnac.sims.mujoco_crawler import load
-
-            env = load(seed, noise=noise)
-            frames = mujoco_frames(env, act, steps, camera=camera, **common)
-        else:
-            frames = kinematic_frames(act, steps, seed=seed, noise=noise, **common)
+        frames = entry.frames(
+            act, steps, seed=seed, noise=noise, camera=camera, width=width, height=height,
+            frames_per_step=frames_per_step, on_step=on_step,
+        )  # fmt: skip
         n = write_video(frames, out, fps=fps)
     finally:
         if bar is not None:

@@ -185,7 +185,7 @@ from rlsnac.learners.nac import check_paper_fields
 @dataclass(frozen=True)
 class RobustNACConfig:
     """RLS-NAC with wind-up-free forgetting, RBF value features and a bounded step;
-    each departure from the paper has a field whose 0 switches it off (rlsnac.learners.nac_robust)."""
+    each departure from the paper has a field whose 0 switches it off (see the module)."""
 
     alpha: float = 1e-3
     """Actor learning rate: theta <- theta + alpha w (eq. 3, length capped by max_step). > 0."""

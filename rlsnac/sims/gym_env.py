@@ -45,9 +45,9 @@ import numpy as np
 from gymnasium import spaces
 
 from rlsnac.core import robot
+from rlsnac.sims.registry import SIMULATORS, make_env
 
 ENV_ID = "rlsnac/Crawler-v0"
-SIMS = ("kinematic", "mujoco")
 ACTIONS = ("discrete", "box")
 #: Discrete action k -> turn directions (bit i of k set = joint i raises).
 DISCRETE_DIRECTIONS = np.array(
@@ -67,13 +67,7 @@ def discrete_of(directions: np.ndarray) -> int:
 
 
 def _make_dm_env(sim: str, seed, noise: bool):
-    if sim == "kinematic":
-        from rlsnac.sims.kinematic import KinematicEnv
-
-        return KinematicEnv(seed, noise=noise)
-    from rlsnac.sims import mujoco_crawler  # MuJoCo is imported only when asked for.
-
-    return mujoco_crawler.load(seed, noise=noise)
+    return make_env(sim, seed, noise=noise)  # MuJoCo is imported only when asked for.
 
 
 class CrawlerGymEnv(gym.Env):
@@ -92,8 +86,8 @@ class CrawlerGymEnv(gym.Env):
         height: int = 240,
         dm_seed: int | np.random.SeedSequence | None = None,
     ):
-        if sim not in SIMS:
-            raise ValueError(f"sim={sim!r} is not one of {', '.join(SIMS)}")
+        if sim not in SIMULATORS:
+            raise ValueError(f"sim={sim!r} is not one of {', '.join(SIMULATORS)}")
         if actions not in ACTIONS:
             raise ValueError(f"actions={actions!r} is not one of {', '.join(ACTIONS)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -154,20 +148,11 @@ class CrawlerGymEnv(gym.Env):
     def render(self):
         if self.render_mode is None:
             return None
-        env = self.dm_env
-        if self.sim == "mujoco":
-            physics = env.physics
-            cam = physics.model.name2id("tracking", "camera")
-            return physics.render(height=self.height, width=self.width, camera_id=cam)
-        if self._figure is None:
-            from rlsnac.sims.stick_figure import StickFigure
-
-            self._figure = StickFigure(self.width, self.height)
-        title = f"kinematic crawler   step {self._steps}\ntravelled {self._travelled:.1f} cm"
-        return self._figure.draw(env.angles_deg, env.body_x_cm, title)
+        caption = f"{self.sim} crawler   step {self._steps}\ntravelled {self._travelled:.1f} cm"
+        return SIMULATORS[self.sim].snapshot(self.dm_env, self.width, self.height, caption)
 
     def close(self):
-        if self._env is not None and self.sim == "mujoco":
+        if self._env is not None:
             self._env.close()
         self._env = None
         self._figure = None

@@ -38,8 +38,8 @@ After every control step (and the settling in ``reset``) the MuJoCo warning coun
 not advance by exactly the substeps run (MuJoCo silently resets the state on bad
 qpos/qvel/qacc), raises `PhysicsFailure` naming the warning and the sim time, so a reset is
 never reported as motion. `PhysicsFailure` is a `RuntimeError` (and a
-`dm_control.rl.control.PhysicsError`); catch ``rlsnac.sims.mujoco_crawler.PhysicsFailure``. The step's
-reward and observation are lost; the env's next ``step`` starts a new episode (a FIRST
+`dm_control.rl.control.PhysicsError`); catch ``rlsnac.sims.mujoco_crawler.PhysicsFailure``.
+The step's reward and observation are lost; the env's next ``step`` starts a new episode (a FIRST
 TimeStep), or call ``reset()``.
 
 Model parameters (timestep, integrator, gains, masses, friction) and the reasons for them
@@ -87,7 +87,7 @@ except Exception as _err:  # AttributeError/ImportError/OSError from PyOpenGL or
 #: (Windows), the repository's file is used directly.
 MODEL_PATH = (Path(__file__).parent / "models" / "crawler.xml").resolve()
 if not (MODEL_PATH.is_file() and MODEL_PATH.stat().st_size > 100):  # the link as a text file
-    MODEL_PATH = Path(__file__).resolve().parents[1] / "models" / "crawler.xml"
+    MODEL_PATH = Path(__file__).resolve().parents[2] / "models" / "crawler.xml"
 
 #: Seconds over which a control step moves the joint targets, then holds them.
 RAMP_TIME = 0.3

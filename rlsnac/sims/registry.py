@@ -20,6 +20,7 @@ from rlsnac.core.errors import UsageError
 from rlsnac.core.robot import as_seed_sequence
 from rlsnac.sims.batch import BatchSimulator, KinematicBatch, MujocoBatch
 from rlsnac.sims.kinematic import KinematicEnv
+from rlsnac.sims.mujoco_camera import CAMERAS
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,11 @@ class SimulatorEntry:
     frames: Callable[..., Iterator[np.ndarray]] | None = None
     """frames(act, steps, *, seed, noise, width, height, frames_per_step, camera, on_step)
     -> video frames of one trial (`rlsnac.experiments.videos`); None: no videos."""
+    cameras: tuple[str, ...] = ()
+    """The cameras its frames can be filmed from, the first the default (none: one view)."""
+    snapshot: Callable[..., np.ndarray] | None = None
+    """snapshot(env, width, height, caption) -> one RGB frame of the env as it is now
+    (the Gymnasium env's `render()`); None: not renderable."""
     needs_gl: bool = False
     """Its frames need an OpenGL context (checked before a video file is opened)."""
     physics_failure: tuple[type[BaseException], ...] | Callable[[], tuple] = ()
@@ -84,6 +90,19 @@ def _kinematic_frames(act, steps, **kwargs) -> Iterator[np.ndarray]:
     return stick_figure.film(act, steps, **kwargs)
 
 
+def _mujoco_snapshot(env, width: int, height: int, caption: str) -> np.ndarray:
+    del caption  # the camera image alone, as Gymnasium's MuJoCo envs render
+    physics = env.physics
+    cam = physics.model.name2id(CAMERAS[0], "camera")
+    return physics.render(height=height, width=width, camera_id=cam)
+
+
+def _kinematic_snapshot(env, width: int, height: int, caption: str) -> np.ndarray:
+    from rlsnac.sims import stick_figure
+
+    return stick_figure.snapshot(env, width, height, caption)
+
+
 def _mujoco_failures() -> tuple:
     from rlsnac.sims.mujoco_crawler import PhysicsFailure
 
@@ -94,11 +113,12 @@ SIMULATORS: dict[str, SimulatorEntry] = {
     "kinematic": SimulatorEntry(
         KinematicEnv, lambda: _keyword_only(KinematicEnv), KinematicBatch,
         "the paper's rule, compiled (the body slides, never lifts)",
-        compiled_loop=True, frames=_kinematic_frames,
+        compiled_loop=True, frames=_kinematic_frames, snapshot=_kinematic_snapshot,
     ),
     "mujoco": SimulatorEntry(
         _mujoco_env, _mujoco_env_options, MujocoBatch, "models/crawler.xml in dm_control",
-        frames=_mujoco_frames, needs_gl=True, physics_failure=_mujoco_failures,
+        frames=_mujoco_frames, snapshot=_mujoco_snapshot, cameras=CAMERAS, needs_gl=True,
+        physics_failure=_mujoco_failures,
     ),
 }  # fmt: skip
 

@@ -3,13 +3,15 @@
     fig = StickFigure(width=640, height=480)
     rgb = fig.draw(angles_deg, body_x_cm, title)   # (height, width, 3) uint8
 
-Used by the videos (`rlsnac.experiments.videos.kinematic_frames`) and by the Gymnasium env's
+Used by the videos (`film`, the registry's `frames`) and by the Gymnasium env's
 `render()` (`rlsnac.sims.gym_env`).
 
 Layer: simulators (beside `rlsnac.sims.kinematic`, whose geometry it draws).
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -57,3 +59,63 @@ class StickFigure:
         ax.set_xlabel("x, cm")
         fig.canvas.draw()
         return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+
+
+_FIGURES: dict[tuple[int, int], StickFigure] = {}
+
+
+def snapshot(env, width: int, height: int, caption: str) -> np.ndarray:
+    """The kinematic env's pose now, with `caption` as the title (one figure per size)."""
+    figure = _FIGURES.get((width, height))
+    if figure is None:
+        figure = _FIGURES[(width, height)] = StickFigure(width, height)
+    return figure.draw(env.angles_deg, env.body_x_cm, caption)
+
+
+def film(
+    act: Callable[[np.ndarray], np.ndarray],
+    steps: int,
+    *,
+    seed: int = 0,
+    noise: bool = True,
+    width: int = 640,
+    height: int = 480,
+    frames_per_step: int = 8,
+    camera: str | None = None,
+    on_step: Callable[[int, float], None] | None = None,
+) -> Iterator[np.ndarray]:
+    """Stick-figure frames of the kinematic crawler (matplotlib, no OpenGL).
+
+    Within a step both joints move linearly (the model's own rule), and the body's
+    position at each frame is the contact integral up to that fraction of the move.
+    The figure has no cameras: `camera` must be None.
+    """
+    if camera is not None:
+        from rlsnac.core.errors import UsageError
+
+        raise UsageError(f"camera={camera!r}: the kinematic stick figure has no cameras")
+    from rlsnac.sims.kinematic import KinematicEnv, body_displacement
+
+    env = KinematicEnv(seed, noise=noise)
+    ts = env.reset()
+    obs = ts.observation["joint_angles"]
+    figure = StickFigure(width, height)
+
+    def draw(angles: np.ndarray, body_x: float, t: int, a, k: int) -> np.ndarray:
+        action = "" if a is None else f"   action ({int(a[0]):+d}, {int(a[1]):+d})"
+        title = f"kinematic crawler   step {t}{action}\ntravelled {body_x:.1f} cm   frame {k}"
+        return figure.draw(angles, body_x, title)
+
+    yield draw(env.angles_deg, env.body_x_cm, 0, None, 0)
+    for t in range(1, steps + 1):
+        a = robot.validate_action(act(obs))
+        start, x_start = env.angles_deg, env.body_x_cm
+        ts = env.step(a)
+        end = env.angles_deg
+        for f in np.arange(1, frames_per_step + 1) / frames_per_step:
+            mid = start + f * (end - start)
+            x = x_start + float(body_displacement(start[None], mid[None])[0])
+            yield draw(mid, x, t, a, (t - 1) * frames_per_step + round(f * frames_per_step))
+        obs = ts.observation["joint_angles"]
+        if on_step is not None:
+            on_step(t, float(ts.reward))

@@ -354,7 +354,9 @@ def ray_session(address: str | None = None) -> Iterator[None]:
     if ray.is_initialized():
         yield
         return
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    import rlsnac
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(rlsnac.__file__)))  # holds rlsnac/
     env = {"PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)}
     ray.init(
         address=address or os.environ.get("RAY_ADDRESS") or None,

@@ -65,7 +65,7 @@ def _chunk(g, noise, t0, angles, body_x, u_env, u_pol, paper, act, step, healthy
     """Steps t0 + j, 0 <= j < m, of every active trial; `act` / `step` / `healthy` are the
     learner's row kernels (first-class functions, so this one loop serves every learner).
     `paper`: the learner's `act` is `rlsnac.learners.base.logistic_act`, which is inlined here as
-    `logistic_policy.act_row` on the row's theta (2, 3) (the same arithmetic, ~10 % faster for SGA)."""
+    `logistic_policy.act_row` on the row's theta (2, 3) (the same arithmetic, faster)."""
     s_t, s_tp1, a_t, prob_t = np.empty(3), np.empty(3), np.empty(2), np.empty(2)
     for k in range(angles.shape[0]):
         if not active[k]:

@@ -38,7 +38,7 @@ MUTANTS = [
     Mutant(
         "mujoco-camera-black",
         "the MuJoCo camera returns a black image (the overlay still changes every frame)",
-        (("rlsnac/experiments/videos.py",
+        (("rlsnac/sims/mujoco_camera.py",
           "img = physics.render(height=height, width=width, camera_id=cam)",
           "img = 0 * physics.render(height=height, width=width, camera_id=cam)"),),
         ("tests/test_render.py::test_mujoco_offscreen_video[.mp4]",),
@@ -147,7 +147,7 @@ MUTANTS = [
     Mutant(
         "fixed-camera-is-tracking",
         "--camera fixed films with the tracking camera",
-        (("rlsnac/experiments/videos.py", 'cam = physics.model.name2id(camera, "camera")',
+        (("rlsnac/sims/mujoco_camera.py", 'cam = physics.model.name2id(camera, "camera")',
           'cam = physics.model.name2id("tracking", "camera")'),),
         ("tests/test_render.py::test_fixed_camera_is_not_the_tracking_camera",),
     ),
@@ -176,7 +176,7 @@ MUTANTS = [
     Mutant(
         "gl-finalizer-traceback",
         "a failed GL context's finalizer prints its traceback after the one-line error",
-        (("rlsnac/experiments/videos.py", "        _collect_failed_context(err)\n", ""),),
+        (("rlsnac/sims/mujoco_camera.py", "        _collect_failed_context(err)\n", ""),),
         ("tests/test_render.py::test_no_gl_backend_is_a_clear_one_line_error",),
     ),
     Mutant(

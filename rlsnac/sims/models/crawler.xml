@@ -1,1 +1,1 @@
-../../models/crawler.xml
+../../../models/crawler.xml
