@@ -49,7 +49,7 @@ _TH = NUM_JOINTS * STATE_DIM
 
 @cfunc(ACT_SIGNATURE, cache=True, error_model="numpy")
 def logistic_act(state, cfg, s_t, u_t, a_t, prob_t):
-    """The paper's logistic policy (`logistic_policy.act_row`), theta = the row's first 6 entries."""
+    """The paper's logistic policy (`logistic_policy.act_row`) on the row's first 6 entries."""
     logistic_policy.act_row(state[:_TH].reshape((NUM_JOINTS, STATE_DIM)), s_t, u_t, a_t, prob_t)
 
 
