@@ -1,4 +1,4 @@
-"""scripts/comparison.py: the table's numbers, the files, the redraw, and the committed result."""
+"""scripts/compare.py: the table's numbers, the files, the redraw, and the committed result."""
 
 import json
 import subprocess
@@ -45,7 +45,7 @@ def test_compare_writes_and_redraws(tmp_path):
     md = (tmp_path / "compare_kinematic.md").read_text()
     (tmp_path / "compare_kinematic.md").unlink()
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "comparison.py"), "--from-data",
+        [sys.executable, str(ROOT / "scripts" / "compare.py"), "--from-data",
          str(tmp_path / "compare_kinematic.npz")], capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
@@ -85,7 +85,7 @@ def test_learner_runs_are_run_dirs_reused_when_finished(tmp_path):
 
 def test_bad_learner_name_is_one_line(tmp_path):
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "comparison.py"), "--learners", "trpo",
+        [sys.executable, str(ROOT / "scripts" / "compare.py"), "--learners", "trpo",
          "--out", str(tmp_path)], capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "trpo" in proc.stderr

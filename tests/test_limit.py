@@ -7,10 +7,9 @@ import numpy as np
 import pytest
 
 from rlsnac.cli.limit import limit_main
-from rlsnac.core import robot
+from rlsnac.core import limits_file, robot
 from rlsnac.core.limits_file import known_limit
 from rlsnac.core.seeding import trial_seeds
-from rlsnac.experiments.limit import store
 from rlsnac.experiments.limit.common import ACTIONS
 from rlsnac.experiments.limit.cycles import (
     canonical_cycle,
@@ -319,7 +318,7 @@ def test_known_limit_reads_the_committed_file(monkeypatch, tmp_path, noise_free)
     }
     for (sim, noise), value in committed.items():
         assert known_limit(sim, noise=noise) == value, (sim, noise)
-    data = json.loads(store.LIMITS_FILE.read_text())
+    data = json.loads(limits_file.LIMITS_FILE.read_text())
     kin, mj = data["kinematic"], data["mujoco"]
     assert kin["limit"] == kin["limit_noisy"]
     # With noise the kinematic crawler cannot beat its exact noise-free best cycle; the
@@ -339,9 +338,8 @@ def test_known_limit_reads_the_committed_file(monkeypatch, tmp_path, noise_free)
     assert (np.abs(kin["logistic_theta"]) <= THETA_BOUND).all()
     # The committed noise-free kinematic limit is the exact one recomputed here.
     assert known_limit("kinematic", noise=False) == pytest.approx(noise_free["value"], abs=1e-9)
-    with pytest.raises(ValueError, match="'rabbit'"):
-        known_limit("rabbit")
-    monkeypatch.setattr(store, "LIMITS_FILE", tmp_path / "missing.json")
+    assert known_limit("rabbit") is None  # a simulator with nothing on file yet
+    monkeypatch.setattr(limits_file, "LIMITS_FILE", tmp_path / "missing.json")
     assert known_limit("kinematic") is None
 
 
@@ -452,7 +450,7 @@ def test_mujoco_limits_tiny_run():
 # Package layering and progress.
 
 
-def test_importing_the_package_loads_only_the_store():
+def test_importing_the_package_loads_none_of_the_searches():
     import subprocess
     import sys
 
@@ -461,7 +459,7 @@ def test_importing_the_package_loads_only_the_store():
         "print(sorted(m for m in sys.modules if m.startswith('rlsnac.experiments.limit')))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "['rlsnac.experiments.limit', 'rlsnac.core.limits_file']"
+    assert out.stdout.strip() == "['rlsnac.experiments.limit']"
 
 
 def test_no_limit_module_imports_the_cli():

@@ -1,4 +1,4 @@
-"""MuJoCo crawler: compiled model, actuation, contacts, failures (models/mujoco_crawler.xml).
+"""MuJoCo crawler: compiled model, actuation, contacts, failures (models/crawler.xml).
 
 Thresholds come from the project brief (joint limits +-1 deg, tracking 2 deg, tip slip 3 % of
 the body's travel, gait >= 1 cm per control step), not from recorded runs.
@@ -51,7 +51,7 @@ def _substeps(
 
 
 def _variant(tmp_path: Path, name: str, *subs: tuple[str, str]) -> str:
-    """models/mujoco_crawler.xml with regex substitutions, written to tmp_path; returns the path."""
+    """models/crawler.xml with regex substitutions, written to tmp_path; returns the path."""
     xml = mujoco_crawler.MODEL_PATH.read_text()
     for pattern, repl in subs:
         xml, n = re.subn(pattern, repl, xml)
@@ -512,7 +512,7 @@ def test_bad_model_file_raises_value_error_naming_the_path(tmp_path, kind):
 
 
 def test_packaged_model_is_the_repository_model(tmp_path):
-    """A wheel carries rlsnac/sims/models/mujoco_crawler.xml (a symlink in git, package data in
+    """A wheel carries rlsnac/sims/models/crawler.xml (a symlink in git, package data in
     pyproject) as a real file, so a non-editable install finds the very model the
     repository holds: build a wheel, install it elsewhere, load the model from there."""
     import shutil
@@ -520,7 +520,7 @@ def test_packaged_model_is_the_repository_model(tmp_path):
     import sys
 
     root = Path(__file__).resolve().parents[1]
-    assert (root / "rlsnac" / "models" / "mujoco_crawler.xml").is_symlink()
+    assert (root / "rlsnac" / "sims" / "models" / "crawler.xml").is_symlink()
     # Build from a copy, so the checkout gets no build/ or *.egg-info.
     src = tmp_path / "src"
     shutil.copytree(
@@ -535,9 +535,9 @@ def test_packaged_model_is_the_repository_model(tmp_path):
     site = tmp_path / "site"
     subprocess.run([*pip, "install", "--no-deps", "--target", str(site), str(wheel)],
                    check=True, capture_output=True, timeout=300)  # fmt: skip
-    packaged = site / "rlsnac" / "models" / "mujoco_crawler.xml"
+    packaged = site / "rlsnac" / "sims" / "models" / "crawler.xml"
     assert packaged.is_file() and not packaged.is_symlink()
-    assert packaged.read_bytes() == (root / "models" / "mujoco_crawler.xml").read_bytes()
+    assert packaged.read_bytes() == (root / "models" / "crawler.xml").read_bytes()
     # Outside the checkout, the installed package loads its own copy.
     code = (
         "import mujoco, rlsnac.sims.mujoco_crawler as c; print(c.MODEL_PATH); "

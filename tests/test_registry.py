@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from numba import cfunc
 
-from rlsnac import registry
 from rlsnac.cli import train_main
-from rlsnac.learners import logistic_policy
+from rlsnac.learners import logistic_policy, registry
 from rlsnac.learners.base import HEALTHY_SIGNATURE, STEP_SIGNATURE, RowLearner, row_within
+from rlsnac.sims.registry import SIMULATORS
 from rlsnac.training import kinematic_loop
 from rlsnac.training.run_config import TrainConfig
 from rlsnac.training.trainer import train
@@ -62,7 +62,7 @@ def toy(monkeypatch):
     return "toy"
 
 
-@pytest.mark.parametrize("sim", list(registry.SIMULATORS))
+@pytest.mark.parametrize("sim", list(SIMULATORS))
 def test_toy_learner_trains_on_every_simulator(toy, sim):
     cfg = TrainConfig(sim=sim, algo=toy, trials=2, steps=130, learner=ToyConfig(rate=0.05))
     res = train(cfg, workers=1)

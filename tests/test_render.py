@@ -179,7 +179,7 @@ def _assert_kinematic_scene(frames: np.ndarray) -> None:
 
 @pytest.mark.parametrize("sim", ["kinematic", "mujoco"])
 def test_render_policy_of_a_trained_run(sim, tmp_path, capsys, request):
-    """videos.py --policy RUN films a run's learned policy in the run's simulator."""
+    """render.py --policy RUN films a run's learned policy in the run's simulator."""
     from rlsnac.cli import train_main
 
     if sim == "mujoco":
@@ -225,7 +225,7 @@ def test_fixed_camera_is_not_the_tracking_camera(gl, tmp_path):
 
 
 def test_render_policy_of_a_nac_robust_run_with_rbf_policy(tmp_path, capsys):
-    """videos.py --policy films a nac-robust run whose policy is over RBF features
+    """render.py --policy films a nac-robust run whose policy is over RBF features
     (theta 2 x 7 in policy.npz, replayed through the registry's policy_actions)."""
     from rlsnac.cli import train_main
 

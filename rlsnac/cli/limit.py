@@ -19,7 +19,9 @@ from rlsnac.cli._args import (
     nonneg_int,
     positive_int,
 )
-from rlsnac.core.limits_file import LIMITS_FILE, SIMS
+from rlsnac.core.limits_file import LIMITS_FILE
+from rlsnac.experiments.limit import SEARCHES
+from rlsnac.sims.registry import SIMULATORS
 
 
 def limit_parser() -> argparse.ArgumentParser:
@@ -28,7 +30,7 @@ def limit_parser() -> argparse.ArgumentParser:
         description="The best achievable average forward velocity (cm per control step) of "
         "the crawler in each simulator; see rlsnac/experiments/limit/ for the methods.",
     )
-    p.add_argument("--sim", choices=SIMS, required=True, help="simulator")
+    p.add_argument("--sim", choices=list(SIMULATORS), required=True, help="simulator")
     p.add_argument("--json", type=Path, default=None, help="write the full result here")
     p.add_argument("--quick", action="store_true", help="coarse settings (a few seconds)")
     p.add_argument("--seed", type=nonneg_int, default=0, help="root seed (0)")
@@ -71,6 +73,11 @@ def _check_args(args: argparse.Namespace) -> None:
         raise UsageError(f"--json {args.json} is a directory; expected a file path")
     if args.update_limits and args.quick:
         raise UsageError("--update-limits with --quick would store coarse values; drop one")
+    if args.sim not in SEARCHES and args.replay is None:
+        raise UsageError(
+            f"--sim {args.sim} has no limit search (searches: {', '.join(SEARCHES)}); "
+            "--replay RUN measures a trained policy on it"
+        )
     if args.sim == "kinematic" and (args.max_len is not None or args.kinematic_json):
         bad = "--max-len" if args.max_len is not None else "--kinematic-json"
         raise UsageError(f"{bad} applies to --sim mujoco, not kinematic")

@@ -1,4 +1,4 @@
-"""`scripts/videos.py`: a trained policy or a scripted gait to .mp4/.gif."""
+"""`scripts/render.py`: a trained policy or a scripted gait to .mp4/.gif."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from rlsnac.sims.registry import SIMULATORS
 
 
 def render_parser() -> Parser:
-    p = Parser(prog="videos.py", description="Record the crawler's gait to a video.")
+    p = Parser(prog="render.py", description="Record the crawler's gait to a video.")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--policy", type=Path, metavar="RUN_DIR", help="a scripts/train.py run")
     src.add_argument("--gait", choices=("crawl", "random"), help="a scripted gait instead")
@@ -38,7 +38,7 @@ def render_parser() -> Parser:
 
 
 def render_main(argv: list[str] | None = None) -> int:
-    """`scripts/videos.py`; returns the exit status."""
+    """`scripts/render.py`; returns the exit status."""
     from rlsnac.experiments import videos
 
     p = render_parser()

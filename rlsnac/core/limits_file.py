@@ -13,12 +13,11 @@ import math
 import os
 from pathlib import Path
 
-__all__ = ["LIMITS_FILE", "SIMS", "committed_entry", "known_limit", "limits_entry"]
+__all__ = ["LIMITS_FILE", "committed_entry", "known_limit", "limits_entry"]
 __all__ += ["update_limits_file"]
 
 #: The committed limits, keyed by simulator.
 LIMITS_FILE = Path(__file__).resolve().parent.parent / "data" / "limits.json"
-SIMS = ("kinematic", "mujoco")
 
 
 def committed_entry(sim: str) -> dict | None:
@@ -35,10 +34,9 @@ def known_limit(sim: str, noise: bool = True) -> float | None:
 
     With `noise` (the paper's setting): the kinematic noisy limit, or for MuJoCo the best
     of the noisy cycle, logistic and replayed policies. Without: the noise-free limit
-    (kinematic, exact) or best noise-free cycle (MuJoCo). None if nothing is on file.
+    (kinematic, exact) or best noise-free cycle (MuJoCo). None if nothing is on file for
+    `sim` (a simulator whose limit was never searched).
     """
-    if sim not in SIMS:
-        raise ValueError(f"sim={sim!r} is not one of {', '.join(SIMS)}")
     entry = committed_entry(sim)
     if not entry:
         return None

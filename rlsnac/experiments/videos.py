@@ -121,10 +121,10 @@ def run_policy_actions(run_dir: Path, trial: int, seed: int = 0, greedy: bool = 
     from rlsnac.learners.registry import LEARNERS
     from rlsnac.training.run_dir import load_policy
 
-    path = Path(run_dir) / "logistic_policy.npz"
+    path = Path(run_dir) / "policy.npz"
     if not path.is_file():
         raise ValueError(
-            f"{path} does not exist; expected the logistic_policy.npz of a scripts/train.py run"
+            f"{path} does not exist; expected the policy.npz of a scripts/train.py run"
         )
     with np.load(path) as f:
         run_sim, algo = str(f["sim"]), str(f["algo"])

@@ -79,7 +79,7 @@ class Learner(Protocol):
 
 
 def policy_arrays(learner: Learner) -> dict[str, np.ndarray]:
-    """What the run's logistic_policy.npz holds for a learner, each (N, ...): its own
+    """What the run's policy.npz holds for a learner, each (N, ...): its own
     `policy_arrays()` if it has one (a learner with another kind of policy, e.g. the
     Q table of `rlsnac.learners.qlearn`), else {"theta": theta}."""
     own = getattr(learner, "policy_arrays", None)

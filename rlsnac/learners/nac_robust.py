@@ -472,7 +472,7 @@ class RobustNAC(RowLearner):
         return row
 
     def policy_arrays(self) -> dict[str, np.ndarray]:
-        """What logistic_policy.npz holds: theta (N, 2, F) and, per trial, the policy's features
+        """What policy.npz holds: theta (N, 2, F) and, per trial, the policy's features
         (policy_rbf, policy_rbf_width), so that `policy_actions` can rebuild psi(s)."""
         n, c = self.num_trials, self.config
         return {
@@ -484,13 +484,13 @@ class RobustNAC(RowLearner):
 
 def policy_actions(run_dir, trial: int = 0, seed: int = 0, greedy: bool = False):
     """act(obs (2,)) -> directions (2,): trial `trial`'s policy of a nac-robust run
-    (its logistic_policy.npz), sampled through `robust_act` with a generator seeded by `seed`
+    (its policy.npz), sampled through `robust_act` with a generator seeded by `seed`
     (greedy: its most likely action, `rlsnac.learners.logistic_policy.greedy_uniforms`)."""
     from pathlib import Path
 
     from rlsnac.core import robot
 
-    path = Path(run_dir) / "logistic_policy.npz"
+    path = Path(run_dir) / "policy.npz"
     with np.load(path) as f:
         theta = np.asarray(f["theta"], dtype=np.float64)
         n_pol = int(f["policy_rbf"][trial]) if "policy_rbf" in f else 0

@@ -4,13 +4,9 @@
 are committed in `rlsnac/data/limits.json`, so plots and training summaries can show
 fractions of the limit. The modules, by layer:
 
-Low level (a data reader; the training layer may import it):
-
-* `store`: `LIMITS_FILE`, `known_limit(sim)` (the committed values), `limits_entry`
-  and `update_limits_file` (write a result's summary there). This package imports
-  only this module, so `import rlsnac.experiments.limit` stays light.
-
-The "experiments" layer (the searches; import the submodules themselves):
+The file itself is read and written by `rlsnac.core.limits_file` (`known_limit(sim)`,
+`update_limits_file`), so the layers below read it without the searches. This package
+imports none of its submodules, so `import rlsnac.experiments.limit` stays light:
 
 * `graph`: pure algorithms, no robot imports: Karp's maximum mean cycle and
   average-reward relative value iteration.
@@ -32,3 +28,7 @@ The library never imports the CLI; where it rejects user input it raises
 from rlsnac.core.limits_file import LIMITS_FILE, known_limit, update_limits_file
 
 __all__ = ["LIMITS_FILE", "known_limit", "update_limits_file"]
+
+#: The simulators with a limit search of their own here (each search is written for its
+#: simulator's dynamics); any registered simulator can still be measured by `replay`.
+SEARCHES = ("kinematic", "mujoco")

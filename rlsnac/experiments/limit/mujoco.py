@@ -36,9 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rlsnac.core import robot
+from rlsnac.core import limits_file, robot
 from rlsnac.core.errors import UsageError
-from rlsnac.experiments.limit import store
 from rlsnac.experiments.limit.common import (
     ACTIONS,
     action_index,
@@ -205,8 +204,8 @@ def _load_kinematic_theta(path: str | os.PathLike | None) -> tuple[list | None, 
                 f"{path} is not the --json of a --sim kinematic run ({type(err).__name__}: {err})"
             ) from None
         return theta, str(path)
-    theta = (store.committed_entry("kinematic") or {}).get("logistic_theta")
-    return theta, (str(store.LIMITS_FILE) if theta is not None else "")
+    theta = (limits_file.committed_entry("kinematic") or {}).get("logistic_theta")
+    return theta, (str(limits_file.LIMITS_FILE) if theta is not None else "")
 
 
 def _kinematic_theta(
