@@ -20,6 +20,15 @@ CASES = [
     ("train", ["--algo", "ppo", "--learning-rate", "0"], "learning_rate=0.0"),
     ("train", ["--algo", "ppo", "--lam", "0.9"], "--lam"),
     ("train", ["--algo", "dqn", "--n-steps", "8"], "--n-steps"),
+    # SB3 trials keep no checkpoints: their flags are refused, not silently ignored
+    ("train", ["--algo", "ppo", "--checkpoint-seconds", "5"], "--checkpoint-seconds"),
+    ("train", ["--algo", "a2c", "--checkpoint-every", "100"], "--checkpoint-every"),
+    ("train", ["--algo", "dqn", "--max-restarts", "1"], "--max-restarts"),
+    (
+        "render",
+        ["--gait", "crawl", "--sim", "kinematic", "--camera", "fixed", "--out", "{empty}/v.mp4"],
+        "camera='fixed'",
+    ),
     ("train", ["--algo", "dqn", "--exploration-fraction", "0"], "exploration_fraction=0.0"),
     ("train", ["--algo", "qlearn", "--alpha", "1.5"], "alpha=1.5"),
     ("train", ["--algo", "qlearn", "--bins", "0"], "bins=0"),

@@ -7,10 +7,11 @@ import time
 from pathlib import Path
 
 from rlsnac.cli._args import Parser, UsageError, positive_int
+from rlsnac.sims.registry import SIMULATORS
 
 
 def ablation_main(argv: list[str] | None = None) -> int:
-    """Writes renders/ablation_nac_robust.{md,json} (see rlsnac.experiments.ablation)."""
+    """Writes renders/ablation_nac-robust.{md,json} (see rlsnac.experiments.ablation)."""
     from rlsnac.experiments import ablation
 
     p = Parser(
@@ -22,10 +23,10 @@ def ablation_main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-mujoco", action="store_true", help="kinematic columns only")
     p.add_argument("--no-long", action="store_true", help="skip the 4 x 1M-step column")
     p.add_argument("--out", type=Path, default=Path("renders"), help="output folder (renders/)")
-    p.add_argument("--name", default="ablation_nac_robust", help="file stem")
+    p.add_argument("--name", default="ablation_nac-robust", help="file stem")
     p.add_argument(
         "--fig1",
-        choices=["kinematic", "mujoco"],
+        choices=list(SIMULATORS),
         help="instead: Fig. 1 of nac, nac-robust and sga on this simulator "
         "(renders/fig1_robust_<sim>.{png,npz,json})",
     )

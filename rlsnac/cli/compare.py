@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
+from rlsnac.learners.registry import LEARNERS
 from rlsnac.sims.registry import SIMULATORS
 
 
@@ -61,11 +62,11 @@ def compare_main(argv: list[str] | None = None) -> int:
         unknown = [k for k in args.learners or [] if k not in LEARNER_SET]
         if unknown:
             raise UsageError(f"--learners {' '.join(unknown)}: not one of {', '.join(LEARNER_SET)}")
-        if any(k in ("ppo", "a2c", "dqn") for k in args.learners or list(LEARNER_SET)):
-            from rlsnac.learners.sb3 import check_installed
-
+        for key in args.learners or list(LEARNER_SET):
+            entry = LEARNERS[LEARNER_SET[key][0]]
             try:
-                check_installed()
+                if entry.check_installed is not None:
+                    entry.check_installed()
             except ImportError as err:
                 print(f"{p.prog}: error: {err}", file=sys.stderr)
                 return 1

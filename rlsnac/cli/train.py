@@ -95,14 +95,14 @@ def train_parser() -> Parser:
     p.add_argument(
         "--checkpoint-seconds",
         type=nonneg_float,
-        default=CHECKPOINT_SECONDS,
+        default=None,
         help=f"wall time between checkpoints ({CHECKPOINT_SECONDS:g}; 0 with --checkpoint-every "
         "0 = only at the end and on Ctrl-C); results never depend on it",
     )
     p.add_argument(
         "--max-restarts",
         type=nonneg_int,
-        default=3,
+        default=None,
         help="restarts of the worker pool after a worker process died (3); each unit "
         "continues from its last checkpoint, results unchanged",
     )
@@ -234,7 +234,34 @@ def _parse(parser: Parser, argv: list[str] | None):
                 "or choose another directory"
             )
     args.video_trial = _video_trial(args.video_trial, config.trials)
+    _resolve_checkpoint_flags(args, config)
     return args, config, out
+
+
+def _resolve_checkpoint_flags(args: argparse.Namespace, config: TrainConfig) -> None:
+    """Fills in the checkpoint flags' defaults; a learner that keeps no checkpoints refuses
+    them, so none is silently ignored."""
+    if not LEARNERS[config.algo].resumable:
+        given = [
+            flag
+            for flag, value in (
+                ("--checkpoint-every", args.checkpoint_every or None),
+                ("--checkpoint-seconds", args.checkpoint_seconds),
+                ("--max-restarts", args.max_restarts),
+            )
+            if value is not None
+        ]
+        if given:
+            raise UsageError(
+                f"{given[0]} does not apply to --algo {config.algo}: it keeps no checkpoints "
+                "(it owns its env loop)"
+            )
+        args.checkpoint_seconds, args.max_restarts = 0.0, 0
+        return
+    if args.checkpoint_seconds is None:
+        args.checkpoint_seconds = CHECKPOINT_SECONDS
+    if args.max_restarts is None:
+        args.max_restarts = 3
 
 
 def _workers_note(args: argparse.Namespace, config: TrainConfig) -> None:
@@ -263,20 +290,17 @@ def _workers_note(args: argparse.Namespace, config: TrainConfig) -> None:
 def _preflight(prog: str, args, config: TrainConfig) -> int:
     """Fails (exit 1) before anything is written if MuJoCo, the video or the learner's
     libraries (Stable-Baselines3) cannot work here."""
-    if LEARNERS[config.algo].trial_trainer is not None:
-        from rlsnac.learners.sb3 import check_installed
-
-        try:
-            check_installed()
-        except ImportError as err:
-            print(f"{prog}: error: {err}", file=sys.stderr)
-            return 1
-    if config.sim != "mujoco":
-        return 0
+    check_installed = LEARNERS[config.algo].check_installed
     try:
-        import rlsnac.sims.mujoco_crawler  # noqa: F401
-
-        if args.video:
+        if check_installed is not None:
+            check_installed()
+    except ImportError as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 1
+    sim = SIMULATORS[config.sim]
+    try:
+        sim.env_options()  # imports the simulator's engine (MuJoCo), or fails here
+        if args.video and sim.needs_gl:
             from rlsnac.experiments.videos import check_gl
 
             check_gl()

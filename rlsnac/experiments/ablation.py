@@ -1,7 +1,7 @@
 """The robust RLS-NAC's experiments (`rlsnac.learners.nac_robust`): its ablation and its Fig. 1.
 
     rows = ablation()                     # each departure off in turn (the committed table)
-    write_ablation(rows, "renders/ablation_nac_robust", meta)
+    write_ablation(rows, "renders/ablation_nac-robust", meta)
     fig1_robust("kinematic", "renders")   # renders/fig1_robust_kinematic.{png,npz,json}
 
 Each row is one learner config; each column one experiment (simulator, trials,

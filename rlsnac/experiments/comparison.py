@@ -1,4 +1,4 @@
-"""All learners side by side: RLS-NAC (paper's λ, λ = 0.9, robust), SGA, Q-learning, PPO, A2C, DQN.
+"""Every registered learner side by side (and RLS-NAC at λ = 0.9), on one simulator.
 
     python scripts/compare.py --sim kinematic        # renders/compare_kinematic.{png,md,npz,json}
     python scripts/compare.py --from-data renders/compare_kinematic.npz   # redraw, no training
@@ -37,22 +37,28 @@ from rlsnac.core.atomic_files import write_bytes_atomic, write_json_atomic, writ
 from rlsnac.core.errors import UsageError
 from rlsnac.core.limits_file import known_limit
 from rlsnac.experiments.plots import plot_panels, plot_smoothed, trailing_mean
-from rlsnac.learners.registry import learner_entry
+from rlsnac.learners.registry import LEARNERS, learner_entry
 from rlsnac.training.run_config import TrainConfig, learner_config
 from rlsnac.training.run_dir import resolved_config, start_run, write_run
 from rlsnac.training.trainer import train
 
-#: key -> (algo, config overrides, label).
-LEARNER_SET: dict[str, tuple[str, dict, str]] = {
-    "nac": ("nac", {}, "RLS-NAC, paper (λ = 0.5)"),
-    "nac_lam0.9": ("nac", {"lam": 0.9}, "RLS-NAC, λ = 0.9"),
-    "nac_robust": ("nac-robust", {}, "RLS-NAC, robust (docs/robust.md)"),
-    "sga": ("sga", {}, "SGA"),
-    "qlearn": ("qlearn", {}, "Q-learning"),
-    "ppo": ("ppo", {}, "PPO (SB3)"),
-    "a2c": ("a2c", {}, "A2C (SB3)"),
-    "dqn": ("dqn", {}, "DQN (SB3)"),
+#: Rows beside the registered learners' defaults: key -> (algo, config overrides, label).
+VARIANTS: dict[str, tuple[str, dict, str]] = {
+    "nac-lam0.9": ("nac", {"lam": 0.9}, "RLS-NAC, λ = 0.9")
 }
+
+
+def learner_set() -> dict[str, tuple[str, dict, str]]:
+    """key -> (algo, overrides, label): every learner of `LEARNERS` with its defaults under
+    its own name, each variant after the learner it varies."""
+    rows: dict[str, tuple[str, dict, str]] = {}
+    for algo, entry in LEARNERS.items():
+        rows[algo] = (algo, {}, entry.label)
+        rows.update({k: v for k, v in VARIANTS.items() if v[0] == algo})
+    return rows
+
+
+LEARNER_SET = learner_set()
 WINDOW = 1000
 CURVE_EVERY = 100
 CHECKPOINTS = (5_000, 20_000, 100_000)
@@ -136,8 +142,9 @@ def _run_learner(
             )
         resume = same and not whole_trials and (run / "checkpoints").is_dir()
         start_run(cfg, run)
+    seconds = 0.0 if run is None or whole_trials else 30.0  # SB3 trials keep no checkpoints
     res = train(cfg, progress=progress, workers=workers, run_dir=None if whole_trials else run,
-                resume=resume, checkpoint_seconds=0.0 if run is None else 30.0)  # fmt: skip
+                resume=resume, checkpoint_seconds=seconds)  # fmt: skip
     wall = res.wall_time_s
     if run is not None:
         write_run(res, run)
@@ -206,7 +213,7 @@ def compare(
 
 
 #: The learners of the Fig. 1-style figure: the paper's two, the robust NAC, and PPO.
-FIG1_KEYS = ("nac", "nac_robust", "sga", "ppo")
+FIG1_KEYS = ("nac", "nac-robust", "sga", "ppo")
 
 
 def _load(data_path: str | Path, keys=None) -> tuple[dict, dict[str, np.ndarray]]:

@@ -44,6 +44,10 @@ class LearnerEntry:
     videos and the replays (greedy: the most likely action instead of a sample); None: the
     logistic policy theta of policy.npz (`rlsnac.training.run_dir.load_policy`)."""
 
+    check_installed: Callable[[], None] | None = None
+    """Raises ImportError, naming the extra to install, when its dependencies are missing;
+    None: it needs nothing beyond the package's own dependencies."""
+
     @property
     def resumable(self) -> bool:
         """Whether `--resume` can continue it (whole-trial learners keep no checkpoints)."""
@@ -74,10 +78,11 @@ LEARNERS: dict[str, LearnerEntry] = {
         algo: LearnerEntry(
             sb3.CONFIGS[algo],
             sb3.unavailable,
-            algo.upper(),
+            f"{algo.upper()} (SB3)",
             f"Stable-Baselines3 {algo.upper()} (needs the [baselines] extra)",
             trial_trainer=sb3.train_trial,
             policy_actions=sb3.policy_actions,
+            check_installed=sb3.check_installed,
         )
         for algo in sb3.ALGOS
     },

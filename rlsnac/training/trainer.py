@@ -41,6 +41,7 @@ and checkpoints; `rlsnac.training.backends` runs units inline or in worker proce
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -52,6 +53,7 @@ import numpy as np
 
 from rlsnac.core import robot
 from rlsnac.core.atomic_files import write_json_atomic
+from rlsnac.core.errors import UsageError
 from rlsnac.core.seeding import BlockUniform, trial_seeds
 from rlsnac.learners.base import Learner, policy_arrays
 from rlsnac.learners.registry import learner_entry
@@ -301,6 +303,19 @@ def _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restart
         raise ValueError(f"max_restarts={max_restarts!r} is not an integer >= 0")
 
 
+def _refuse_checkpoint_args(algo, checkpoint_every, checkpoint_seconds, compiled) -> None:
+    """A learner that owns its env loop keeps no checkpoints: their settings would be
+    ignored, so they are refused (one line each)."""
+    if checkpoint_every or checkpoint_seconds:
+        what = "checkpoint_every" if checkpoint_every else "checkpoint_seconds"
+        raise UsageError(
+            f"{what} does not apply to --algo {algo}: it keeps no checkpoints (it owns its "
+            "env loop); drop it"
+        )
+    if not compiled:
+        raise UsageError(f"compiled=False does not apply to --algo {algo}: it has no row kernels")
+
+
 def _warn(line: str) -> None:
     print(line, file=sys.stderr)
 
@@ -342,16 +357,22 @@ def train(
       WorkerFailed: a worker died after `max_restarts` restarts (checkpoints are kept).
     """
     _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restarts)
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend={backend!r}; expected 'local' or 'ray'")
     trainer = learner_entry(config.algo).trial_trainer
     if trainer is not None:  # owns its env loop (Stable-Baselines3): one whole trial per unit
+        _refuse_checkpoint_args(config.algo, checkpoint_every, checkpoint_seconds, compiled)
         from rlsnac.training import whole_trials
 
-        result, stopped_at = whole_trials.train(config, progress, workers, resume, trainer)
+        with backends.ray_session(address) if backend == "ray" else contextlib.nullcontext():
+            if backend == "ray":
+                workers = workers or backends.ray_cpus()
+            result, stopped_at = whole_trials.train(
+                config, progress, workers, resume, trainer, backend=backend
+            )
         if result is None:
             raise Interrupted(stopped_at)
         return result
-    if backend not in ("local", "ray"):
-        raise ValueError(f"backend={backend!r}; expected 'local' or 'ray'")
     if backend == "ray":
         with backends.ray_session(address):
             return _train(config, progress, workers or backends.ray_cpus(), run_dir,

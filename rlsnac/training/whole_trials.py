@@ -47,8 +47,13 @@ def _run_trial(job: TrialJob, unit_index: int = 0, stop=None, on_progress=None) 
     return {**out, "trial_ids": [k], "events": events}
 
 
-def train(config, progress: bool, workers: int | None, resume: bool, trainer):
-    """(TrainResult, None) or (None, step) when stopped on request at `step`."""
+def train(
+    config, progress: bool, workers: int | None, resume: bool, trainer, backend: str = "local"
+):
+    """(TrainResult, None) or (None, step) when stopped on request at `step`.
+
+    `backend` "ray" (inside `backends.ray_session`): each trial is a Ray task; the same
+    rewards bit for bit (each trial is seeded alone and SB3 runs single-threaded)."""
     if resume:
         raise UsageError(
             f"--resume is not supported for --algo {config.algo}: it keeps no checkpoints "
@@ -63,7 +68,7 @@ def train(config, progress: bool, workers: int | None, resume: bool, trainer):
         bar = tqdm(total=config.trials * config.steps, desc=f"{config.algo}/{config.sim}",
                    unit="step", file=sys.stderr)  # fmt: skip
     start = time.perf_counter()
-    outs = backends.run_units(_run_trial, jobs, workers, bar, config.steps)
+    outs = backends.run_units(_run_trial, jobs, workers, bar, config.steps, backend=backend)
     if bar is not None:
         bar.close()
     stopped = [o["t"] for o in outs if o["interrupted"]]
