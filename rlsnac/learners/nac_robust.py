@@ -2,15 +2,17 @@ r"""RLS-NAC made robust: the paper's algorithm with seven named, switchable depa
 
 The paper: J. Park, J. Kim, D. Kang, "An RLS-Based Natural Actor-Critic Algorithm
 for Locomotion of a Two-Linked Robot Arm", Computational Intelligence and Security
-(CIS 2005), LNAI 3801, Springer, 2005, pp. 65-72 (`rlsnac.learners.nac` is it, exactly).
+(CIS 2005), LNAI 3801, Springer, 2005, pp. 65-72, doi:10.1007/11596448_9
+(`rlsnac.learners.nac` is it, exactly).
 
 Same trace, same least-squares problem, the natural gradient w as the actor's
-direction; optionally the paper's policy class (logistic over s, theta 2 x 3,
-`rlsnac.learners.logistic_policy`) or a richer one. Each departure has its own config field, and its
-"off" value gives back the paper's algorithm (with all off -- reg = rbf = policy_rbf =
-max_step = alpha_tau = 0, solve_every = 1, beta = 0.99, bound = 100 -- this learner
-computes the same critic as `nac`, by a direct solve instead of Sherman-Morrison;
-tested):
+direction (eq. 3); optionally the paper's policy class (logistic over s, theta 2 x 3,
+`rlsnac.learners.logistic_policy`) or a richer one. Each departure has its own config
+field, and its "off" value gives back the paper's algorithm (with all off -- reg = rbf =
+policy_rbf = max_step = alpha_tau = 0, solve_every = 1, beta = 0.99, bound = 100 -- this
+learner computes the same critic as `nac`, by a direct solve instead of the
+Sherman-Morrison recursion (5), (6); tested). What each departure buys, measured, is in
+docs/robust.md.
 
 1. **Forgetting that cannot wind up** (`reg`, off = 0). The paper's forgetting
    weights the data *and* its regulariser delta I by beta^t:
@@ -19,9 +21,8 @@ tested):
 
    Once the policy is near-deterministic the compatible features g_t vanish, the
    sum stops exciting those directions, M_t decays like beta^t there and
-   P_t = M_t^-1 grows like beta^-t (covariance wind-up; 6/10 trials overflow in
-   100k steps at the paper's parameters, docs/reproduction.md). Here only the data
-   is forgotten; the regulariser is kept at reg * delta I for ever:
+   P_t = M_t^-1 grows like beta^-t (covariance wind-up, until it overflows). Here only
+   the data is forgotten; the regulariser is kept at reg * delta I for ever:
 
        M_0 = delta I + z_0 d_0^T,
        M_t = beta M_{t-1} + (1 - beta) reg delta I + z_t d_t^T     (t >= 1),
@@ -32,12 +33,11 @@ tested):
    ridge term delta |[v; w]|^2 (Tikhonov), the standard cure of wind-up in
    regularised RLS (S. Gunnarsson, "Combining tracking and regularization in
    recursive least squares identification", Proc. 35th IEEE CDC, 1996). In an
-   unexcited direction M_t tends to delta I instead of 0, so |M_t^-1| stays near
-   1 / delta there and w tends to 0 (no information, no step) instead of to noise
-   amplified by beta^-t. The added term is full rank, so the Sherman-Morrison
-   recursion (5) no longer applies: M_t and b_t are kept and M_t [v; w] = b_t is
-   solved each step (Gaussian elimination with partial pivoting, K^3 / 3 flops;
-   K = 9 + rbf^2 here, a few microseconds). reg = 0 is the paper's forgetting.
+   unexcited direction M_t tends to reg delta I instead of 0, so w tends to 0 there
+   (no information, no step) instead of to noise amplified by beta^-t. The added
+   term is full rank, so the Sherman-Morrison recursion (5) no longer applies: M_t
+   and b_t are kept and M_t [v; w] = b_t is solved (Gaussian elimination with
+   partial pivoting, K^3 / 3 flops). reg = 0 is the paper's forgetting.
 
 2. **Richer critic value features** (`rbf`, off = 0). The paper's state value is
    linear in the normalized angles, V(s) = [x1, x2, 1] v, while the true value of a
@@ -47,35 +47,28 @@ tested):
    n x n grid over [-1, 1]^2, rbf_ij(s) = exp(-|x - c_ij|^2 / (2 sigma^2)),
    sigma = `rbf_width` times the grid spacing 2 / (n - 1). Only V changes: the
    advantage stays A_w(s, a) = g^T w on the compatible features
-   g = grad_theta log pi(a | s), so w is still the natural gradient (Kakade 2001;
-   Peters, Vijayakumar & Schaal 2003: compatible A, any baseline V). rbf = 0 is the
+   g = grad_theta log pi(a | s), so w is still the natural gradient (compatible A,
+   any baseline V: Kakade 2001, below; J. Peters, S. Vijayakumar, S. Schaal,
+   "Reinforcement learning for humanoid robotics", Humanoids 2003). rbf = 0 is the
    paper's phi(s) = s.
 
 3. **A bounded natural-gradient step** (`max_step`, off = 0). The paper's actor
-   step alpha w has no scale: early, when the critic has seen a few dozen steps,
-   |w| can be large and one step throws theta into a deterministic corner it never
-   leaves (alpha = 1e-3 fails, docs/reproduction.md). Here the step's Euclidean
-   length is capped,
+   step alpha w (eq. 3) has no scale: early, when the critic has seen a few dozen
+   steps, |w| can be large and one step throws theta into a deterministic corner it
+   never leaves. Here the step's Euclidean length is capped,
 
        theta_{t+1} = clip(theta_t + alpha w_t min(1, max_step / (alpha |w_t|)), -M, M),
 
    the same direction (the natural gradient), a trust-region length: a step of
    length c in theta moves the policy by a KL of at most about c^2 |s|^2 / 16 per
    joint (the logistic's Fisher information is p (1 - p) s s^T <= s s^T / 4), the
-   fixed-KL view of the natural-gradient step of Peters & Schaal, "Natural
+   fixed-KL view of the natural-gradient step of J. Peters, S. Schaal, "Natural
    Actor-Critic", Neurocomputing 71 (2008). max_step = 0 is the paper's alpha w.
-   With the paper's policy at lambda = 0.9 it changed nothing measurable; at
-   lambda = 1 with the RBF policy it is what keeps a trial from freezing: without
-   it, seed 3 (10 x 20k kinematic) has one trial whose early steps throw theta
-   into a deterministic corner by step ~1,500 (velocity 0 for ever; mean 1.539),
-   with max_step = 0.02 none of seeds 0-3 does (1.718, 1.712, 1.717, 1.711).
-   On by default (0.02).
 
 4. **A richer policy class** (`policy_rbf`, `policy_rbf_width`, off = 0). The
    paper's policy is logistic in s = [x1, x2, 1] per joint: each joint's decision
-   boundary is a straight line in the angle plane, and the best such policy is
-   worth 1.7066 cm/step kinematic (cross-entropy search, docs/limits.md) against
-   the optimum 1.742 -- a cap of the class, not of natural gradients. Here
+   boundary is a straight line in the angle plane, which caps what any learner of
+   that class reaches (docs/limits.md). Here
 
        pi(a_i = +1 | s) = sigmoid(theta_i^T psi(s)),
        psi(s) = [x1, x2, 1, rbf_11(s), ..., rbf_nn(s)]     (F = 3 + n^2 features),
@@ -94,65 +87,38 @@ tested):
    the advantage part on exactly these features, so w is still the natural gradient
    and the actor rule theta <- theta + alpha w is unchanged; K grows to
    3 + rbf^2 + 2 F. The policy kernel is `robust_act` (the learner's act kernel,
-   called by the compiled loop and step by step alike). Measured (seed 0, kinematic
-   10 trials, final velocity): at 20k steps 1.713 with policy_rbf = 3 (width 1.5;
-   1.718 with width 1) against 1.691 for the paper's class at the main branch's
-   defaults; at 100k 1.722 (1.725) against 1.703. Width 1.5, not 1, because at
-   lambda = 1, alpha = 1e-3 width 1 collapsed 3 of 4 trials to velocity 0 between
-   150k and 300k steps of a 1M-step run (0.431 ± 0.862), width 1.5 none (1.720 ±
-   0.007, no 50k-step block below 1.63 after the first).
-   The learned RBF policies (100k steps, lambda = 1, no cap) run at 1.730 in their
-   greedy versions (5,000 steps each, 10 policies), their stochastic selves at
-   1.720: much of the gap to 1.742 is exploration that the natural gradient retires
-   only slowly. policy_rbf = 4 froze
-   a trial (width 1) or gave the same 1.725-1.727 (width 1.5) at 1.5-2 x the cost.
-   policy_rbf = 0 is the paper's policy over s itself (bit for bit the same code).
+   called by the compiled loop and step by step alike). policy_rbf = 0 is the paper's
+   policy over s itself (bit for bit the same code).
 
 5. **The critic solved every R steps** (`solve_every`, off = 1). With the RBF
-   policy K = 3 + 9 + 24 = 36, and the direct solve (K^3 / 3 flops) is ~90 % of a
-   step: every step, 10 x 20k kinematic took 7.4 s (1.713). M_t and b_t are still
-   updated every step (K^2), exactly as in 1., but [v; w] = M_t^-1 b_t is solved
-   only at t = 0, R, 2R, ...; the actor steps every step with the latest w. It is
-   the same least-squares estimate, R - 1 steps stale at worst (beta = 0.995
-   remembers ~200 steps, so w moves little in 8 steps). Measured at lambda = 0.9:
-   R = 1, 4, 8 give 1.713, 1.712, 1.712 at 20k (7.4 s, 1.7 s, 1.0 s). On by default
-   (8).
+   policy K = 3 + 9 + 24 = 36, and the direct solve (K^3 / 3 flops) dominates a step.
+   M_t and b_t are still updated every step (K^2), exactly as in 1., but
+   [v; w] = M_t^-1 b_t is solved only at t = 0, R, 2R, ...; the actor steps every
+   step with the latest w. It is the same least-squares estimate, R - 1 steps stale
+   at worst, while the critic remembers ~1 / (1 - beta) steps.
 
 6. **A decaying actor step** (`alpha_tau`, off = 0): alpha_t = alpha / (1 + t / tau),
-   the Robbins-Monro schedule, to stop theta random-walking late in a long run.
-   Measured, it did not earn its place (100k kinematic: tau = 50,000 gives 1.727
-   against 1.725, within noise; 20k: 1.717 against 1.721), so it is off.
+   the Robbins-Monro schedule, to stop theta random-walking late in a long run. Off
+   by default: it did not earn its place.
 
 7. **A longer critic memory, and a bound on theta that does not bind** (`beta`,
-   `bound`; the paper's 0.99 and 100). The least-squares critic forgets with beta:
-   it remembers ~1 / (1 - beta) steps, 100 at the paper's 0.99, for K = 36 unknowns
-   with the RBF policy, so w is the solution of a problem with ~3 samples per
-   unknown and random-walks theta. beta = 0.995 doubles the memory; the actor's
+   `bound`; off = the paper's 0.99 and 100). The least-squares critic forgets with
+   beta: it remembers ~1 / (1 - beta) steps, 100 at the paper's 0.99, for K = 36
+   unknowns with the RBF policy, so w is the solution of a problem with ~3 samples
+   per unknown and random-walks theta. beta = 0.995 doubles the memory; the actor's
    steps are capped (3.), so the policy moves little in 200 steps and the older data
-   still describes it. Measured (kinematic 10 x 100k, seeds 0-5): 1.7267, 1.7219,
-   1.7257, 1.7202, 1.7213, 1.7238 (mean 1.7233) against 1.7224, 1.7170, 1.7239,
-   1.7176, 1.7186, 1.7127 (mean 1.7187) at 0.99: better at every seed, because the
-   quieter w lets the policy sharpen. It also lets theta grow further, and there the
-   paper's per-coordinate bound M = 100 bites: the broad policy RBFs are strongly
-   correlated, so the learned logit is a difference of large weights (|theta| up to
-   ~220 after 1M steps), and clipping single coordinates at 100 turns the policy away
-   from the one learned. At lambda = 1, alpha = 1e-3 over 4 x 1M steps, beta = 0.995
-   with M = 100 collapsed one trial to velocity 0 from step ~600,000 for good (mean
-   1.292 +- 0.862); with M = 1000, which no run here reaches, none (1.732 +- 0.012,
-   no 50k-step block below 1.67 after the first). At 100k steps the bound changes
-   nothing (M = 300 and 1000 give the same rewards bit for bit). With beta = 0.995
-   and reg twice as large (0.002, the same ridge relative to the data) the gain is
-   gone (mean 1.7208 over seeds 0-5); beta = 0.997 gave 1.7219, and 0.998 (with M = 100)
-   trials that collapsed within 100k steps.
+   still describes it. The quieter w lets theta grow further, and there the paper's
+   per-coordinate bound M = 100 bites: the broad policy RBFs are strongly correlated,
+   so the learned logit is a difference of large weights, and clipping single
+   coordinates turns the policy away from the one learned. The default M = 1000 is
+   one that runs do not reach.
 
 The defaults, one set for both simulators, are lambda = 1, alpha = 1e-3, reg =
 0.001, rbf = 3, max_step = 0.02, policy_rbf = 3, policy_rbf_width = 1.5,
 solve_every = 8, beta = 0.995, M = 1000 (gamma and delta the paper's); docs/robust.md
-has the ablation table (each departure off in turn) and the lambda x alpha grid.
-With reg = 1 the ridge (delta = 10) shrinks w so much that learning slows to 0.60
-cm/step at 20k steps; with 0.001, M^-1 tends to 1 / (reg delta) = 100 in unexcited
-directions, and learning is not slowed; reg = 1e-4 froze trials (100k: mean 1.028, at
-the defaults of the time).
+has the ablation table (each departure off in turn), the lambda x alpha grid and the
+measurements behind each choice. reg = 0.001 rather than 1: M^-1 then tends to
+1 / (reg delta) = 100 in unexcited directions, a ridge too weak to slow learning.
 
 State row per trial (`rlsnac.learners.base.RowLearner`): theta (2 F), M (K, K), b (K),
 [v; w] (K), z (K), and the step count t (1) if solve_every > 1 or alpha_tau > 0,
