@@ -47,7 +47,8 @@ PRESETS: dict[str, tuple[dict, str]] = {
 }  # fmt: skip
 
 #: Default wall time between checkpoints: a checkpoint costs O(new steps), so this only
-#: bounds the work a kill loses; 20 s keeps the cost under 1 % on both simulators.
+#: bounds the work a kill loses; 20 s keeps the cost negligible on both simulators
+#: (docs/scale.md, Checkpoint cost).
 CHECKPOINT_SECONDS = 20.0
 
 #: Flags that define the experiment: refused together with --resume.

@@ -201,7 +201,7 @@ def plot_panels(
 
 def new_figure(figsize: tuple[float, float], dpi: int, panels: int | None = None):
     """A figure and its axes on the Agg canvas, without pyplot: no global figure
-    registry to close, no backend selection, and ~0.4 s less import time. With `panels`,
+    registry to close, no backend selection, and less import time. With `panels`,
     the axes are that many side by side (an array)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure

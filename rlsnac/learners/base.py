@@ -124,8 +124,8 @@ def _call_batch(dispatcher, *args) -> None:
     """dispatcher(*args), through its compiled overload's entry point once it is known.
 
     The dispatcher re-types the first-class kernel argument (a numba FunctionType) on every
-    call: ~20 us per call, three calls per step, most of a one-trial learner step from
-    Python (a worker's MuJoCo trial pays it every step). The entry point of the overload
+    call, three calls per step: most of a one-trial learner step from Python (a worker's
+    MuJoCo trial pays it every step; docs/performance.md). The entry point of the overload
     for the same argument kinds runs the same machine code without that typing."""
     key = (dispatcher, *map(_arg_kind, args))
     entry = _ENTRY_POINTS.get(key)

@@ -163,7 +163,7 @@ def pool_context():
     kernels loaded (the parent warmed them up), in milliseconds. This process has
     made no GL context by then (films are made after training). Otherwise a fork
     server that preloads `rlsnac.training.fork_preload` (forking a process with threads is a
-    known source of hangs): its ~1.5 s of imports overlap the parent's warm-up. Not
+    known source of hangs): its imports overlap the parent's warm-up. Not
     spawn: each spawned worker imports everything and loads the kernels again.
     """
     # Ray's (and other C++) threads are invisible to `threading`: inside a Ray worker,

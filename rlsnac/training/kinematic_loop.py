@@ -1,11 +1,9 @@
 """The kinematic trainer's inner loop, compiled: many steps of one unit in one call.
 
 Why: with numpy on (N, .) arrays one lock-step of the kinematic simulator and a
-learner is some 70 calls of 1-2 us each, so 20,000 steps of 10 trials took
-about 4 s, almost all of it interpreter overhead (profiled with cProfile).
-Compiled, a trial-step of RLS-NAC costs about 1.2 us and of SGA 0.8 us
-(10 x 20,000 steps in 0.24 s / 0.16 s). Here, for each trial of the unit and
-each step t0 <= t < t1:
+learner is some 70 small numpy calls, and their fixed cost, not the arithmetic, was
+almost all of a run's time (profiled with cProfile; docs/performance.md has the
+numbers). Here, for each trial of the unit and each step t0 <= t < t1:
 
     s_t   = [x(angles), 1]                          (robot.normalize_angles)
     a_t   ~ pi_theta(. | s_t)                       (the learner's `act_kernel`, uniforms u_pol;
@@ -164,7 +162,7 @@ def warm_up(make_learner: Callable[[int], Learner], kinematic: bool) -> dict:
     `make_learner(n)` builds the run's learner for n trials; `kinematic` says whether
     the run goes through the compiled kinematic loop (`advance`) or step by step.
     The trainer calls this before it starts its clock, so a run's speed does not include
-    the one-time compile of a new machine (or the ~0.5 s cache load of each process),
+    the one-time compile of a new machine (or the cache load of each process),
     and MuJoCo workers, spawned afterwards, find the kernels in the cache instead of
     compiling them twice at once. "compiled" counts the kernels that missed the cache.
     """
