@@ -155,26 +155,27 @@ def test_policy_compatible_features_are_finite_differences_of_log_pi(n, width):
             np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8)
 
 
-#: sha256 of the rewards of `_reference_run(name)`, recorded with the main branch's code
-#: before policy_rbf, solve_every and alpha_tau existed (their "off" values are that code).
-MAIN_BRANCH_REWARDS = {
+#: sha256 of the rewards of `_reference_run(name)`, recorded with nac-robust's code before
+#: policy_rbf, solve_every and alpha_tau existed (their "off" values are that code).
+FIRST_LEARNER_REWARDS = {
     "defaults": "4e107e9d3da07d097022d28d9430e9b02a989b93ace51db06c4b8effea8d0308",
     "lam05_rbf4": "3183dc35dd84fa4315df8d035b3175c319a9e7bdeb006222e2a05eba0ee68070",
 }
 
 
-#: The main branch's defaults where they differ from today's (the rest are unchanged).
-MAIN_DEFAULTS = dict(
+#: nac-robust's first defaults (only departures 1 and 2 on) where they differ from today's
+#: (the rest are unchanged).
+FIRST_DEFAULTS = dict(
     lam=0.9, max_step=0.0, policy_rbf=0, solve_every=1, alpha_tau=0.0, beta=0.99, bound=100.0
 )
 
 
 def _reference_run(name):
     learner, trials, steps, seed = {
-        "defaults": (RobustNACConfig(**MAIN_DEFAULTS), 3, 4000, 5),
+        "defaults": (RobustNACConfig(**FIRST_DEFAULTS), 3, 4000, 5),
         "lam05_rbf4": (
             RobustNACConfig(
-                **{**MAIN_DEFAULTS, "lam": 0.5, "rbf": 4, "rbf_width": 0.7, "max_step": 0.002}
+                **{**FIRST_DEFAULTS, "lam": 0.5, "rbf": 4, "rbf_width": 0.7, "max_step": 0.002}
             ),
             2,
             3000,
@@ -185,14 +186,14 @@ def _reference_run(name):
     return train(cfg).rewards
 
 
-@pytest.mark.parametrize("name", list(MAIN_BRANCH_REWARDS))
-def test_new_departures_off_are_the_main_branch_learner_bit_for_bit(name):
-    """policy_rbf = 0, solve_every = 1, alpha_tau = 0, beta = 0.99, bound = 100 give the main
-    branch's nac-robust exactly."""
+@pytest.mark.parametrize("name", list(FIRST_LEARNER_REWARDS))
+def test_new_departures_off_are_the_first_learner_bit_for_bit(name):
+    """policy_rbf = 0, solve_every = 1, alpha_tau = 0, beta = 0.99, bound = 100 give
+    nac-robust as it was before policy_rbf, solve_every and alpha_tau existed, exactly."""
     import hashlib
 
     r = np.ascontiguousarray(_reference_run(name))
-    assert hashlib.sha256(r.tobytes()).hexdigest() == MAIN_BRANCH_REWARDS[name]
+    assert hashlib.sha256(r.tobytes()).hexdigest() == FIRST_LEARNER_REWARDS[name]
 
 
 def test_value_features_are_the_formula():

@@ -27,8 +27,8 @@ from rlsnac.training.trainer import train
 
 #: (label, algo, learner config) per row: the defaults, each departure off in turn (the
 #: paper's beta alone, then with its bound), all off, the decaying step (off by default)
-#: on, the main branch's defaults (the paper's policy class, lambda = 0.9) and the paper's
-#: learner for reference.
+#: on, nac-robust's first defaults (before departures 3-7 were on: the paper's policy
+#: class, lambda = 0.9, beta 0.99, bound 100) and the paper's learner for reference.
 _PAPER_RLS = dict(beta=0.99, bound=100.0)
 _ALL_OFF = dict(reg=0.0, rbf=0, policy_rbf=0, max_step=0.0, solve_every=1, **_PAPER_RLS)
 ROWS = [
@@ -45,7 +45,7 @@ ROWS = [
     ("  all off (the paper's algorithm at λ = 1, α = 1e-3)", "nac-robust",
      RobustNACConfig(**_ALL_OFF)),
     ("  alpha_tau = 50000 (decaying step on)", "nac-robust", RobustNACConfig(alpha_tau=50_000.0)),
-    ("nac-robust, the main branch's defaults (λ = 0.9, θ 2 × 3)", "nac-robust",
+    ("nac-robust, its first defaults (λ = 0.9, θ 2 × 3, only reg and rbf on)", "nac-robust",
      RobustNACConfig(lam=0.9, policy_rbf=0, max_step=0.0, solve_every=1, **_PAPER_RLS)),
     ("nac, the paper's parameters", "nac", NACConfig()),
 ]  # fmt: skip

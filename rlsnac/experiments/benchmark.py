@@ -1,6 +1,6 @@
 """Speed measurements behind `scripts/benchmark.py`; each is a median over repeats.
 
-Targets (issue "Fast and measured", on the project's 2-core machine):
+Targets (on the project's 2-core machine):
   * MuJoCo env control-step rate >= 0.95 x a raw mj_step loop of the same
     model, substeps and actions; learner update <= 5 % of a control step;
   * speed-up with 2 workers >= 1.8 x;
@@ -289,7 +289,7 @@ def ray_task_overhead(tasks: int = 20) -> float | None:
 
 
 def scale_rows(row, say, quick: bool, full: bool, cores: int) -> None:
-    """Issue 13's rows: checkpoint cost, pool start-up, 2-worker speed-up, Ray overhead."""
+    """The scale rows: checkpoint cost, pool start-up, 2-worker speed-up, Ray overhead."""
     cases = [("kinematic", 2, 20_000)] if quick else [("kinematic", 10, 1_000_000)]
     if not quick:
         cases.append(("mujoco", 10, 20_000) if full else ("mujoco", 2, 2000))
@@ -446,7 +446,7 @@ def _mujoco_training_rows(t: _Table, quick: bool, full: bool, repeats: int, core
           "trial-steps/s")  # fmt: skip
     rate = t.row(f"mujoco training, {cores} workers", _stats([b for _, b in pairs]),
                  "trial-steps/s")  # fmt: skip
-    # The issue's alternative to processes, measured rather than assumed.
+    # The alternative to processes (threads in mujoco.rollout), measured rather than assumed.
     roll_steps = 50 if quick else 1000
     for nthread in sorted({1, cores}):
         t.row(f"mujoco.rollout lock-step, {nthread} thread(s)",

@@ -34,7 +34,7 @@ class Mutant:
 
 
 MUTANTS = [
-    # --- the audit's planted bugs (issue 15) ---------------------------------------------
+    # --- the audit's planted bugs --------------------------------------------------------
     Mutant(
         "mujoco-camera-black",
         "the MuJoCo camera returns a black image (the overlay still changes every frame)",
@@ -185,7 +185,7 @@ MUTANTS = [
         (("rlsnac/cli/train.py", '"lam": 0.9, "trials": 2', '"lam": 0.5, "trials": 2'),),
         ("tests/test_train.py::test_demo_preset_resolves_to_a_learning_config",),
     ),
-    # --- the robust RLS-NAC (issue 12) ----------------------------------------------------
+    # --- the robust RLS-NAC ---------------------------------------------------------------
     Mutant(
         "robust-ridge-forgotten",
         "nac-robust forgets its regulariser like the paper (reg ignored): wind-up is back",
@@ -248,7 +248,7 @@ MUTANTS = [
         ("tests/test_nac_robust.py::test_policy_compatible_features_are_finite_differences_of_log_pi"
          "[3-0.7]",),
     ),
-    # --- issue 13: checkpoints, faults, concurrent runs, sweep resume, Ray --------------
+    # --- checkpoints, faults, concurrent runs, sweep resume, Ray ------------------------
     Mutant(
         "resume-falls-back-to-nothing",
         "a corrupt newest checkpoint generation makes the unit start again from step 0",
@@ -342,7 +342,7 @@ MUTANTS = [
           "        for ref in refs[::-1]:\n            yield from ray.get(ref)"),),
         ("tests/test_ray.py::test_mujoco_limit_search_on_ray_equals_local",),
     ),
-    # --- issue 11: the spec, the Gymnasium env, the new learners -------------------------
+    # --- the spec, the Gymnasium env, the new learners -----------------------------------
     Mutant(
         "spec-bounds-wider-than-step-accepts",
         "the action spec says [-2, 2] while step accepts only [-1, 1]",
