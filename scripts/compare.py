@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""`python scripts/compare.py --help`."""
+"""Every learner on one simulator, a table and figures: `python scripts/compare.py --help`."""
 
 import sys
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""`python scripts/reproduce_fig1.py --help`."""
+"""Park, Kim & Kang (2005) Fig. 1, RLS-NAC and SGA: `python scripts/reproduce_fig1.py --help`."""
 
 import sys
 

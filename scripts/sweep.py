@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""`python scripts/sweep.py --help`."""
+"""Final velocity over a grid of learner hyperparameters: `python scripts/sweep.py --help`."""
 
 import sys
 

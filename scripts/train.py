@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Train RLS-NAC or SGA on the crawler: `python scripts/train.py --help`."""
+"""Train any registered learner on the crawler: `python scripts/train.py --help`."""
 
 import sys
 

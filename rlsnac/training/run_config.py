@@ -2,10 +2,9 @@
 
 Every field is validated at construction; a bad value raises
 `rlsnac.core.errors.UsageError` (a ValueError) with a one-line message naming the
-field, the value and what is allowed. Each learner's frozen dataclass lives
-in its own module (`rlsnac.learners.nac.NACConfig`, `rlsnac.learners.nac_robust.RobustNACConfig`,
-`rlsnac.learners.sga.SGAConfig`) and is
-found through `rlsnac.learners.registry.LEARNERS`.
+field, the value and what is allowed. The learners and their frozen config dataclasses
+are the entries of `rlsnac.learners.registry.LEARNERS` (each config lives in its
+learner's module); the three the experiments build by name are re-exported here.
 
 Layer: with the registry, above the simulators and learners.
 """
@@ -41,7 +40,7 @@ class TrainConfig:
     sim: str = "kinematic"
     """Simulator, a name in `rlsnac.sims.registry.SIMULATORS` ("kinematic", "mujoco")."""
     algo: str = "nac"
-    """Learner, a name in `rlsnac.learners.registry.LEARNERS` ("nac" = RLS-NAC, "sga")."""
+    """Learner, a name in `rlsnac.learners.registry.LEARNERS`; "nac" is the paper's RLS-NAC."""
     trials: int = 10
     """Independent trials (the paper averages 10)."""
     steps: int = 20_000
