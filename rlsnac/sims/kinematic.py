@@ -1,28 +1,15 @@
 """Kinematic crawler: the paper's robot as a geometric model (fast: compiled row kernels).
 
-Conventions (shared with the MuJoCo model; see `rlsnac.core.robot`):
-
-* Body frame: origin at the body's bottom-rear corner, +x forward, +z up; the
-  body is a 40 cm box resting flat on the ground. Shoulder at (32, 18) cm.
-  Upper arm 34 cm, forearm 20 cm.
-* Joint 1 = upper arm from horizontal, positive = raised, in [-4 deg, 35 deg].
-  Joint 2 = upper-arm axis to forearm, positive = counter-clockwise, in
-  [-120 deg, 10 deg].
-* Tip = (32 + 34 cos j1 + 20 cos(j1 + j2), 18 + 34 sin j1 + 20 sin(j1 + j2)) cm.
-* Step: j_i <- clip(j_i + a_i (12 deg + eps_i), lo_i, hi_i), eps_i ~ U[-4, 4] deg
-  drawn fresh every step, a_i in {-1, +1}.
-* Contact, the paper's "the arm does not slip while the body slips": the move
-  from the old to the new (clipped) angles is followed continuously, both
-  joints moving linearly in joint space over the step. While the tip is at or
-  below the ground (tip z <= 0 in the body frame) it is pinned, and the body
-  slides horizontally, staying flat, by exactly the amount that keeps the tip
-  fixed: d(body x) = -d(tip x in the body frame). The arm never lifts the body.
-  The move is sampled at `substeps` points and each entry into or exit from
-  contact is located by Newton iterations on the tip height, so the result is
-  exact to ~1e-12 cm and does not change with finer sampling (tested).
-* Reward = forward displacement of the body during the step, in centimetres.
-* Observation x_i = 2 (j_i - lo_i) / (hi_i - lo_i) - 1; episodes start at
-  mid-range (x = 0).
+The robot, its step, observation and reward are `rlsnac.core.robot`'s; this model adds
+the contact, the paper's "the arm does not slip while the body slips": the move from
+the old to the new (clipped) angles is followed continuously, both joints moving
+linearly in joint space over the step. While the tip is at or below the ground (tip
+z <= 0 in the body frame) it is pinned, and the body slides horizontally, staying
+flat, by exactly the amount that keeps the tip fixed: d(body x) = -d(tip x in the
+body frame). The arm never lifts the body. The move is sampled at `substeps` points
+and each entry into or exit from contact is located by Newton iterations on the tip
+height, so the result is exact to ~1e-12 cm and does not change with finer sampling
+(tested).
 
 The motor and the contact integral are per-trial kernels (`move_row`,
 `displacement_row`) compiled with numba: plain loops over one trial's numbers,

@@ -1,18 +1,14 @@
 """MuJoCo crawler domain (dm_control), shaped like `dm_control.suite.acrobot`.
 
-The robot of Park, Kim & Kang (2005), Section 3, simulated with contacts: a 40 cm box body
-rests on a low-friction floor; a two-link arm (upper arm 34 cm, forearm 20 cm, shoulder at
-(32, 18) cm from the body's bottom-rear corner) ends in a high-friction tip that grips the
-floor, so moving the arm drags the body. Model: ``models/crawler.xml``; geometry, ranges and
-step sizes come from `rlsnac.core.robot`.
+The robot of `rlsnac.core.robot` (geometry, ranges, step sizes) with simulated dynamics and
+contacts: a low-friction floor and a high-friction tip that grips it, so moving the arm
+drags the body. Model: ``models/crawler.xml``.
 
-Conventions and units
-* Body frame: origin at the body's bottom-rear corner, +x forward, +z up. The torso can
-  slide in x and z and pitch about its bottom-rear edge (it tilts nose-up when the tip
-  presses on the floor); `Physics.body_x` is that corner's x, in metres.
-* Joint angles in degrees at this module's interface (radians inside MuJoCo). ``shoulder`` =
-  upper arm from the body's horizontal, ``elbow`` = forearm from the upper-arm axis; positive
-  = up / counter-clockwise with +x right and +z up (the MJCF hinges turn about -y).
+Conventions and units (beyond `rlsnac.core.robot`'s)
+* The torso can slide in x and z and pitch about its bottom-rear edge (it tilts nose-up
+  when the tip presses on the floor); `Physics.body_x` is that corner's x, in metres.
+* Joint angles in degrees at this module's interface (radians inside MuJoCo); the MJCF
+  hinges turn about -y, so positive is up / counter-clockwise as in `rlsnac.core.robot`.
 * Observation ``joint_angles``: the *measured* joint angles normalized as
   `rlsnac.core.robot.normalize_angles` does (the hot path repeats its formula in float arithmetic;
   tested bit-identical) and clipped to [-1, 1], float64 (2,). The clip only removes the servo's
