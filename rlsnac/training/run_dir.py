@@ -44,7 +44,8 @@ from rlsnac.training.run_config import TrainConfig
 
 RESULT_FILES = ("config.json", "rewards.npy", "summary.json", "policy.npz")
 CHECKPOINT_DIR = "checkpoints"
-_CKPT_VERSION = 2
+#: The checkpoint format's version, stored in every checkpoint and checked on load.
+CKPT_VERSION = 2
 #: Generations of a unit's checkpoint kept on disk (the newest, and one to fall back to).
 GENERATIONS = 2
 
@@ -86,8 +87,14 @@ def unit_dir(run_dir: Path | None, unit_index: int) -> str | None:
     return str(Path(run_dir) / CHECKPOINT_DIR / f"unit-{unit_index:03d}")
 
 
-def _generation(t: int) -> str:
+def generation_name(t: int) -> str:
+    """The file name of a unit's checkpoint generation at step t."""
     return f"state-{t:012d}.npz"
+
+
+def generation_step(path: str | Path) -> int:
+    """The step t of a checkpoint generation, read from its file name (`generation_name`)."""
+    return int(Path(path).name[len("state-") : -len(".npz")])
 
 
 def generations(folder: str | Path) -> list[Path]:
@@ -134,7 +141,7 @@ def save_checkpoint(folder: str | Path, state: dict, rewards: np.ndarray, chunks
         # Streamed in numpy's buffered pieces: no copy of the chunk in memory.
         write_stream_atomic(folder / name, lambda f: out.save(f, rewards[:, a:t]), fsync=False)
         chunks.append([a, t, name, out.crc])
-    write_state(folder / _generation(t), {**state, "chunks": [list(c) for c in chunks]})
+    write_state(folder / generation_name(t), {**state, "chunks": [list(c) for c in chunks]})
     for old in generations(folder)[GENERATIONS:]:
         old.unlink(missing_ok=True)
     # The kept generations list prefixes of `chunks`; any other chunk is stale (written
@@ -155,8 +162,8 @@ def load_checkpoint(path: str | Path) -> dict:
         state = read_state(path)
     except StateFileError as err:
         raise CheckpointError(str(err)) from None
-    if not isinstance(state, dict) or state.get("version") != _CKPT_VERSION:
-        raise CheckpointError(f"{path} is not a version-{_CKPT_VERSION} rlsnac checkpoint")
+    if not isinstance(state, dict) or state.get("version") != CKPT_VERSION:
+        raise CheckpointError(f"{path} is not a version-{CKPT_VERSION} rlsnac checkpoint")
     try:
         t, chunks, n = int(state["t"]), state["chunks"], len(state["trial_ids"])
         parts, end = [], 0
@@ -232,7 +239,7 @@ def select_checkpoint(folder: str | None, warn=None) -> str | None:
 def checkpoint_step(folder: str | Path) -> int:
     """The step of a unit's newest generation (0 if it has none)."""
     gens = generations(folder)
-    return int(gens[0].name[6:18]) if gens else 0
+    return generation_step(gens[0]) if gens else 0
 
 
 def final_velocity(rewards: np.ndarray, window: int) -> np.ndarray:

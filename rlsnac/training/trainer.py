@@ -60,12 +60,13 @@ from rlsnac.training import backends, kinematic_loop
 from rlsnac.training.backends import WorkerFailed
 from rlsnac.training.run_config import NACConfig, TrainConfig
 from rlsnac.training.run_dir import (
-    _CKPT_VERSION,
     CHECKPOINT_DIR,
+    CKPT_VERSION,
     RESULT_FILES,
     CheckpointError,
     TrainResult,
     final_velocity,
+    generation_step,
     load_checkpoint,
     load_config,
     load_policy,
@@ -166,7 +167,7 @@ class _Unit:
 
     def state_at(self, t: int) -> dict:
         return {
-            "version": _CKPT_VERSION,
+            "version": CKPT_VERSION,
             "config": self.config.to_dict(),
             "trial_ids": self.ids,
             "t": t,
@@ -434,7 +435,7 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
 def _start_step(job: _Job) -> int:
     if job.restore_from is None:
         return 0
-    return int(Path(job.restore_from).name[6:18])
+    return generation_step(job.restore_from)
 
 
 def _collect(config: TrainConfig, outs: list[dict], wall: float, workers: int, jit) -> TrainResult:
