@@ -146,14 +146,11 @@ def sensitivity(
     Finished cells are kept in `stem`.cells/ as they finish; with `resume`, cells
     already there are not computed again (`rlsnac.experiments.sweep.sweep`)."""
     base = TrainConfig(sim=sim, algo="nac", trials=trials, steps=steps, seed=seed)
-    t0 = time.perf_counter()
-    rows = sweep(
-        base, {"lam": lambdas, "alpha": alphas}, workers=workers, progress=progress,
-        cells_dir=cells_dir(stem, resume), backend=backend, address=address, note=note,
+    rows = _sweep_table(
+        stem, base, {"lam": lambdas, "alpha": alphas}, {}, workers=workers, progress=progress,
+        resume=resume, backend=backend, address=address, note=note,
     )  # fmt: skip
     stem = Path(stem)
-    meta = {"base": resolved_config(base), "wall_time_s": time.perf_counter() - t0}
-    write_table(rows, stem, meta)
     grid = np.array(
         [[r["final_velocity_mean"] for r in rows if r["lam"] == lam] for lam in lambdas]
     )
@@ -209,12 +206,19 @@ def grid_sweep(
     Finished cells are kept in `stem`.cells/ (see `sensitivity`)."""
     learner = learner_config(algo)
     base = TrainConfig(sim=sim, algo=algo, trials=trials, steps=steps, seed=seed, learner=learner)
-    t0 = time.perf_counter()
-    rows = sweep(
-        base, grid, workers=workers, progress=progress, cells_dir=cells_dir(stem, resume),
+    return _sweep_table(
+        stem, base, grid, {"grid": grid}, workers=workers, progress=progress, resume=resume,
         backend=backend, address=address, note=note,
     )  # fmt: skip
-    meta = {"base": resolved_config(base), "grid": grid, "wall_time_s": time.perf_counter() - t0}
+
+
+def _sweep_table(stem, base: TrainConfig, grid: dict, meta: dict, *, resume: bool,
+                 **run) -> list[dict]:  # fmt: skip
+    """The sweep of `grid` around `base`, its cells kept in `stem`.cells/; writes
+    `stem`.{csv,md,json} with the json's meta {"base", **meta, "wall_time_s"}."""
+    t0 = time.perf_counter()
+    rows = sweep(base, grid, cells_dir=cells_dir(stem, resume), **run)
+    meta = {"base": resolved_config(base), **meta, "wall_time_s": time.perf_counter() - t0}
     write_table(rows, Path(stem), meta)
     return rows
 
