@@ -20,7 +20,17 @@ from rlsnac.learners.registry import LEARNERS
 
 @functools.cache
 def field_docs(cls: type) -> dict[str, str]:
-    """{field name: the first line of the docstring under it} of a dataclass."""
+    """{field name: the first line of the docstring under it} of a dataclass, inherited
+    fields included (a subclass's docstring for a field wins)."""
+    docs = {}
+    for c in reversed(cls.__mro__):
+        if dataclasses.is_dataclass(c):
+            docs.update(_own_field_docs(c))
+    return docs
+
+
+def _own_field_docs(cls: type) -> dict[str, str]:
+    """field_docs of the fields written in `cls`'s own body."""
     try:
         tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
     except (OSError, TypeError):

@@ -41,39 +41,44 @@ from rlsnac.core import validation
 ALGOS = ("ppo", "a2c", "dqn")
 
 
-def _check_common(cfg) -> None:
-    validation.positive("learning_rate", cfg.learning_rate)
-    validation.in_range("gamma", cfg.gamma, 0.0, 1.0, False, False)
-    validation.positive_int("hidden", cfg.hidden)
+@dataclass(frozen=True)
+class SB3Config:
+    """The fields every SB3 learner's config has; each algorithm's config adds its own."""
+
+    learning_rate: float = 1e-3
+    """Adam learning rate of the SB3 learners (PPO, A2C, DQN). Must be > 0."""
+    gamma: float = 0.99
+    """Discount factor, in [0, 1]."""
+    hidden: int = 64
+    """Units in each of the two hidden layers of the SB3 networks."""
+
+    def __post_init__(self):
+        validation.positive("learning_rate", self.learning_rate)
+        validation.in_range("gamma", self.gamma, 0.0, 1.0, False, False)
+        validation.positive_int("hidden", self.hidden)
 
 
 @dataclass(frozen=True)
-class PPOConfig:
+class PPOConfig(SB3Config):
     """SB3 PPO with an MLP policy over the Gymnasium env; learning_rate and n_steps from
     the sweep in docs/baselines.md, the rest SB3's defaults (SB3's own: learning_rate
     3e-4, n_steps 2048, batch_size 64, n_epochs 10, gae_lambda 0.95, clip_range 0.2)."""
 
-    learning_rate: float = 1e-3
-    """Adam learning rate of the SB3 learners (PPO, A2C, DQN). Must be > 0."""
     n_steps: int = 512
     """Env steps per rollout (PPO, A2C) before each update."""
     batch_size: int = 64
     """Minibatch size of each gradient step (PPO, DQN)."""
     n_epochs: int = 10
     """PPO: passes over each rollout."""
-    gamma: float = 0.99
-    """Discount factor, in [0, 1]."""
     gae_lambda: float = 0.95
     """GAE lambda of the advantage estimate (PPO, A2C), in [0, 1]."""
     clip_range: float = 0.2
     """PPO: clip range of the probability ratio, > 0."""
     ent_coef: float = 0.0
     """Entropy bonus coefficient (PPO, A2C), >= 0."""
-    hidden: int = 64
-    """Units in each of the two hidden layers of the SB3 networks."""
 
     def __post_init__(self):
-        _check_common(self)
+        super().__post_init__()
         validation.positive_int("n_steps", self.n_steps)
         validation.positive_int("batch_size", self.batch_size)
         validation.positive_int("n_epochs", self.n_epochs)
@@ -85,44 +90,35 @@ class PPOConfig:
 
 
 @dataclass(frozen=True)
-class A2CConfig:
+class A2CConfig(SB3Config):
     """SB3 A2C with an MLP policy; learning_rate and n_steps from the sweep in
     docs/baselines.md (SB3's defaults: learning_rate 7e-4, n_steps 5, gae_lambda 1)."""
 
-    learning_rate: float = 1e-3
-    """Adam learning rate of the SB3 learners (PPO, A2C, DQN). Must be > 0."""
     n_steps: int = 32
     """Env steps per rollout (PPO, A2C) before each update."""
-    gamma: float = 0.99
-    """Discount factor, in [0, 1]."""
     gae_lambda: float = 1.0
     """GAE lambda of the advantage estimate (PPO, A2C), in [0, 1]."""
     ent_coef: float = 0.0
     """Entropy bonus coefficient (PPO, A2C), >= 0."""
-    hidden: int = 64
-    """Units in each of the two hidden layers of the SB3 networks."""
 
     def __post_init__(self):
-        _check_common(self)
+        super().__post_init__()
         validation.positive_int("n_steps", self.n_steps)
         validation.in_range("gae_lambda", self.gae_lambda, 0.0, 1.0, False, False)
         validation.in_range("ent_coef", self.ent_coef, 0.0, float("inf"), False, True)
 
 
 @dataclass(frozen=True)
-class DQNConfig:
+class DQNConfig(SB3Config):
     """SB3 DQN with an MLP Q-network; learning_rate, learning_starts and
     target_update_interval from the sweep in docs/baselines.md (SB3's defaults:
     learning_rate 1e-4, learning_starts 100, batch_size 32, train_freq 4,
     target_update_interval 10000, exploration_fraction 0.1, exploration_final_eps 0.05,
     buffer 1e6)."""
 
-    learning_rate: float = 5e-4
-    """Adam learning rate of the SB3 learners (PPO, A2C, DQN). Must be > 0."""
+    learning_rate: float = 5e-4  # the base's docstring; DQN's own default
     batch_size: int = 32
     """Minibatch size of each gradient step (PPO, DQN)."""
-    gamma: float = 0.99
-    """Discount factor, in [0, 1]."""
     learning_starts: int = 1000
     """DQN: env steps before the first gradient step."""
     train_freq: int = 4
@@ -135,11 +131,9 @@ class DQNConfig:
     """DQN: final epsilon of the epsilon-greedy exploration, in [0, 1]."""
     buffer_size: int = 1_000_000
     """DQN: replay buffer size (transitions)."""
-    hidden: int = 64
-    """Units in each of the two hidden layers of the SB3 networks."""
 
     def __post_init__(self):
-        _check_common(self)
+        super().__post_init__()
         validation.positive_int("batch_size", self.batch_size)
         validation.nonneg_int("learning_starts", self.learning_starts)
         validation.positive_int("train_freq", self.train_freq)
