@@ -1,18 +1,14 @@
 """MuJoCo crawler domain (dm_control), shaped like `dm_control.suite.acrobot`.
 
-The robot of Park, Kim & Kang (2005), Section 3, simulated with contacts: a 40 cm box body
-rests on a low-friction floor; a two-link arm (upper arm 34 cm, forearm 20 cm, shoulder at
-(32, 18) cm from the body's bottom-rear corner) ends in a high-friction tip that grips the
-floor, so moving the arm drags the body. Model: ``models/crawler.xml``; geometry, ranges and
-step sizes come from `rlsnac.core.robot`.
+The robot of `rlsnac.core.robot` (geometry, ranges, step sizes) with simulated dynamics and
+contacts: a low-friction floor and a high-friction tip that grips it, so moving the arm
+drags the body. Model: ``models/crawler.xml``.
 
-Conventions and units
-* Body frame: origin at the body's bottom-rear corner, +x forward, +z up. The torso can
-  slide in x and z and pitch about its bottom-rear edge (it tilts nose-up when the tip
-  presses on the floor); `Physics.body_x` is that corner's x, in metres.
-* Joint angles in degrees at this module's interface (radians inside MuJoCo). ``shoulder`` =
-  upper arm from the body's horizontal, ``elbow`` = forearm from the upper-arm axis; positive
-  = up / counter-clockwise with +x right and +z up (the MJCF hinges turn about -y).
+Conventions and units (beyond `rlsnac.core.robot`'s)
+* The torso can slide in x and z and pitch about its bottom-rear edge (it tilts nose-up
+  when the tip presses on the floor); `Physics.body_x` is that corner's x, in metres.
+* Joint angles in degrees at this module's interface (radians inside MuJoCo); the MJCF
+  hinges turn about -y, so positive is up / counter-clockwise as in `rlsnac.core.robot`.
 * Observation ``joint_angles``: the *measured* joint angles normalized as
   `rlsnac.core.robot.normalize_angles` does (the hot path repeats its formula in float arithmetic;
   tested bit-identical) and clipped to [-1, 1], float64 (2,). The clip only removes the servo's
@@ -149,7 +145,8 @@ class Physics(mujoco.Physics):
         )
         self._warning_numbers = self.data.warning.number  # a live view of the counters
         # Counters already reported in a PhysicsFailure (mj_resetData zeroes all), also as
-        # bytes: comparing bytes is a 0.1 us test per control step, numpy's any() 0.8 us.
+        # bytes: comparing bytes is cheaper per control step than numpy's any()
+        # (docs/performance.md).
         self._warnings_reported = np.zeros_like(self._warning_numbers)
         self._reported_bytes = self._warnings_reported.tobytes()
         # The raw mujoco structs and live views of their arrays (refreshed on every reload).
@@ -160,8 +157,8 @@ class Physics(mujoco.Physics):
 
     # Hot-path twins of `joint_angles_deg` / `body_x` / the observation, via ids resolved by
     # name at load and plain float arithmetic: right after a long C loop every numpy call is
-    # cache-cold (~1-2 us each), and dm_control's named indexing costs ~1-3 us a call. Tested
-    # bit-identical to the named accessors and to `robot.normalize_angles`.
+    # cache-cold, and dm_control's named indexing is dearer still (docs/performance.md).
+    # Tested bit-identical to the named accessors and to `robot.normalize_angles`.
     def _arm_angles_deg_fast(self) -> np.ndarray:
         return np.rad2deg(self._qpos[self._arm_qadr])
 
@@ -513,7 +510,7 @@ def _validate_action(action: object) -> np.ndarray:
 
     The shortcut accepts only what `robot.validate_action` accepts and returns the same
     values (tested); everything else, and every error, goes through `robot.validate_action`.
-    It saves ~3 us of the ~15 us Python overhead per control step.
+    It trims the env's Python overhead per control step (docs/performance.md).
     """
     if type(action) is np.ndarray and action.shape == (2,) and action.dtype == np.float64:
         a0, a1 = action.tolist()
