@@ -95,8 +95,8 @@ MUTANTS = [
     Mutant(
         "wheel-without-model",
         "the wheel does not carry rlsnac/sims/models/crawler.xml",
-        (("pyproject.toml", 'rlsnac = ["data/*.json", "models/*.xml"]',
-          'rlsnac = ["data/*.json"]  # models/*.xml'),),
+        (("pyproject.toml", 'rlsnac = ["data/*.json", "sims/models/*.xml"]',
+          'rlsnac = ["data/*.json"]  # sims/models/*.xml'),),
         ("tests/test_mujoco_model.py::test_packaged_model_is_the_repository_model",),
     ),
     Mutant(
