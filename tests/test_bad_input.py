@@ -20,6 +20,9 @@ CASES = [
     ("train", ["--algo", "ppo", "--learning-rate", "0"], "learning_rate=0.0"),
     ("train", ["--algo", "ppo", "--lam", "0.9"], "--lam"),
     ("train", ["--algo", "dqn", "--n-steps", "8"], "--n-steps"),
+    # too big for this machine: refused before a run directory exists
+    ("train", ["--trials", "2", "--steps", "100000000000"], "of memory"),
+    ("sweep", ["--trials", "2", "--steps", "100000000000"], "of memory"),
     # SB3 trials keep no checkpoints: their flags are refused, not silently ignored
     ("train", ["--algo", "ppo", "--checkpoint-seconds", "5"], "--checkpoint-seconds"),
     ("train", ["--algo", "a2c", "--checkpoint-every", "100"], "--checkpoint-every"),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from rlsnac.cli._args import (
 from rlsnac.learners.nac import NACConfig
 from rlsnac.learners.registry import LEARNERS, learner_config
 from rlsnac.sims.registry import SIMULATORS
+from rlsnac.training.resources import check_fits
 
 
 def _grid_item(text: str) -> tuple[str, list[float]]:
@@ -82,14 +84,17 @@ def sweep_main(argv: list[str] | None = None) -> int:
                 NACConfig(lam=lam)
             for alpha in args.alphas:
                 NACConfig(alpha=alpha)
+        cells = (
+            math.prod(len(v) for v in dict(args.grid).values())
+            if args.grid
+            else len(args.lams) * len(args.alphas)
+        )
+        # Each cell is one run in memory (no run directory); up to `workers` at once.
+        at_once = min(args.workers or os.cpu_count() or 1, cells)
+        check_fits(args.trials * at_once, args.steps, args.sim, None)
     except (UsageError, ValueError) as err:
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
-    cells = (
-        math.prod(len(v) for v in dict(args.grid).values())
-        if args.grid
-        else len(args.lams) * len(args.alphas)
-    )
     note_workers(args.workers, min(args.workers or cells, cells),
                  f"one process per grid cell, and there are {cells}")  # fmt: skip
     common = dict(

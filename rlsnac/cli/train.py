@@ -236,6 +236,12 @@ def _parse(parser: Parser, argv: list[str] | None):
             )
     args.video_trial = _video_trial(args.video_trial, config.trials)
     _resolve_checkpoint_flags(args, config)
+    from rlsnac.training.resources import check_fits
+
+    kept = 0
+    if args.resume is not None:  # what the run directory already holds is not needed again
+        kept = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+    check_fits(config.trials, config.steps, config.sim, out, already_written=kept)
     return args, config, out
 
 

@@ -418,6 +418,22 @@ MUTANTS = [
           "    key = (dispatcher, *map(_arg_kind, args[1:]))"),),
         ("tests/test_learners.py::test_cached_entry_points_equal_the_dispatcher_bit_for_bit",),
     ),
+    # --- the machine's limits ----------------------------------------------------------
+    Mutant(
+        "memory-need-unchecked",
+        "a run too big for the memory is started (and fails later in the allocator)",
+        (("rlsnac/training/resources.py", "    if mem is not None and need.memory > mem:",
+          "    if False:"),),
+        ("tests/test_resources.py::test_too_much_memory_is_refused",
+         "tests/test_resources.py::test_a_resumed_config_too_big_is_refused"),
+    ),
+    Mutant(
+        "disk-need-unchecked",
+        "a run too big for the disk is started (and ends in ENOSPC)",
+        (("rlsnac/training/resources.py", "    if free is not None and disk > free:",
+          "    if False:"),),
+        ("tests/test_resources.py::test_a_full_disk_is_refused_and_no_run_directory_is_made",),
+    ),
 ]  # fmt: skip
 
 
