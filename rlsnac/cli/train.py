@@ -319,8 +319,7 @@ def _preflight(prog: str, args, config: TrainConfig) -> int:
 
 def train_main(argv: list[str] | None = None) -> int:
     """`scripts/train.py`; returns the exit status."""
-    from rlsnac.training.run_dir import CheckpointError, create_unique, start_run
-    from rlsnac.training.trainer import Interrupted, WorkerFailed, train
+    from rlsnac.training.run_dir import create_unique, start_run
 
     parser = train_parser()
     try:
@@ -336,13 +335,35 @@ def train_main(argv: list[str] | None = None) -> int:
     if args.preset is not None:
         print(f"preset {args.preset}: {PRESETS[args.preset][1]}", file=sys.stderr)
     _workers_note(args, config)
-    if args.resume is None:
-        if args.out is None:  # runs/<time>-<name>, or -2, -3, ... if another run has it
-            out = create_unique(out)
-        elif args.overwrite and out.is_dir():
-            _clear_run(out)
-        start_run(config, out)
     progress = not args.quiet and sys.stderr.isatty()
+    try:
+        if args.resume is None:
+            if args.out is None:  # runs/<time>-<name>, or -2, -3, ... if another run has it
+                out = create_unique(out)
+            elif args.overwrite and out.is_dir():
+                _clear_run(out)
+            start_run(config, out)
+        return _train_and_report(parser.prog, args, config, out, progress)
+    except OSError as err:  # a full disk, an I/O error, a read-only directory
+        resumable = LEARNERS[config.algo].resumable and (out / "checkpoints").is_dir()
+        then = (
+            f"the checkpoints in {out / 'checkpoints'} are intact; after fixing it: "
+            f"{_resume_command(args, out)}"
+            if resumable
+            else "start the run again after fixing it"
+        )
+        print(
+            f"{parser.prog}: error: cannot write {err.filename}: {err.strerror}; {then}",
+            file=sys.stderr,
+        )
+        return 1
+
+
+def _train_and_report(prog: str, args, config: TrainConfig, out: Path, progress: bool) -> int:
+    """train() and the run's files; OSError when a write fails."""
+    from rlsnac.training.run_dir import CheckpointError
+    from rlsnac.training.trainer import Interrupted, WorkerFailed, train
+
     try:
         result = train(
             config,
@@ -358,37 +379,37 @@ def train_main(argv: list[str] | None = None) -> int:
         )
     except KeyboardInterrupt:  # --backend ray: the tasks were cancelled, checkpoints kept
         print(
-            f"{parser.prog}: interrupted; checkpoints are in {out / 'checkpoints'}. "
+            f"{prog}: interrupted; checkpoints are in {out / 'checkpoints'}. "
             f"Resume with: {_resume_command(args, out)}",
             file=sys.stderr,
         )
         return 130
     except CheckpointError as err:
-        print(f"{parser.prog}: error: --resume {out}: {err}", file=sys.stderr)
+        print(f"{prog}: error: --resume {out}: {err}", file=sys.stderr)
         return 2
     except WorkerFailed as err:
         print(
-            f"{parser.prog}: error: {err}; gave up after --max-restarts {args.max_restarts}. "
+            f"{prog}: error: {err}; gave up after --max-restarts {args.max_restarts}. "
             f"Checkpoints are kept in {out / 'checkpoints'}. "
             f"Resume with: {_resume_command(args, out)}",
             file=sys.stderr,
         )
         return 1
     except ImportError as err:  # MuJoCo unusable here (e.g. MUJOCO_GL names a missing backend)
-        print(f"{parser.prog}: error: {err}", file=sys.stderr)
+        print(f"{prog}: error: {err}", file=sys.stderr)
         return 1
     except Interrupted as stop:
         if not LEARNERS[config.algo].resumable:
-            print(f"{parser.prog}: interrupted at step {stop.step} of {config.steps}; "
+            print(f"{prog}: interrupted at step {stop.step} of {config.steps}; "
                   f"--algo {config.algo} cannot be resumed", file=sys.stderr)  # fmt: skip
             return 130
         print(
-            f"{parser.prog}: interrupted at step {stop.step} of {config.steps}; checkpoints are in "
+            f"{prog}: interrupted at step {stop.step} of {config.steps}; checkpoints are in "
             f"{out / 'checkpoints'}. Resume with: {_resume_command(args, out)}",
             file=sys.stderr,
         )
         return 130
-    return _report(parser.prog, args, config, result, out)
+    return _report(prog, args, config, result, out)
 
 
 def _resume_command(args, out: Path) -> str:

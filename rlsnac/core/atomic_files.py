@@ -24,10 +24,17 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes, fsync: bool = True)
 
 
 def write_stream_atomic(path: str | os.PathLike, write, fsync: bool = True) -> None:
-    """Atomic replace of `path` by what `write(file)` writes (no copy in memory)."""
+    """Atomic replace of `path` by what `write(file)` writes (no copy in memory).
+
+    Either `path` holds all of the new data, or it is as it was (a full disk, an I/O error
+    or a kill leaves the old file in place). A failed write raises OSError naming `path`.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        raise _naming(err, path) from err
     try:
         # mkstemp makes the file 0600; give results the usual permissions.
         os.chmod(tmp, 0o666 & ~_UMASK)
@@ -37,10 +44,20 @@ def write_stream_atomic(path: str | os.PathLike, write, fsync: bool = True) -> N
             if fsync:
                 os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(err, OSError):
+            raise _naming(err, path) from err
         raise
+
+
+def _naming(err: OSError, path: Path) -> OSError:
+    """The same error, naming the file that could not be written (a failed `write()` on a
+    file object names none)."""
+    if err.filename is not None and str(err.filename) == str(path):
+        return err
+    return OSError(err.errno, err.strerror or str(err), str(path))
 
 
 def write_json_atomic(path: str | os.PathLike, obj: object) -> None:

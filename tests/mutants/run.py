@@ -434,6 +434,14 @@ MUTANTS = [
           "    if False:"),),
         ("tests/test_resources.py::test_a_full_disk_is_refused_and_no_run_directory_is_made",),
     ),
+    Mutant(
+        "full-disk-error-unnamed",
+        "a failed write is reported without the file it was writing",
+        (("rlsnac/core/atomic_files.py",
+          "    if err.filename is not None and str(err.filename) == str(path):\n        return err\n",
+          "    return err\n"),),
+        ("tests/test_full_disk.py::test_a_full_disk_stops_the_run_in_one_line_and_resume_is_bit_identical[kinematic]",),
+    ),
 ]  # fmt: skip
 
 

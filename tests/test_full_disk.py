@@ -1,0 +1,104 @@
+"""A full disk loses nothing: the run stops with one line naming the file and the cause,
+the previous checkpoint generation stays intact, and --resume after freeing space
+continues bit-identical. The disk is a real one: a small tmpfs, filled while the run is
+paused (SIGSTOP) after its first checkpoint, in this process's trainer (kinematic) and in
+a pool worker (MuJoCo, --workers 2)."""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import mujoco_or_skip
+
+from rlsnac.training.run_dir import generations
+
+ROOT = Path(__file__).resolve().parents[1]
+TRAIN = [sys.executable, str(ROOT / "scripts" / "train.py")]
+RUNS = {
+    "kinematic": ["--sim", "kinematic", "--algo", "sga", "--trials", "2", "--steps", "1000000",
+                  "--checkpoint-every", "50000"],
+    "mujoco": ["--sim", "mujoco", "--trials", "2", "--steps", "300", "--workers", "2",
+               "--checkpoint-every", "30"],
+}  # fmt: skip
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 128 MB tmpfs (root only: skipped elsewhere)."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=128m", "tmpfs", str(disk)], capture_output=True
+    )
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.decode().strip()}")
+    try:
+        yield disk
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
+def _fill(disk: Path) -> Path:
+    """Writes a file until the device is full, to the last byte; returns it."""
+    filler = disk / "filler"
+    fd = os.open(filler, os.O_WRONLY | os.O_CREAT)
+    try:
+        for size in (1 << 20, 1 << 12, 1):
+            try:
+                while True:
+                    os.write(fd, b"\0" * size)
+            except OSError:
+                continue
+    finally:
+        os.close(fd)
+    return filler
+
+
+@pytest.mark.parametrize("sim", list(RUNS))
+def test_a_full_disk_stops_the_run_in_one_line_and_resume_is_bit_identical(
+    sim, small_disk, tmp_path
+):
+    if sim == "mujoco":
+        mujoco_or_skip()
+    args = [*RUNS[sim], "--seed", "5", "--quiet"]
+    ref = tmp_path / "ref"
+    subprocess.run([*TRAIN, *args, "--out", str(ref)], check=True, capture_output=True)
+    run = small_disk / "run"
+    proc = subprocess.Popen(
+        [*TRAIN, *args, "--out", str(run)], stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    unit = run / "checkpoints" / "unit-000"
+    t0 = time.time()
+    while not generations(unit):
+        assert proc.poll() is None, f"ended before its first checkpoint: {proc.stderr.read()}"
+        assert time.time() - t0 < 120, "no checkpoint after 120 s"
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGSTOP)  # the whole run, workers included
+    try:
+        newest = generations(unit)[0]
+        kept = (unit / newest).read_bytes()
+        filler = _fill(small_disk)
+    finally:
+        os.killpg(proc.pid, signal.SIGCONT)
+    err = proc.communicate(timeout=300)[1].strip()
+    assert proc.returncode == 1, err
+    assert len(err.splitlines()) == 1, err
+    # the file it was writing, inside the run directory, and the cause
+    assert re.search(rf"cannot write {re.escape(str(run))}/\S+: No space left on device;", err), err
+    assert f"--resume {run}" in err, err
+    assert "Traceback" not in err
+    # the generation written before the disk filled is intact
+    assert (unit / newest).read_bytes() == kept
+    filler.unlink()
+    resumed = subprocess.run(
+        [*TRAIN, "--resume", str(run), "--quiet"], capture_output=True, text=True, timeout=300
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert np.load(run / "rewards.npy").tobytes() == np.load(ref / "rewards.npy").tobytes()
