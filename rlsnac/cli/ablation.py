@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 from rlsnac.cli._args import Parser, UsageError, positive_int
+from rlsnac.sims.registry import SIMULATORS
 
 
 def ablation_main(argv: list[str] | None = None) -> int:
@@ -25,7 +26,7 @@ def ablation_main(argv: list[str] | None = None) -> int:
     p.add_argument("--name", default="ablation_nac_robust", help="file stem")
     p.add_argument(
         "--fig1",
-        choices=["kinematic", "mujoco"],
+        choices=list(SIMULATORS),
         help="instead: Fig. 1 of nac, nac-robust and sga on this simulator "
         "(renders/fig1_robust_<sim>.{png,npz,json})",
     )

@@ -271,12 +271,11 @@ def _preflight(prog: str, args, config: TrainConfig) -> int:
         except ImportError as err:
             print(f"{prog}: error: {err}", file=sys.stderr)
             return 1
-    if config.sim != "mujoco":
-        return 0
+    sim = SIMULATORS[config.sim]
     try:
-        import rlsnac.sims.mujoco_crawler  # noqa: F401
-
-        if args.video:
+        if sim.check_installed is not None:
+            sim.check_installed()
+        if args.video and sim.needs_gl:
             from rlsnac.experiments.videos import check_gl
 
             check_gl()

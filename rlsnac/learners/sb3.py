@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from rlsnac.core import validation
+from rlsnac.sims.registry import simulator_entry
 
 #: What SB3 calls each algorithm here.
 ALGOS = ("ppo", "a2c", "dqn")
@@ -249,11 +250,7 @@ def train_trial(
     rewards = np.full(steps, np.nan)
     events: list[dict] = []
     env = CrawlerGymEnv(train_config.sim, noise=train_config.noise, dm_seed=env_seed)
-    failure: tuple = ()
-    if train_config.sim == "mujoco":
-        from rlsnac.sims.mujoco_crawler import PhysicsFailure
-
-        failure = (PhysicsFailure,)
+    failure = simulator_entry(train_config.sim).failures()
 
     state = {"t": 0, "interrupted": False}
     step_env = env.step

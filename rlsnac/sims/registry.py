@@ -1,4 +1,6 @@
-"""The simulators by name: a new simulator is one module plus one entry in `SIMULATORS`.
+"""The simulators by name: a new simulator is one module plus one entry in `SIMULATORS`
+(docs/design.md, "Adding a simulator", has a complete example; tests/test_recipes.py adds
+it to a copy of the repository exactly as written there and trains on it).
 
     SIMULATORS["mujoco"].make_env(seed, **options)  -> a dm_env.Environment (one trial)
     SIMULATORS["kinematic"].make_batch(seeds, noise) -> a `rlsnac.sims.batch.BatchSimulator`
@@ -52,6 +54,10 @@ class SimulatorEntry:
     """The exception types its env raises when the physics fails (a stopped trial, not a
     crash); a callable is called on use, so a heavy import happens only when needed."""
 
+    check_installed: Callable[[], None] | None = None
+    """check_installed() raises ImportError (one line) if its libraries cannot be imported
+    here, so that `scripts/train.py` fails before it writes anything; None: nothing to check."""
+
     def failures(self) -> tuple[type[BaseException], ...]:
         f = self.physics_failure
         return f() if callable(f) else f
@@ -103,6 +109,10 @@ def _kinematic_snapshot(env, width: int, height: int, caption: str) -> np.ndarra
     return stick_figure.snapshot(env, width, height, caption)
 
 
+def _mujoco_check() -> None:
+    import rlsnac.sims.mujoco_crawler  # noqa: F401 - ImportError if MuJoCo cannot load
+
+
 def _mujoco_failures() -> tuple:
     from rlsnac.sims.mujoco_crawler import PhysicsFailure
 
@@ -118,8 +128,10 @@ SIMULATORS: dict[str, SimulatorEntry] = {
     "mujoco": SimulatorEntry(
         _mujoco_env, _mujoco_env_options, MujocoBatch, "models/crawler.xml in dm_control",
         frames=_mujoco_frames, snapshot=_mujoco_snapshot, cameras=CAMERAS, needs_gl=True,
-        physics_failure=_mujoco_failures,
+        physics_failure=_mujoco_failures, check_installed=_mujoco_check,
     ),
+    # A new simulator's entry goes here, its module's import above (docs/design.md, "Adding a
+    # simulator"; tests/test_recipes.py adds the example there).
 }  # fmt: skip
 
 

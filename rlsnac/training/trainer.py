@@ -134,9 +134,6 @@ class _Job:
     restore_from: str | None
     """The generation to continue from (chosen by the parent), or None: from step 0."""
     compiled: bool = True
-    learner_cls: type | None = None
-    """The registry's learner class, resolved in the parent: a learner registered at
-    run time (a test's toy learner) need not be registered in a spawned worker too."""
     checkpoint_seconds: float = 0.0
     """With checkpoint_every = 0: wall time between checkpoints (0 = only at the end)."""
 
@@ -150,8 +147,7 @@ class _Unit:
         seeds = trial_seeds(config.seed, config.trials)
         self.sim = make_batch(config.sim, [seeds[k][0] for k in ids], noise=config.noise)
         n = len(ids)
-        cls = job.learner_cls or learner_entry(config.algo).learner
-        self.learner = cls(config.learner, n)
+        self.learner = make_learner(config, n)
         self.uniforms = BlockUniform([seeds[k][1] for k in ids], (robot.NUM_JOINTS,))
         self.rewards = np.full((n, config.steps), np.nan)
         self.active = np.ones(n, dtype=bool)
@@ -373,13 +369,12 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
         for stale in (run_dir / CHECKPOINT_DIR).glob("**/.*.tmp"):  # from a killed writer
             stale.unlink(missing_ok=True)
     workers = min(workers, len(units))
-    cls = learner_entry(config.algo).learner
     jobs = []
     for i, ids in enumerate(units):
         folder = unit_dir(run_dir, i)
         jobs.append(
             _Job(config, ids, folder, int(checkpoint_every),
-                 select_checkpoint(folder, _warn) if resume else None, compiled, cls,
+                 select_checkpoint(folder, _warn) if resume else None, compiled,
                  float(checkpoint_seconds))
         )  # fmt: skip
 
@@ -391,7 +386,7 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
         backends.prestart_pool()  # its imports overlap the warm-up below
     # Compile or load the kernels before the clock starts (see `kinematic_loop.warm_up`).
     jit = kinematic_loop.warm_up(
-        lambda n: cls(config.learner, n), kinematic=simulator_entry(config.sim).compiled_loop
+        lambda n: make_learner(config, n), kinematic=simulator_entry(config.sim).compiled_loop
     )
     bar = None
     if progress:
