@@ -1,0 +1,287 @@
+"""The recipes of docs/design.md work as written: "Adding a learner" and "Adding a
+simulator" are each one new module plus one registry entry, and nothing else.
+
+The docs' code blocks are written into a copy of the repository (the module as the file
+its first line names; the registry block's imports after the registry's imports, its
+entry at the end of the registry's dict), and `scripts/train.py` runs there in
+subprocesses (PYTHONPATH = the copy): the example learner on every simulator with two
+workers, on Ray, and through SIGKILL + `--resume`; RLS-NAC on the example simulator with
+one and two workers and through SIGKILL + `--resume`. Then the copy's own
+tests/test_layers.py and tests/test_registry.py (parametrized over the registries, so
+they cover the new entries) must pass there.
+"""
+
+import ast
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from conftest import mujoco_or_skip
+from mutants.run import copy_repository
+
+from rlsnac.training.run_dir import generations
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGN = ROOT / "docs" / "design.md"
+#: What the copy holds: the package, the scripts, the tests, the models (and the docs).
+COPIED = ("rlsnac", "scripts", "tests", "models", "docs", "pyproject.toml")
+_SKIP_DIRS = {"__pycache__", ".git", ".pytest_cache", ".ruff_cache", "runs", "build", "dist"}
+
+
+# --- the recipes, read from the docs ------------------------------------------------------
+
+
+def recipe(heading: str) -> SimpleNamespace:
+    """The two ```python blocks of `## <heading>`: the module and its registry lines."""
+    text = DESIGN.read_text()
+    start = text.index(f"\n## {heading}\n")
+    end = text.find("\n## ", start + 1)
+    section = text[start : end if end >= 0 else len(text)]
+    blocks = re.findall(r"^```python\n(.*?)^```", section, flags=re.S | re.M)
+    assert len(blocks) == 2, f"## {heading}: expected 2 python blocks, found {len(blocks)}"
+    (module_head, module), (registry_head, registry) = (b.split("\n", 1) for b in blocks)
+    paths = []
+    for head in (module_head, registry_head):
+        m = re.fullmatch(r"# (rlsnac/[\w/]+\.py)", head.strip())
+        assert m, f"## {heading}: a block's first line must name its file, got {head!r}"
+        paths.append(m.group(1))
+    lines = [ln for ln in registry.splitlines() if ln.strip()]
+    imports = [ln for ln in lines if ln.startswith(("from ", "import "))]
+    entry = [ln for ln in lines if ln not in imports]
+    name = re.match(r'\s*"([\w-]+)":', entry[0])
+    assert imports and name, f"## {heading}: the registry block needs an import and an entry"
+    return SimpleNamespace(module_path=paths[0], module=module, registry_path=paths[1],
+                           imports=imports, entry=entry, name=name.group(1))  # fmt: skip
+
+
+def install(root: Path, r: SimpleNamespace, table: str) -> None:
+    """Writes the module and inserts the registry lines into the copy at `root`."""
+    module = root / r.module_path
+    assert not module.exists(), f"{r.module_path} already exists: the recipe would overwrite it"
+    module.write_text(r.module)
+    path = root / r.registry_path
+    source = path.read_text()
+    tree = ast.parse(source)
+    last_import = max(n.end_lineno for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom))
+    (table_node,) = [
+        n for n in tree.body
+        if isinstance(n, ast.AnnAssign) and getattr(n.target, "id", None) == table
+    ]  # fmt: skip
+    lines = source.splitlines(keepends=True)
+    closing = table_node.value.end_lineno - 1  # the line of the dict's closing brace
+    assert lines[closing].lstrip().startswith("}"), lines[closing]
+    lines[closing:closing] = [ln + "\n" for ln in r.entry]
+    lines[last_import:last_import] = [ln + "\n" for ln in r.imports]
+    path.write_text("".join(lines))
+
+
+# --- the copy ---------------------------------------------------------------------------
+
+
+def _files(root: Path) -> list[str]:
+    """The repository's files, as tests/mutants/run.py copies them (git ls-files), or every
+    file under `root` but caches when it is not a git work tree (a mutant's copy)."""
+    try:
+        out = subprocess.run(
+            ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+            cwd=root, capture_output=True, check=True,
+        )  # fmt: skip
+        files = [p for p in out.stdout.decode().split("\0") if p]
+    except (OSError, subprocess.CalledProcessError):
+        files = []
+        for dirpath, dirnames, filenames in os.walk(root):
+            dirnames[:] = [d for d in dirnames if d not in _SKIP_DIRS]
+            here = Path(dirpath).relative_to(root)
+            files += [str(here / f) for f in filenames if not f.endswith(".pyc")]
+    return sorted(p for p in files if p.split("/")[0] in COPIED)
+
+
+def _copy_numba_cache(dest: Path) -> None:
+    """The compiled kernels of this checkout's in-tree numba cache, so the copy loads them
+    instead of compiling for ~20 s: numba checks each against its source's mtime and size
+    (kept by the copy) and its bytecode, so a changed module still compiles afresh."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return  # cached elsewhere, by path: the copy compiles once
+    for f in (ROOT / "rlsnac").glob("**/__pycache__/*.nb[ic]"):
+        target = dest / f.relative_to(ROOT)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(f, target)
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory):
+    root = tmp_path_factory.mktemp("recipes") / "repo"
+    copy_repository(root, _files(ROOT), ROOT)
+    _copy_numba_cache(root)
+    learner, sim = recipe("Adding a learner"), recipe("Adding a simulator")
+    install(root, learner, "LEARNERS")
+    install(root, sim, "SIMULATORS")
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    env.setdefault("MUJOCO_GL", "egl")
+    env.pop("RAY_ADDRESS", None)  # --backend ray starts its own Ray, with the copy's path
+    runs: dict[tuple, Path] = {}
+
+    def train(*args: str) -> Path:
+        """`scripts/train.py ARGS --quiet --out <new dir>` in the copy (once per ARGS)."""
+        if args not in runs:
+            out = root.parent / f"run-{len(runs)}"
+            proc = subprocess.run(
+                [sys.executable, "scripts/train.py", *args, "--quiet", "--out", str(out)],
+                cwd=root, env=env, capture_output=True, text=True, timeout=300,
+            )  # fmt: skip
+            assert proc.returncode == 0, f"train.py {' '.join(args)}: {proc.stderr[-3000:]}"
+            runs[args] = out
+        return runs[args]
+
+    def start(*args: str) -> subprocess.Popen:
+        return subprocess.Popen(
+            [sys.executable, "scripts/train.py", *args],
+            cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+
+    return SimpleNamespace(root=root, env=env, train=train, start=start,
+                           algo=learner.name, sim=sim.name)  # fmt: skip
+
+
+def _rewards(run: Path) -> bytes:
+    return (run / "rewards.npy").read_bytes()
+
+
+def _summary(run: Path) -> dict:
+    return json.loads((run / "summary.json").read_text())
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
+    return [int(x) for x in out.stdout.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def kill_after_first_checkpoint(repo, args: list[str], out: Path) -> None:
+    """Starts `train.py ARGS --out OUT`, SIGKILLs it once unit 0 has a checkpoint, and
+    checks that it died mid-run and that its worker processes died with it."""
+    proc = repo.start(*args, "--quiet", "--out", str(out))
+    folder, t0 = out / "checkpoints" / "unit-000", time.time()
+    while not generations(folder):
+        assert proc.poll() is None, f"the run ended before a checkpoint: {proc.stderr.read()}"
+        assert time.time() - t0 < 120, "no checkpoint after 120 s"
+        time.sleep(0.02)
+    workers = _children(proc.pid)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    assert not (out / "summary.json").exists()  # it really died mid-run
+    deadline = time.time() + 10
+    while any(_alive(p) for p in workers) and time.time() < deadline:
+        time.sleep(0.05)
+    assert not [p for p in workers if _alive(p)]
+
+
+def resume(repo, out: Path, *more: str) -> None:
+    proc = subprocess.run(
+        [sys.executable, "scripts/train.py", "--resume", str(out), "--quiet", *more],
+        cwd=repo.root, env=repo.env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+# --- the tests ---------------------------------------------------------------------------
+
+
+def test_the_recipes_are_complete_and_new():
+    learner, sim = recipe("Adding a learner"), recipe("Adding a simulator")
+    assert learner.module_path.startswith("rlsnac/learners/")
+    assert learner.registry_path == "rlsnac/learners/registry.py"
+    assert sim.module_path.startswith("rlsnac/sims/")
+    assert sim.registry_path == "rlsnac/sims/registry.py"
+    for r in (learner, sim):
+        assert not (ROOT / r.module_path).exists()  # an example, not a module of the package
+        compile(r.module, r.module_path, "exec")
+
+
+def _learner_args(repo, sim: str) -> tuple[str, ...]:
+    """The example learner's run on `sim`: its own flag --alpha, and for the compiled
+    kinematic loop (~700k trial-steps/s) long enough (~0.6 s) for a kill to land mid-run."""
+    size = (
+        ["--trials", "4", "--steps", "100000"]
+        if sim == "kinematic"
+        else ["--trials", "2", "--steps", "150"]
+    )
+    return ("--algo", repo.algo, "--sim", sim, *size, "--checkpoint-every", "10000",
+            "--seed", "5", "--alpha", "0.02", "--workers", "2")  # fmt: skip
+
+
+SIMS = ["kinematic", "mujoco", "recipe"]  # "recipe": the simulator of the docs' recipe
+
+
+@pytest.mark.parametrize("sim", SIMS)
+def test_recipe_learner_trains_with_two_workers(repo, sim):
+    if sim == "mujoco":
+        mujoco_or_skip()
+    sim = repo.sim if sim == "recipe" else sim
+    run = repo.train(*_learner_args(repo, sim))
+    config = json.loads((run / "config.json").read_text())["config"]
+    assert config["algo"] == repo.algo and config["learner"]["alpha"] == 0.02  # its own flag
+    rewards = np.load(run / "rewards.npy")
+    assert np.isfinite(rewards).all()
+    assert np.abs(np.load(run / "policy.npz")["theta"]).max() > 0  # it learned something
+    if sim != "kinematic":  # the compiled kinematic loop runs all trials in one process
+        assert _summary(run)["workers"] == 2
+
+
+def test_recipe_learner_on_ray_is_bit_identical_to_local(repo):
+    pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
+    args = _learner_args(repo, repo.sim)  # both new modules reach the Ray workers
+    local = repo.train(*args)
+    remote = repo.train(*args, "--backend", "ray")
+    assert _rewards(remote) == _rewards(local)
+    assert _summary(remote)["workers"] == 2
+
+
+def test_recipe_learner_resumes_bit_identical_after_sigkill(repo, tmp_path):
+    args = _learner_args(repo, "kinematic")
+    ref = repo.train(*args)
+    kill_after_first_checkpoint(repo, list(args), tmp_path / "killed")
+    resume(repo, tmp_path / "killed")
+    assert _rewards(tmp_path / "killed") == _rewards(ref)
+
+
+def test_nac_on_recipe_simulator_one_and_two_workers_and_sigkill_resume(repo, tmp_path):
+    """One worker, and two workers killed by SIGKILL and resumed: the same rewards."""
+    args = ["--algo", "nac", "--lam", "0.9", "--sim", repo.sim, "--trials", "2", "--steps",
+            "1500", "--checkpoint-every", "100", "--seed", "3"]  # fmt: skip
+    one = repo.train(*args, "--workers", "1")
+    rewards = np.load(one / "rewards.npy")
+    assert np.isfinite(rewards).all() and rewards.sum() > 0  # the body moved forward
+    two = tmp_path / "two"
+    kill_after_first_checkpoint(repo, [*args, "--workers", "2"], two)
+    resume(repo, two, "--workers", "2")
+    assert _rewards(two) == _rewards(one)
+    assert _summary(two)["workers"] == 2
+
+
+def test_layer_and_registry_tests_pass_in_the_copy(repo):
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "-v", "-p", "no:cacheprovider",
+         "tests/test_layers.py", "tests/test_registry.py"],
+        cwd=repo.root, env=repo.env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+    # They are parametrized over the registries: the new entries were among their cases.
+    assert f"[{repo.algo}]" in proc.stdout and f"[{repo.sim}]" in proc.stdout
