@@ -56,6 +56,9 @@ class Toy(RowLearner):
 
 @pytest.fixture
 def toy(monkeypatch):
+    """The toy learner, registered in this process only: its runs stay in this process
+    (workers=1, or the kinematic sim's one unit). A learner module registered in the
+    registry's source reaches worker processes and Ray too (tests/test_recipes.py)."""
     monkeypatch.setitem(
         registry.LEARNERS, "toy", registry.LearnerEntry(ToyConfig, Toy, "Toy", "a test learner")
     )
