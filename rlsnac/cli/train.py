@@ -272,6 +272,10 @@ def _preflight(prog: str, args, config: TrainConfig) -> int:
             print(f"{prog}: error: {err}", file=sys.stderr)
             return 1
     sim = SIMULATORS[config.sim]
+    if args.video and sim.frames is None:
+        print(f"{prog}: error: --video: sim={config.sim!r} cannot be filmed (its registry "
+              "entry has no frames)", file=sys.stderr)  # fmt: skip
+        return 1
     try:
         if sim.check_installed is not None:
             sim.check_installed()
