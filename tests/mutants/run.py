@@ -185,6 +185,24 @@ MUTANTS = [
         (("rlsnac/cli/train.py", '"lam": 0.9, "trials": 2', '"lam": 0.5, "trials": 2'),),
         ("tests/test_train.py::test_demo_preset_resolves_to_a_learning_config",),
     ),
+    # --- the recipes: a learner or a simulator is one module plus one registry entry -----------
+    Mutant(
+        "recipe-sim-not-offered",
+        "scripts/train.py offers only the simulators it was written with: --sim of a newly "
+        "registered one is refused",
+        (("rlsnac/cli/train.py", 'p.add_argument("--sim", choices=list(SIMULATORS),',
+          'p.add_argument("--sim", choices=list(SIMULATORS)[:2],'),),
+        ("tests/test_recipes.py::test_nac_on_recipe_simulator_one_and_two_workers_and_sigkill_resume",),
+    ),
+    Mutant(
+        "recipe-learner-flags-missing",
+        "the learner flags are built for the learners known so far: a new learner's own "
+        "--alpha is refused for it",
+        (("rlsnac/cli/_fields.py",
+          "    flags: dict[str, list[str]] = {}\n    for algo, entry in LEARNERS.items():",
+          "    flags: dict[str, list[str]] = {}\n    for algo, entry in list(LEARNERS.items())[:7]:"),),
+        ("tests/test_recipes.py::test_recipe_learner_trains_with_two_workers[kinematic]",),
+    ),
     # --- the robust RLS-NAC (issue 12) ----------------------------------------------------
     Mutant(
         "robust-ridge-forgotten",
