@@ -305,8 +305,13 @@ def _preflight(prog: str, args, config: TrainConfig) -> int:
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 1
     sim = SIMULATORS[config.sim]
+    if args.video and sim.frames is None:
+        print(f"{prog}: error: --video: sim={config.sim!r} cannot be filmed (its registry "
+              "entry has no frames)", file=sys.stderr)  # fmt: skip
+        return 1
     try:
-        sim.env_options()  # imports the simulator's engine (MuJoCo), or fails here
+        if sim.check_installed is not None:
+            sim.check_installed()
         if args.video and sim.needs_gl:
             from rlsnac.experiments.videos import check_gl
 
