@@ -7,9 +7,10 @@ a pool worker, the unit finds its stop flag and progress counter here
 (`pool_stop`, `pool_report`). A later backend (Ray) goes beside these two.
 
 Faults: a pool worker that dies (SIGKILL, the OOM killer) breaks the pool; the units
-that had not finished are handed to `retry(unit_index, job) -> job` (which points
-them at their last checkpoint) and run again in a new pool, at most `max_restarts`
-times per run; each restart is appended to `restarts`. Past that: `WorkerFailed`,
+that had not finished are handed to `retry(unit_index, job, what_died) -> job` (which
+points them at their last checkpoint, and says so in one line) and run again in a new
+pool, at most `max_restarts` times per run; each restart is appended to `restarts`.
+Past that: `WorkerFailed`,
 whose message names what died.
 
 Layer: training.
@@ -231,7 +232,7 @@ def _restart_or_fail(dead: str, units: list[int], jobs: list, retry, restarts: l
         raise WorkerFailed(dead + before) from None
     restarts.append({"restart": len(restarts) + 1, "died": dead, "units": list(units)})
     for i in units:
-        jobs[i] = retry(i, jobs[i])
+        jobs[i] = retry(i, jobs[i], dead)
 
 
 def _trials_text(ids: list[int]) -> str:
@@ -365,10 +366,43 @@ def ray_session(address: str | None = None) -> Iterator[None]:
         log_to_driver=False,
         runtime_env={"env_vars": env},
     )
+    quiet = _quiet_ray_errors() if not os.environ.get(RAY_LOGS_ENV) else contextlib.nullcontext()
+    try:
+        with quiet:
+            yield
+    finally:
+        ray.shutdown()
+
+
+#: Set (to anything) to see Ray's own messages; by default a run prints only its own lines.
+RAY_LOGS_ENV = "RLSNAC_RAY_LOGS"
+
+
+@contextlib.contextmanager
+def _quiet_ray_errors() -> Iterator[None]:
+    """Silences the messages Ray's driver thread prints when a raylet or worker dies (a
+    raylet's last 20 log lines, unasked): the run says in one line what it restarted.
+
+    Ray prints them through `ray._private.worker.print_to_stdstream`, looked up at each
+    call, so replacing that function for the session is enough; lines that are not from
+    a raylet still pass."""
+    from ray._private import worker
+
+    original = getattr(worker, "print_to_stdstream", None)
+    if original is None:  # another Ray version: leave its printing alone
+        yield
+        return
+
+    def filtered(data, ignore_prefix: bool = False):
+        if data.get("pid") == "raylet":
+            return
+        original(data, ignore_prefix)
+
+    worker.print_to_stdstream = filtered
     try:
         yield
     finally:
-        ray.shutdown()
+        worker.print_to_stdstream = original
 
 
 def ray_cpus() -> int:

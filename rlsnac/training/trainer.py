@@ -400,9 +400,12 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
                  float(checkpoint_seconds))
         )  # fmt: skip
 
-    def retry(i: int, job: _Job) -> _Job:
-        """A unit whose worker died continues from its newest usable generation."""
-        return dataclasses.replace(job, restore_from=select_checkpoint(job.checkpoint, _warn))
+    def retry(i: int, job: _Job, dead: str) -> _Job:
+        """A unit whose worker died continues from its newest usable generation; one line
+        says what died and from which step the unit goes on."""
+        job = dataclasses.replace(job, restore_from=select_checkpoint(job.checkpoint, _warn))
+        _warn(f"restart: {dead}; unit {i} continues from step {_start_step(job):,}")
+        return job
 
     if backend == "local" and workers > 1:
         backends.prestart_pool()  # its imports overlap the warm-up below

@@ -460,6 +460,21 @@ MUTANTS = [
           "    return err\n"),),
         ("tests/test_full_disk.py::test_a_full_disk_stops_the_run_in_one_line_and_resume_is_bit_identical[kinematic]",),
     ),
+    Mutant(
+        "ray-node-loss-silent",
+        "a unit restarted after a lost Ray node is not reported",
+        (("rlsnac/training/trainer.py",
+          '        _warn(f"restart: {dead}; unit {i} continues from step {_start_step(job):,}")\n',
+          ""),),
+        ("tests/test_ray_cluster.py::test_lost_ray_node_heals_bit_identical_with_one_line",),
+    ),
+    Mutant(
+        "ray-logs-unfiltered",
+        "Ray's raylet log lines reach the user's terminal",
+        (("rlsnac/training/backends.py", '        if data.get("pid") == "raylet":\n            return\n',
+          ""),),
+        ("tests/test_ray_cluster.py::test_lost_ray_node_heals_bit_identical_with_one_line",),
+    ),
 ]  # fmt: skip
 
 
