@@ -1,0 +1,153 @@
+"""Soak test of kills: a run SIGKILLed at 30+ moments drawn from a seed, resumed after
+each, ends with exactly the rewards of an uninterrupted run, in both simulators, with
+the process pool and on a Ray cluster.
+
+Half of the moments are inside a checkpoint write: every atomic rename is delayed (a
+`sitecustomize` on the run's PYTHONPATH, so pool and Ray workers have it too) and the
+kill lands while the written file is still a `.tmp`. The other half are at a random time
+after the process started (start-up, training, checkpoints, the final files).
+
+Slow (minutes): `python -m pytest -m slow tests/test_soak.py`.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import mujoco_or_skip
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[1]
+TRAIN = [sys.executable, str(ROOT / "scripts" / "train.py")]
+KILLS = 30
+PAUSE = 0.03  # seconds each atomic rename waits, so that kills can land inside writes
+SLOW_RENAMES = f"""import os, time
+_replace = os.replace
+def _slow_replace(src, dst, *args, **kwargs):
+    if str(src).endswith(".tmp"):
+        time.sleep({PAUSE})
+    return _replace(src, dst, *args, **kwargs)
+os.replace = _slow_replace
+"""
+RUNS = {
+    "kinematic": ["--sim", "kinematic", "--algo", "sga", "--trials", "3", "--steps", "60000",
+                  "--checkpoint-every", "1000"],
+    "mujoco": ["--sim", "mujoco", "--trials", "2", "--steps", "1500", "--workers", "2",
+               "--checkpoint-every", "50"],
+}  # fmt: skip
+
+
+def _env(hooks: Path) -> dict:
+    path = os.pathsep.join(p for p in (str(hooks), os.environ.get("PYTHONPATH")) if p)
+    return {**os.environ, "PYTHONPATH": path}
+
+
+def _temp_files(run: Path) -> bool:
+    return any(run.glob("**/.*.tmp"))
+
+
+def _soak(args: list[str], run: Path, seed: int, env: dict, after_kill=None) -> int:
+    """Kills and resumes the run in `run` KILLS times, then lets it finish; the kills."""
+    rng = np.random.default_rng(seed)
+    kills = 0
+    while True:
+        if not (run / "config.json").is_file():  # killed before the run directory was made
+            cmd = [*TRAIN, *args, "--out", str(run), "--overwrite"]
+        else:
+            backend = args[args.index("--backend") :] if "--backend" in args else []
+            cmd = [*TRAIN, "--resume", str(run), "--quiet", *backend]
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                start_new_session=True)  # fmt: skip
+        if kills < KILLS:
+            inside_write = bool(rng.integers(2))
+            t0 = time.monotonic()
+            wait = rng.uniform(0.3, 4.0)
+            while proc.poll() is None and time.monotonic() - t0 < 120:
+                if inside_write and _temp_files(run):
+                    time.sleep(rng.uniform(0, PAUSE / 2))
+                    break
+                if not inside_write and time.monotonic() - t0 >= wait:
+                    break
+                time.sleep(0.002)
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+                kills += 1
+                if after_kill is not None:
+                    after_kill()
+                continue
+        out, err = proc.communicate(timeout=900)
+        if proc.returncode == 0 and (run / "summary.json").is_file():
+            return kills
+        # a kill in the middle of a previous write can leave nothing to resume from yet
+        assert proc.returncode == 0 or kills < KILLS, err.decode()
+
+
+@pytest.fixture
+def hooks(tmp_path):
+    folder = tmp_path / "hooks"
+    folder.mkdir()
+    (folder / "sitecustomize.py").write_text(SLOW_RENAMES)
+    return folder
+
+
+@pytest.mark.parametrize("sim", list(RUNS))
+def test_thirty_kills_with_the_pool(sim, hooks, tmp_path):
+    if sim == "mujoco":
+        mujoco_or_skip()
+    args = [*RUNS[sim], "--seed", "2", "--quiet"]
+    ref = tmp_path / "ref"
+    subprocess.run([*TRAIN, *args, "--out", str(ref)], check=True, capture_output=True)
+    run = tmp_path / "run"
+    kills = _soak(args, run, seed=100 + len(sim), env=_env(hooks))
+    assert kills == KILLS
+    assert np.load(run / "rewards.npy").tobytes() == np.load(ref / "rewards.npy").tobytes()
+
+
+@pytest.mark.parametrize("sim", list(RUNS))
+def test_thirty_kills_on_ray(sim, hooks, tmp_path):
+    pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
+    if sim == "mujoco":
+        mujoco_or_skip()
+    from test_ray_cluster import _free_port, _processes_with
+
+    temp = tempfile.mkdtemp(prefix="rs", dir="/tmp")
+    port = _free_port()
+    env = {**_env(hooks), "RAY_USAGE_STATS_ENABLED": "0"}
+    ray = [sys.executable, "-m", "ray.scripts.scripts"]
+    try:
+        subprocess.run([*ray, "start", "--head", f"--port={port}", "--num-cpus=2",
+                        f"--temp-dir={temp}", "--include-dashboard=false"],
+                       check=True, capture_output=True, env=env, timeout=120)  # fmt: skip
+        args = [*RUNS[sim], "--seed", "2", "--quiet", "--backend", "ray", "--address",
+                f"127.0.0.1:{port}"]  # fmt: skip
+        ref = tmp_path / "ref"
+        local = args[: args.index("--backend")]
+        subprocess.run([*TRAIN, *local, "--out", str(ref)], check=True, capture_output=True)
+
+        def drained() -> None:
+            """Ray ends a dead driver's tasks: wait for them, so two writers never meet."""
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                if not _processes_with("ray::_ray_unit"):
+                    return
+                time.sleep(0.1)
+            raise AssertionError("a killed driver's Ray units kept running")
+
+        run = tmp_path / "run"
+        kills = _soak(args, run, seed=200 + len(sim), env=env, after_kill=drained)
+        assert kills == KILLS
+        assert np.load(run / "rewards.npy").tobytes() == np.load(ref / "rewards.npy").tobytes()
+    finally:
+        for pid in _processes_with(temp):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
