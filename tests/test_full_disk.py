@@ -102,3 +102,25 @@ def test_a_full_disk_stops_the_run_in_one_line_and_resume_is_bit_identical(
     )
     assert resumed.returncode == 0, resumed.stderr
     assert np.load(run / "rewards.npy").tobytes() == np.load(ref / "rewards.npy").tobytes()
+
+
+def test_a_failed_write_leaves_the_old_file_whole(tmp_path):
+    """ENOSPC in the middle of a write: the file holds its old bytes, no temp file is left,
+    and the error names the file."""
+    import errno
+
+    from rlsnac.core.atomic_files import write_bytes_atomic, write_stream_atomic
+
+    path = tmp_path / "state.npz"
+    write_bytes_atomic(path, b"old and whole")
+
+    def half_then_full(f):
+        f.write(b"new but ")
+        f.flush()
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with pytest.raises(OSError, match="No space left") as err:
+        write_stream_atomic(path, half_then_full)
+    assert err.value.filename == str(path)
+    assert path.read_bytes() == b"old and whole"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["state.npz"]

@@ -272,7 +272,8 @@ MUTANTS = [
         "a corrupt newest checkpoint generation makes the unit start again from step 0",
         (("rlsnac/training/run_dir.py", "            bad.append((gen, err))\n            continue\n",
           "            return None\n"),),
-        ("tests/test_checkpoints.py::test_corrupt_newest_generation_falls_back_bit_identical"
+        ("tests/test_soak.py::test_thirty_kills_with_the_pool[kinematic]",
+         "tests/test_checkpoints.py::test_corrupt_newest_generation_falls_back_bit_identical"
          "[truncate-kinematic]",),
     ),
     Mutant(
@@ -475,6 +476,13 @@ MUTANTS = [
           ""),),
         ("tests/test_ray_cluster.py::test_lost_ray_node_heals_bit_identical_with_one_line",),
     ),
+    Mutant(
+        "rename-before-write",
+        "the atomic writer renames its temp file into place before the data is in it",
+        (("rlsnac/core/atomic_files.py", "        with os.fdopen(fd, \"wb\") as f:\n",
+          "        os.replace(tmp, path)\n        tmp = str(path)\n        with os.fdopen(fd, \"wb\") as f:\n"),),
+        ("tests/test_full_disk.py::test_a_failed_write_leaves_the_old_file_whole",),
+    ),
 ]  # fmt: skip
 
 
@@ -525,7 +533,9 @@ def apply(mutant: Mutant, dest: Path) -> None:
 def run_tests(dest: Path, nodes: tuple[str, ...], cache: Path, timeout: float) -> int:
     env = {**os.environ, "PYTHONPATH": str(dest), "NUMBA_CACHE_DIR": str(cache)}
     env.setdefault("MUJOCO_GL", "egl")
-    cmd = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *nodes]
+    # addopts overridden: the named tests run as they are, slow ones too, in one process
+    cmd = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
+           "-o", "addopts=", *nodes]  # fmt: skip
     try:
         proc = subprocess.run(cmd, cwd=dest, env=env, capture_output=True, text=True,
                               timeout=timeout)  # fmt: skip
