@@ -369,6 +369,81 @@ def test_reset_seed_reseeds_and_plain_reset_continues_the_stream():
     np.testing.assert_array_equal(again[0], fresh[0])
 
 
+def _converter_reseed(env: mujoco_crawler.CrawlerEnv, how: str, seed: int) -> None:
+    """What Gymnasium converters (shimmy-style dm_control wrappers) do on reset(seed)."""
+    task = env.task
+    if how == "assign-private":
+        task._random = np.random.RandomState(seed)
+    elif how == "assign-property":
+        task.random = np.random.RandomState(seed)
+    else:  # "seed-in-place"
+        task.random.seed(seed)
+
+
+@pytest.mark.parametrize("how", ["assign-private", "assign-property", "seed-in-place"])
+def test_replacing_the_task_random_like_converters_is_deterministic(how):
+    """dm_control's convention: a converter re-seeds `task._random`, then resets; the same
+    seed and actions must give the same episode every time (no turns of the old stream)."""
+    actions = _random_actions(30, 14)
+    env = mujoco_crawler.load(0)
+    rollout(env, actions)  # a block of the old stream is queued now
+    runs = []
+    for _ in range(3):
+        _converter_reseed(env, how, 42)
+        runs.append(rollout(env, actions))
+        for a in actions[:7]:  # and leave the block part-used, as a converter would
+            env.step(a)
+    for obs, rewards in runs[1:]:
+        np.testing.assert_array_equal(obs, runs[0][0])
+        np.testing.assert_array_equal(rewards, runs[0][1])
+    # The first step's turns are the first draws of the new stream (not the old block).
+    env.task.random = np.random.RandomState(42)
+    env.reset()
+    env.step(np.array([1.0, 1.0]))
+    eps = np.random.RandomState(42).uniform(-robot.NOISE_DEG, robot.NOISE_DEG, 2)
+    turn = env.task.phase_ctrls[0] / env.task._rate_per_deg
+    np.testing.assert_allclose(turn, robot.STEP_DEG + eps, rtol=1e-12)
+    # A different seed differs; a fresh env with the same converter seed is the same.
+    _converter_reseed(env, how, 43)
+    assert not np.array_equal(rollout(env, actions)[1], runs[0][1])
+    fresh = mujoco_crawler.load(123)
+    _converter_reseed(fresh, how, 42)
+    np.testing.assert_array_equal(rollout(fresh, actions)[1], runs[0][1])
+
+
+def test_assigning_task_random_mid_episode_takes_effect_at_the_next_step():
+    env = mujoco_crawler.load(0)
+    env.reset()
+    for a in _random_actions(5, 15):
+        env.step(a)
+    env.task.random = np.random.RandomState(7)
+    draws = np.random.RandomState(7).uniform(-robot.NOISE_DEG, robot.NOISE_DEG, (3, 2))
+    for e in draws:
+        env.step(np.array([1.0, -1.0]))
+        turn = env.task.phase_ctrls[0] / env.task._rate_per_deg * np.array([1.0, -1.0])
+        np.testing.assert_allclose(turn, robot.STEP_DEG + e, rtol=1e-12)
+    assert env.task.random is env.task._random
+    with pytest.raises(ValueError, match="RandomState"):
+        env.task.random = np.random.default_rng(0)
+
+
+def test_reset_seed_is_assigning_the_seeds_random_state():
+    actions = _random_actions(30, 16)
+    env = mujoco_crawler.load(0)
+    rollout(env, actions)
+    env.task._random = np.random.RandomState(np.random.MT19937(np.random.SeedSequence(9)))
+    by_assignment = rollout(env, actions)
+    np.testing.assert_array_equal(by_assignment[1], rollout(env, actions, seed=9)[1])
+    # A plain reset with the stream untouched still continues it (no flush).
+    plain = mujoco_crawler.load(9)
+    rollout(plain, actions)
+    cont = rollout(plain, actions)
+    env.reset(seed=9)
+    for a in actions:
+        env.step(a)
+    np.testing.assert_array_equal(rollout(env, actions)[1], cont[1])
+
+
 def test_get_state_set_state_continues_bit_for_bit():
     actions = _random_actions(600, 13)
     env = mujoco_crawler.load(5)

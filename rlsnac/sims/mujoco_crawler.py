@@ -26,11 +26,20 @@ Actuation (one control step = one `CrawlerEnv.step`)
 Each joint has an ``intvelocity`` servo: its activation is the joint *target*, it integrates
 ``ctrl`` (rad/s) and MuJoCo clips it to the joint range (``actlimited`` + ``inheritrange``).
 A control step moves each target by ``a_i (12 deg + eps_i)``, ``eps_i ~ U[-4, 4] deg`` drawn
-from the task's own random state (``eps = 0`` with ``noise=False``), clipped to the range:
-at constant speed over `RAMP_TIME` (ctrl = turn / RAMP_TIME), then it holds for `HOLD_TIME`
-(ctrl = 0) so the joint settles on its target. That is two C-level ``mj_step`` runs with
-constant ctrl (60 + 20 substeps of 5 ms); no Python runs per substep. The target is moved
-smoothly because a sudden 12 deg set-point jump makes the tip skate.
+from the task's own random state, ``task.random`` (``eps = 0`` with ``noise=False``), clipped
+to the range: at constant speed over `RAMP_TIME` (ctrl = turn / RAMP_TIME), then it holds for
+`HOLD_TIME` (ctrl = 0) so the joint settles on its target. That is two C-level ``mj_step``
+runs with constant ctrl (60 + 20 substeps of 5 ms); no Python runs per substep. The target is
+moved smoothly because a sudden 12 deg set-point jump makes the tip skate.
+
+Randomness (dm_control's convention)
+eps is drawn from ``task.random`` (a `numpy.random.RandomState`, also ``task._random``) in
+blocks ahead of use. Replacing it (``task._random = RandomState(s)`` or ``task.random = ...``,
+as Gymnasium converters do on ``reset(seed=s)``) drops the queued turns, so the next control
+step draws from the new stream: the same seed, reset and actions give the same episode. An
+in-place ``task.random.seed(s)`` is noticed at the next ``reset()`` (before the episode
+starts); ``env.reset(seed=s)`` is the same as assigning
+``RandomState(MT19937(SeedSequence(s)))``.
 
 Failures
 After every control step (and the settling in ``reset``) the MuJoCo warning counters (every
@@ -320,6 +329,10 @@ class CrawlerTask(base.Task):
         """`random` draws the motor noise eps; `noise=False` sets eps = 0."""
         if not isinstance(random, np.random.RandomState):
             raise ValueError(f"random must be a numpy RandomState, got {type(random).__name__}")
+        # Before super().__init__, whose `self._random = random` goes through the setter.
+        self._turn_rates = np.empty((0, robot.NUM_JOINTS))
+        self._turn_i = 0
+        self._drawn_from: tuple | None = None
         super().__init__(random=random)
         self._noise = bool(noise)
         self._x_before = 0.0
@@ -329,19 +342,62 @@ class CrawlerTask(base.Task):
         self._phase_steps: tuple[int, int] = (0, 0)
         self._settle_steps = 0
         self._rate_per_deg = 0.0  # ramp ctrl (rad/s) per degree of turn; set by `configure`
-        # Ramp ctrl of unsigned turns 12 deg + eps, drawn in blocks (see `_refill_turns`).
-        self._turn_rates = np.empty((0, robot.NUM_JOINTS))
-        self._turn_i = 0
 
     @property
     def noise(self) -> bool:
         return self._noise
 
+    # dm_control's convention: the task's randomness is `task.random` (`task._random`), and
+    # converters (shimmy-style Gymnasium wrappers) re-seed by assigning a new RandomState to
+    # `task._random` or by calling `task.random.seed(s)` before `reset()`. The noise is drawn
+    # in blocks ahead of use, so either would otherwise leave turns of the old stream queued.
+    # Both are handled: assignment (to `_random` or `random`) goes through this property and
+    # drops the queued turns; an in-place re-seed is noticed at the next episode start
+    # (`initialize_episode` compares the generator with its state right after the last draw).
+    @property
+    def _random(self) -> np.random.RandomState:
+        return self._rng
+
+    @_random.setter
+    def _random(self, random: np.random.RandomState) -> None:
+        if not isinstance(random, np.random.RandomState):
+            raise ValueError(f"random must be a numpy RandomState, got {type(random).__name__}")
+        self._rng = random
+        self._flush_turns()
+
+    @property
+    def random(self) -> np.random.RandomState:
+        """The task's `numpy.random.RandomState` (dm_control's convention); it draws eps.
+
+        Assigning a new one starts the noise from its stream at the next control step.
+        """
+        return self._rng
+
+    @random.setter
+    def random(self, random: np.random.RandomState) -> None:
+        self._random = random
+
     def reseed(self, seed: int | np.random.SeedSequence) -> None:
         """A fresh noise stream from `seed` (an int >= 0 or a SeedSequence)."""
         self._random = np.random.RandomState(np.random.MT19937(robot.as_seed_sequence(seed)))
-        self._turn_rates = self._turn_rates[:0]  # drop turns drawn from the old stream
+
+    def _flush_turns(self) -> None:
+        """Drops the turns drawn ahead from the stream (the next step draws a new block)."""
+        self._turn_rates = self._turn_rates[:0]
         self._turn_i = 0
+        self._drawn_from = None
+
+    def _stream_mark(self) -> tuple:
+        """The generator and its exact state now (to notice an in-place re-seed)."""
+        return (self._rng, self._rng.get_state(legacy=False))
+
+    def _stream_untouched(self) -> bool:
+        """Whether the generator is the one the queued turns came from, in the state their
+        draw left it in (nothing re-seeded, replaced or drew from it since)."""
+        mark = self._drawn_from
+        if mark is None:
+            return True  # nothing queued
+        return mark[0] is self._rng and _same_state(mark[1], self._rng.get_state(legacy=False))
 
     def _refill_turns(self) -> None:
         """Draws the next `_TURN_BLOCK` turns 12 deg + eps and stores their ramp ctrl, rad/s.
@@ -357,6 +413,7 @@ class CrawlerTask(base.Task):
             eps = np.zeros((_TURN_BLOCK, robot.NUM_JOINTS))
         self._turn_rates = (robot.STEP_DEG + eps) * self._rate_per_deg
         self._turn_i = 0
+        self._drawn_from = self._stream_mark()
 
     def get_state(self) -> dict:
         """The noise stream and the step's bookkeeping, to continue bit for bit."""
@@ -372,6 +429,8 @@ class CrawlerTask(base.Task):
         self._turn_rates = np.array(state["turn_rates"], dtype=np.float64)
         self._turn_i = int(state["turn_i"])
         self._x_before = float(state["x_before"])
+        # The restored turns belong to the restored stream.
+        self._drawn_from = self._stream_mark() if len(self._turn_rates) else None
 
     def configure(self, timestep: float) -> None:
         """Substep counts of the ramp, the hold and the settling for the model's timestep."""
@@ -387,8 +446,7 @@ class CrawlerTask(base.Task):
         # act integrates ctrl (act += dt ctrl per substep): ctrl = turn / (ramp dt) moves the
         # target by exactly the turn over the ramp, then 0 holds it.
         self._rate_per_deg = float(np.deg2rad(1.0)) / (ramp * timestep)
-        self._turn_rates = self._turn_rates[:0]
-        self._turn_i = 0
+        self._flush_turns()
 
     @property
     def substeps(self) -> int:
@@ -416,6 +474,8 @@ class CrawlerTask(base.Task):
 
     def initialize_episode(self, physics: Physics) -> None:
         """Home keyframe (mid-range joint targets, s_0 ~ [0, 0, 1]), settled on the floor."""
+        if not self._stream_untouched():
+            self._flush_turns()  # re-seeded in place (`task.random.seed(s)`) since the draw
         physics.reset_to_home(self._settle_steps)
         self._x_before = physics.body_x()
         super().initialize_episode(physics)
@@ -505,6 +565,17 @@ class CrawlerEnv(control.Environment):
             self._reset_next_step = True
             return _TimeStep(_LAST, reward, 1.0, observation)
         return _TimeStep(_MID, reward, 1.0, observation)
+
+
+def _same_state(a: object, b: object) -> bool:
+    """Equality of two bit-generator states (nested dicts of ints, strings and arrays)."""
+    if isinstance(a, dict):
+        return (
+            isinstance(b, dict) and a.keys() == b.keys() and all(_same_state(a[k], b[k]) for k in a)
+        )
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.array_equal(a, b)
+    return type(a) is type(b) and a == b
 
 
 def _validate_action(action: object) -> np.ndarray:
