@@ -44,6 +44,13 @@ JOINT_HOME_DEG = 0.5 * (JOINT_LOWER_DEG + JOINT_UPPER_DEG)
 STEP_DEG = 12.0
 NOISE_DEG = 4.0
 
+#: One control step's duration, seconds: the servo moves its target over RAMP_TIME_S, then
+#: holds it for HOLD_TIME_S (the MuJoCo model runs exactly this; the kinematic model has no
+#: clock, its step stands for the same move). The control rate is 1 / CONTROL_STEP_S = 2.5 Hz.
+RAMP_TIME_S = 0.3
+HOLD_TIME_S = 0.1
+CONTROL_STEP_S = RAMP_TIME_S + HOLD_TIME_S
+
 JOINT_NAMES = ("shoulder", "elbow")
 NUM_JOINTS = 2
 #: Feature vector s = [x1, x2, 1].

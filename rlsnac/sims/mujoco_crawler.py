@@ -32,14 +32,9 @@ to the range: at constant speed over `RAMP_TIME` (ctrl = turn / RAMP_TIME), then
 runs with constant ctrl (60 + 20 substeps of 5 ms); no Python runs per substep. The target is
 moved smoothly because a sudden 12 deg set-point jump makes the tip skate.
 
-Randomness (dm_control's convention)
-eps is drawn from ``task.random`` (a `numpy.random.RandomState`, also ``task._random``) in
-blocks ahead of use. Replacing it (``task._random = RandomState(s)`` or ``task.random = ...``,
-as Gymnasium converters do on ``reset(seed=s)``) drops the queued turns, so the next control
-step draws from the new stream: the same seed, reset and actions give the same episode. An
-in-place ``task.random.seed(s)`` is noticed at the next ``reset()`` (before the episode
-starts); ``env.reset(seed=s)`` is the same as assigning
-``RandomState(MT19937(SeedSequence(s)))``.
+Randomness: eps comes from ``task.random`` in blocks drawn ahead; replacing or re-seeding it
+(as converters do on ``reset(seed=s)``) takes effect deterministically (`rlsnac.sims.task_random`);
+``env.reset(seed=s)`` assigns ``RandomState(MT19937(SeedSequence(s)))``.
 
 Failures
 After every control step (and the settling in ``reset``) the MuJoCo warning counters (every
@@ -68,6 +63,7 @@ import numpy as np
 from dm_env import specs
 
 from rlsnac.core import robot
+from rlsnac.sims.task_random import BlockDrawnRandom
 
 
 class MujocoImportError(ImportError):
@@ -99,8 +95,8 @@ if not (MODEL_PATH.is_file() and MODEL_PATH.stat().st_size > 100):  # the link a
     MODEL_PATH = Path(__file__).resolve().parents[2] / "models" / "crawler.xml"
 
 #: Seconds over which a control step moves the joint targets, then holds them.
-RAMP_TIME = 0.3
-HOLD_TIME = 0.1
+RAMP_TIME = robot.RAMP_TIME_S
+HOLD_TIME = robot.HOLD_TIME_S
 #: Seconds of simulated time per control step.
 CONTROL_TIMESTEP = RAMP_TIME + HOLD_TIME
 #: Seconds the robot settles at the home keyframe when an episode starts.
@@ -322,17 +318,18 @@ class Physics(mujoco.Physics):
         )
 
 
-class CrawlerTask(base.Task):
-    """Move forward: reward = forward displacement of the body per control step, in cm."""
+class CrawlerTask(BlockDrawnRandom, base.Task):
+    """Move forward: reward = forward displacement of the body per control step, in cm.
+
+    The motor noise comes from ``task.random`` in blocks; replacing or re-seeding it follows
+    dm_control's convention deterministically (`rlsnac.sims.task_random`).
+    """
 
     def __init__(self, random: np.random.RandomState, noise: bool = True) -> None:
         """`random` draws the motor noise eps; `noise=False` sets eps = 0."""
         if not isinstance(random, np.random.RandomState):
             raise ValueError(f"random must be a numpy RandomState, got {type(random).__name__}")
-        # Before super().__init__, whose `self._random = random` goes through the setter.
-        self._turn_rates = np.empty((0, robot.NUM_JOINTS))
-        self._turn_i = 0
-        self._drawn_from: tuple | None = None
+        # Its `self._random = random` sets `_turn_rates`, the ramp ctrl of turns drawn ahead.
         super().__init__(random=random)
         self._noise = bool(noise)
         self._x_before = 0.0
@@ -347,57 +344,14 @@ class CrawlerTask(base.Task):
     def noise(self) -> bool:
         return self._noise
 
-    # dm_control's convention: the task's randomness is `task.random` (`task._random`), and
-    # converters (shimmy-style Gymnasium wrappers) re-seed by assigning a new RandomState to
-    # `task._random` or by calling `task.random.seed(s)` before `reset()`. The noise is drawn
-    # in blocks ahead of use, so either would otherwise leave turns of the old stream queued.
-    # Both are handled: assignment (to `_random` or `random`) goes through this property and
-    # drops the queued turns; an in-place re-seed is noticed at the next episode start
-    # (`initialize_episode` compares the generator with its state right after the last draw).
-    @property
-    def _random(self) -> np.random.RandomState:
-        return self._rng
-
-    @_random.setter
-    def _random(self, random: np.random.RandomState) -> None:
-        if not isinstance(random, np.random.RandomState):
-            raise ValueError(f"random must be a numpy RandomState, got {type(random).__name__}")
-        self._rng = random
-        self._flush_turns()
-
-    @property
-    def random(self) -> np.random.RandomState:
-        """The task's `numpy.random.RandomState` (dm_control's convention); it draws eps.
-
-        Assigning a new one starts the noise from its stream at the next control step.
-        """
-        return self._rng
-
-    @random.setter
-    def random(self, random: np.random.RandomState) -> None:
-        self._random = random
-
     def reseed(self, seed: int | np.random.SeedSequence) -> None:
         """A fresh noise stream from `seed` (an int >= 0 or a SeedSequence)."""
         self._random = np.random.RandomState(np.random.MT19937(robot.as_seed_sequence(seed)))
 
-    def _flush_turns(self) -> None:
-        """Drops the turns drawn ahead from the stream (the next step draws a new block)."""
-        self._turn_rates = self._turn_rates[:0]
+    def _drop_queued(self) -> None:
+        """Drops the turns drawn ahead from the stream (`BlockDrawnRandom`)."""
+        self._turn_rates = np.empty((0, robot.NUM_JOINTS))
         self._turn_i = 0
-        self._drawn_from = None
-
-    def _stream_mark(self) -> tuple:
-        """The generator and its exact state now (to notice an in-place re-seed)."""
-        return (self._rng, self._rng.get_state(legacy=False))
-
-    def _stream_untouched(self) -> bool:
-        """Whether the generator is the one the queued turns came from, in the state their
-        draw left it in (nothing re-seeded, replaced or drew from it since)."""
-        mark = self._drawn_from
-        if mark is None:
-            return True  # nothing queued
-        return mark[0] is self._rng and _same_state(mark[1], self._rng.get_state(legacy=False))
 
     def _refill_turns(self) -> None:
         """Draws the next `_TURN_BLOCK` turns 12 deg + eps and stores their ramp ctrl, rad/s.
@@ -413,7 +367,7 @@ class CrawlerTask(base.Task):
             eps = np.zeros((_TURN_BLOCK, robot.NUM_JOINTS))
         self._turn_rates = (robot.STEP_DEG + eps) * self._rate_per_deg
         self._turn_i = 0
-        self._drawn_from = self._stream_mark()
+        self._mark_drawn()
 
     def get_state(self) -> dict:
         """The noise stream and the step's bookkeeping, to continue bit for bit."""
@@ -429,8 +383,7 @@ class CrawlerTask(base.Task):
         self._turn_rates = np.array(state["turn_rates"], dtype=np.float64)
         self._turn_i = int(state["turn_i"])
         self._x_before = float(state["x_before"])
-        # The restored turns belong to the restored stream.
-        self._drawn_from = self._stream_mark() if len(self._turn_rates) else None
+        self._mark_drawn(queued=len(self._turn_rates) > 0)  # the restored stream's turns
 
     def configure(self, timestep: float) -> None:
         """Substep counts of the ramp, the hold and the settling for the model's timestep."""
@@ -474,8 +427,7 @@ class CrawlerTask(base.Task):
 
     def initialize_episode(self, physics: Physics) -> None:
         """Home keyframe (mid-range joint targets, s_0 ~ [0, 0, 1]), settled on the floor."""
-        if not self._stream_untouched():
-            self._flush_turns()  # re-seeded in place (`task.random.seed(s)`) since the draw
+        self.flush_if_reseeded()  # `task.random.seed(s)` since the last draw: a new block
         physics.reset_to_home(self._settle_steps)
         self._x_before = physics.body_x()
         super().initialize_episode(physics)
@@ -565,17 +517,6 @@ class CrawlerEnv(control.Environment):
             self._reset_next_step = True
             return _TimeStep(_LAST, reward, 1.0, observation)
         return _TimeStep(_MID, reward, 1.0, observation)
-
-
-def _same_state(a: object, b: object) -> bool:
-    """Equality of two bit-generator states (nested dicts of ints, strings and arrays)."""
-    if isinstance(a, dict):
-        return (
-            isinstance(b, dict) and a.keys() == b.keys() and all(_same_state(a[k], b[k]) for k in a)
-        )
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return np.array_equal(a, b)
-    return type(a) is type(b) and a == b
 
 
 def _validate_action(action: object) -> np.ndarray:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import dm_env
 import numpy as np
 
+from rlsnac.core import robot
 from rlsnac.core.errors import UsageError
 from rlsnac.core.robot import as_seed_sequence
 from rlsnac.sims.batch import BatchSimulator, KinematicBatch, MujocoBatch
@@ -44,8 +45,15 @@ class SimulatorEntry:
     cameras: tuple[str, ...] = ()
     """The cameras its frames can be filmed from, the first the default (none: one view)."""
     snapshot: Callable[..., np.ndarray] | None = None
-    """snapshot(env, width, height, caption) -> one RGB frame of the env as it is now
-    (the Gymnasium env's `render()`); None: not renderable."""
+    """snapshot(env, width, height, caption, camera=None) -> one RGB frame of the env as it
+    is now (the Gymnasium env's `render()`; camera: a name in `cameras` or a camera index,
+    None: the default); None: not renderable."""
+    pose: Callable[..., tuple[float, np.ndarray]] | None = None
+    """pose(env) -> (body x in cm, the joints' commanded angles in degrees (2,)) of a
+    make_env env now: the Gymnasium env's info (x_position; turn_deg is the change of the
+    second over a step, i.e. a (12 deg + eps) after clipping to the range)."""
+    control_timestep: float = robot.CONTROL_STEP_S
+    """Seconds one control step stands for (render_fps = 1 / this)."""
     needs_gl: bool = False
     """Its frames need an OpenGL context (checked before a video file is opened)."""
     physics_failure: tuple[type[BaseException], ...] | Callable[[], tuple] = ()
@@ -90,17 +98,34 @@ def _kinematic_frames(act, steps, **kwargs) -> Iterator[np.ndarray]:
     return stick_figure.film(act, steps, **kwargs)
 
 
-def _mujoco_snapshot(env, width: int, height: int, caption: str) -> np.ndarray:
+def _mujoco_snapshot(
+    env, width: int, height: int, caption: str, camera: str | int | None = None
+) -> np.ndarray:
     del caption  # the camera image alone, as Gymnasium's MuJoCo envs render
     physics = env.physics
-    cam = physics.model.name2id(CAMERAS[0], "camera")
+    if camera is None or isinstance(camera, str):
+        cam = physics.model.name2id(CAMERAS[0] if camera is None else camera, "camera")
+    else:
+        cam = int(camera)
     return physics.render(height=height, width=width, camera_id=cam)
 
 
-def _kinematic_snapshot(env, width: int, height: int, caption: str) -> np.ndarray:
+def _kinematic_snapshot(
+    env, width: int, height: int, caption: str, camera: str | int | None = None
+) -> np.ndarray:
     from rlsnac.sims import stick_figure
 
+    del camera  # one view
     return stick_figure.snapshot(env, width, height, caption)
+
+
+def _mujoco_pose(env) -> tuple[float, np.ndarray]:
+    physics = env.physics
+    return physics.body_x() * 100.0, physics.joint_targets_deg()
+
+
+def _kinematic_pose(env) -> tuple[float, np.ndarray]:
+    return env.body_x_cm, env.angles_deg
 
 
 def _mujoco_failures() -> tuple:
@@ -114,11 +139,12 @@ SIMULATORS: dict[str, SimulatorEntry] = {
         KinematicEnv, lambda: _keyword_only(KinematicEnv), KinematicBatch,
         "the paper's rule, compiled (the body slides, never lifts)",
         compiled_loop=True, frames=_kinematic_frames, snapshot=_kinematic_snapshot,
+        pose=_kinematic_pose,
     ),
     "mujoco": SimulatorEntry(
         _mujoco_env, _mujoco_env_options, MujocoBatch, "models/crawler.xml in dm_control",
         frames=_mujoco_frames, snapshot=_mujoco_snapshot, cameras=CAMERAS, needs_gl=True,
-        physics_failure=_mujoco_failures,
+        physics_failure=_mujoco_failures, pose=_mujoco_pose,
     ),
 }  # fmt: skip
 

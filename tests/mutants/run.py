@@ -416,22 +416,20 @@ MUTANTS = [
         "task-random-keeps-old-block",
         "replacing the MuJoCo task's random (as converters do) keeps the old stream's queued "
         "turns (the block behaviour before the fix: only reseed() flushed)",
-        (("rlsnac/sims/mujoco_crawler.py", "        self._rng = random\n        self._flush_turns()\n",
+        (("rlsnac/sims/task_random.py", "        self._rng = random\n        self._flush_turns()\n",
           "        self._rng = random\n"),
          ("rlsnac/sims/mujoco_crawler.py",
           "        self._random = np.random.RandomState(np.random.MT19937(robot.as_seed_sequence(seed)))\n",
           "        self._random = np.random.RandomState(np.random.MT19937(robot.as_seed_sequence(seed)))\n"
           "        self._flush_turns()\n"),
-         ("rlsnac/sims/mujoco_crawler.py", "        if not self._stream_untouched():\n",
-          "        if False:\n")),
+         ("rlsnac/sims/mujoco_crawler.py", "        self.flush_if_reseeded()", "        pass")),
         ("tests/test_mujoco_model.py::test_replacing_the_task_random_like_converters_is_deterministic"
          "[assign-private]",),
     ),
     Mutant(
         "task-random-seeded-in-place-keeps-old-block",
         "an in-place task.random.seed(s) before reset keeps the old stream's queued turns",
-        (("rlsnac/sims/mujoco_crawler.py", "        if not self._stream_untouched():\n",
-          "        if False:\n"),),
+        (("rlsnac/sims/mujoco_crawler.py", "        self.flush_if_reseeded()", "        pass"),),
         ("tests/test_mujoco_model.py::test_replacing_the_task_random_like_converters_is_deterministic"
          "[seed-in-place]",),
     ),
