@@ -263,6 +263,11 @@ def check_options(
 
 
 def register() -> None:
-    """Registers ENV_ID (idempotent); `import rlsnac` calls it. Imports nothing heavy."""
+    """Registers ENV_ID and its batched vector env (`rlsnac.sims.gym_vector_env`) by name
+    (idempotent); `import rlsnac` calls it. Imports nothing heavy."""
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="rlsnac.sims.gym_env:CrawlerGymEnv")
+        gym.register(
+            id=ENV_ID,
+            entry_point="rlsnac.sims.gym_env:CrawlerGymEnv",
+            vector_entry_point="rlsnac.sims.gym_vector_env:CrawlerVectorEnv",
+        )

@@ -1,0 +1,308 @@
+"""rlsnac/Crawler-v0 as a batched Gymnasium vector env, on the trainer's batch simulators.
+
+    envs = gymnasium.make_vec("rlsnac/Crawler-v0", num_envs=8, sim="mujoco",
+                              vectorization_mode="vector_entry_point")
+    obs, info = envs.reset(seed=0)                    # obs (8, 2)
+    obs, rewards, terminated, truncated, info = envs.step(envs.action_space.sample())
+
+`CrawlerVectorEnv` is the id's `vector_entry_point` (`rlsnac.sims.gym_env.register`). It
+steps N crawlers per call: the kinematic ones in one compiled call (`KinematicBatch`), the
+MuJoCo ones in one loop over N dm_control envs (`MujocoBatch`), with no wrapper or
+per-env Gymnasium object in between. Spaces, reward, info keys and options are those of
+`rlsnac.sims.gym_env.CrawlerGymEnv`, batched (`batch_space`; info: Gymnasium's vector
+layout, each key an (N, ...) array with its "_key" mask).
+
+Seeds. `reset(seed=s)` gives env k the env seed of trial k of a run with seed s,
+`trial_seeds(s, N)[k][0]` (`rlsnac.core.seeding`), so env k equals, bit for bit, a single
+`CrawlerGymEnv(sim, dm_seed=trial_seeds(s, N)[k][0])` (reset without a seed) and the
+trainer's trial k. `reset()` without a seed continues every noise stream; the first reset
+without any seed draws one from `np_random`. `dm_seed` seeds at construction, as for the
+single env.
+
+Autoreset: next-step (Gymnasium 1.x's default, `metadata["autoreset_mode"]`). After a step
+that returned `terminated[k] or truncated[k]`, the next `step` resets env k instead of
+stepping it: its action is ignored, its reward is 0, both flags False, and its observation
+and info are the reset's. The task never terminates; `max_episode_steps=T` truncates each
+episode after T steps (the vector env's own TimeLimit). A MuJoCo `PhysicsFailure` in env k
+truncates its episode (reward 0, the last observation kept, `info["physics_failure"]` the
+message), so the next step resets it, as the single env does. All kinematic envs are
+always in lock-step (same start, same limit, no failures), so an autoreset step resets all
+of them together and draws no noise, as the single env's reset does.
+
+Layer: simulators.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from rlsnac.core import robot
+from rlsnac.core.seeding import trial_seeds
+from rlsnac.sims.gym_env import (
+    DISCRETE_DIRECTIONS,
+    check_options,
+    check_render_mode,
+)
+from rlsnac.sims.registry import SIMULATORS
+
+_INFO_KEYS = ("x_position", "x_velocity", "turn_deg", "reward_forward")
+
+
+class CrawlerVectorEnv(VectorEnv):
+    """N crawlers of one simulator as a `gymnasium.vector.VectorEnv` (module docstring)."""
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 1.0 / robot.CONTROL_STEP_S,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        sim: str = "kinematic",
+        render_mode: str | None = None,
+        *,
+        noise: bool = True,
+        actions: str = "discrete",
+        width: int = 320,
+        height: int = 240,
+        camera_name: str | None = None,
+        camera_id: int | None = None,
+        xml_file: str | None = None,
+        max_episode_steps: int | None = None,
+        dm_seed: int | np.random.SeedSequence | None = None,
+    ):
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or num_envs < 1
+        ):
+            raise ValueError(f"num_envs={num_envs!r}; expected a positive integer")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, (int, np.integer))
+            or max_episode_steps < 1
+        ):
+            raise ValueError(
+                f"max_episode_steps={max_episode_steps!r}; expected a positive integer or None"
+            )
+        self.render_mode = check_render_mode(render_mode, self.metadata)
+        self.camera = check_options(sim, actions, camera_name, camera_id, xml_file)
+        self.num_envs = int(num_envs)
+        self.sim, self.noise, self.actions = sim, bool(noise), actions
+        self.width, self.height = int(width), int(height)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self._entry = SIMULATORS[sim]
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self._entry.control_timestep}
+        self._options = {} if xml_file is None else {"model_path": str(xml_file)}
+        self.single_observation_space = spaces.Box(-1.0, 1.0, (robot.NUM_JOINTS,), np.float64)
+        self.single_action_space = (
+            spaces.Discrete(4)
+            if actions == "discrete"
+            else spaces.Box(robot.ACTION_MIN, robot.ACTION_MAX, (robot.NUM_JOINTS,), np.float64)
+        )
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        n = self.num_envs
+        self._batch = None if dm_seed is None else self._make(dm_seed)
+        self._steps = np.zeros(n, dtype=np.int64)  # steps in the current episode
+        self._done = np.zeros(n, dtype=bool)  # ended last step: reset at the next
+        self._travelled = np.zeros(n)
+        self._failures: list[str | None] = [None] * n
+        self._true = np.ones(n, dtype=bool)
+
+    # --- construction -------------------------------------------------------------------
+    def _make(self, seed: int | np.random.SeedSequence):
+        seeds = [env_seed for env_seed, _ in trial_seeds(seed, self.num_envs)]
+        batch = self._entry.make_batch(seeds, noise=self.noise, **self._options)
+        if self.sim == "mujoco":
+            self._act_adr = [_act_addresses(env.physics) for env in batch.envs]
+        return batch
+
+    @property
+    def batch(self):
+        """The batch simulator (after the first reset): `KinematicBatch` or `MujocoBatch`."""
+        if self._batch is None:
+            raise RuntimeError("call reset() first")
+        return self._batch
+
+    # --- the Gymnasium API --------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        del options
+        built = seed is not None or self._batch is None
+        if built:
+            first = seed if seed is not None else int(self.np_random.integers(2**63))
+            self._batch = self._make(first)
+        self._reset_envs(np.ones(self.num_envs, dtype=bool), fresh=built)
+        self._steps[:] = 0
+        self._done[:] = False
+        self._travelled[:] = 0.0
+        zero = np.zeros(self.num_envs)
+        return self._observe(), self._info(zero, np.zeros((self.num_envs, robot.NUM_JOINTS)))
+
+    def step(self, actions):
+        if self._batch is None:
+            raise RuntimeError("call reset() before step()")
+        directions = self._directions(actions)
+        n = self.num_envs
+        resetting = self._done.copy()
+        truncated = np.zeros(n, dtype=bool)
+        if self.sim == "kinematic":
+            rewards, turn = self._step_kinematic(directions, resetting)
+        else:
+            rewards, turn = self._step_mujoco(directions, resetting, truncated)
+        self._steps += 1
+        self._steps[resetting] = 0
+        self._travelled += rewards
+        self._travelled[resetting] = 0.0
+        if self.max_episode_steps is not None:
+            truncated |= self._steps >= self.max_episode_steps
+        truncated[resetting] = False
+        terminated = np.zeros(n, dtype=bool)  # a continuing task
+        self._done = truncated.copy()
+        info = self._info(rewards, turn)
+        if any(f is not None for f in self._failures):
+            failed = np.array([f is not None for f in self._failures])
+            info["physics_failure"] = np.array(self._failures, dtype=object)
+            info["_physics_failure"] = failed
+            self._failures = [None] * n
+        return self._observe(), rewards, terminated, truncated, info
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode is None:
+            return None
+        snap, batch = self._entry.snapshot, self.batch
+        frames = []
+        for k in range(self.num_envs):
+            caption = (
+                f"{self.sim} crawler {k}   step {self._steps[k]}\n"
+                f"travelled {self._travelled[k]:.1f} cm"
+            )
+            env = batch.envs[k] if self.sim == "mujoco" else _KinematicView(batch.crawler, k)
+            frames.append(snap(env, self.width, self.height, caption, self.camera))
+        return tuple(frames)
+
+    def close_extras(self, **kwargs) -> None:
+        del kwargs
+        if self._batch is not None and self.sim == "mujoco":
+            for env in self._batch.envs:
+                env.close()
+        self._batch = None
+
+    # --- the simulators -----------------------------------------------------------------
+    def _reset_envs(self, mask: np.ndarray, fresh: bool = False) -> None:
+        """Resets the envs in `mask` to the start pose; their noise streams continue."""
+        batch = self._batch
+        if self.sim == "kinematic":
+            crawler = batch.crawler
+            crawler.angles_deg[mask] = robot.JOINT_HOME_DEG
+            crawler.body_x_cm[mask] = 0.0
+            return
+        for k in np.flatnonzero(mask):
+            if fresh and batch.alive[k]:
+                continue  # MujocoBatch reset it when it was built
+            ts = batch.envs[k].reset()
+            batch._obs[k] = ts.observation[robot.OBS_KEY]
+            batch.alive[k] = True
+
+    def _step_kinematic(self, directions: np.ndarray, resetting: np.ndarray):
+        n = self.num_envs
+        if resetting.all():
+            self._reset_envs(resetting)
+            return np.zeros(n), np.zeros((n, robot.NUM_JOINTS))
+        if resetting.any():  # cannot happen: see the module docstring
+            raise RuntimeError("kinematic envs out of lock-step; please report this")
+        crawler = self._batch.crawler
+        before = crawler.angles_deg
+        rewards = self._batch.step(directions, int(self._steps[0]))
+        return rewards, crawler.angles_deg - before
+
+    def _step_mujoco(self, directions: np.ndarray, resetting: np.ndarray, truncated: np.ndarray):
+        batch, n = self._batch, self.num_envs
+        rewards = np.zeros(n)
+        turn = np.zeros((n, robot.NUM_JOINTS))
+        obs, failure = batch._obs, batch._failure
+        for k, env in enumerate(batch.envs):
+            if resetting[k]:
+                ts = env.reset()
+                obs[k] = ts.observation[robot.OBS_KEY]
+                batch.alive[k] = True
+                continue
+            act, adr = env.physics.data.ptr.act, self._act_adr[k]
+            before = np.rad2deg(act[adr])  # as `Physics.joint_targets_deg`, bit for bit
+            try:
+                ts = env.step(directions[k])
+            except failure as err:  # the episode ends; the next step resets this env
+                batch.alive[k] = False
+                truncated[k] = True
+                self._failures[k] = str(err)
+                continue
+            rewards[k] = ts.reward
+            obs[k] = ts.observation[robot.OBS_KEY]
+            turn[k] = np.rad2deg(act[adr]) - before
+        return rewards, turn
+
+    def _observe(self) -> np.ndarray:
+        return self._batch.observe()
+
+    def _positions(self) -> np.ndarray:
+        if self.sim == "kinematic":
+            return self._batch.crawler.body_x_cm.copy()
+        return np.array([env.physics._body_x_fast() * 100.0 for env in self._batch.envs])
+
+    def _info(self, rewards: np.ndarray, turn: np.ndarray) -> dict:
+        values = (self._positions(), rewards, turn, rewards.copy())
+        info: dict[str, np.ndarray] = {}
+        for key, value in zip(_INFO_KEYS, values, strict=True):
+            info[key] = value
+            info["_" + key] = self._true.copy()
+        return info
+
+    def _directions(self, actions) -> np.ndarray:
+        """The turn directions (N, 2) of -1/+1 of a batch of actions (validated)."""
+        a = np.asarray(actions)
+        n = self.num_envs
+        if self.actions == "discrete":
+            if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer) or a.dtype == np.bool_:
+                raise ValueError(
+                    f"actions {actions!r} are not in MultiDiscrete([4] * {n}): expected "
+                    f"({n},) integers in 0..3"
+                )
+            if a.min() < 0 or a.max() > 3:
+                raise ValueError(f"actions {actions!r} have entries outside 0..3")
+            return DISCRETE_DIRECTIONS[a]
+        if a.dtype == np.bool_ or not (
+            np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)
+        ):
+            raise ValueError(f"actions have dtype {a.dtype}; expected numbers in [-1, 1]")
+        if a.shape != (n, robot.NUM_JOINTS):
+            raise ValueError(f"actions have shape {a.shape}; expected ({n}, 2) in [-1, 1]")
+        a = a.astype(np.float64)
+        bad = ~((a >= robot.ACTION_MIN) & (a <= robot.ACTION_MAX))
+        if bad.any():
+            raise ValueError(f"actions have entries {a[bad].tolist()} outside [-1, 1]")
+        return np.where(a >= 0.0, 1.0, -1.0)
+
+
+def _act_addresses(physics) -> np.ndarray:
+    """Indices into data.act of the arm servos' targets, in joint order."""
+    model = physics.model
+    return np.array(
+        [model.actuator_actadr[model.name2id(name, "actuator")] for name in robot.JOINT_NAMES],
+        dtype=np.intp,
+    )
+
+
+class _KinematicView:
+    """Trial k of a `KinematicCrawler`, shaped like `KinematicEnv` for the stick figure."""
+
+    def __init__(self, crawler, k: int):
+        self.angles_deg = crawler.angles_deg[k].copy()
+        self.body_x_cm = float(crawler.body_x_cm[k])
