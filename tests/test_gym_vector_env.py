@@ -206,13 +206,12 @@ def test_a_mujoco_physics_failure_truncates_that_env_and_resets_it_next_step(mon
     envs.reset(seed=4)
     for a in actions[:2]:
         envs.step(a)
-    bad = envs.unwrapped.batch.envs[1]
+    bad = envs.unwrapped.batch.envs[1].physics
 
-    def fail(action):
-        bad._reset_next_step = True
+    def fail(*args, **kwargs):
         raise PhysicsFailure("planted failure")
 
-    monkeypatch.setattr(bad, "step", fail)
+    monkeypatch.setattr(bad, "step_segments", fail)
     obs, reward, terminated, truncated, info = envs.step(actions[2])
     monkeypatch.undo()
     assert truncated.tolist() == [False, True, False] and not terminated.any()

@@ -92,6 +92,48 @@ def mujoco_env_vs_raw(steps: int, seed: int = 0) -> tuple[float, float]:
     return steps / t_env * 1e9, steps / t_raw * 1e9
 
 
+def mujoco_vector_vs_raw(num_envs: int, steps: int, seed: int = 0) -> tuple[float, float]:
+    """(vector env, raw) env-steps/s of N MuJoCo crawlers, measured in alternation.
+
+    Each vector step (`gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`,
+    N crawlers per call, info and all) is followed by the bare `mj_step` calls of one
+    control step for each of the same N physics (same phases and substeps; the ctrl
+    schedules of the same actions prepared untimed), as `mujoco_env_vs_raw` does for one.
+    """
+    import gymnasium
+    import mujoco
+
+    import rlsnac  # noqa: F401  (registers the id)
+
+    envs = gymnasium.make_vec("rlsnac/Crawler-v0", num_envs=num_envs, sim="mujoco",
+                              vectorization_mode="vector_entry_point")  # fmt: skip
+    envs.reset(seed=seed)
+    dm_envs = envs.unwrapped.batch.envs
+    raw = [(env.task, env.physics, env.physics.model.ptr, env.physics.data.ptr) for env in dm_envs]
+    counts = dm_envs[0].task.phase_steps
+    acts = np.random.default_rng(seed).integers(0, 4, size=(steps, num_envs))
+    from rlsnac.sims.gym_env import DISCRETE_DIRECTIONS
+
+    clock = time.perf_counter_ns
+    t_vec = t_raw = 0
+    for a in acts:
+        t0 = clock()
+        envs.step(a)
+        t_vec += clock() - t0
+        schedules = []
+        for (task, physics, _, _), k in zip(raw, a, strict=True):
+            task.before_step(DISCRETE_DIRECTIONS[k], physics)  # untimed
+            schedules.append(task.phase_ctrls.copy())
+        t0 = clock()
+        for (_, _, m, d), ctrls in zip(raw, schedules, strict=True):
+            for ctrl, n in zip(ctrls, counts, strict=True):
+                d.ctrl[:] = ctrl
+                mujoco.mj_step(m, d, n)
+        t_raw += clock() - t0
+    envs.close()
+    return steps * num_envs / t_vec * 1e9, steps * num_envs / t_raw * 1e9
+
+
 def mujoco_rollout_rate(trials: int, steps: int, nthread: int, seed: int = 0) -> float:
     """Trial-steps/s of the alternative to worker processes: all trials in lock-step,
     each control step one `mujoco.rollout` call over `nthread` threads (physics only:
@@ -343,6 +385,7 @@ def _row_count(quick: bool, cores: int) -> int:
     per_unit = -(-10 // cores)
     return (
         3
+        + 3
         + len(_lockstep()) * len({1, per_unit})
         + 2
         + len({1, cores})
@@ -391,6 +434,10 @@ class _Table:
         self.row(name, single, unit, target, f"{note} ({verdict})" if note else verdict)
 
 
+#: Crawlers per call in the vector env's rows.
+VECTOR_ENVS = 8
+
+
 def _env_rows(t: _Table, quick: bool, repeats: int) -> float:
     """env.step against the bare mj_step calls, interleaved; returns env.step's rate."""
     pairs = [mujoco_env_vs_raw(100 if quick else 2000, seed) for seed in range(repeats)]
@@ -401,6 +448,15 @@ def _env_rows(t: _Table, quick: bool, repeats: int) -> float:
         "env / raw rate (interleaved)", ratio, "ratio", ">= 0.95",
         "PASS" if ratio["median"] >= 0.95 else "MISS",
     )  # fmt: skip
+    # The Gymnasium vector env (make_vec, N = 8 crawlers per call) against the same N bare
+    # mj_step loops: what the Python around the physics costs a vector-env user.
+    n = VECTOR_ENVS
+    vec = [mujoco_vector_vs_raw(n, 25 if quick else 250, seed) for seed in range(repeats)]
+    t.row(f"mujoco vector env, N={n} (make_vec)", _stats([v for v, _ in vec]), "env-steps/s")
+    t.row(f"mujoco raw mj_step loops, N={n}", _stats([r for _, r in vec]), "env-steps/s")
+    vratio = _stats([v / r for v, r in vec])
+    t.row("vector env / raw rate (interleaved)", vratio, "ratio", ">= 0.95",
+          "PASS" if vratio["median"] >= 0.95 else "MISS")  # fmt: skip
     return env_rate
 
 

@@ -94,6 +94,14 @@ class MujocoBatch:
             self._obs[k] = ts.observation["joint_angles"]
         return rewards
 
+    def advance(self, k: int, action: np.ndarray) -> float:
+        """Trial k's control step alone (`envs[k].step`); its observation goes to row k of
+        `observe()`. Raises PhysicsFailure (the env then restarts at its next step); for
+        the vector env, which handles failures and resets per env itself."""
+        ts = self.envs[k].step(action)
+        self._obs[k] = ts.observation["joint_angles"]
+        return ts.reward
+
     def get_state(self) -> dict:
         return {
             "envs": [env.get_state() for env in self.envs],

@@ -34,6 +34,7 @@ Layer: simulators.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -115,6 +116,7 @@ class CrawlerVectorEnv(VectorEnv):
         self._done = np.zeros(n, dtype=bool)  # ended last step: reset at the next
         self._travelled = np.zeros(n)
         self._failures: list[str | None] = [None] * n
+        self._failed = False  # some entry of _failures is set
         self._true = np.ones(n, dtype=bool)
 
     # --- construction -------------------------------------------------------------------
@@ -122,7 +124,12 @@ class CrawlerVectorEnv(VectorEnv):
         seeds = [env_seed for env_seed, _ in trial_seeds(seed, self.num_envs)]
         batch = self._entry.make_batch(seeds, noise=self.noise, **self._options)
         if self.sim == "mujoco":
-            self._act_adr = [_act_addresses(env.physics) for env in batch.envs]
+            # Live views of each env's activations (the servo targets, rad) and their
+            # indices in joint order.
+            self._act = [
+                (env.physics.data.ptr.act, tuple(int(i) for i in _act_addresses(env.physics)))
+                for env in batch.envs
+            ]
         return batch
 
     @property
@@ -168,11 +175,12 @@ class CrawlerVectorEnv(VectorEnv):
         terminated = np.zeros(n, dtype=bool)  # a continuing task
         self._done = truncated.copy()
         info = self._info(rewards, turn)
-        if any(f is not None for f in self._failures):
+        if self._failed:
             failed = np.array([f is not None for f in self._failures])
             info["physics_failure"] = np.array(self._failures, dtype=object)
             info["_physics_failure"] = failed
             self._failures = [None] * n
+            self._failed = False
         return self._observe(), rewards, terminated, truncated, info
 
     def render(self) -> tuple[np.ndarray, ...] | None:
@@ -228,25 +236,26 @@ class CrawlerVectorEnv(VectorEnv):
         batch, n = self._batch, self.num_envs
         rewards = np.zeros(n)
         turn = np.zeros((n, robot.NUM_JOINTS))
-        obs, failure = batch._obs, batch._failure
-        for k, env in enumerate(batch.envs):
+        obs, failure, advance, degrees = batch._obs, batch._failure, batch.advance, math.degrees
+        for k in range(n):
             if resetting[k]:
-                ts = env.reset()
+                ts = batch.envs[k].reset()
                 obs[k] = ts.observation[robot.OBS_KEY]
                 batch.alive[k] = True
                 continue
-            act, adr = env.physics.data.ptr.act, self._act_adr[k]
-            before = np.rad2deg(act[adr])  # as `Physics.joint_targets_deg`, bit for bit
+            act, (i0, i1) = self._act[k]
+            # The servo targets in degrees, as `Physics.joint_targets_deg` (bit for bit:
+            # math.degrees and np.rad2deg are the same product; tested).
+            b0, b1 = degrees(act.item(i0)), degrees(act.item(i1))
             try:
-                ts = env.step(directions[k])
+                rewards[k] = advance(k, directions[k])
             except failure as err:  # the episode ends; the next step resets this env
                 batch.alive[k] = False
                 truncated[k] = True
                 self._failures[k] = str(err)
+                self._failed = True
                 continue
-            rewards[k] = ts.reward
-            obs[k] = ts.observation[robot.OBS_KEY]
-            turn[k] = np.rad2deg(act[adr]) - before
+            turn[k] = (degrees(act.item(i0)) - b0, degrees(act.item(i1)) - b1)
         return rewards, turn
 
     def _observe(self) -> np.ndarray:
