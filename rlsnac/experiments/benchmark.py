@@ -20,6 +20,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from rlsnac.core.robot import STEP_DEG
+from rlsnac.experiments.benchmark_vector import mujoco_vector_vs_raw
 from rlsnac.learners.registry import LEARNERS
 from rlsnac.training.run_config import TrainConfig
 
@@ -90,48 +91,6 @@ def mujoco_env_vs_raw(steps: int, seed: int = 0) -> tuple[float, float]:
         t_raw += clock() - t2
         t_env += t1 - t0
     return steps / t_env * 1e9, steps / t_raw * 1e9
-
-
-def mujoco_vector_vs_raw(num_envs: int, steps: int, seed: int = 0) -> tuple[float, float]:
-    """(vector env, raw) env-steps/s of N MuJoCo crawlers, measured in alternation.
-
-    Each vector step (`gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`,
-    N crawlers per call, info and all) is followed by the bare `mj_step` calls of one
-    control step for each of the same N physics (same phases and substeps; the ctrl
-    schedules of the same actions prepared untimed), as `mujoco_env_vs_raw` does for one.
-    """
-    import gymnasium
-    import mujoco
-
-    import rlsnac  # noqa: F401  (registers the id)
-
-    envs = gymnasium.make_vec("rlsnac/Crawler-v0", num_envs=num_envs, sim="mujoco",
-                              vectorization_mode="vector_entry_point")  # fmt: skip
-    envs.reset(seed=seed)
-    dm_envs = envs.unwrapped.batch.envs
-    raw = [(env.task, env.physics, env.physics.model.ptr, env.physics.data.ptr) for env in dm_envs]
-    counts = dm_envs[0].task.phase_steps
-    acts = np.random.default_rng(seed).integers(0, 4, size=(steps, num_envs))
-    from rlsnac.sims.gym_env import DISCRETE_DIRECTIONS
-
-    clock = time.perf_counter_ns
-    t_vec = t_raw = 0
-    for a in acts:
-        t0 = clock()
-        envs.step(a)
-        t_vec += clock() - t0
-        schedules = []
-        for (task, physics, _, _), k in zip(raw, a, strict=True):
-            task.before_step(DISCRETE_DIRECTIONS[k], physics)  # untimed
-            schedules.append(task.phase_ctrls.copy())
-        t0 = clock()
-        for (_, _, m, d), ctrls in zip(raw, schedules, strict=True):
-            for ctrl, n in zip(ctrls, counts, strict=True):
-                d.ctrl[:] = ctrl
-                mujoco.mj_step(m, d, n)
-        t_raw += clock() - t0
-    envs.close()
-    return steps * num_envs / t_vec * 1e9, steps * num_envs / t_raw * 1e9
 
 
 def mujoco_rollout_rate(trials: int, steps: int, nthread: int, seed: int = 0) -> float:
