@@ -20,6 +20,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from rlsnac.core.robot import STEP_DEG
+from rlsnac.experiments.benchmark_vector import mujoco_vector_vs_raw
 from rlsnac.learners.registry import LEARNERS
 from rlsnac.training.run_config import TrainConfig
 
@@ -343,6 +344,7 @@ def _row_count(quick: bool, cores: int) -> int:
     per_unit = -(-10 // cores)
     return (
         3
+        + 3
         + len(_lockstep()) * len({1, per_unit})
         + 2
         + len({1, cores})
@@ -391,6 +393,10 @@ class _Table:
         self.row(name, single, unit, target, f"{note} ({verdict})" if note else verdict)
 
 
+#: Crawlers per call in the vector env's rows.
+VECTOR_ENVS = 8
+
+
 def _env_rows(t: _Table, quick: bool, repeats: int) -> float:
     """env.step against the bare mj_step calls, interleaved; returns env.step's rate."""
     pairs = [mujoco_env_vs_raw(100 if quick else 2000, seed) for seed in range(repeats)]
@@ -401,6 +407,15 @@ def _env_rows(t: _Table, quick: bool, repeats: int) -> float:
         "env / raw rate (interleaved)", ratio, "ratio", ">= 0.95",
         "PASS" if ratio["median"] >= 0.95 else "MISS",
     )  # fmt: skip
+    # The Gymnasium vector env (make_vec, N = 8 crawlers per call) against the same N bare
+    # mj_step loops: what the Python around the physics costs a vector-env user.
+    n = VECTOR_ENVS
+    vec = [mujoco_vector_vs_raw(n, 25 if quick else 250, seed) for seed in range(repeats)]
+    t.row(f"mujoco vector env, N={n} (make_vec)", _stats([v for v, _ in vec]), "env-steps/s")
+    t.row(f"mujoco raw mj_step loops, N={n}", _stats([r for _, r in vec]), "env-steps/s")
+    vratio = _stats([v / r for v, r in vec])
+    t.row("vector env / raw rate (interleaved)", vratio, "ratio", ">= 0.95",
+          "PASS" if vratio["median"] >= 0.95 else "MISS")  # fmt: skip
     return env_rate
 
 

@@ -22,11 +22,15 @@ Actuation (one control step = one `CrawlerEnv.step`)
 Each joint has an ``intvelocity`` servo: its activation is the joint *target*, it integrates
 ``ctrl`` (rad/s) and MuJoCo clips it to the joint range (``actlimited`` + ``inheritrange``).
 A control step moves each target by ``a_i (12 deg + eps_i)``, ``eps_i ~ U[-4, 4] deg`` drawn
-from the task's own random state (``eps = 0`` with ``noise=False``), clipped to the range:
-at constant speed over `RAMP_TIME` (ctrl = turn / RAMP_TIME), then it holds for `HOLD_TIME`
-(ctrl = 0) so the joint settles on its target. That is two C-level ``mj_step`` runs with
-constant ctrl (60 + 20 substeps of 5 ms); no Python runs per substep. The target is moved
-smoothly because a sudden 12 deg set-point jump makes the tip skate.
+from the task's own random state, ``task.random`` (``eps = 0`` with ``noise=False``), clipped
+to the range: at constant speed over `RAMP_TIME` (ctrl = turn / RAMP_TIME), then it holds for
+`HOLD_TIME` (ctrl = 0) so the joint settles on its target. That is two C-level ``mj_step``
+runs with constant ctrl (60 + 20 substeps of 5 ms); no Python runs per substep. The target is
+moved smoothly because a sudden 12 deg set-point jump makes the tip skate.
+
+Randomness: eps comes from ``task.random`` in blocks drawn ahead; replacing or re-seeding it
+(as converters do on ``reset(seed=s)``) takes effect deterministically (`rlsnac.sims.task_random`);
+``env.reset(seed=s)`` assigns ``RandomState(MT19937(SeedSequence(s)))``.
 
 Failures
 After every control step (and the settling in ``reset``) the MuJoCo warning counters (every
@@ -55,6 +59,7 @@ import numpy as np
 from dm_env import specs
 
 from rlsnac.core import robot
+from rlsnac.sims.task_random import BlockDrawnRandom
 
 
 class MujocoImportError(ImportError):
@@ -86,8 +91,8 @@ if not (MODEL_PATH.is_file() and MODEL_PATH.stat().st_size > 100):  # the link a
     MODEL_PATH = Path(__file__).resolve().parents[2] / "models" / "crawler.xml"
 
 #: Seconds over which a control step moves the joint targets, then holds them.
-RAMP_TIME = 0.3
-HOLD_TIME = 0.1
+RAMP_TIME = robot.RAMP_TIME_S
+HOLD_TIME = robot.HOLD_TIME_S
 #: Seconds of simulated time per control step.
 CONTROL_TIMESTEP = RAMP_TIME + HOLD_TIME
 #: Seconds the robot settles at the home keyframe when an episode starts.
@@ -310,13 +315,18 @@ class Physics(mujoco.Physics):
         )
 
 
-class CrawlerTask(base.Task):
-    """Move forward: reward = forward displacement of the body per control step, in cm."""
+class CrawlerTask(BlockDrawnRandom, base.Task):
+    """Move forward: reward = forward displacement of the body per control step, in cm.
+
+    The motor noise comes from ``task.random`` in blocks; replacing or re-seeding it follows
+    dm_control's convention deterministically (`rlsnac.sims.task_random`).
+    """
 
     def __init__(self, random: np.random.RandomState, noise: bool = True) -> None:
         """`random` draws the motor noise eps; `noise=False` sets eps = 0."""
         if not isinstance(random, np.random.RandomState):
             raise ValueError(f"random must be a numpy RandomState, got {type(random).__name__}")
+        # Its `self._random = random` sets `_turn_rates`, the ramp ctrl of turns drawn ahead.
         super().__init__(random=random)
         self._noise = bool(noise)
         self._x_before = 0.0
@@ -326,9 +336,6 @@ class CrawlerTask(base.Task):
         self._phase_steps: tuple[int, int] = (0, 0)
         self._settle_steps = 0
         self._rate_per_deg = 0.0  # ramp ctrl (rad/s) per degree of turn; set by `configure`
-        # Ramp ctrl of unsigned turns 12 deg + eps, drawn in blocks (see `_refill_turns`).
-        self._turn_rates = np.empty((0, robot.NUM_JOINTS))
-        self._turn_i = 0
 
     @property
     def noise(self) -> bool:
@@ -337,7 +344,10 @@ class CrawlerTask(base.Task):
     def reseed(self, seed: int | np.random.SeedSequence) -> None:
         """A fresh noise stream from `seed` (an int >= 0 or a SeedSequence)."""
         self._random = np.random.RandomState(np.random.MT19937(robot.as_seed_sequence(seed)))
-        self._turn_rates = self._turn_rates[:0]  # drop turns drawn from the old stream
+
+    def _drop_queued(self) -> None:
+        """Drops the turns drawn ahead from the stream (`BlockDrawnRandom`)."""
+        self._turn_rates = np.empty((0, robot.NUM_JOINTS))
         self._turn_i = 0
 
     def _refill_turns(self) -> None:
@@ -354,6 +364,7 @@ class CrawlerTask(base.Task):
             eps = np.zeros((_TURN_BLOCK, robot.NUM_JOINTS))
         self._turn_rates = (robot.STEP_DEG + eps) * self._rate_per_deg
         self._turn_i = 0
+        self._mark_drawn()
 
     def get_state(self) -> dict:
         """The noise stream and the step's bookkeeping, to continue bit for bit."""
@@ -369,6 +380,7 @@ class CrawlerTask(base.Task):
         self._turn_rates = np.array(state["turn_rates"], dtype=np.float64)
         self._turn_i = int(state["turn_i"])
         self._x_before = float(state["x_before"])
+        self._mark_drawn(queued=len(self._turn_rates) > 0)  # the restored stream's turns
 
     def configure(self, timestep: float) -> None:
         """Substep counts of the ramp, the hold and the settling for the model's timestep."""
@@ -384,8 +396,7 @@ class CrawlerTask(base.Task):
         # act integrates ctrl (act += dt ctrl per substep): ctrl = turn / (ramp dt) moves the
         # target by exactly the turn over the ramp, then 0 holds it.
         self._rate_per_deg = float(np.deg2rad(1.0)) / (ramp * timestep)
-        self._turn_rates = self._turn_rates[:0]
-        self._turn_i = 0
+        self._flush_turns()
 
     @property
     def substeps(self) -> int:
@@ -413,6 +424,7 @@ class CrawlerTask(base.Task):
 
     def initialize_episode(self, physics: Physics) -> None:
         """Home keyframe (mid-range joint targets, s_0 ~ [0, 0, 1]), settled on the floor."""
+        self.flush_if_reseeded()  # `task.random.seed(s)` since the last draw: a new block
         physics.reset_to_home(self._settle_steps)
         self._x_before = physics.body_x()
         super().initialize_episode(physics)
