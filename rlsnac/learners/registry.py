@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from rlsnac.core.errors import UsageError
-from rlsnac.learners import nac, nac_robust, qlearn, sb3, sga
+from rlsnac.learners import mbie, nac, nac_robust, qlearn, sb3, sga
 from rlsnac.learners.base import Learner
 from rlsnac.sims.registry import lookup
 
@@ -73,6 +73,13 @@ LEARNERS: dict[str, LearnerEntry] = {
         "Q-learning",
         "tabular Q-learning over discretized joint angles",
         policy_actions=qlearn.policy_actions,
+    ),
+    "mbie": LearnerEntry(
+        mbie.MBIEConfig,
+        mbie.MBIELearner,
+        "MBIE-EB (model-based)",
+        "model-based: counts on a grid of the joint angles, value iteration, MBIE-EB optimism",
+        policy_actions=mbie.policy_actions,
     ),
     **{
         algo: LearnerEntry(

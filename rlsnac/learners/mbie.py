@@ -1,0 +1,401 @@
+r"""Model-based RL with optimism under uncertainty: MBIE-EB on a grid of the joint angles.
+
+The crawler's state space is small: two joint angles, each moved by 12 deg +- 4 deg per
+step within a 39 deg (shoulder) and a 130 deg (elbow) range, so the angles live near a
+lattice of 12 deg steps with some 4 x 11 points. Instead of a policy gradient, this
+learner counts what it sees on a grid of cells matched to that lattice, plans on the
+resulting model and acts greedily on the plan, with optimism where it knows little.
+
+Cells. Joint i's normalized angle x_i in [-1, 1] falls in cell
+i_i = min(floor((x_i + 1) b_i / 2), b_i - 1), with b_i = max(1, round(span_i / cell_deg))
+cells per joint (spans 39 and 130 deg: b = 3 x 11 at the default cell_deg = 12); the
+state is c = i_1 b_2 + i_2, one of S = b_1 b_2. Actions are the four direction pairs,
+a = bit i set when joint i raises (as `rlsnac.learners.qlearn`). One step turns a joint
+by at most 12 + 4 = 16 deg, so the next cell is c_{t+1} = c_t + (d_1, d_2) with
+|d_i| <= W_i = ceil(16 deg / cell width_i); an offset beyond that (possible in MuJoCo
+only, where a servo can overshoot) is counted at the window's edge.
+
+Model (Dyna's: R. S. Sutton, "Integrated architectures for learning, planning, and
+reacting based on approximating dynamic programming", Proc. 7th ICML, 1990, pp. 216-224),
+from counts: after the transition (s_t, a_t, r_t, s_{t+1}), c = cell(s_t),
+c' = cell(s_{t+1}),
+
+    n_t(c, a_t)        = n_{t-1}(c, a_t) + 1
+    rsum_t(c, a_t)     = rsum_{t-1}(c, a_t) + r_t
+    n_t(c, a_t, c')    = n_{t-1}(c, a_t, c') + 1,
+    R_t(c, a) = rsum_t(c, a) / n_t(c, a),   P_t(c' | c, a) = n_t(c, a, c') / n_t(c, a).
+
+Planning: value iteration on the optimistic model of MBIE-EB (A. L. Strehl, M. L.
+Littman, "An analysis of model-based Interval Estimation for Markov Decision Processes",
+J. Computer and System Sciences 74(8), 2008, pp. 1309-1331, Section 4: the exploration
+bonus beta / sqrt(n)):
+
+    Q_t(c, a) = V_max                                                   if n_t(c, a) = 0,
+    Q_t(c, a) = R_t(c, a) + beta / sqrt(n_t(c, a))
+                + gamma sum_c' P_t(c' | c, a) V_t(c')                   otherwise,
+    V_t(c)    = max_a Q_t(c, a),        V_max = r_max / (1 - gamma),
+
+so an untried pair is worth the most any pair could be worth, the R-max rule (R. I.
+Brafman, M. Tennenholtz, "R-max - a general polynomial time algorithm for near-optimal
+reinforcement learning", J. Machine Learning Research 3, 2002, pp. 213-231), and a tried
+one its estimate plus a bonus that shrinks like 1 / sqrt(n). The operator is a
+gamma-contraction in the max norm, so its fixed point Q* exists, is unique and is what
+repeated sweeps converge to from any start. Every `plan_every` steps the learner runs
+`sweeps` Gauss-Seidel sweeps over the cells visited so far (a cell never visited keeps
+V = V_max), warm-started from the last plan: with plan_every = 1 and a few sweeps this is
+incremental planning that tracks the model as it changes by one count per step. The
+reward is a velocity to be maximised on average; a discount gamma = 0.95 (a horizon of
+~20 steps, longer than the 12-step gait) is used instead of average-reward relative
+value iteration because its backup is a contraction whatever the chain's periodicity,
+and its greedy policy is gain-optimal for gamma near 1 (Blackwell).
+
+Acting: a_t = argmax_a Q_t(c_t, a); ties (at the start every pair is V_max) are broken
+by the trainer's uniform u_t[0]: the j-th tied action, j = floor(u_t[0] x #ties), so
+the learner is deterministic from its seed. prob_t[i] = pi(a_i = +1 | s_t) is the share
+of tied actions that raise joint i (1 or 0 without a tie).
+
+What it needs, and where it would not carry over (docs/model_based.md): a state that is
+(nearly) the two observed angles, small enough to tabulate; the MuJoCo body's pitch and
+velocities are not observed and are averaged into the model. A larger or continuous
+state, or one that needs generalization between cells, is not for this learner.
+
+State row per trial (`rlsnac.learners.base.RowLearner`): theta (2, 3) (zeros: there is
+no logistic policy; the layout starts with it), n (S, 4), rsum (S, 4), n_next (S, 4, K)
+counts by offset (K = (2 W_1 + 1)(2 W_2 + 1)), q (S, 4), v (S,), and the step count t.
+The step for one trial is `mbie_step`, the policy `mbie_act`, the check `mbie_healthy`:
+fixed-signature kernels run by the compiled kinematic loop and step by step alike.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numba import cfunc, njit
+
+from rlsnac.core import robot, validation
+from rlsnac.core.errors import UsageError
+from rlsnac.core.robot import NUM_JOINTS, STATE_DIM
+from rlsnac.learners.base import (
+    ACT_SIGNATURE,
+    HEALTHY_SIGNATURE,
+    STEP_SIGNATURE,
+    RowLearner,
+    row_within,
+)
+
+#: The four direction pairs: action k raises joint i iff bit i of k is set.
+NUM_ACTIONS = 4
+#: The most a joint turns in one step, deg (12 deg nominal + 4 deg noise).
+MAX_TURN_DEG = robot.STEP_DEG + robot.NOISE_DEG
+_SPANS_DEG = robot.JOINT_UPPER_DEG - robot.JOINT_LOWER_DEG
+
+
+def _grid(cell_deg: tuple[float, float]) -> tuple[tuple[int, int], tuple[int, int]]:
+    """(cells per joint b_i = max(1, round(span_i / cell_deg_i)), reach W_i =
+    ceil(16 deg / cell width_i)) of a grid."""
+    bins = tuple(max(1, round(float(s) / d)) for s, d in zip(_SPANS_DEG, cell_deg))
+    reach = tuple(math.ceil(MAX_TURN_DEG * b / float(s)) for b, s in zip(bins, _SPANS_DEG))
+    return bins, reach
+
+
+@dataclass(frozen=True)
+class MBIEConfig:
+    """MBIE-EB on a fine grid of the joint angles backed off to a coarse one (see the module
+    docstring); the defaults are the ablation's choice (docs/model_based.md)."""
+
+    shoulder_deg: float = 3.0
+    """Fine grid: cell size of the shoulder, deg (cells = max(1, round(39 / shoulder_deg))),
+    in [2, 39]."""
+    elbow_deg: float = 6.0
+    """Fine grid: cell size of the elbow, deg (cells = max(1, round(130 / elbow_deg))),
+    in [2, 39]."""
+    coarsen: int = 2
+    """Coarse grid: cells coarsen times the fine cells' size per joint (2: 6 x 11 cells of
+    6.5 x 11.8 deg, the elbow on the lattice of the 12 deg turns); 0 = no coarse level
+    (plain MBIE-EB on the fine grid). 0 or an integer >= 2."""
+    known: int = 1
+    """A fine pair plans with its own model once tried `known` times; before, it takes the
+    coarse plan's Q (no coarse level: V_max, R-max's m). A positive integer."""
+    gamma: float = 0.98
+    """Discount of the planner's value iteration, in (0, 1)."""
+    beta: float = 0.3
+    """MBIE-EB bonus beta / sqrt(n(c, a)) on a tried pair's reward, cm; >= 0 (0: none)."""
+    r_max: float = 3.0
+    """Optimism for an untried (coarse) pair: Q = r_max / (1 - gamma) (R-max), cm; >= 0."""
+    plan_every: int = 1
+    """Replan every plan_every steps (1: after every transition), a positive integer."""
+    sweeps: int = 1
+    """Gauss-Seidel value-iteration sweeps per plan and level, warm-started; a positive
+    integer."""
+
+    def __post_init__(self):
+        top = float(_SPANS_DEG.min())
+        validation.in_range("shoulder_deg", self.shoulder_deg, 2.0, top, False, False)
+        validation.in_range("elbow_deg", self.elbow_deg, 2.0, top, False, False)
+        validation.nonneg_int("coarsen", self.coarsen)
+        if self.coarsen == 1:
+            raise UsageError("coarsen=1 is not 0 (no coarse level) or an integer >= 2")
+        validation.positive_int("known", self.known)
+        validation.in_range("gamma", self.gamma, 0.0, 1.0, True, True)
+        validation.in_range("beta", self.beta, 0.0, math.inf, False, True)
+        validation.in_range("r_max", self.r_max, 0.0, math.inf, False, True)
+        validation.positive_int("plan_every", self.plan_every)
+        validation.positive_int("sweeps", self.sweeps)
+
+    @property
+    def fine(self) -> tuple[tuple[int, int], tuple[int, int]]:
+        """The fine grid's ((b_1, b_2), (W_1, W_2))."""
+        return _grid((self.shoulder_deg, self.elbow_deg))
+
+    @property
+    def coarse(self) -> tuple[tuple[int, int], tuple[int, int]]:
+        """The coarse grid's ((b_1, b_2), (W_1, W_2)); ((0, 0), (0, 0)) without one."""
+        if self.coarsen == 0:
+            return (0, 0), (0, 0)
+        return _grid((self.shoulder_deg * self.coarsen, self.elbow_deg * self.coarsen))
+
+    @property
+    def v_max(self) -> float:
+        """The value of an untried pair, r_max / (1 - gamma)."""
+        return self.r_max / (1.0 - self.gamma)
+
+
+def level_sizes(bins, reach) -> tuple[int, int, int]:
+    """(S, K, width of the level's block: n, rsum (S x 4), n_next (S x 4 x K), q (S x 4),
+    v (S)) of a grid; K = (W_1 + 1)(W_2 + 1) successor cells per pair."""
+    s = bins[0] * bins[1]
+    k = (reach[0] + 1) * (reach[1] + 1)
+    return s, k, 4 * s * (3 + k) + s
+
+
+#: Where each constant sits in the learner's `cfg` array (F*: fine grid, C*: coarse grid,
+#: CB1 = 0 without one).
+(GAMMA, BETA, VMAX, PLAN_EVERY, SWEEPS, KNOWN,
+ FB1, FB2, FW1, FW2, CB1, CB2, CW1, CW2) = range(14)  # fmt: skip
+_TH = NUM_JOINTS * STATE_DIM  # the unused theta (2, 3) at the row's start
+_HUGE = float(np.finfo(np.float64).max)  # row_within(x, _HUGE): x is finite
+
+
+@njit(cache=True, error_model="numpy")
+def cell_index(x: float, b: int) -> int:
+    """The cell 0..b-1 of a normalized angle x in [-1, 1] (outside: the nearest end)."""
+    i = int(np.floor((x + 1.0) * 0.5 * b))
+    return min(max(i, 0), b - 1)
+
+
+@njit(cache=True, error_model="numpy")
+def level(row, start, b1, b2, w1, w2):
+    """Views (n, rsum, n_next, q, v) of the level block at row[start:] and its end."""
+    s, k = b1 * b2, (w1 + 1) * (w2 + 1)
+    o_r = start + 4 * s
+    o_x = o_r + 4 * s
+    o_q = o_x + 4 * s * k
+    o_v = o_q + 4 * s
+    end = o_v + s
+    return (row[start:o_r].reshape((s, 4)), row[o_r:o_x].reshape((s, 4)),
+            row[o_x:o_q].reshape((s, 4, k)), row[o_q:o_v].reshape((s, 4)), row[o_v:end],
+            end)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def count(n, rsum, n_next, s_t, a, r_t, s_tp1, b1, b2, w1, w2) -> None:
+    """The model of one level counts the transition (s_t, a, r_t, s_{t+1})."""
+    i1, i2 = cell_index(s_t[0], b1), cell_index(s_t[1], b2)
+    j1, j2 = cell_index(s_tp1[0], b1), cell_index(s_tp1[1], b2)
+    c = i1 * b2 + i2
+    d1 = min(max((j1 - i1) * (1 if a & 1 else -1), 0), w1)  # cells moved the action's way
+    d2 = min(max((j2 - i2) * (1 if a & 2 else -1), 0), w2)
+    n[c, a] += 1.0
+    rsum[c, a] += r_t
+    n_next[c, a, d1 * (w2 + 1) + d2] += 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def backup(n, rsum, n_next, v, c, a, gamma, beta, b2, w2) -> float:
+    """R + beta / sqrt(n) + gamma sum_c' P(c' | c, a) V(c') of a tried pair (c, a)."""
+    cnt = n[c, a]
+    i1, i2 = c // b2, c % b2
+    g1 = 1 if a & 1 else -1  # the direction of the cell offsets
+    g2 = 1 if a & 2 else -1
+    k2 = w2 + 1
+    acc = 0.0
+    for o in range(n_next.shape[2]):
+        m = n_next[c, a, o]
+        if m != 0.0:
+            acc += m * v[(i1 + g1 * (o // k2)) * b2 + i2 + g2 * (o % k2)]
+    return rsum[c, a] / cnt + beta / np.sqrt(cnt) + gamma * acc / cnt
+
+
+@njit(cache=True, error_model="numpy")
+def plan(n, rsum, n_next, q, v, sweeps, known, gamma, beta, v_max, b1, b2, w2,
+         q_c, cb1, cb2) -> None:  # fmt: skip
+    """`sweeps` Gauss-Seidel sweeps of value iteration, in place on q (S, 4), v (S,):
+
+        Q(c, a) = backup(c, a)                     if n(c, a) >= known,
+                  Q_coarse(coarse cell of c, a)    else, with a coarse level (cb1 > 0),
+                  V_max                            else;
+
+    the coarse cell of c is the one that holds c's centre."""
+    for _ in range(sweeps):
+        for c in range(v.shape[0]):
+            cc = 0
+            if cb1 > 0:
+                x1 = -1.0 + (2.0 * (c // b2) + 1.0) / b1
+                x2 = -1.0 + (2.0 * (c % b2) + 1.0) / b2
+                cc = cell_index(x1, cb1) * cb2 + cell_index(x2, cb2)
+            best = -np.inf
+            for a in range(NUM_ACTIONS):
+                if n[c, a] >= known:
+                    qa = backup(n, rsum, n_next, v, c, a, gamma, beta, b2, w2)
+                elif cb1 > 0:
+                    qa = q_c[cc, a]
+                else:
+                    qa = v_max
+                q[c, a] = qa
+                best = max(best, qa)
+            v[c] = best
+
+
+@cfunc(STEP_SIGNATURE, cache=True, error_model="numpy")
+def mbie_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
+    """One step for one trial, in place: each level's model counts the transition, then
+    (every plan_every steps, counting t from 0) the planner sweeps the coarse level, then
+    the fine one. Row: theta (6), fine level, coarse level (if any), t (1)."""
+    fb1, fb2, fw1, fw2 = int(cfg[FB1]), int(cfg[FB2]), int(cfg[FW1]), int(cfg[FW2])
+    cb1, cb2, cw1, cw2 = int(cfg[CB1]), int(cfg[CB2]), int(cfg[CW1]), int(cfg[CW2])
+    n, rsum, n_next, q, v, end = level(state, _TH, fb1, fb2, fw1, fw2)
+    n_c, rsum_c, n_next_c, q_c, v_c, end_c = level(state, end, cb1, cb2, cw1, cw2)
+    a = (1 if a_t[0] >= 0.0 else 0) + (2 if a_t[1] >= 0.0 else 0)
+    t = int(state[end_c])
+    state[end_c] = t + 1.0
+    count(n, rsum, n_next, s_t, a, r_t, s_tp1, fb1, fb2, fw1, fw2)
+    gamma, beta, v_max, sweeps = cfg[GAMMA], cfg[BETA], cfg[VMAX], int(cfg[SWEEPS])
+    if cb1 > 0:
+        count(n_c, rsum_c, n_next_c, s_t, a, r_t, s_tp1, cb1, cb2, cw1, cw2)
+    if (t + 1) % int(cfg[PLAN_EVERY]) == 0:
+        if cb1 > 0:
+            plan(n_c, rsum_c, n_next_c, q_c, v_c, sweeps, 1.0, gamma, beta, v_max,
+                 cb1, cb2, cw2, q_c, 0, 0)  # fmt: skip
+        plan(n, rsum, n_next, q, v, sweeps, cfg[KNOWN], gamma, beta, v_max,
+             fb1, fb2, fw2, q_c, cb1, cb2)  # fmt: skip
+
+
+@cfunc(ACT_SIGNATURE, cache=True, error_model="numpy")
+def mbie_act(state, cfg, s_t, u_t, a_t, prob_t):
+    """a_t = argmax_a Q(fine cell of s_t, a), ties broken by u_t[0]; prob_t = the tied
+    actions' share of raising each joint."""
+    b2 = int(cfg[FB2])
+    q = level(state, _TH, int(cfg[FB1]), b2, int(cfg[FW1]), int(cfg[FW2]))[3]
+    c = cell_index(s_t[0], int(cfg[FB1])) * b2 + cell_index(s_t[1], b2)
+    best = -np.inf
+    ties = 0
+    for a in range(NUM_ACTIONS):
+        if q[c, a] > best:
+            best, ties = q[c, a], 1
+        elif q[c, a] == best:
+            ties += 1
+    pick = min(int(u_t[0] * ties), ties - 1)
+    up1, up2, seen, chosen = 0, 0, 0, 0
+    for a in range(NUM_ACTIONS):
+        if q[c, a] == best:
+            up1 += a & 1
+            up2 += (a >> 1) & 1
+            if seen == pick:
+                chosen = a
+            seen += 1
+    a_t[0] = 1.0 if chosen & 1 else -1.0
+    a_t[1] = 1.0 if chosen & 2 else -1.0
+    prob_t[0] = up1 / ties
+    prob_t[1] = up2 / ties
+
+
+@cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
+def mbie_healthy(state, cfg, limit):
+    """The whole row finite, and every level's q, v within limit."""
+    if not row_within(state, _HUGE):
+        return False
+    fb1, fb2 = int(cfg[FB1]), int(cfg[FB2])
+    q, v, end = level(state, _TH, fb1, fb2, int(cfg[FW1]), int(cfg[FW2]))[3:]
+    q_c, v_c = level(state, end, int(cfg[CB1]), int(cfg[CB2]), int(cfg[CW1]), int(cfg[CW2]))[3:5]
+    return (row_within(q, limit) and row_within(v, limit) and row_within(q_c, limit)
+            and row_within(v_c, limit))  # fmt: skip
+
+
+class MBIELearner(RowLearner):
+    """N independent MBIE-EB learners on a grid of the joint angles (see the module)."""
+
+    config_type = MBIEConfig
+    act_kernel = mbie_act
+    step_kernel = mbie_step
+    healthy_kernel = mbie_healthy
+
+    def __init__(self, config, num_trials: int):
+        if isinstance(config, MBIEConfig):
+            self.layout = {"theta": (NUM_JOINTS, STATE_DIM)}
+            for prefix, grid in (("", config.fine), ("coarse_", config.coarse)):
+                s, k, _ = level_sizes(*grid)
+                self.layout.update({
+                    f"{prefix}n": (s, NUM_ACTIONS),
+                    f"{prefix}rsum": (s, NUM_ACTIONS),
+                    f"{prefix}n_next": (s, NUM_ACTIONS, k),
+                    f"{prefix}q": (s, NUM_ACTIONS),
+                    f"{prefix}v": (s,),
+                })  # fmt: skip
+            self.layout["count"] = ()
+        super().__init__(config, num_trials)
+
+    @property
+    def kernel_config(self) -> tuple[float, ...]:
+        """In the order GAMMA, BETA, VMAX, PLAN_EVERY, SWEEPS, KNOWN, FB1, FB2, FW1, FW2,
+        CB1, CB2, CW1, CW2."""
+        c = self.config
+        (fb, fw), (cb, cw) = c.fine, c.coarse
+        return (c.gamma, c.beta, c.v_max, float(c.plan_every), float(c.sweeps),
+                float(c.known), *map(float, (*fb, *fw, *cb, *cw)))  # fmt: skip
+
+    def initial_row(self) -> np.ndarray:
+        """Empty models (all counts 0), Q = V = V_max everywhere, t = 0."""
+        parts = [np.zeros(_TH)]
+        for grid in (self.config.fine, self.config.coarse):
+            s, k, width = level_sizes(*grid)
+            block = np.zeros(width)
+            block[4 * s * (2 + k) :] = self.config.v_max
+            parts.append(block)
+        parts.append(np.zeros(1))
+        return np.concatenate(parts)
+
+    def policy_arrays(self) -> dict[str, np.ndarray]:
+        """What policy.npz holds: q (N, S, 4) and the grid, bins (N, 2)."""
+        return {
+            "q": self.q.copy(),
+            "bins": np.tile(np.array(self.config.fine[0], dtype=np.int64), (self.num_trials, 1)),
+        }
+
+
+def policy_actions(
+    run_dir, trial: int, seed: int = 0, greedy: bool = False
+) -> Callable[[np.ndarray], np.ndarray]:
+    """act(obs (2,)) -> directions (2,): the greedy policy of trial `trial`'s planned Q
+    (the learned policy is the plan's argmax, ties to the lowest action; optimism is
+    training's)."""
+    del seed, greedy
+    from pathlib import Path
+
+    path = Path(run_dir) / "policy.npz"
+    with np.load(path) as f:
+        if "q" not in f or "bins" not in f:
+            raise ValueError(f"{path} holds no planned Q of an mbie run")
+        q, bins = f["q"], f["bins"]
+    if not 0 <= trial < q.shape[0]:
+        raise ValueError(f"trial={trial} is outside 0..{q.shape[0] - 1} for {path}")
+    table, (b1, b2) = q[trial], (int(bins[trial, 0]), int(bins[trial, 1]))
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float64)
+        a = int(np.argmax(table[cell_index(x[0], b1) * b2 + cell_index(x[1], b2)]))
+        return np.array([1.0 if a & 1 else -1.0, 1.0 if a & 2 else -1.0])
+
+    return act
