@@ -96,8 +96,9 @@ _SPANS_DEG = robot.JOINT_UPPER_DEG - robot.JOINT_LOWER_DEG
 def _grid(cell_deg: tuple[float, float]) -> tuple[tuple[int, int], tuple[int, int]]:
     """(cells per joint b_i = max(1, round(span_i / cell_deg_i)), reach W_i =
     ceil(16 deg / cell width_i)) of a grid."""
-    bins = tuple(max(1, round(float(s) / d)) for s, d in zip(_SPANS_DEG, cell_deg))
-    reach = tuple(math.ceil(MAX_TURN_DEG * b / float(s)) for b, s in zip(bins, _SPANS_DEG))
+    bins = tuple(max(1, round(float(s) / d)) for s, d in zip(_SPANS_DEG, cell_deg, strict=True))
+    spans = zip(bins, _SPANS_DEG, strict=True)
+    reach = tuple(math.ceil(MAX_TURN_DEG * b / float(s)) for b, s in spans)
     return bins, reach
 
 

@@ -418,6 +418,23 @@ MUTANTS = [
           "    key = (dispatcher, *map(_arg_kind, args[1:]))"),),
         ("tests/test_learners.py::test_cached_entry_points_equal_the_dispatcher_bit_for_bit",),
     ),
+    # --- the model-based learner (rlsnac/learners/mbie.py) -------------------------------
+    Mutant(
+        "mbie-stale-model",
+        "mbie plans once, at its first planning step, and then acts on that stale model",
+        (("rlsnac/learners/mbie.py", "    if (t + 1) % int(cfg[PLAN_EVERY]) == 0:\n",
+          "    if t + 1 == int(cfg[PLAN_EVERY]):\n"),),
+        ("tests/test_mbie.py::test_planned_q_is_the_fixed_point_of_the_current_model",
+         "tests/test_mbie.py::test_learns_quickly_on_the_kinematic_crawler"),
+    ),
+    Mutant(
+        "mbie-no-exploration",
+        "mbie's exploration switched off: no bonus, and an untried pair is worth 0, not V_max",
+        (("rlsnac/learners/mbie.py", "        return (c.gamma, c.beta, c.v_max,",
+          "        return (c.gamma, 0.0, 0.0,"),),
+        ("tests/test_mbie.py::test_optimism_prefers_untried_actions",
+         "tests/test_mbie.py::test_learns_quickly_on_the_kinematic_crawler"),
+    ),
 ]  # fmt: skip
 
 
