@@ -7,13 +7,15 @@ learner counts what it sees on a grid of cells matched to that lattice, plans on
 resulting model and acts greedily on the plan, with optimism where it knows little.
 
 Cells. Joint i's normalized angle x_i in [-1, 1] falls in cell
-i_i = min(floor((x_i + 1) b_i / 2), b_i - 1), with b_i = max(1, round(span_i / cell_deg))
-cells per joint (spans 39 and 130 deg: b = 3 x 11 at the default cell_deg = 12); the
-state is c = i_1 b_2 + i_2, one of S = b_1 b_2. Actions are the four direction pairs,
-a = bit i set when joint i raises (as `rlsnac.learners.qlearn`). One step turns a joint
-by at most 12 + 4 = 16 deg, so the next cell is c_{t+1} = c_t + (d_1, d_2) with
-|d_i| <= W_i = ceil(16 deg / cell width_i); an offset beyond that (possible in MuJoCo
-only, where a servo can overshoot) is counted at the window's edge.
+i_i = min(floor((x_i + 1) b_i / 2), b_i - 1) of b_i = max(1, round(span_i / deg_i)) cells
+(spans 39 and 130 deg; fine grid: deg = shoulder_deg, elbow_deg, 13 x 22 cells at the
+defaults 3 and 6 deg); the state is c = i_1 b_2 + i_2. Actions are the four direction
+pairs, a = bit i set when joint i raises (as `rlsnac.learners.qlearn`). One step turns a
+joint by at most 12 + 4 = 16 deg in the action's direction, so the next cell is
+c_{t+1} = (i_1 + g_1 d_1, i_2 + g_2 d_2) with g_i = +-1 the direction and
+0 <= d_i <= W_i = ceil(16 deg / cell width_i); a move beyond that, or against the
+action (possible in MuJoCo only, where a servo lags or overshoots), is counted at the
+window's edge. A coarse grid (`coarsen` times the fine cells' size) has its own model.
 
 Model (Dyna's: R. S. Sutton, "Integrated architectures for learning, planning, and
 reacting based on approximating dynamic programming", Proc. 7th ICML, 1990, pp. 216-224),
@@ -38,16 +40,23 @@ bonus beta / sqrt(n)):
 so an untried pair is worth the most any pair could be worth, the R-max rule (R. I.
 Brafman, M. Tennenholtz, "R-max - a general polynomial time algorithm for near-optimal
 reinforcement learning", J. Machine Learning Research 3, 2002, pp. 213-231), and a tried
-one its estimate plus a bonus that shrinks like 1 / sqrt(n). The operator is a
-gamma-contraction in the max norm, so its fixed point Q* exists, is unique and is what
-repeated sweeps converge to from any start. Every `plan_every` steps the learner runs
-`sweeps` Gauss-Seidel sweeps over the cells visited so far (a cell never visited keeps
-V = V_max), warm-started from the last plan: with plan_every = 1 and a few sweeps this is
-incremental planning that tracks the model as it changes by one count per step. The
-reward is a velocity to be maximised on average; a discount gamma = 0.95 (a horizon of
-~20 steps, longer than the 12-step gait) is used instead of average-reward relative
-value iteration because its backup is a contraction whatever the chain's periodicity,
-and its greedy policy is gain-optimal for gamma near 1 (Blackwell).
+one its estimate plus a bonus that shrinks like 1 / sqrt(n). This is the coarse level's
+operator (and the fine one's without a coarse level, with n_t(c, a) < known in place of
+n_t(c, a) = 0: R-max's m). With a coarse level, the fine one backs off to it:
+
+    Q_t(c, a) = Q_t^coarse(C(c), a)                                    if n_t(c, a) < known,
+
+C(c) the coarse cell that holds c's centre, the MBIE-EB backup otherwise, so fine cells
+start from the coarse plan and its optimism instead of exploring each fine pair. Each
+operator is a gamma-contraction in the max norm, so its fixed point Q* exists, is unique
+and is what repeated sweeps converge to from any start. Every `plan_every` steps the
+learner runs `sweeps` Gauss-Seidel sweeps of the coarse level, then of the fine one,
+warm-started from the last plan: with plan_every = 1 and one sweep this is incremental
+planning that tracks the model as it changes by one count per step. The reward is a
+velocity to be maximised on average; a discount gamma = 0.98 (a horizon of ~50 steps,
+longer than the 12-step gait) is used instead of average-reward relative value iteration
+because its backup is a contraction whatever the chain's periodicity, and its greedy
+policy is gain-optimal for gamma near 1 (Blackwell).
 
 Acting: a_t = argmax_a Q_t(c_t, a); ties (at the start every pair is V_max) are broken
 by the trainer's uniform u_t[0]: the j-th tied action, j = floor(u_t[0] x #ties), so
@@ -60,10 +69,11 @@ velocities are not observed and are averaged into the model. A larger or continu
 state, or one that needs generalization between cells, is not for this learner.
 
 State row per trial (`rlsnac.learners.base.RowLearner`): theta (2, 3) (zeros: there is
-no logistic policy; the layout starts with it), n (S, 4), rsum (S, 4), n_next (S, 4, K)
-counts by offset (K = (2 W_1 + 1)(2 W_2 + 1)), q (S, 4), v (S,), and the step count t.
-The step for one trial is `mbie_step`, the policy `mbie_act`, the check `mbie_healthy`:
-fixed-signature kernels run by the compiled kinematic loop and step by step alike.
+no logistic policy; the layout starts with it), then per level (fine, coarse: empty
+without one) n (S, 4), rsum (S, 4), n_next (S, 4, K) counts by offset
+(K = (W_1 + 1)(W_2 + 1)), q (S, 4), v (S,); then the step count t. The step for one trial
+is `mbie_step`, the policy `mbie_act`, the check `mbie_healthy`: fixed-signature kernels
+run by the compiled kinematic loop and step by step alike. Measured: docs/model_based.md.
 """
 
 from __future__ import annotations
