@@ -1,6 +1,40 @@
-"""Small helpers shared by the test files."""
+"""Helpers shared by the test files: the repository's paths, the scripts as commands, a
+random learner stream, waiting for a condition, and the processes of this machine."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
+import pytest
+
+#: The repository (the checkout these tests are in).
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def script(name: str) -> list[str]:
+    """The command that runs `scripts/<name>.py` with this interpreter."""
+    return [sys.executable, str(ROOT / "scripts" / f"{name}.py")]
+
+
+def env_with(**extra: str) -> dict[str, str]:
+    """This process's environment with PYTHONPATH = the repository, and `extra`."""
+    return {**os.environ, "PYTHONPATH": str(ROOT), **extra}
+
+
+def mujoco_or_skip() -> None:
+    """Skips only if MuJoCo/dm_control cannot be imported; any other failure fails the test."""
+    try:
+        import dm_control  # noqa: F401
+        import mujoco  # noqa: F401
+    except ImportError as err:
+        pytest.skip(f"MuJoCo/dm_control cannot be imported: {err}")
 
 
 def rollout(env, actions, seed=None):
@@ -12,3 +46,100 @@ def rollout(env, actions, seed=None):
         obs.append(ts.observation["joint_angles"])
         rewards.append(ts.reward)
     return np.array(obs), np.array(rewards)
+
+
+def random_stream(rng, n, steps):
+    """A random learner stream for `n` trials: states (steps + 1, n, 3) with the bias
+    feature 1, rewards (steps, n), the uniforms the policy draws its actions from."""
+    x = rng.uniform(-1, 1, size=(steps + 1, n, 2))
+    s = np.concatenate([x, np.ones((steps + 1, n, 1))], axis=-1)
+    r = rng.normal(1.0, 2.0, size=(steps, n))
+    u = rng.random((steps, n, 2))
+    return s, r, u
+
+
+def wait_until(
+    cond: Callable[[], object],
+    what: str,
+    timeout: float = 120.0,
+    *,
+    proc: subprocess.Popen | None = None,
+    alive: Callable[[], bool] | None = None,
+    why: Callable[[], object] = lambda: "",
+    interval: float = 0.05,
+    fail: bool = True,
+):
+    """Polls `cond()` every `interval` s and returns its first true value.
+
+    Fails (AssertionError) when `proc` ends first (with its stderr), when `alive()` turns
+    false first (with `why()`), or after `timeout` s (killing `proc`). With fail=False it
+    returns `cond()`'s last value at the deadline instead of failing."""
+    t0 = time.time()
+    while not (value := cond()):
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"run ended before {what}: {proc.stderr.read()}")
+        if alive is not None and not alive():
+            raise AssertionError(f"stopped before {what}: {why()}")
+        if time.time() - t0 > timeout:
+            if not fail:
+                return value
+            if proc is not None:
+                proc.kill()
+            raise AssertionError(f"no {what} after {timeout} s: {why()}")
+        time.sleep(interval)
+    return value
+
+
+# --- processes, from /proc ---------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Proc:
+    pid: int
+    ppid: int
+    state: str  # "Z": a zombie (dead, not yet reaped)
+    argv: tuple[str, ...]
+
+    @property
+    def cmdline(self) -> str:
+        return " ".join(self.argv)
+
+
+def _read(pid: int) -> Proc | None:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
+        state, ppid = stat.rsplit(")", 1)[1].split()[:2]
+        return Proc(pid, int(ppid), state, tuple(argv.rstrip("\0").split("\0")) if argv else ())
+    except (OSError, IndexError, ValueError):  # gone meanwhile
+        return None
+
+
+def processes(
+    *, parent: int | None = None, cmdline_starts: str | None = None, environ: str | None = None
+) -> list[Proc]:
+    """This machine's processes (a /proc scan, in pid order): those whose parent is
+    `parent`, whose command line starts with `cmdline_starts`, whose environment holds the
+    entry `environ` ("NAME=value"); every one of the filters given."""
+    out = []
+    for entry in sorted((p for p in Path("/proc").iterdir() if p.name.isdigit()),
+                        key=lambda p: int(p.name)):  # fmt: skip
+        p = _read(int(entry.name))
+        if p is None or (parent is not None and p.ppid != parent):
+            continue
+        if cmdline_starts is not None and not p.cmdline.startswith(cmdline_starts):
+            continue
+        if environ is not None:
+            try:
+                if environ.encode() not in (entry / "environ").read_bytes().split(b"\0"):
+                    continue
+            except OSError:
+                continue
+        out.append(p)
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Whether process `pid` exists and is not a zombie."""
+    p = _read(pid)
+    return p is not None and p.state != "Z"

@@ -19,11 +19,3 @@ def gl():
     except videos.RenderError as err:
         pytest.skip(f"no OpenGL backend for offscreen rendering: {err}")
 
-
-def mujoco_or_skip() -> None:
-    """Skips only if MuJoCo/dm_control cannot be imported; any other failure fails the test."""
-    try:
-        import dm_control  # noqa: F401
-        import mujoco  # noqa: F401
-    except ImportError as err:
-        pytest.skip(f"MuJoCo/dm_control cannot be imported: {err}")

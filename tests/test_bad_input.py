@@ -7,10 +7,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from _helpers import ROOT
 
 from rlsnac.cli import train_main
-
-ROOT = Path(__file__).resolve().parents[1]
 
 # (script, argv, text the message must contain); {run} is a finished run, {empty} an
 # empty folder.

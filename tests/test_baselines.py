@@ -5,17 +5,16 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import script
 
 from rlsnac.learners import qlearn
 from rlsnac.learners.registry import LEARNERS, learner_config
 from rlsnac.training.run_config import TrainConfig
 from rlsnac.training.trainer import train
 
-ROOT = Path(__file__).resolve().parents[1]
 SB3 = ["ppo", "a2c", "dqn"]
 #: Small settings so that every SB3 learner updates within a few hundred steps.
 SMALL = {
@@ -27,7 +26,7 @@ SMALL = {
 
 def _cli(*argv, cwd=None, env=None):
     return subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "train.py"), *argv],
+        [*script("train"), *argv],
         capture_output=True, text=True, timeout=600, cwd=cwd, env=env,
     )  # fmt: skip
 
@@ -147,7 +146,7 @@ def test_render_films_the_new_learners(ppo_run, tmp_path, algo):
                     "--out", str(run)).returncode == 0  # fmt: skip
     video = tmp_path / "v.gif"
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "render.py"), "--policy", str(run), "--trial",
+        [*script("render"), "--policy", str(run), "--trial",
          "0", "--steps", "3", "--frames-per-step", "1", "--width", "160", "--height", "120",
          "--out", str(video), "--quiet"],
         capture_output=True, text=True, timeout=300,

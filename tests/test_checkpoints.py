@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import mujoco_or_skip
+from _helpers import mujoco_or_skip
 
 from rlsnac.cli import train_main
 from rlsnac.core.state_files import StateFileError, read_state, state_bytes, write_state

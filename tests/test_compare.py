@@ -2,16 +2,13 @@
 
 import json
 import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import ROOT, script
 
 from rlsnac.core.limits_file import known_limit
 from rlsnac.experiments import comparison
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_row_stats_steps_to_target():
@@ -45,7 +42,7 @@ def test_compare_writes_and_redraws(tmp_path):
     md = (tmp_path / "compare_kinematic.md").read_text()
     (tmp_path / "compare_kinematic.md").unlink()
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "compare.py"), "--from-data",
+        [*script("compare"), "--from-data",
          str(tmp_path / "compare_kinematic.npz")], capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
@@ -85,7 +82,7 @@ def test_learner_runs_are_run_dirs_reused_when_finished(tmp_path):
 
 def test_bad_learner_name_is_one_line(tmp_path):
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "compare.py"), "--learners", "trpo",
+        [*script("compare"), "--learners", "trpo",
          "--out", str(tmp_path)], capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "trpo" in proc.stderr

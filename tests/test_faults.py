@@ -6,62 +6,29 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
-from conftest import mujoco_or_skip
+from _helpers import ROOT, env_with, mujoco_or_skip, processes, script, wait_until
 
 from rlsnac.cli import train_main
 
-ROOT = Path(__file__).resolve().parents[1]
-TRAIN = [sys.executable, str(ROOT / "scripts" / "train.py")]
+TRAIN = script("train")
 ARGS = [
     "--sim", "mujoco", "--trials", "2", "--steps", "1500", "--checkpoint-every", "100",
     "--quiet", "--seed", "5",
 ]  # fmt: skip
 
 
-def _cmdline(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-    except OSError:
-        return ""
-
-
-def _parents() -> dict[int, int]:
-    out = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                out[int(entry.name)] = int(
-                    (entry / "stat").read_text().rsplit(")", 1)[1].split()[1]
-                )
-            except (OSError, IndexError, ValueError):
-                continue
-    return out
-
-
 def pool_workers(pid: int) -> list[int]:
     """The pool worker processes of process `pid` (a /proc scan): its children but the
     resource tracker and a fork server, and the fork server's children."""
-    parents = _parents()
-    children = [p for p, pp in parents.items() if pp == pid]
-    servers = [p for p in children if "forkserver" in _cmdline(p)]
-    direct = [p for p in children if p not in servers and "resource_tracker" not in _cmdline(p)]
-    forked = [p for p, pp in parents.items() if pp in servers]
+    children = processes(parent=pid)
+    servers = [p.pid for p in children if "forkserver" in p.cmdline]
+    direct = [p.pid for p in children
+              if p.pid not in servers and "resource_tracker" not in p.cmdline]  # fmt: skip
+    forked = [p.pid for s in servers for p in processes(parent=s)]
     return sorted(direct + forked)
-
-
-def _wait(cond, proc, what, timeout=120.0):
-    t0 = time.time()
-    while not cond():
-        if proc.poll() is not None:
-            raise AssertionError(f"run ended before {what}: {proc.stderr.read()}")
-        if time.time() - t0 > timeout:
-            proc.kill()
-            raise AssertionError(f"no {what} after {timeout} s")
-        time.sleep(0.05)
 
 
 def _kill_a_worker(run: Path, extra=()) -> subprocess.Popen:
@@ -70,7 +37,8 @@ def _kill_a_worker(run: Path, extra=()) -> subprocess.Popen:
         [*TRAIN, *ARGS, "--workers", "2", "--out", str(run), *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
     )  # fmt: skip
-    _wait(lambda: any((run / "checkpoints" / "unit-001").glob("state-*.npz")), proc, "checkpoint")
+    wait_until(lambda: any((run / "checkpoints" / "unit-001").glob("state-*.npz")), "checkpoint",
+               proc=proc)  # fmt: skip
     workers = pool_workers(proc.pid)
     assert len(workers) == 2, workers
     os.kill(workers[-1], signal.SIGKILL)
@@ -116,7 +84,7 @@ def test_exhausted_restarts_is_one_line_and_the_run_resumes(reference, tmp_path)
 
 def test_concurrent_runs_never_share_a_directory(tmp_path):
     """8 runs started at once without --out (same second, same name): 8 directories."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env = env_with()
     argv = [*TRAIN, "--sim", "kinematic", "--steps", "200", "--trials", "2", "--quiet"]
     procs = [
         subprocess.Popen(argv, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
@@ -140,6 +108,6 @@ def test_local_backend_never_imports_ray(tmp_path):
         f"assert train_main(['--steps', '100', '--trials', '1', '--quiet', '--out', "
         f"{str(tmp_path / 'r')!r}]) == 0; assert 'ray' not in sys.modules"
     )
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env = env_with()
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

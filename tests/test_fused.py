@@ -7,13 +7,13 @@ trial and across chunk and checkpoint boundaries.
 """
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import ROOT, env_with, script
 
 from rlsnac.core import robot
 from rlsnac.core.seeding import BLOCK, BlockUniform, trial_seeds
@@ -159,7 +159,6 @@ def test_warm_up_compiles_what_a_run_calls(sim, algo):
 # In this process the kernels are long compiled or loaded, so warm_up has nothing left to
 # do here; only a process with an empty NUMBA_CACHE_DIR shows what it compiles.
 
-ROOT = Path(__file__).resolve().parents[1]
 
 _PROBE = """
 import json, sys
@@ -190,7 +189,7 @@ print(json.dumps({"jit": jit, "warm": warm, "run": signatures(),
 
 
 def _cold_env(cache: Path) -> dict:
-    return {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
+    return env_with(NUMBA_CACHE_DIR=str(cache))
 
 
 def _probe(sim: str, algo: str, cache: Path) -> dict:
@@ -233,7 +232,7 @@ def test_train_cli_notes_the_compile_from_a_cold_cache(tmp_path):
     def run(name):
         out = tmp_path / name
         proc = subprocess.run(
-            [sys.executable, str(ROOT / "scripts" / "train.py"), "--algo", "sga", "--trials", "2",
+            [*script("train"), "--algo", "sga", "--trials", "2",
              "--steps", "50", "--quiet", "--out", str(out)],
             capture_output=True, text=True, timeout=300, env=_cold_env(cache), cwd=ROOT,
         )  # fmt: skip

@@ -10,8 +10,9 @@ import ast
 from pathlib import Path
 
 import pytest
+from _helpers import ROOT
 
-PACKAGE = Path(__file__).resolve().parents[1] / "rlsnac"
+PACKAGE = ROOT / "rlsnac"
 
 
 def _declared_layers() -> tuple[str, ...]:

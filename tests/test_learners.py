@@ -2,19 +2,12 @@
 
 import numpy as np
 import pytest
+from _helpers import random_stream
 
 from rlsnac.learners import logistic_policy
 from rlsnac.learners.nac import CRITIC_DIM, RLSNAC
 from rlsnac.learners.sga import SGA
 from rlsnac.training.run_config import NACConfig, SGAConfig
-
-
-def _random_stream(rng, n, steps):
-    x = rng.uniform(-1, 1, size=(steps + 1, n, 2))
-    s = np.concatenate([x, np.ones((steps + 1, n, 1))], axis=-1)
-    r = rng.normal(1.0, 2.0, size=(steps, n))
-    u = rng.random((steps, n, 2))
-    return s, r, u
 
 
 @pytest.mark.parametrize("lam,beta", [(0.5, 0.99), (0.9, 0.95), (0.0, 1.0)])
@@ -23,7 +16,7 @@ def test_rls_critic_equals_direct_least_squares(lam, beta):
     cfg = NACConfig(alpha=0.05, beta=beta, lam=lam)  # a large alpha so theta really moves
     rng = np.random.default_rng(42)
     steps = 300
-    s, r, u = _random_stream(rng, 1, steps)
+    s, r, u = random_stream(rng, 1, steps)
     learner = RLSNAC(cfg, 1)
     m = b = z = None
     worst = 0.0
@@ -54,7 +47,7 @@ def test_rls_critic_equals_direct_least_squares(lam, beta):
 def test_first_step_is_paper_initialisation():
     cfg = NACConfig()
     rng = np.random.default_rng(0)
-    s, r, u = _random_stream(rng, 1, 1)
+    s, r, u = random_stream(rng, 1, 1)
     learner = RLSNAC(cfg, 1)
     a = learner.act(s[0], u[0])
     learner.update(s[0], a, r[0], s[1])
@@ -112,7 +105,7 @@ def test_sampling_frequency_matches_probability():
 def test_theta_stays_within_bound(make):
     learner = make()
     rng = np.random.default_rng(1)
-    s, r, u = _random_stream(rng, 3, 200)
+    s, r, u = random_stream(rng, 3, 200)
     hit = False
     for t in range(200):
         a = learner.act(s[t], u[t])
@@ -126,7 +119,7 @@ def test_theta_stays_within_bound(make):
 def test_vectorized_learner_equals_single(cls, cfg):
     rng = np.random.default_rng(9)
     n, steps = 5, 150
-    s, r, u = _random_stream(rng, n, steps)
+    s, r, u = random_stream(rng, n, steps)
     batch = cls(cfg, n)
     singles = [cls(cfg, 1) for _ in range(n)]
     for t in range(steps):
@@ -160,7 +153,7 @@ def test_sga_update_by_hand():
 def test_inactive_rows_are_frozen():
     learner = RLSNAC(NACConfig(alpha=0.1), 2)
     rng = np.random.default_rng(2)
-    s, r, u = _random_stream(rng, 2, 3)
+    s, r, u = random_stream(rng, 2, 3)
     learner.update(s[0], learner.act(s[0], u[0]), r[0], s[1])
     frozen = learner.get_state()
     learner.update(s[1], learner.act(s[1], u[1]), r[1], s[2], active=np.array([True, False]))
@@ -202,7 +195,7 @@ def _interleaved_states(monkeypatch, through_dispatcher: bool) -> list[np.ndarra
     if through_dispatcher:
         monkeypatch.setattr(learner_mod, "_call_batch", lambda dispatcher, *a: dispatcher(*a))
     rng = np.random.default_rng(7)
-    s, r, u = _random_stream(rng, 2, 60)
+    s, r, u = random_stream(rng, 2, 60)
     learners = []
     for algo in ("nac", "sga", "nac-robust"):
         e = learner_entry(algo)

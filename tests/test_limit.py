@@ -393,7 +393,7 @@ def test_cli_quick_kinematic_writes_the_json(tmp_path, capsys, noise_free):
 
 def _mujoco_or_skip():
     """Skips only when MuJoCo cannot be imported; a crawler that fails to build fails."""
-    from conftest import mujoco_or_skip
+    from _helpers import mujoco_or_skip
 
     mujoco_or_skip()
     import rlsnac

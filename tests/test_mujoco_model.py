@@ -16,7 +16,7 @@ import dm_env
 import mujoco
 import numpy as np
 import pytest
-from _helpers import rollout
+from _helpers import ROOT, rollout
 
 from rlsnac.core import robot
 from rlsnac.sims import mujoco_crawler
@@ -519,12 +519,11 @@ def test_packaged_model_is_the_repository_model(tmp_path):
     import subprocess
     import sys
 
-    root = Path(__file__).resolve().parents[1]
-    assert (root / "rlsnac" / "sims" / "models" / "crawler.xml").is_symlink()
+    assert (ROOT / "rlsnac" / "sims" / "models" / "crawler.xml").is_symlink()
     # Build from a copy, so the checkout gets no build/ or *.egg-info.
     src = tmp_path / "src"
     shutil.copytree(
-        root, src, symlinks=True,
+        ROOT, src, symlinks=True,
         ignore=shutil.ignore_patterns(".git", "__pycache__", ".pytest_cache", "build", "*.egg-info",
                                       "runs", "renders"),
     )  # fmt: skip
@@ -537,7 +536,7 @@ def test_packaged_model_is_the_repository_model(tmp_path):
                    check=True, capture_output=True, timeout=300)  # fmt: skip
     packaged = site / "rlsnac" / "sims" / "models" / "crawler.xml"
     assert packaged.is_file() and not packaged.is_symlink()
-    assert packaged.read_bytes() == (root / "models" / "crawler.xml").read_bytes()
+    assert packaged.read_bytes() == (ROOT / "models" / "crawler.xml").read_bytes()
     # Outside the checkout, the installed package loads its own copy.
     code = (
         "import mujoco, rlsnac.sims.mujoco_crawler as c; print(c.MODEL_PATH); "

@@ -6,24 +6,15 @@ against the paper's, the capped step, no wind-up over a long near-deterministic
 stretch (where the paper's forgetting does wind up), resume bit for bit.
 """
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from _helpers import ROOT, random_stream
 
 from rlsnac.core.errors import UsageError
 from rlsnac.learners.nac import RLSNAC
 from rlsnac.learners.nac_robust import RobustNAC, RobustNACConfig
 from rlsnac.training.run_config import NACConfig, TrainConfig
 from rlsnac.training.trainer import train
-
-
-def _random_stream(rng, n, steps):
-    x = rng.uniform(-1, 1, size=(steps + 1, n, 2))
-    s = np.concatenate([x, np.ones((steps + 1, n, 1))], axis=-1)
-    r = rng.normal(1.0, 2.0, size=(steps, n))
-    u = rng.random((steps, n, 2))
-    return s, r, u
 
 
 def _phi(s, n, width):
@@ -66,7 +57,7 @@ def test_critic_equals_direct_solve_of_its_normal_equations(kw):
     cfg = RobustNACConfig(alpha=0.05, **kw)
     rng = np.random.default_rng(11)
     steps = 300
-    s, r, u = _random_stream(rng, 1, steps)
+    s, r, u = random_stream(rng, 1, steps)
     learner = RobustNAC(cfg, 1)
     k = cfg.critic_dim
     data = np.zeros((k, k))
@@ -213,7 +204,7 @@ def test_all_departures_off_is_the_papers_critic_and_actor():
     robust = RobustNAC(RobustNACConfig(reg=0.0, rbf=0, max_step=0.0, **PAPER_POLICY, **kw), 3)
     paper = RLSNAC(NACConfig(**kw), 3)
     rng = np.random.default_rng(8)
-    s, r, u = _random_stream(rng, 3, 200)
+    s, r, u = random_stream(rng, 3, 200)
     for t in range(200):
         a = paper.act(s[t], u[t])
         robust.update(s[t], a, r[t], s[t + 1])  # the same actions, so the same stream
@@ -234,7 +225,7 @@ def test_actor_step_length_is_capped():
     learner = RobustNAC(RobustNACConfig(alpha=5.0, max_step=cap, **PAPER_POLICY), 2)
     free = RobustNAC(RobustNACConfig(alpha=5.0, max_step=0.0, **PAPER_POLICY), 2)
     rng = np.random.default_rng(2)
-    s, r, u = _random_stream(rng, 2, 100)
+    s, r, u = random_stream(rng, 2, 100)
     capped = 0
     for t in range(100):
         before = learner.theta.copy()
@@ -369,7 +360,7 @@ def test_paper_learner_unchanged_committed_fig1_regenerates_exactly():
 
     from rlsnac.training.run_dir import velocity_stats
 
-    meta = json.loads((Path(__file__).parents[1] / "renders" / "fig1_kinematic.json").read_text())
+    meta = json.loads((ROOT / "renders" / "fig1_kinematic.json").read_text())
     cfg = TrainConfig.from_dict(meta["configs"]["nac"]["config"])
     assert cfg.algo == "nac" and cfg.learner == NACConfig()
     res = train(cfg)
@@ -426,8 +417,7 @@ def test_readme_and_docs_headline_numbers():
     docs/robust.md print it."""
     from rlsnac.training.run_dir import velocity_stats
 
-    root = Path(__file__).parents[1]
-    readme, docs = (root / "README.md").read_text(), (root / "docs" / "robust.md").read_text()
+    readme, docs = (ROOT / "README.md").read_text(), (ROOT / "docs" / "robust.md").read_text()
     for lam, text in [(None, "1.718 ± 0.009"), (0.5, "1.683 ± 0.023")]:
         learner = RobustNACConfig() if lam is None else RobustNACConfig(lam=lam)
         st = velocity_stats(train(TrainConfig(algo="nac-robust", learner=learner)).rewards, 1000)

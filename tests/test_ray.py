@@ -9,15 +9,13 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import mujoco_or_skip
+from _helpers import ROOT, env_with, mujoco_or_skip, processes, script, wait_until
 
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
 
@@ -81,28 +79,21 @@ def test_sb3_trials_run_as_ray_tasks_bit_identical_to_local(cluster, tmp_path):
     assert json.loads((tmp_path / "ray" / "summary.json").read_text())["workers"] == 2
 
 
-def _ray_unit_pids() -> list[int]:
-    """Ray worker processes running a unit (Ray titles them `ray::_ray_unit`)."""
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmd = (entry / "cmdline").read_bytes()
-            except OSError:
-                continue
-            if cmd.startswith(b"ray::_ray_unit"):
-                out.append(int(entry.name))
-    return out
+def _ray_unit_pids(cluster) -> list[int]:
+    """The worker processes of `cluster` running a unit (Ray titles them `ray::_ray_unit`;
+    a node's raylet starts its workers): not another Ray instance's on this machine."""
+    raylets = [n.all_processes["raylet"][0].process.pid for n in cluster.list_all_nodes()]
+    return [p.pid for r in raylets for p in processes(parent=r, cmdline_starts="ray::_ray_unit")]
 
 
-def _sigkill_a_ray_unit_once_it_checkpointed(unit_dir: Path, thread, box: dict) -> None:
+def _sigkill_a_ray_unit_once_it_checkpointed(cluster, unit_dir: Path, thread, box) -> None:
     """While `thread` trains: once `unit_dir` holds a checkpoint and a Ray unit runs,
     SIGKILLs that unit's worker process."""
-    t0 = time.time()
-    while not generations(unit_dir) or not _ray_unit_pids():
-        assert thread.is_alive() and time.time() - t0 < 180, box
-        time.sleep(0.05)
-    os.kill(_ray_unit_pids()[0], signal.SIGKILL)
+    pids = wait_until(
+        lambda: generations(unit_dir) and _ray_unit_pids(cluster),
+        "checkpoint and Ray unit", 180, alive=thread.is_alive, why=lambda: box,
+    )  # fmt: skip
+    os.kill(pids[0], signal.SIGKILL)
 
 
 def test_sigkilled_ray_worker_restarts_from_its_checkpoint(cluster, tmp_path):
@@ -120,7 +111,9 @@ def test_sigkilled_ray_worker_restarts_from_its_checkpoint(cluster, tmp_path):
 
     thread = threading.Thread(target=run)
     thread.start()
-    _sigkill_a_ray_unit_once_it_checkpointed(tmp_path / "checkpoints" / "unit-001", thread, box)
+    _sigkill_a_ray_unit_once_it_checkpointed(
+        cluster, tmp_path / "checkpoints" / "unit-001", thread, box
+    )
     thread.join(timeout=300)
     assert "error" not in box, box
     result = box["result"]
@@ -141,15 +134,9 @@ def test_sweep_on_ray_equals_local(cluster, tmp_path):
 def _node_of_a_unit(cluster):
     """A worker node (not the head, which the driver is attached to) running a unit: the
     node whose raylet is the parent of a `ray::_ray_unit` process; None if there is none."""
-    parents = {}
-    for pid in _ray_unit_pids():
-        try:
-            parents[pid] = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, IndexError, ValueError):
-            continue
     for node in cluster.worker_nodes:
         raylet = node.all_processes["raylet"][0].process.pid
-        if raylet in parents.values():
+        if processes(parent=raylet, cmdline_starts="ray::_ray_unit"):
             return node
     return None
 
@@ -176,12 +163,12 @@ def test_killed_ray_node_restarts_its_unit_from_its_checkpoint(cluster, tmp_path
 
     thread = threading.Thread(target=go)
     thread.start()
-    t0 = time.time()
     ck = run / "checkpoints"
-    while not (generations(ck / "unit-000") and generations(ck / "unit-001")
-               and (victim := _node_of_a_unit(cluster))):  # fmt: skip
-        assert thread.is_alive() and time.time() - t0 < 180, box
-        time.sleep(0.05)
+    victim = wait_until(
+        lambda: generations(ck / "unit-000") and generations(ck / "unit-001")
+        and _node_of_a_unit(cluster),
+        "checkpoints and a unit on a worker node", 180, alive=thread.is_alive, why=lambda: box,
+    )  # fmt: skip
     cluster.remove_node(victim, allow_graceful=False)
     thread.join(timeout=300)
     assert not thread.is_alive() and box == {"code": 0}, box
@@ -210,7 +197,7 @@ def test_exhausted_restarts_on_ray_then_resume_on_ray(cluster, tmp_path, capsys)
 
     thread = threading.Thread(target=go)
     thread.start()
-    _sigkill_a_ray_unit_once_it_checkpointed(run / "checkpoints" / "unit-001", thread, box)
+    _sigkill_a_ray_unit_once_it_checkpointed(cluster, run / "checkpoints" / "unit-001", thread, box)
     thread.join(timeout=300)
     assert box == {"code": 1}
     lines = capsys.readouterr().err.strip().splitlines()
@@ -228,15 +215,7 @@ def test_exhausted_restarts_on_ray_then_resume_on_ray(cluster, tmp_path, capsys)
 def _tagged(tag: str) -> list[str]:
     """Processes whose environment holds RLSNAC_TEST_TAG=`tag` (a driver's Ray instance:
     its GCS, raylet and workers inherit the driver's environment)."""
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if f"RLSNAC_TEST_TAG={tag}".encode() in (entry / "environ").read_bytes():
-                    out.append((entry / "cmdline").read_bytes().split(b"\0")[0].decode())
-            except OSError:
-                continue
-    return out
+    return [p.argv[0] if p.argv else "" for p in processes(environ=f"RLSNAC_TEST_TAG={tag}")]
 
 
 def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path):
@@ -244,7 +223,6 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path
     backend, exit 130, one line with the resume command, every unit checkpointed on the
     way out; and no process of its Ray instance outlives it."""
     mujoco_or_skip()
-    root = Path(__file__).resolve().parents[1]
     args = ["--sim", "mujoco", "--trials", "2", "--steps", "3000", "--seed", "4", "--quiet",
             "--checkpoint-every", "100"]  # fmt: skip
     ref, run = tmp_path / "ref", tmp_path / "run"
@@ -252,20 +230,16 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path
     tag = f"ctrl-c-{os.getpid()}"
     # Its own Ray instance: not this module's cluster (RAY_ADDRESS, /tmp/ray's last cluster).
     ray_tmp = tempfile.mkdtemp(prefix="rl-ray-", dir="/tmp")  # short: Ray's socket paths
-    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
-    env.update(PYTHONPATH=str(root), RLSNAC_TEST_TAG=tag, RAY_TMPDIR=ray_tmp)
+    env = env_with(RLSNAC_TEST_TAG=tag, RAY_TMPDIR=ray_tmp)
+    env.pop("RAY_ADDRESS", None)
     proc = subprocess.Popen(
-        [sys.executable, str(root / "scripts" / "train.py"), *args, "--backend", "ray",
-         "--out", str(run)],
-        cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [*script("train"), *args, "--backend", "ray", "--out", str(run)],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
-        t0 = time.time()
         ck = run / "checkpoints"
-        while not (generations(ck / "unit-000") and generations(ck / "unit-001")):
-            assert proc.poll() is None, proc.communicate()
-            assert time.time() - t0 < 180, "no checkpoint in 180 s"
-            time.sleep(0.05)
+        wait_until(lambda: generations(ck / "unit-000") and generations(ck / "unit-001"),
+                   "checkpoint", 180, proc=proc)  # fmt: skip
         started = _tagged(tag)
         assert any("raylet" in c for c in started), started  # the check below can see them
         proc.send_signal(signal.SIGINT)
@@ -274,9 +248,7 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-        deadline = time.time() + 20
-        while _tagged(tag) and time.time() < deadline:
-            time.sleep(0.2)
+        wait_until(lambda: not _tagged(tag), "its Ray's end", 20, interval=0.2, fail=False)
         left = _tagged(tag)
         shutil.rmtree(ray_tmp, ignore_errors=True)
     assert left == [], left

@@ -9,13 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import ROOT
 
 from rlsnac.cli import train_main
 from rlsnac.core.state_files import read_state
 from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig
 from rlsnac.training.trainer import train, velocity_stats
 
-ROOT = Path(__file__).resolve().parents[1]
 LIMITS = json.loads((ROOT / "rlsnac" / "data" / "limits.json").read_text())
 
 

@@ -3,6 +3,7 @@
 import imageio.v3 as iio
 import numpy as np
 import pytest
+from _helpers import ROOT
 
 import rlsnac
 from rlsnac.cli import render_main
@@ -102,13 +103,11 @@ def test_no_gl_backend_is_a_clear_one_line_error(tmp_path, script):
     import os
     import subprocess
     import sys
-    from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
     probe = subprocess.run(
         [sys.executable, "-c", "from rlsnac.experiments import videos; videos.check_gl()"],
-        capture_output=True, text=True, timeout=120, env=env, cwd=root,
+        capture_output=True, text=True, timeout=120, env=env, cwd=ROOT,
     )  # fmt: skip
     if probe.returncode == 0:
         pytest.skip("videos.check_gl() succeeds with MUJOCO_GL=osmesa here: no failure to show")
@@ -120,7 +119,7 @@ def test_no_gl_backend_is_a_clear_one_line_error(tmp_path, script):
                   "--video", "--video-steps", "1", "--quiet"],
     }[script]  # fmt: skip
     proc = subprocess.run(
-        [sys.executable, str(root / "scripts" / f"{script}.py"), *argv],
+        [sys.executable, str(ROOT / "scripts" / f"{script}.py"), *argv],
         capture_output=True, text=True, timeout=120, env=env,
     )  # fmt: skip
     assert proc.returncode == 1, proc.stderr

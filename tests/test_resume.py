@@ -4,55 +4,22 @@ import json
 import os
 import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import ROOT, alive, processes, script, wait_until
 
 from rlsnac.cli import train_main
 from rlsnac.training.run_dir import checkpoint_step, generations
 
-ROOT = Path(__file__).resolve().parents[1]
-TRAIN = [sys.executable, str(ROOT / "scripts" / "train.py")]
-
-
-def _wait_for(path: Path, proc: subprocess.Popen, timeout: float = 120.0) -> None:
-    t0 = time.time()
-    while not path.exists():
-        if proc.poll() is not None:
-            raise AssertionError(f"run ended before {path} appeared: {proc.stderr.read()}")
-        if time.time() - t0 > timeout:
-            proc.kill()
-            raise AssertionError(f"{path} did not appear in {timeout} s")
-        time.sleep(0.05)
+TRAIN = script("train")
 
 
 def _wait_for_checkpoint(run: Path, proc: subprocess.Popen, unit: int = 0, timeout=120.0):
     """Waits until unit `unit` of the run in `run` has written a checkpoint generation."""
     folder = run / "checkpoints" / f"unit-{unit:03d}"
-    t0 = time.time()
-    while not generations(folder):
-        if proc.poll() is not None:
-            raise AssertionError(f"run ended before a checkpoint appeared: {proc.stderr.read()}")
-        if time.time() - t0 > timeout:
-            proc.kill()
-            raise AssertionError(f"no checkpoint in {folder} after {timeout} s")
-        time.sleep(0.05)
-
-
-def _children(pid: int) -> list[int]:
-    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
-    return [int(x) for x in out.stdout.split()]
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(")")[-1].split()[0] != "Z"  # a zombie is dead
-    except FileNotFoundError:
-        return False
+    wait_until(lambda: generations(folder), f"checkpoint in {folder}", timeout, proc=proc)
 
 
 def _checkpointed_steps(run: Path, trials: int) -> list[int]:
@@ -95,7 +62,7 @@ def test_sigkill_then_resume_is_bit_identical(sim, tmp_path):
 
     proc = _start([*args, "--out", str(run)])
     _wait_for_checkpoint(run, proc)
-    workers = _children(proc.pid)
+    workers = [p.pid for p in processes(parent=proc.pid)]
     if sim == "mujoco":
         assert len(workers) >= 2  # the pool's processes (and its resource tracker)
     proc.send_signal(signal.SIGKILL)
@@ -103,10 +70,8 @@ def test_sigkill_then_resume_is_bit_identical(sim, tmp_path):
     assert proc.returncode == -signal.SIGKILL
     assert not (run / "summary.json").exists()  # it really died mid-run
     # Worker processes die with it (they would otherwise write into the resumed run).
-    deadline = time.time() + 10
-    while any(_alive(pid) for pid in workers) and time.time() < deadline:
-        time.sleep(0.05)
-    assert not [pid for pid in workers if _alive(pid)]
+    wait_until(lambda: not any(alive(pid) for pid in workers), "workers' end", 10, fail=False)
+    assert not [pid for pid in workers if alive(pid)]
 
     trials = int(args[args.index("--trials") + 1])
     done = _checkpointed_steps(run, trials)

@@ -2,14 +2,12 @@
 
 import signal
 import subprocess
-import sys
-import time
-from pathlib import Path
+
+from _helpers import ROOT, script, wait_until
 
 from rlsnac.cli import sweep_main
 from rlsnac.experiments import sweep as sweep_mod
 
-ROOT = Path(__file__).resolve().parents[1]
 # 6 cells of ~0.5 s each: slow enough to kill the sweep between cells.
 ARGV = [
     "--grid", "alpha=0.0001,0.0003,0.001", "lam=0.8,0.9", "--trials", "4", "--steps", "60000",
@@ -22,14 +20,11 @@ def test_killed_sweep_recomputes_only_unfinished_cells(tmp_path, monkeypatch, ca
     assert sweep_main([*ARGV, "--out", str(ref)]) == 0
     cells = run / "s.cells"
     proc = subprocess.Popen(
-        [sys.executable, str(ROOT / "scripts" / "sweep.py"), *ARGV, "--out", str(run)],
+        [*script("sweep"), *ARGV, "--out", str(run)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT,
     )  # fmt: skip
-    t0 = time.time()
-    while len(list(cells.glob("cell-*.json"))) < 2:
-        assert proc.poll() is None, proc.stderr.read()
-        assert time.time() - t0 < 120
-        time.sleep(0.01)
+    wait_until(lambda: len(list(cells.glob("cell-*.json"))) >= 2, "2 cells", proc=proc,
+               interval=0.01)  # fmt: skip
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (run / "s.csv").exists()  # it died mid-sweep
