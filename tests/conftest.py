@@ -18,4 +18,3 @@ def gl():
         videos.check_gl()
     except videos.RenderError as err:
         pytest.skip(f"no OpenGL backend for offscreen rendering: {err}")
-

@@ -176,6 +176,16 @@ def _assert_kinematic_scene(frames: np.ndarray) -> None:
     assert np.ptp(arm_x) > 1.0, arm_x  # the arm moves across the frames
 
 
+def _render_trial_1(run, out, capsys) -> str:
+    """render.py --policy RUN --trial 1, 3 steps at 160 x 120, 4 frames a step, into `out`:
+    what it printed."""
+    capsys.readouterr()
+    argv = ["--policy", str(run), "--trial", "1", "--steps", "3", "--out", str(out),
+            "--width", "160", "--height", "120", "--frames-per-step", "4", "--quiet"]  # fmt: skip
+    assert render_main(argv) == 0
+    return capsys.readouterr().out
+
+
 @pytest.mark.parametrize("sim", ["kinematic", "mujoco"])
 def test_render_policy_of_a_trained_run(sim, tmp_path, capsys, request):
     """render.py --policy RUN films a run's learned policy in the run's simulator."""
@@ -187,12 +197,8 @@ def test_render_policy_of_a_trained_run(sim, tmp_path, capsys, request):
     argv = ["--sim", sim, "--trials", "2", "--steps", "64", "--out", str(run), "--quiet",
             "--workers", "1"]  # fmt: skip
     assert train_main(argv) == 0
-    capsys.readouterr()
     out = tmp_path / "policy.mp4"
-    argv = ["--policy", str(run), "--trial", "1", "--steps", "3", "--out", str(out),
-            "--width", "160", "--height", "120", "--frames-per-step", "4", "--quiet"]  # fmt: skip
-    assert render_main(argv) == 0
-    printed = capsys.readouterr().out
+    printed = _render_trial_1(run, out, capsys)
     assert f"policy {run} trial 1 (trained on {sim}) on {sim}: 3 steps, 13 frames" in printed
     frames = iio.imread(out)
     assert frames.shape == (13, 120, 160, 3)
@@ -234,11 +240,7 @@ def test_render_policy_of_a_nac_robust_run_with_rbf_policy(tmp_path, capsys):
     assert train_main(argv) == 0
     with np.load(run / "policy.npz") as f:
         assert f["theta"].shape == (2, 2, 7)
-    capsys.readouterr()
     out = tmp_path / "policy.gif"
-    argv = ["--policy", str(run), "--trial", "1", "--steps", "3", "--out", str(out),
-            "--width", "160", "--height", "120", "--frames-per-step", "4", "--quiet"]  # fmt: skip
-    assert render_main(argv) == 0
-    printed = capsys.readouterr().out
+    printed = _render_trial_1(run, out, capsys)
     assert f"policy {run} trial 1 (trained on kinematic) on kinematic: 3 steps" in printed
     _assert_kinematic_scene(iio.imread(out))
