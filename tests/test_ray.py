@@ -19,6 +19,10 @@ from _helpers import ROOT, env_with, mujoco_or_skip, processes, script, wait_unt
 
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
 
+# Under xdist (-n), every test here runs on one worker, one after another: the module's
+# cluster and a test's own Ray instance never run at once.
+pytestmark = pytest.mark.xdist_group("ray")
+
 from rlsnac.cli import sweep_main, train_main  # noqa: E402
 from rlsnac.training.run_config import TrainConfig  # noqa: E402
 from rlsnac.training.run_dir import checkpoint_step, generations  # noqa: E402
