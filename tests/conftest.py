@@ -4,9 +4,18 @@
 suite: it runs the suite itself on mutated copies of the repository.
 """
 
+import os
+
 import pytest
 
 collect_ignore = ["mutants"]
+
+# One BLAS/OpenMP thread a test process (set before numpy, torch or numba is imported; the
+# test's subprocesses inherit it): under `-n` the xdist workers already fill the cores, and
+# BLAS threads on top of them wait for each other (the limit's grid value iteration ran
+# ~7x slower so on 2 busy cores). A value the user set is kept.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 
 @pytest.fixture(scope="session")
