@@ -3,13 +3,13 @@ no traceback, and an existing run left exactly as it was."""
 
 import hashlib
 import subprocess
-import sys
+import warnings
 from pathlib import Path
 
 import pytest
-from _helpers import ROOT
+from _helpers import script as script_cmd
 
-from rlsnac.cli import train_main
+from rlsnac.cli import fig1_main, render_main, sweep_main, train_main
 
 # (script, argv, text the message must contain); {run} is a finished run, {empty} an
 # empty folder.
@@ -95,23 +95,39 @@ def dirs(tmp_path_factory):
     return run, empty
 
 
-@pytest.mark.parametrize("script,argv,needle", CASES, ids=[" ".join(c[1]) for c in CASES])
-def test_bad_input(dirs, script, argv, needle):
-    run, empty = dirs
+def _fill(argv, needle, run, empty):
     fill = {"{run}": str(run), "{empty}": str(empty)}
     for k, v in fill.items():
         argv = [a.replace(k, v) for a in argv]
         needle = needle.replace(k, v)
-    before = _snapshot(run)
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / f"{script}.py"), *argv],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=empty,  # nothing may be written into the project by a failed call
+    return argv, needle
+
+
+def _in_process(script, argv, capsys) -> tuple[int, str]:
+    """(exit status, stderr) of `scripts/<script>.py ARGV` called in this process: the
+    script's main, with the warnings Python shows by default added to stderr."""
+    main = {"train": train_main, "render": render_main, "reproduce_fig1": fig1_main,
+            "sweep": sweep_main}[script]  # fmt: skip
+    capsys.readouterr()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.resetwarnings()
+        warnings.simplefilter("default")
+        for hidden in (DeprecationWarning, PendingDeprecationWarning, ImportWarning,
+                       ResourceWarning):  # fmt: skip
+            warnings.filterwarnings("ignore", category=hidden)
+        try:
+            code = main(argv)
+        except SystemExit as stop:  # argparse
+            code = stop.code
+    err = capsys.readouterr().err + "".join(
+        warnings.formatwarning(w.message, w.category, w.filename, w.lineno) for w in caught
     )
-    err = proc.stderr.strip()
-    assert proc.returncode == 2, (proc.returncode, err)
+    return code, err
+
+
+def _check(code, err, needle, run, empty, before):
+    err = err.strip()
+    assert code == 2, (code, err)
     assert "Traceback" not in err
     assert len(err.splitlines()) == 1, err
     assert needle in err, err
@@ -119,9 +135,40 @@ def test_bad_input(dirs, script, argv, needle):
     assert not [p for p in empty.rglob("*") if p.is_file()]
 
 
+@pytest.mark.parametrize("script,argv,needle", CASES, ids=[" ".join(c[1]) for c in CASES])
+def test_bad_input(dirs, script, argv, needle, capsys, monkeypatch):
+    """Each case called in this process (a fresh interpreter for each of ~80 cases cost
+    ~1.5 s of CPU apiece); `test_bad_input_from_the_script` runs one case a script as a
+    process of its own."""
+    run, empty = dirs
+    argv, needle = _fill(argv, needle, run, empty)
+    before = _snapshot(run)
+    monkeypatch.chdir(empty)  # nothing may be written into the project by a failed call
+    code, err = _in_process(script, argv, capsys)
+    _check(code, err, needle, run, empty, before)
+
+
+#: The first case of each script, run as `python scripts/<script>.py ARGV`.
+FIRST = list({c[0]: c for c in reversed(CASES)}.values())[::-1]
+
+
+@pytest.mark.parametrize("script,argv,needle", FIRST, ids=[c[0] for c in FIRST])
+def test_bad_input_from_the_script(dirs, script, argv, needle):
+    run, empty = dirs
+    argv, needle = _fill(argv, needle, run, empty)
+    before = _snapshot(run)
+    proc = subprocess.run(
+        [*script_cmd(script), *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=empty,  # nothing may be written into the project by a failed call
+    )
+    _check(proc.returncode, proc.stderr, needle, run, empty, before)
+
+
 def test_fewer_workers_than_asked_is_said(tmp_path, capsys):
     """No silent change of what was asked: each command says when --workers is reduced."""
-    from rlsnac.cli import fig1_main, sweep_main
 
     argv = ["--grid", "alpha=0.001,0.002", "--steps", "50", "--trials", "2", "--workers", "5",
             "--out", str(tmp_path)]  # fmt: skip
