@@ -8,9 +8,10 @@ from _helpers import ROOT, script, wait_until
 from rlsnac.cli import sweep_main
 from rlsnac.experiments import sweep as sweep_mod
 
-# 6 cells of ~0.5 s each: slow enough to kill the sweep between cells.
+# 6 cells of ~0.25 s each on an idle core: slow enough to kill the sweep between cells
+# (the wait polls every 10 ms).
 ARGV = [
-    "--grid", "alpha=0.0001,0.0003,0.001", "lam=0.8,0.9", "--trials", "4", "--steps", "60000",
+    "--grid", "alpha=0.0001,0.0003,0.001", "lam=0.8,0.9", "--trials", "4", "--steps", "30000",
     "--workers", "1", "--name", "s",
 ]  # fmt: skip
 
