@@ -16,6 +16,8 @@ import pytest
 
 #: The repository (the checkout these tests are in).
 ROOT = Path(__file__).resolve().parents[1]
+#: The simulators; a test that takes the `sim` fixture (tests/conftest.py) runs on each.
+SIMS = ["kinematic", "mujoco"]
 
 
 def script(name: str) -> list[str]:

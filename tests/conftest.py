@@ -17,6 +17,8 @@ collect_ignore = ["mutants"]
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+from _helpers import SIMS  # noqa: E402 - it imports numpy: after the thread settings
+
 
 @pytest.fixture(scope="session")
 def gl():
@@ -27,3 +29,10 @@ def gl():
         videos.check_gl()
     except videos.RenderError as err:
         pytest.skip(f"no OpenGL backend for offscreen rendering: {err}")
+
+
+@pytest.fixture(params=SIMS)
+def sim(request):
+    """Each simulator in turn (node ids `test[kinematic]`, `test[mujoco]`); a test that
+    parametrizes `sim` itself overrides this."""
+    return request.param

@@ -5,21 +5,14 @@ import unittest
 import dm_env
 import numpy as np
 import pytest
-from _helpers import rollout
+from _helpers import SIMS, rollout
 from dm_env import test_utils
 
 import rlsnac
 
-SIMS = ["kinematic", "mujoco"]
-
 
 def _actions(n, seed=0):
     return np.random.default_rng(seed).choice([-1.0, 1.0], size=(n, 2))
-
-
-@pytest.fixture(params=SIMS)
-def sim(request):
-    return request.param
 
 
 def test_specs_and_first_observation(sim):

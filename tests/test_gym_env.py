@@ -12,13 +12,6 @@ from gymnasium.utils.env_checker import check_env
 import rlsnac
 from rlsnac.sims import gym_env
 
-SIMS = ["kinematic", "mujoco"]
-
-
-@pytest.fixture(params=SIMS)
-def sim(request):
-    return request.param
-
 
 def _walk(env, actions, seed):
     obs, _ = env.reset(seed=seed)
