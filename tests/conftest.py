@@ -4,9 +4,20 @@
 suite: it runs the suite itself on mutated copies of the repository.
 """
 
+import os
+
 import pytest
 
 collect_ignore = ["mutants"]
+
+# One BLAS/OpenMP thread a test process (set before numpy, torch or numba is imported; the
+# test's subprocesses inherit it): under `-n` the xdist workers already fill the cores, and
+# BLAS threads on top of them wait for each other (the limit's grid value iteration ran
+# ~7x slower so on 2 busy cores). A value the user set is kept.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from _helpers import SIMS  # noqa: E402 - it imports numpy: after the thread settings
 
 
 @pytest.fixture(scope="session")
@@ -20,10 +31,8 @@ def gl():
         pytest.skip(f"no OpenGL backend for offscreen rendering: {err}")
 
 
-def mujoco_or_skip() -> None:
-    """Skips only if MuJoCo/dm_control cannot be imported; any other failure fails the test."""
-    try:
-        import dm_control  # noqa: F401
-        import mujoco  # noqa: F401
-    except ImportError as err:
-        pytest.skip(f"MuJoCo/dm_control cannot be imported: {err}")
+@pytest.fixture(params=SIMS)
+def sim(request):
+    """Each simulator in turn (node ids `test[kinematic]`, `test[mujoco]`); a test that
+    parametrizes `sim` itself overrides this."""
+    return request.param

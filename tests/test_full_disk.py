@@ -8,18 +8,15 @@ import os
 import re
 import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import mujoco_or_skip
+from _helpers import mujoco_or_skip, script, wait_until
 
 from rlsnac.training.run_dir import generations
 
-ROOT = Path(__file__).resolve().parents[1]
-TRAIN = [sys.executable, str(ROOT / "scripts" / "train.py")]
+TRAIN = script("train")
 RUNS = {
     "kinematic": ["--sim", "kinematic", "--algo", "sga", "--trials", "2", "--steps", "1000000",
                   "--checkpoint-every", "50000"],
@@ -75,11 +72,7 @@ def test_a_full_disk_stops_the_run_in_one_line_and_resume_is_bit_identical(
         start_new_session=True,
     )  # fmt: skip
     unit = run / "checkpoints" / "unit-000"
-    t0 = time.time()
-    while not generations(unit):
-        assert proc.poll() is None, f"ended before its first checkpoint: {proc.stderr.read()}"
-        assert time.time() - t0 < 120, "no checkpoint after 120 s"
-        time.sleep(0.01)
+    wait_until(lambda: generations(unit), "a first checkpoint", proc=proc, interval=0.01)
     os.killpg(proc.pid, signal.SIGSTOP)  # the whole run, workers included
     try:
         newest = generations(unit)[0]

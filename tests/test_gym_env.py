@@ -13,13 +13,6 @@ import rlsnac
 from rlsnac.core import robot
 from rlsnac.sims import gym_env
 
-SIMS = ["kinematic", "mujoco"]
-
-
-@pytest.fixture(params=SIMS)
-def sim(request):
-    return request.param
-
 
 def _walk(env, actions, seed):
     obs, _ = env.reset(seed=seed)

@@ -6,71 +6,33 @@ and prints none of Ray's own log lines. Every Ray process started here is stoppe
 
 import os
 import signal
-import socket
 import subprocess
-import sys
-import tempfile
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import mujoco_or_skip
+from _helpers import (
+    mujoco_or_skip,
+    pids_holding,
+    processes,
+    ray_start_cluster,
+    script,
+    wait_until,
+)
 
 from rlsnac.training.run_dir import generations
 
 pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
+pytestmark = pytest.mark.xdist_group("ray")
 
-ROOT = Path(__file__).resolve().parents[1]
-TRAIN = [sys.executable, str(ROOT / "scripts" / "train.py")]
-RAY = [sys.executable, "-m", "ray.scripts.scripts"]
+TRAIN = script("train")
 ARGS = ["--sim", "mujoco", "--trials", "2", "--steps", "3000", "--checkpoint-every", "200",
         "--seed", "11", "--quiet"]  # fmt: skip
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _processes_with(needle: str) -> list[int]:
-    """Processes whose command line holds `needle`."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            except OSError:
-                continue
-            if needle in cmd:
-                found.append(int(entry.name))
-    return found
-
-
 @pytest.fixture
 def two_nodes():
-    """(address, temp dir) of a head node and a second node, one CPU each."""
-    temp = tempfile.mkdtemp(prefix="rr", dir="/tmp")  # short: Ray's socket paths are bounded
-    port = _free_port()
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
-    try:
-        subprocess.run([*RAY, "start", "--head", f"--port={port}", "--num-cpus=1",
-                        f"--temp-dir={temp}", "--include-dashboard=false"],
-                       check=True, capture_output=True, env=env, timeout=120)  # fmt: skip
-        subprocess.run([*RAY, "start", f"--address=127.0.0.1:{port}", "--num-cpus=1"],
-                       check=True, capture_output=True, env=env, timeout=120)  # fmt: skip
-        yield f"127.0.0.1:{port}", temp
-    finally:
-        for pid in _processes_with(temp):
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        deadline = time.time() + 30
-        while _processes_with(temp) and time.time() < deadline:
-            time.sleep(0.1)
-        assert not _processes_with(temp), "Ray processes of the test cluster are still running"
+    with ray_start_cluster(nodes=2, cpus=1) as cluster:
+        yield cluster
 
 
 def test_lost_ray_node_heals_bit_identical_with_one_line(two_nodes, tmp_path):
@@ -85,15 +47,14 @@ def test_lost_ray_node_heals_bit_identical_with_one_line(two_nodes, tmp_path):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     # Both units checkpointed: both nodes are busy, so the second node holds a unit.
-    t0 = time.time()
-    while not all(generations(run / "checkpoints" / f"unit-{u:03d}") for u in (0, 1)):
-        assert proc.poll() is None, proc.communicate()
-        assert time.time() - t0 < 300, "no checkpoints after 300 s"
-        time.sleep(0.05)
+    wait_until(
+        lambda: all(generations(run / "checkpoints" / f"unit-{u:03d}") for u in (0, 1)),
+        "a checkpoint of both units", 300, proc=proc,
+    )  # fmt: skip
     # The second node's raylet: the one whose sockets are not the head's (`raylet.1`).
-    (raylet,) = [p for p in _processes_with(temp) if b"sockets/raylet.1 " in
-                 (Path(f"/proc/{p}/cmdline").read_bytes().replace(b"\0", b" "))
-                 and Path(f"/proc/{p}/cmdline").read_bytes().startswith(b"/")]  # fmt: skip
+    ours = set(pids_holding(temp))
+    (raylet,) = [p.pid for p in processes() if p.pid in ours and p.argv[0].endswith("/raylet")
+                 and f"{temp}/" in p.cmdline and "sockets/raylet.1" in p.cmdline]  # fmt: skip
     os.kill(raylet, signal.SIGKILL)
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err

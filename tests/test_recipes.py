@@ -19,18 +19,16 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from conftest import mujoco_or_skip
+from _helpers import ROOT, alive, mujoco_or_skip, processes, wait_until
 from mutants.run import copy_repository
 
 from rlsnac.training.run_dir import generations
 
-ROOT = Path(__file__).resolve().parents[1]
 DESIGN = ROOT / "docs" / "design.md"
 #: What the copy holds: the package, the scripts, the tests, the models (and the docs).
 COPIED = ("rlsnac", "scripts", "tests", "models", "docs", "pyproject.toml")
@@ -160,37 +158,18 @@ def _summary(run: Path) -> dict:
     return json.loads((run / "summary.json").read_text())
 
 
-def _children(pid: int) -> list[int]:
-    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
-    return [int(x) for x in out.stdout.split()]
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(")")[-1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-
-
 def kill_after_first_checkpoint(repo, args: list[str], out: Path) -> None:
     """Starts `train.py ARGS --out OUT`, SIGKILLs it once unit 0 has a checkpoint, and
     checks that it died mid-run and that its worker processes died with it."""
     proc = repo.start(*args, "--quiet", "--out", str(out))
-    folder, t0 = out / "checkpoints" / "unit-000", time.time()
-    while not generations(folder):
-        assert proc.poll() is None, f"the run ended before a checkpoint: {proc.stderr.read()}"
-        assert time.time() - t0 < 120, "no checkpoint after 120 s"
-        time.sleep(0.02)
-    workers = _children(proc.pid)
+    folder = out / "checkpoints" / "unit-000"
+    wait_until(lambda: generations(folder), "a checkpoint", proc=proc, interval=0.02)
+    workers = [p.pid for p in processes(parent=proc.pid)]
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert proc.returncode == -signal.SIGKILL
     assert not (out / "summary.json").exists()  # it really died mid-run
-    deadline = time.time() + 10
-    while any(_alive(p) for p in workers) and time.time() < deadline:
-        time.sleep(0.05)
-    assert not [p for p in workers if _alive(p)]
+    wait_until(lambda: not [p for p in workers if alive(p)], "its workers to die", 10)
 
 
 def resume(repo, out: Path, *more: str) -> None:

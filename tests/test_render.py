@@ -3,6 +3,7 @@
 import imageio.v3 as iio
 import numpy as np
 import pytest
+from _helpers import ROOT
 
 import rlsnac
 from rlsnac.cli import render_main
@@ -102,13 +103,11 @@ def test_no_gl_backend_is_a_clear_one_line_error(tmp_path, script):
     import os
     import subprocess
     import sys
-    from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
     probe = subprocess.run(
         [sys.executable, "-c", "from rlsnac.experiments import videos; videos.check_gl()"],
-        capture_output=True, text=True, timeout=120, env=env, cwd=root,
+        capture_output=True, text=True, timeout=120, env=env, cwd=ROOT,
     )  # fmt: skip
     if probe.returncode == 0:
         pytest.skip("videos.check_gl() succeeds with MUJOCO_GL=osmesa here: no failure to show")
@@ -120,7 +119,7 @@ def test_no_gl_backend_is_a_clear_one_line_error(tmp_path, script):
                   "--video", "--video-steps", "1", "--quiet"],
     }[script]  # fmt: skip
     proc = subprocess.run(
-        [sys.executable, str(root / "scripts" / f"{script}.py"), *argv],
+        [sys.executable, str(ROOT / "scripts" / f"{script}.py"), *argv],
         capture_output=True, text=True, timeout=120, env=env,
     )  # fmt: skip
     assert proc.returncode == 1, proc.stderr
@@ -177,6 +176,16 @@ def _assert_kinematic_scene(frames: np.ndarray) -> None:
     assert np.ptp(arm_x) > 1.0, arm_x  # the arm moves across the frames
 
 
+def _render_trial_1(run, out, capsys) -> str:
+    """render.py --policy RUN --trial 1, 3 steps at 160 x 120, 4 frames a step, into `out`:
+    what it printed."""
+    capsys.readouterr()
+    argv = ["--policy", str(run), "--trial", "1", "--steps", "3", "--out", str(out),
+            "--width", "160", "--height", "120", "--frames-per-step", "4", "--quiet"]  # fmt: skip
+    assert render_main(argv) == 0
+    return capsys.readouterr().out
+
+
 @pytest.mark.parametrize("sim", ["kinematic", "mujoco"])
 def test_render_policy_of_a_trained_run(sim, tmp_path, capsys, request):
     """render.py --policy RUN films a run's learned policy in the run's simulator."""
@@ -188,12 +197,8 @@ def test_render_policy_of_a_trained_run(sim, tmp_path, capsys, request):
     argv = ["--sim", sim, "--trials", "2", "--steps", "64", "--out", str(run), "--quiet",
             "--workers", "1"]  # fmt: skip
     assert train_main(argv) == 0
-    capsys.readouterr()
     out = tmp_path / "policy.mp4"
-    argv = ["--policy", str(run), "--trial", "1", "--steps", "3", "--out", str(out),
-            "--width", "160", "--height", "120", "--frames-per-step", "4", "--quiet"]  # fmt: skip
-    assert render_main(argv) == 0
-    printed = capsys.readouterr().out
+    printed = _render_trial_1(run, out, capsys)
     assert f"policy {run} trial 1 (trained on {sim}) on {sim}: 3 steps, 13 frames" in printed
     frames = iio.imread(out)
     assert frames.shape == (13, 120, 160, 3)
@@ -235,11 +240,7 @@ def test_render_policy_of_a_nac_robust_run_with_rbf_policy(tmp_path, capsys):
     assert train_main(argv) == 0
     with np.load(run / "policy.npz") as f:
         assert f["theta"].shape == (2, 2, 7)
-    capsys.readouterr()
     out = tmp_path / "policy.gif"
-    argv = ["--policy", str(run), "--trial", "1", "--steps", "3", "--out", str(out),
-            "--width", "160", "--height", "120", "--frames-per-step", "4", "--quiet"]  # fmt: skip
-    assert render_main(argv) == 0
-    printed = capsys.readouterr().out
+    printed = _render_trial_1(run, out, capsys)
     assert f"policy {run} trial 1 (trained on kinematic) on kinematic: 3 steps" in printed
     _assert_kinematic_scene(iio.imread(out))

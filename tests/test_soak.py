@@ -13,19 +13,16 @@ Slow (minutes): `python -m pytest -m slow tests/test_soak.py`.
 import os
 import signal
 import subprocess
-import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import mujoco_or_skip
+from _helpers import mujoco_or_skip, pids_holding, ray_start_cluster, script, wait_until
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("ray")]
 
-ROOT = Path(__file__).resolve().parents[1]
-TRAIN = [sys.executable, str(ROOT / "scripts" / "train.py")]
+TRAIN = script("train")
 KILLS = 30
 PAUSE = 0.03  # seconds each atomic rename waits, so that kills can land inside writes
 SLOW_RENAMES = f"""import os, time
@@ -116,38 +113,21 @@ def test_thirty_kills_on_ray(sim, hooks, tmp_path):
     pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
     if sim == "mujoco":
         mujoco_or_skip()
-    from test_ray_cluster import _free_port, _processes_with
-
-    temp = tempfile.mkdtemp(prefix="rs", dir="/tmp")
-    port = _free_port()
-    env = {**_env(hooks), "RAY_USAGE_STATS_ENABLED": "0"}
-    ray = [sys.executable, "-m", "ray.scripts.scripts"]
-    try:
-        subprocess.run([*ray, "start", "--head", f"--port={port}", "--num-cpus=2",
-                        f"--temp-dir={temp}", "--include-dashboard=false"],
-                       check=True, capture_output=True, env=env, timeout=120)  # fmt: skip
-        args = [*RUNS[sim], "--seed", "2", "--quiet", "--backend", "ray", "--address",
-                f"127.0.0.1:{port}"]  # fmt: skip
+    with ray_start_cluster(nodes=1, cpus=2, env=_env(hooks)) as (address, temp):
+        args = [*RUNS[sim], "--seed", "2", "--quiet", "--backend", "ray", "--address", address]
         ref = tmp_path / "ref"
         local = args[: args.index("--backend")]
         subprocess.run([*TRAIN, *local, "--out", str(ref)], check=True, capture_output=True)
 
         def drained() -> None:
             """Ray ends a dead driver's tasks: wait for them, so two writers never meet."""
-            deadline = time.monotonic() + 60
-            while time.monotonic() < deadline:
-                if not _processes_with("ray::_ray_unit"):
-                    return
-                time.sleep(0.1)
-            raise AssertionError("a killed driver's Ray units kept running")
+            wait_until(
+                lambda: not pids_holding("ray::_ray_unit"),
+                "the killed driver's Ray units to end", 60,
+            )  # fmt: skip
 
         run = tmp_path / "run"
-        kills = _soak(args, run, seed=200 + len(sim), env=env, after_kill=drained)
+        kills = _soak(args, run, seed=200 + len(sim), env={**_env(hooks)}, after_kill=drained)
         assert kills == KILLS
         assert np.load(run / "rewards.npy").tobytes() == np.load(ref / "rewards.npy").tobytes()
-    finally:
-        for pid in _processes_with(temp):
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        del temp
