@@ -7,6 +7,7 @@ import warnings
 import gymnasium
 import numpy as np
 import pytest
+from _helpers import SIMS
 from gymnasium.utils.env_checker import check_env
 
 import rlsnac
