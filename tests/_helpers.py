@@ -18,10 +18,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rlsnac.sims.registry import SIMULATORS
+
 #: The repository (the checkout these tests are in).
 ROOT = Path(__file__).resolve().parents[1]
-#: The simulators; a test that takes the `sim` fixture (tests/conftest.py) runs on each.
-SIMS = ["kinematic", "mujoco"]
+#: The simulators (the registry's); a test that takes the `sim` fixture (tests/conftest.py)
+#: runs on each.
+SIMS = list(SIMULATORS)
 
 
 def script(name: str) -> list[str]:
