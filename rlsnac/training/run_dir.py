@@ -15,14 +15,24 @@ Every file is written atomically (temp file + rename). A generation lists its re
 chunks with their CRC-32; `select_checkpoint` takes the newest generation that reads
 back whole and falls back to the one before (with a warning) when it does not.
 
+Memory. With a run directory a unit holds only the rewards since its last checkpoint,
+at most `chunk_steps(trials in the unit)` steps (`CHUNK_VALUES` floats, 64 MB): when
+that buffer is full the unit checkpoints. Checking a generation streams through its
+chunks (CRC-32 in pieces, never the whole rewards in memory), and at the end
+`assemble_rewards` streams the chunks into rewards.npy (atomically), which the result
+then holds as a read-only memory map. So a run's memory does not grow with its steps.
+
 Layer: training.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
+import os
 import platform
+import shutil
 import subprocess
 import zlib
 from pathlib import Path
@@ -38,7 +48,7 @@ from rlsnac.core.atomic_files import (
 )
 from rlsnac.core.errors import UsageError
 from rlsnac.core.limits_file import known_limit
-from rlsnac.core.state_files import StateFileError, parse_npy, read_state, write_state
+from rlsnac.core.state_files import StateFileError, read_state, write_state
 from rlsnac.learners.registry import learner_entry
 from rlsnac.training.run_config import TrainConfig
 
@@ -48,6 +58,10 @@ CHECKPOINT_DIR = "checkpoints"
 CKPT_VERSION = 2
 #: Generations of a unit's checkpoint kept on disk (the newest, and one to fall back to).
 GENERATIONS = 2
+#: The most rewards (float64 values, 64 MB) a unit holds in memory with a run directory.
+CHUNK_VALUES = 2**23
+#: Bytes read or written at once when a chunk or rewards.npy is streamed.
+_PIECE = 2**23
 
 
 class CheckpointError(UsageError):
@@ -58,7 +72,8 @@ class CheckpointError(UsageError):
 class TrainResult:
     config: TrainConfig
     rewards: np.ndarray
-    """(trials, steps) float64, cm per step; NaN after a trial stopped."""
+    """(trials, steps) float64, cm per step; NaN after a trial stopped. With a run
+    directory: `<run>/rewards.npy` opened read-only as a memory map (`assemble_rewards`)."""
     theta: np.ndarray
     """(trials, 2, F) final logistic-policy parameters (F = 3 for the paper's policy over s,
     3 + policy_rbf^2 for nac-robust's RBF policy; None for a learner without them)."""
@@ -109,38 +124,55 @@ def _crc(data: bytes) -> int:
     return zlib.crc32(data) & 0xFFFFFFFF
 
 
-class _CRCWriter:
-    """Writes an array as .npy to a file, keeping the CRC-32 of the bytes written."""
+def chunk_steps(num_trials: int) -> int:
+    """Steps of rewards a unit of `num_trials` trials holds at most before it checkpoints."""
+    return max(1, CHUNK_VALUES // max(1, int(num_trials)))
 
-    def __init__(self):
-        self.crc, self._f = 0, None
 
-    def write(self, data) -> int:
-        self.crc = zlib.crc32(data, self.crc) & 0xFFFFFFFF
-        return self._f.write(data)
+def _npy_header(shape: tuple[int, ...]) -> bytes:
+    """The .npy header np.save writes for a C-ordered float64 array of `shape`."""
+    buf = io.BytesIO()
+    descr = np.lib.format.dtype_to_descr(np.dtype(np.float64))
+    np.lib.format.write_array_header_1_0(
+        buf, {"descr": descr, "fortran_order": False, "shape": tuple(int(k) for k in shape)}
+    )
+    return buf.getvalue()
 
-    def save(self, f, array: np.ndarray) -> None:
-        self._f = f
-        np.save(self, array, allow_pickle=False)
+
+def _write_rows(f, rows: np.ndarray) -> int:
+    """Writes float64 `rows` (n, m) to `f` as np.save would, a row at a time (no copy of a
+    C-ordered buffer's rows); returns the CRC-32 of the bytes written."""
+    header = _npy_header(rows.shape)
+    f.write(header)
+    crc = _crc(header)
+    for row in rows:
+        data = np.ascontiguousarray(row, dtype=np.float64)
+        f.write(data)
+        crc = zlib.crc32(data, crc) & 0xFFFFFFFF
+    return crc
 
 
 def save_checkpoint(folder: str | Path, state: dict, rewards: np.ndarray, chunks: list) -> None:
     """Writes one generation of a unit at step `state["t"]`.
 
-    `rewards` (n, steps) holds the unit's rewards; `chunks` ([a, b, file, crc], in step
-    order, updated in place) the chunks already on disk. Only the steps after the last
-    chunk are written, as a new chunk; then the generation; then generations beyond the
-    newest GENERATIONS and chunks that no kept generation lists are removed.
+    `rewards` (n, t - a) holds the unit's rewards of the steps a <= t' < t since its last
+    chunk (a = the end of the last chunk, 0 without one); `chunks` ([a, b, file, crc], in
+    step order, updated in place) the chunks already on disk. Those steps are written as a
+    new chunk; then the generation; then generations beyond the newest GENERATIONS and
+    chunks that no kept generation lists are removed.
     """
     folder = Path(folder)
     t = int(state["t"])
     a = chunks[-1][1] if chunks else 0
+    if rewards.shape[1] != t - a:
+        raise ValueError(f"rewards of {rewards.shape[1]} steps; expected steps {a} to {t}")
     if t > a:
         name = f"rewards-{a:012d}-{t:012d}.npy"
-        out = _CRCWriter()
-        # Streamed in numpy's buffered pieces: no copy of the chunk in memory.
-        write_stream_atomic(folder / name, lambda f: out.save(f, rewards[:, a:t]), fsync=False)
-        chunks.append([a, t, name, out.crc])
+        crc = []
+        # Streamed a row at a time: no copy of the chunk in memory.
+        write_stream_atomic(folder / name, lambda f: crc.append(_write_rows(f, rewards)),
+                            fsync=False)  # fmt: skip
+        chunks.append([a, t, name, crc[0]])
     write_state(folder / generation_name(t), {**state, "chunks": [list(c) for c in chunks]})
     for old in generations(folder)[GENERATIONS:]:
         old.unlink(missing_ok=True)
@@ -152,10 +184,52 @@ def save_checkpoint(folder: str | Path, state: dict, rewards: np.ndarray, chunks
             f.unlink(missing_ok=True)
 
 
-def load_checkpoint(path: str | Path) -> dict:
-    """One generation, with `rewards` (n, t) assembled from its chunks; never unpickles.
+def _chunk_header(f, chunk: Path, n: int, m: int) -> int:
+    """Checks that the open chunk `f` is a float64 (n, m) C-ordered .npy of exactly that
+    size (never unpickling); returns its header's length."""
+    try:
+        version = np.lib.format.read_magic(f)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
+        else:
+            raise ValueError(f"npy version {version}")
+    except (ValueError, OSError, EOFError, SyntaxError) as err:
+        raise CheckpointError(f"{chunk}: not a plain numpy array ({err})") from None
+    if dtype != np.float64 or fortran or shape != (n, m):
+        raise CheckpointError(
+            f"{chunk} has shape {shape} and dtype {dtype}; expected {(n, m)} float64"
+        )
+    header = f.tell()
+    if os.fstat(f.fileno()).st_size != header + 8 * n * m:
+        raise CheckpointError(f"{chunk} is truncated or too long")
+    return header
 
-    Raises CheckpointError if the generation or one of its chunks does not read back whole.
+
+def _check_chunk(chunk: Path, n: int, m: int, crc: int | None) -> int:
+    """Streams through a chunk: its CRC-32 (unless `crc` is None), then its header and
+    size; returns the header's length. CheckpointError if it does not read back whole."""
+    try:
+        with open(chunk, "rb") as f:
+            if crc is not None:
+                got = 0
+                while block := f.read(_PIECE):
+                    got = zlib.crc32(block, got) & 0xFFFFFFFF
+                if got != crc:
+                    raise CheckpointError(f"{chunk} is corrupt (CRC-32 mismatch)")
+                f.seek(0)
+            return _chunk_header(f, chunk, n, m)
+    except OSError as err:
+        raise CheckpointError(f"{chunk} cannot be read ({err})") from None
+
+
+def load_checkpoint(path: str | Path, verify: bool = True) -> dict:
+    """One generation, its reward chunks checked but not loaded; never unpickles.
+
+    Each chunk listed must be contiguous with the one before, read back whole (its CRC-32,
+    streamed: memory does not grow with the run; skipped when `verify` is False) and hold
+    (n, b - a) float64. Raises CheckpointError if the generation or a chunk does not.
     """
     path = Path(path)
     try:
@@ -166,32 +240,97 @@ def load_checkpoint(path: str | Path) -> dict:
         raise CheckpointError(f"{path} is not a version-{CKPT_VERSION} rlsnac checkpoint")
     try:
         t, chunks, n = int(state["t"]), state["chunks"], len(state["trial_ids"])
-        parts, end = [], 0
+        end = 0
         for a, b, name, crc in chunks:
             if a != end or b <= a or "/" in name or "\\" in name:
                 raise CheckpointError(f"{path}: its reward chunks are not contiguous")
-            chunk = path.parent / name
-            try:
-                data = chunk.read_bytes()
-            except OSError as err:
-                raise CheckpointError(f"{chunk} cannot be read ({err})") from None
-            if _crc(data) != crc:
-                raise CheckpointError(f"{chunk} is corrupt (CRC-32 mismatch)")
-            part = parse_npy(data, str(chunk))
-            if part.shape != (n, b - a) or part.dtype != np.float64:
-                raise CheckpointError(f"{chunk} has shape {part.shape}; expected {(n, b - a)}")
-            parts.append(part)
+            _check_chunk(path.parent / name, n, b - a, int(crc) if verify else None)
             end = b
         if end != t:
             raise CheckpointError(f"{path}: its reward chunks end at {end}, not at step {t}")
-    except StateFileError as err:
-        raise CheckpointError(str(err)) from None
     except (KeyError, TypeError, ValueError) as err:
         if isinstance(err, CheckpointError):
             raise
         raise CheckpointError(f"{path} is not a valid rlsnac checkpoint ({err})") from None
-    state["rewards"] = np.concatenate(parts, axis=1) if parts else np.empty((n, 0))
     return state
+
+
+def assemble_rewards(path: str | Path, trials: int, steps: int, units: list) -> np.memmap:
+    """Streams the units' reward chunks into the .npy `path` (trials, steps) and returns it
+    opened read-only as a memory map.
+
+    `units`: (folder, trial_ids, chunks) per unit, its chunks covering steps 0..steps. The
+    file is written row after row in pieces of at most `_PIECE` bytes (memory does not grow
+    with the run) to a temp name in the same folder, fsynced and renamed; each chunk's
+    CRC-32 is checked on the way (CheckpointError and no file if one does not match).
+    """
+    path = Path(path)
+    where: dict[int, tuple[int, int]] = {}
+    plan = []
+    for u, (folder, ids, chunks) in enumerate(units):
+        ends = [0] + [int(b) for _, b, _, _ in chunks]
+        if [int(a) for a, _, _, _ in chunks] != ends[:-1] or ends[-1] != steps:
+            raise CheckpointError(f"{folder}: its reward chunks do not cover steps 0..{steps}")
+        # Rows read in file order (ids ascending, as `units_for` makes them) let each chunk's
+        # CRC-32 be checked while it is copied; otherwise a first pass checks them.
+        in_order = list(ids) == sorted(ids)
+        parts = []
+        for a, b, name, crc in chunks:
+            chunk = Path(folder) / name
+            header = _check_chunk(chunk, len(ids), b - a, None if in_order else int(crc))
+            parts.append([chunk, b - a, header, int(crc), None])
+        plan.append((parts, in_order))
+        for r, k in enumerate(ids):
+            where[int(k)] = (u, r)
+    if sorted(where) != list(range(trials)):
+        raise CheckpointError(f"the units' trials do not cover 0..{trials - 1}")
+    buf = bytearray(min(_PIECE, 8 * max(1, steps)))
+
+    def write(f) -> None:
+        f.write(_npy_header((trials, steps)))
+        for k in range(trials):
+            u, r = where[k]
+            parts, in_order = plan[u]
+            for part in parts:
+                chunk, m, header, _, _ = part
+                with open(chunk, "rb") as src:
+                    if in_order and r == 0:
+                        part[4] = _crc(src.read(header))
+                    src.seek(header + 8 * m * r)
+                    left = 8 * m
+                    while left:
+                        view = memoryview(buf)[: min(left, len(buf))]
+                        if src.readinto(view) != len(view):
+                            raise CheckpointError(f"{chunk} is truncated")
+                        if in_order:
+                            part[4] = zlib.crc32(view, part[4]) & 0xFFFFFFFF
+                        f.write(view)
+                        left -= len(view)
+        for parts, in_order in plan:
+            for chunk, _, _, crc, got in parts:
+                if in_order and got != crc:
+                    raise CheckpointError(f"{chunk} is corrupt (CRC-32 mismatch)")
+
+    write_stream_atomic(path, write)
+    return np.load(path, mmap_mode="r", allow_pickle=False)
+
+
+def _is_file(rewards: np.ndarray, path: Path) -> bool:
+    """Whether `rewards` is the whole of the .npy `path`, memory-mapped."""
+    if not isinstance(rewards, np.memmap) or rewards.filename is None or not path.is_file():
+        return False
+    try:
+        if not os.path.samefile(rewards.filename, path):
+            return False
+        size = path.stat().st_size
+    except OSError:
+        return False
+    header = len(_npy_header(rewards.shape))
+    return (
+        rewards.offset == header
+        and rewards.flags.c_contiguous
+        and size == header + rewards.nbytes
+    )
 
 
 def refuse_pickles(run_dir: Path) -> None:
@@ -374,7 +513,8 @@ def start_run(config: TrainConfig, out_dir: str | Path) -> None:
 
 
 def write_run(result: TrainResult, out_dir: str | Path) -> dict:
-    """Writes config.json (if missing), rewards.npy, policy.npz, summary.json atomically.
+    """Writes config.json (if missing), rewards.npy (unless it is already there: see
+    `assemble_rewards`), policy.npz, summary.json atomically.
 
     Returns the summary. summary.json is written last: it marks a complete run.
     """
@@ -383,7 +523,16 @@ def write_run(result: TrainResult, out_dir: str | Path) -> dict:
     summary = summarize(result)
     if not (out / "config.json").exists():
         write_json_atomic(out / "config.json", resolved_config(result.config))
-    write_npy_atomic(out / "rewards.npy", result.rewards)
+    rewards = out / "rewards.npy"
+    if _is_file(result.rewards, rewards):
+        pass  # assembled there by `train` (with this run directory): already in place
+    elif isinstance(result.rewards, np.memmap) and _is_file(
+        result.rewards, Path(result.rewards.filename)
+    ):  # another run directory's rewards.npy: copied by file reads, not through the map
+        with open(result.rewards.filename, "rb") as src:
+            write_stream_atomic(rewards, lambda f: shutil.copyfileobj(src, f, _PIECE))
+    else:
+        write_npy_atomic(rewards, result.rewards)
     policy = result.policy if result.policy is not None else {"theta": result.theta}
     write_npz_atomic(
         out / "policy.npz",

@@ -21,7 +21,10 @@ everything needed to continue exactly (learner, simulator and RNG states, no pic
 and the rewards since its last checkpoint to `<run>/checkpoints/unit-XXX/`
 (`rlsnac.training.run_dir`); `train(..., resume=True)` continues each unit from its newest
 generation that reads back whole, so a run killed at any moment and resumed gives the
-same rewards as an uninterrupted one. A stop request (SIGINT) is honoured at a step
+same rewards as an uninterrupted one. With a run directory a unit holds only the rewards
+since its last checkpoint (at most `run_dir.chunk_steps` steps; a full buffer forces a
+checkpoint), and the result's rewards are `<run>/rewards.npy`, streamed together from the
+chunks and memory-mapped: memory is bounded by a chunk, not by the run. A stop request (SIGINT) is honoured at a step
 boundary: each unit checkpoints and returns. Where the steps are cut into chunks
 never changes the rewards (tested), so wall-time checkpoints keep results bit-identical.
 
@@ -67,6 +70,8 @@ from rlsnac.training.run_dir import (
     RESULT_FILES,
     CheckpointError,
     TrainResult,
+    assemble_rewards,
+    chunk_steps,
     final_velocity,
     generation_step,
     load_checkpoint,
@@ -139,10 +144,19 @@ class _Job:
     compiled: bool = True
     checkpoint_seconds: float = 0.0
     """With checkpoint_every = 0: wall time between checkpoints (0 = only at the end)."""
+    chunk: int = 0
+    """With a checkpoint folder: the most steps of rewards the unit holds in memory (a full
+    buffer forces a checkpoint; 0 = all steps). Where the checkpoints fall never changes
+    the rewards."""
 
 
 class _Unit:
-    """One unit's simulator, learner, random streams and results, stepped from t0."""
+    """One unit's simulator, learner, random streams and results, stepped from t0.
+
+    `rewards` (n, width) holds the rewards of steps offset <= t < offset + width: all steps
+    without a checkpoint folder, else those since the last checkpoint (`offset` = the end
+    of its last reward chunk on disk; width = `job.chunk`).
+    """
 
     def __init__(self, job: _Job):
         config, ids = job.config, job.trial_ids
@@ -152,7 +166,11 @@ class _Unit:
         n = len(ids)
         self.learner = make_learner(config, n)
         self.uniforms = BlockUniform([seeds[k][1] for k in ids], (robot.NUM_JOINTS,))
-        self.rewards = np.full((n, config.steps), np.nan)
+        width = config.steps
+        if job.checkpoint and job.chunk:
+            width = min(width, int(job.chunk))
+        self.rewards = np.full((n, width), np.nan)
+        self.offset = 0
         self.active = np.ones(n, dtype=bool)
         self.events: list[dict] = []
         self.t0 = 0
@@ -177,12 +195,16 @@ class _Unit:
         }
 
     def restore(self, path: str) -> None:
-        ck = load_checkpoint(path)
+        # Its chunks' CRCs were checked by `select_checkpoint`, and are again when
+        # rewards.npy is assembled: not read here (the rewards stay on disk).
+        ck = load_checkpoint(path, verify=False)
         if ck["config"] != self.config.to_dict() or ck["trial_ids"] != self.ids:
             raise ValueError(f"checkpoint {path} belongs to another experiment or trial grouping")
         self.t0 = int(ck["t"])
-        self.rewards[:, : self.t0] = ck["rewards"]
         self.chunks = [list(c) for c in ck["chunks"]]
+        if not self.job.checkpoint:  # (never from `train`: a restore has a folder)
+            raise ValueError(f"restoring {path} needs the unit's checkpoint folder")
+        self.offset = self.t0
         self.active[:] = ck["active"]
         self.events = list(ck["events"])
         self.learner.set_state(ck["learner"])
@@ -206,12 +228,16 @@ class _Unit:
             )
 
     def advance(self, t_a: int, t_b: int) -> None:
-        """Steps t_a <= t < t_b; rewards, events and `active` are updated."""
+        """Steps t_a <= t < t_b (within the buffer); rewards, events and `active` are
+        updated."""
         limit = self.config.max_abs_state
+        off = self.offset
+        if not off <= t_a <= t_b <= off + self.rewards.shape[1]:
+            raise ValueError(f"steps {t_a}..{t_b} are outside the buffer from step {off}")
         if self.compiled:
             broken = kinematic_loop.advance(
                 self.learner, self.sim.crawler, self.uniforms, t_a, t_b, limit, self.active,
-                self.rewards[:, t_a:t_b],
+                self.rewards[:, t_a - off : t_b - off],
             )  # fmt: skip
             self.stop_trials(broken)
             return
@@ -227,7 +253,7 @@ class _Unit:
             learner.update(s_t, a_t, np.where(active, r_t, 0.0), s_tp1, active=active)
             broken = active & ~learner.healthy(limit)
             self.stop_trials({int(k): t for k in np.flatnonzero(broken)})
-            self.rewards[:, t] = np.where(active, r_t, np.nan)
+            self.rewards[:, t - off] = np.where(active, r_t, np.nan)
             active &= ~broken
             sim.alive &= active
             s_t = s_tp1
@@ -247,16 +273,21 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
     report = backends.progress_reporter(unit_index, on_progress)
 
     # Steps run in chunks that end at every multiple of _POLL and of checkpoint_every,
-    # so the stop flag and the checkpoints are seen at the same steps on either path.
+    # so the stop flag and the checkpoints are seen at the same steps on either path, and
+    # where the rewards buffer fills (a checkpoint then empties it).
     every = job.checkpoint_every if job.checkpoint else 0
     seconds = job.checkpoint_seconds if job.checkpoint and not every else 0.0
     interrupted = False
     t, t0, steps = unit.t0, unit.t0, job.config.steps
+    width = unit.rewards.shape[1]
     last_save = time.monotonic()
 
     def save(t: int) -> None:
+        """A generation at step t; the buffer's steps go to disk and it starts again."""
         nonlocal last_save
-        save_checkpoint(job.checkpoint, unit.state_at(t), unit.rewards, unit.chunks)
+        new = unit.rewards[:, : t - unit.offset]
+        save_checkpoint(job.checkpoint, unit.state_at(t), new, unit.chunks)
+        unit.offset = t
         last_save = time.monotonic()
 
     while t < steps:
@@ -269,24 +300,29 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
                 save(t)
         if every and t > t0 and t % every == 0:
             save(t)
-        t_next = min(steps, (t // _POLL + 1) * _POLL)
+        if t - unit.offset == width:  # the buffer is full: its rewards go to disk
+            save(t)
+        t_next = min(steps, (t // _POLL + 1) * _POLL, unit.offset + width)
         if every:
             t_next = min(t_next, (t // every + 1) * every)
         unit.advance(t, t_next)
         t = t_next
     report(t)
-    if job.checkpoint:
-        save(t)
-    return {
+    out = {
         "trial_ids": unit.ids,
         "t": t,
         "t_start": t0,
         "interrupted": interrupted,
-        "rewards": unit.rewards,
         "policy": policy_arrays(unit.learner),
         "learner": unit.learner.get_state(),
         "events": unit.events,
     }
+    if job.checkpoint:  # the rewards are on disk: the chunks say where (no array sent back)
+        save(t)
+        out["chunks"] = [list(c) for c in unit.chunks]
+    else:
+        out["rewards"] = unit.rewards
+    return out
 
 
 def _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restarts) -> None:
@@ -397,7 +433,7 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
         jobs.append(
             _Job(config, ids, folder, int(checkpoint_every),
                  select_checkpoint(folder, _warn) if resume else None, compiled,
-                 float(checkpoint_seconds))
+                 float(checkpoint_seconds), chunk_steps(len(ids)) if folder else 0)
         )  # fmt: skip
 
     def retry(i: int, job: _Job, dead: str) -> _Job:
@@ -446,7 +482,17 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
     stopped = [o["t"] for o in outs if o["interrupted"]]
     if stopped:
         raise Interrupted(min(stopped))
-    result = _collect(config, outs, time.perf_counter() - start, workers, jit)
+    wall = time.perf_counter() - start
+    if run_dir is not None:  # streamed from the chunks on disk, then memory-mapped
+        rewards = assemble_rewards(
+            run_dir / "rewards.npy", config.trials, config.steps,
+            [(j.checkpoint, o["trial_ids"], o["chunks"]) for j, o in zip(jobs, outs, strict=True)],
+        )  # fmt: skip
+    else:
+        rewards = np.full((config.trials, config.steps), np.nan)
+        for o in outs:
+            rewards[o["trial_ids"]] = o["rewards"]
+    result = _collect(config, outs, rewards, wall, workers, jit)
     result.worker_restarts = restarts
     return result
 
@@ -457,15 +503,14 @@ def _start_step(job: _Job) -> int:
     return generation_step(job.restore_from)
 
 
-def _collect(config: TrainConfig, outs: list[dict], wall: float, workers: int, jit) -> TrainResult:
-    rewards = np.full((config.trials, config.steps), np.nan)
+def _collect(config: TrainConfig, outs: list[dict], rewards: np.ndarray, wall: float,
+             workers: int, jit) -> TrainResult:  # fmt: skip
     policy: dict[str, np.ndarray] = {}
     events: list[dict] = []
     resumed_from = [0] * config.trials
     for o in outs:
         for k in o["trial_ids"]:
             resumed_from[k] = int(o["t_start"])
-        rewards[o["trial_ids"]] = o["rewards"]
         for name, value in o["policy"].items():
             if name not in policy:
                 policy[name] = np.zeros((config.trials, *value.shape[1:]), value.dtype)
