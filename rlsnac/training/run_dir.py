@@ -327,9 +327,7 @@ def _is_file(rewards: np.ndarray, path: Path) -> bool:
         return False
     header = len(_npy_header(rewards.shape))
     return (
-        rewards.offset == header
-        and rewards.flags.c_contiguous
-        and size == header + rewards.nbytes
+        rewards.offset == header and rewards.flags.c_contiguous and size == header + rewards.nbytes
     )
 
 

@@ -24,9 +24,10 @@ generation that reads back whole, so a run killed at any moment and resumed give
 same rewards as an uninterrupted one. With a run directory a unit holds only the rewards
 since its last checkpoint (at most `run_dir.chunk_steps` steps; a full buffer forces a
 checkpoint), and the result's rewards are `<run>/rewards.npy`, streamed together from the
-chunks and memory-mapped: memory is bounded by a chunk, not by the run. A stop request (SIGINT) is honoured at a step
-boundary: each unit checkpoints and returns. Where the steps are cut into chunks
-never changes the rewards (tested), so wall-time checkpoints keep results bit-identical.
+chunks and memory-mapped: memory is bounded by a chunk, not by the run. A stop request
+(SIGINT) is honoured at a step boundary: each unit checkpoints and returns. Where the
+steps are cut into chunks never changes the rewards (tested), so wall-time and forced
+checkpoints keep results bit-identical.
 
 Faults. A pool worker that dies (SIGKILL, OOM) is noticed by `rlsnac.training.backends`; its
 unit (and any unit the broken pool took with it) restarts from its last checkpoint, at
