@@ -9,15 +9,33 @@ import pytest
 from rlsnac.cli import train_main
 from rlsnac.core.errors import UsageError
 from rlsnac.training import resources
+from rlsnac.training.run_dir import chunk_steps
 
 
 def test_the_estimate_grows_with_the_run():
     small = resources.run_needs(2, 1000, "kinematic")
     big = resources.run_needs(2, 2000, "kinematic")
-    assert big.memory - small.memory == 3 * 8 * 2 * 1000  # the rewards, three copies
+    # with a run directory the rewards stream to disk: one buffer up to a chunk ...
+    assert big.memory - small.memory == 8 * 2 * 1000
     assert big.disk - small.disk == 2 * 8 * 2 * 1000  # rewards.npy and the checkpoints
-    # a simulator stepped one env per trial also holds the envs
+    # ... and past a chunk the memory stops growing (64 MB of rewards a unit), the disk not
+    chunk = chunk_steps(10)
+    at_chunk = resources.run_needs(10, chunk, "kinematic")
+    for steps in (chunk + 1, 10**7, 10**9):
+        far = resources.run_needs(10, steps, "kinematic")
+        assert far.memory == at_chunk.memory < 70 * 2**20
+        assert far.disk == 2 * 8 * 10 * steps + resources.FILES_BYTES
+    # in memory (no run directory, or a learner that keeps its rewards): three copies
+    mem_small = resources.run_needs(2, 1000, "kinematic", checkpoints=False)
+    mem_big = resources.run_needs(2, 2000, "kinematic", checkpoints=False)
+    assert mem_big.memory - mem_small.memory == 3 * 8 * 2 * 1000
+    assert mem_big.disk - mem_small.disk == 8 * 2 * 1000  # rewards.npy only
+    kept = resources.run_needs(2, 2000, "kinematic", streamed=False)
+    assert kept.memory == mem_big.memory and kept.disk == big.disk
+    # a simulator stepped one env per trial also holds the envs (and a buffer per trial)
     assert resources.run_needs(2, 1000, "mujoco").memory > small.memory
+    mj = resources.run_needs(2, 10**8, "mujoco")
+    assert mj.memory == 2 * (8 * chunk_steps(1) + resources.TRIAL_BYTES + resources.ENV_BYTES)
 
 
 def test_too_much_memory_is_refused(monkeypatch):

@@ -241,7 +241,9 @@ def _parse(parser: Parser, argv: list[str] | None):
     kept = 0
     if args.resume is not None:  # what the run directory already holds is not needed again
         kept = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
-    check_fits(config.trials, config.steps, config.sim, out, already_written=kept)
+    # A learner that owns its env loop keeps its rewards in memory; the others stream them.
+    check_fits(config.trials, config.steps, config.sim, out, already_written=kept,
+               streamed=LEARNERS[config.algo].resumable)  # fmt: skip
     return args, config, out
 
 

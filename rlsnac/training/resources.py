@@ -4,9 +4,16 @@ A run that cannot fit is refused in one line naming the need and what is availab
 before a run directory exists, instead of failing hours later in numpy's allocator, the
 kernel's OOM killer or a full disk. The estimate counts what grows with the run:
 
-* memory: the rewards, (trials, steps) float64, held once by the units and once by the
+* memory, with a run directory (the rewards stream to disk): each unit's buffer of the
+  rewards since its last checkpoint, at most `run_dir.chunk_steps` steps (64 MB a unit),
+  the per-trial state (learner, simulator, random-stream blocks), and one MuJoCo
+  environment per trial of a simulator without a compiled loop. The result's rewards are
+  a memory map of rewards.npy, so nothing grows with the steps. Units: one for a
+  simulator with a compiled loop, else (at most) one per trial.
+* memory, without one (`train(config)` in memory, or a learner that owns its env loop):
+  the rewards, (trials, steps) float64, held once by the units and once by the
   collected result (a third copy in flight when a pool worker sends its unit back), and
-  one MuJoCo environment per trial of a simulator without a compiled loop;
+  the MuJoCo environments;
 * disk: rewards.npy, the checkpoints' reward chunks (each written once) and the small
   files beside them (config, summary, policy, learner state).
 
@@ -24,11 +31,15 @@ from pathlib import Path
 
 from rlsnac.core.errors import UsageError
 from rlsnac.sims.registry import simulator_entry
+from rlsnac.training.run_dir import chunk_steps
 
 #: Bytes of one MuJoCo crawler environment (model, data, dm_control task), rounded up.
 ENV_BYTES = 8 * 2**20
 #: Bytes of the files beside the rewards: config, summary, policy, learner state.
 FILES_BYTES = 4 * 2**20
+#: Bytes of one trial's state in a unit (learner, simulator, the two 1024-step blocks of
+#: uniforms: 32 kB), rounded up.
+TRIAL_BYTES = 64 * 2**10
 
 
 @dataclass(frozen=True)
@@ -39,12 +50,25 @@ class Needs:
     """Bytes the run directory holds at the end (checkpoints included)."""
 
 
-def run_needs(trials: int, steps: int, sim: str, checkpoints: bool = True) -> Needs:
-    """The estimate of the module docstring for `trials` x `steps` on `sim`."""
-    rewards = 8 * int(trials) * int(steps)
-    envs = 0 if simulator_entry(sim).compiled_loop else ENV_BYTES * int(trials)
+def run_needs(
+    trials: int, steps: int, sim: str, checkpoints: bool = True, streamed: bool | None = None
+) -> Needs:
+    """The estimate of the module docstring for `trials` x `steps` on `sim`.
+
+    `checkpoints`: there is a run directory; `streamed` (default: the same): its rewards
+    stream to disk (False for a learner that owns its env loop and keeps them in memory).
+    """
+    trials, steps = int(trials), int(steps)
+    streamed = checkpoints if streamed is None else streamed
+    rewards = 8 * trials * steps
+    compiled = simulator_entry(sim).compiled_loop
+    envs = 0 if compiled else ENV_BYTES * trials
     disk = rewards * (2 if checkpoints else 1) + FILES_BYTES
-    return Needs(memory=3 * rewards + envs, disk=disk)
+    if not streamed:
+        return Needs(memory=3 * rewards + envs, disk=disk)
+    units = [trials] if compiled else [1] * trials
+    buffers = sum(8 * n * min(steps, chunk_steps(n)) for n in units)
+    return Needs(memory=buffers + TRIAL_BYTES * trials + envs, disk=disk)
 
 
 def _meminfo_available() -> int | None:
@@ -111,13 +135,20 @@ def _size(n: int) -> str:
 
 
 def check_fits(
-    trials: int, steps: int, sim: str, out: str | Path | None, *, already_written: int = 0
+    trials: int,
+    steps: int,
+    sim: str,
+    out: str | Path | None,
+    *,
+    already_written: int = 0,
+    streamed: bool | None = None,
 ) -> None:
     """UsageError (one line) when the run cannot fit in this machine's memory or disk.
 
-    `already_written`: bytes of the run directory that a resume keeps (not needed again).
+    `already_written`: bytes of the run directory that a resume keeps (not needed again);
+    `streamed`: see `run_needs` (default: whether there is a run directory `out`).
     """
-    need = run_needs(trials, steps, sim, checkpoints=out is not None)
+    need = run_needs(trials, steps, sim, checkpoints=out is not None, streamed=streamed)
     what = f"{trials} trials x {steps:,} steps on {sim}"
     mem = memory_available()
     if mem is not None and need.memory > mem:
