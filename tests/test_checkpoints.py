@@ -13,6 +13,7 @@ from conftest import mujoco_or_skip
 
 from rlsnac.cli import train_main
 from rlsnac.core.state_files import StateFileError, read_state, state_bytes, write_state
+from rlsnac.learners.sga import SGAConfig
 from rlsnac.training.run_config import TrainConfig
 from rlsnac.training.run_dir import generations
 from rlsnac.training.trainer import train
@@ -204,3 +205,142 @@ def test_wall_time_checkpoints_do_not_change_results(tmp_path):
     np.testing.assert_array_equal(timed.rewards, train(cfg).rewards)
     state = read_state(generations(tmp_path / "checkpoints" / "unit-000")[0])
     assert len(state["chunks"]) > 20
+
+
+# --- Rewards stream to disk: memory bounded by a chunk, not by the run ----------------------
+
+
+def _spy_buffers(monkeypatch) -> list[tuple[int, int, int, int]]:
+    """(buffer width, first step it holds, t_a, t_b) of every `_Unit.advance` call."""
+    from rlsnac.training import trainer
+
+    seen = []
+    advance = trainer._Unit.advance
+
+    def spy(self, t_a, t_b):
+        seen.append((self.rewards.shape[1], self.offset, t_a, t_b))
+        return advance(self, t_a, t_b)
+
+    monkeypatch.setattr(trainer._Unit, "advance", spy)
+    return seen
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "step-by-step"])
+def test_a_full_buffer_forces_a_checkpoint_and_rewards_stay_bit_identical(
+    compiled, tmp_path, monkeypatch
+):
+    """With a run directory a unit holds at most a chunk of rewards: a chunk of 100 steps
+    (3 trials, 300 values) over 1,050 steps forces 10 checkpoints, and rewards.npy,
+    streamed together from 11 chunks, is the in-memory run's rewards bit for bit."""
+    from rlsnac.training import run_dir
+
+    cfg = TrainConfig(trials=3, steps=1050, seed=3, algo="sga", learner=SGAConfig())
+    plain = train(cfg, compiled=compiled)  # in memory: no run directory
+    monkeypatch.setattr(run_dir, "CHUNK_VALUES", 3 * 100)
+    seen = _spy_buffers(monkeypatch)
+    res = train(cfg, run_dir=tmp_path, compiled=compiled)  # no checkpoint_every / seconds
+    assert {w for w, _, _, _ in seen} == {100}  # the buffer never exceeds its chunk
+    assert all(off <= a < b <= off + w for w, off, a, b in seen)
+    state = read_state(generations(tmp_path / "checkpoints" / "unit-000")[0])
+    assert [c[:2] for c in state["chunks"]] == [
+        [a, min(a + 100, 1050)] for a in range(0, 1050, 100)
+    ]
+    # the result is rewards.npy, memory-mapped read-only, equal to the in-memory run's
+    assert isinstance(res.rewards, np.memmap) and not res.rewards.flags.writeable
+    assert Path(res.rewards.filename) == (tmp_path / "rewards.npy").resolve()
+    assert res.rewards.tobytes() == plain.rewards.tobytes()
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, plain.rewards)
+    assert (tmp_path / "rewards.npy").read_bytes() == buf.getvalue()  # as np.save writes it
+    assert np.load(tmp_path / "rewards.npy").tobytes() == plain.rewards.tobytes()
+    assert not list(tmp_path.glob(".rewards.npy.*"))  # no temp file left
+
+
+def test_resume_streams_the_chunks_and_is_bit_identical(tmp_path, monkeypatch):
+    """A run stopped after 4 forced checkpoints (as if killed in its 5th) resumes without
+    loading its rewards: the unit's buffer is still one chunk, starting at the resumed
+    step, and rewards.npy is the uninterrupted run's bit for bit."""
+    from rlsnac.training import run_dir, trainer
+
+    cfg = TrainConfig(trials=2, steps=1000, seed=6, algo="sga", learner=SGAConfig())
+    plain = train(cfg)
+    monkeypatch.setattr(run_dir, "CHUNK_VALUES", 2 * 150)
+    save, calls = trainer.save_checkpoint, []
+
+    def killed_in_the_fifth(folder, state, rewards, chunks):
+        calls.append(int(state["t"]))
+        if len(calls) == 5:
+            raise KeyboardInterrupt("killed")
+        return save(folder, state, rewards, chunks)
+
+    monkeypatch.setattr(trainer, "save_checkpoint", killed_in_the_fifth)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, run_dir=tmp_path)
+    monkeypatch.setattr(trainer, "save_checkpoint", save)
+    newest = generations(tmp_path / "checkpoints" / "unit-000")[0]
+    assert "rewards" not in run_dir.load_checkpoint(newest)  # checked, not loaded
+    seen = _spy_buffers(monkeypatch)
+    res = train(cfg, run_dir=tmp_path, resume=True)
+    assert res.resumed_from_step == [600, 600]
+    assert {w for w, _, _, _ in seen} == {150} and seen[0][1:3] == (600, 600)
+    assert res.rewards.tobytes() == plain.rewards.tobytes()
+    assert np.load(tmp_path / "rewards.npy").tobytes() == plain.rewards.tobytes()
+
+
+def test_a_chunk_corrupted_before_the_end_stops_the_assembly(tmp_path, monkeypatch):
+    """rewards.npy is assembled only from chunks whose CRC-32 matches: no file otherwise."""
+    from rlsnac.training import run_dir, trainer
+
+    monkeypatch.setattr(run_dir, "CHUNK_VALUES", 2 * 100)
+    save = trainer.save_checkpoint
+
+    def flip_the_first_chunk(folder, state, rewards, chunks):
+        save(folder, state, rewards, chunks)
+        if int(state["t"]) == 500:  # long after the first chunk was written
+            first = Path(folder) / chunks[0][2]
+            data = bytearray(first.read_bytes())
+            data[-9] ^= 0x01
+            first.write_bytes(bytes(data))
+
+    monkeypatch.setattr(trainer, "save_checkpoint", flip_the_first_chunk)
+    with pytest.raises(
+        run_dir.CheckpointError, match="rewards-000000000000-000000000100.npy is corrupt"
+    ):
+        train(TrainConfig(trials=2, steps=600, seed=1), run_dir=tmp_path)
+    assert not list(tmp_path.glob("*rewards.npy*"))
+
+
+def test_units_send_back_no_rewards_with_a_run_directory(tmp_path):
+    """A pool worker's or Ray task's result names its chunks; the rewards stay on disk."""
+    from rlsnac.training.trainer import _Job, _run_unit
+
+    cfg = TrainConfig(trials=2, steps=300, seed=2)
+    out = _run_unit(_Job(cfg, [0, 1], str(tmp_path / "unit-000"), 0, None, chunk=128))
+    assert "rewards" not in out and [c[:2] for c in out["chunks"]] == [
+        [0, 128],
+        [128, 256],
+        [256, 300],
+    ]
+    assert "chunks" not in _run_unit(_Job(cfg, [0, 1], None, 0, None))
+
+
+def test_write_run_keeps_an_assembled_rewards_npy_and_copies_it_elsewhere(tmp_path, monkeypatch):
+    from rlsnac.training.run_dir import summarize, write_run
+
+    cfg = TrainConfig(trials=2, steps=500, seed=8)
+    res = train(cfg, run_dir=tmp_path / "run")
+    before = (tmp_path / "run" / "rewards.npy").stat()
+    written = []
+    replace = os.replace
+    monkeypatch.setattr(os, "replace", lambda s, d: (written.append(Path(d).name), replace(s, d)))
+    summary = write_run(res, tmp_path / "run")
+    assert "rewards.npy" not in written and "summary.json" in written
+    after = (tmp_path / "run" / "rewards.npy").stat()
+    assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
+    assert summary["final_velocity"] == summarize(train(cfg))["final_velocity"]
+    write_run(res, tmp_path / "copy")  # another directory: a copy of the file
+    assert (tmp_path / "copy" / "rewards.npy").read_bytes() == (
+        tmp_path / "run" / "rewards.npy"
+    ).read_bytes()
