@@ -264,6 +264,48 @@ def cli_train_time(args: list[str]) -> float:
         return time.perf_counter() - t0
 
 
+_PEAK_CODE = """
+import resource, subprocess, sys, time
+t0 = time.perf_counter()
+subprocess.run(sys.argv[1:], check=True, capture_output=True)
+wall = time.perf_counter() - t0
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, wall)
+"""
+
+
+def cli_peak_rss(args: list[str]) -> dict:
+    """{"peak_mb", "wall"} of `python scripts/train.py ARGS --quiet` (a run directory in a
+    temp folder): the peak RSS of that process, measured by a fresh parent of its own
+    (`RUSAGE_CHILDREN` is the largest child a process ever waited for)."""
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "scripts" / "train.py"
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, str(script), *args, "--quiet", "--out", f"{tmp}/run"]
+        out = subprocess.run([sys.executable, "-c", _PEAK_CODE, *cmd], check=True,
+                             capture_output=True, text=True)  # fmt: skip
+    kb, wall = out.stdout.split()
+    return {"peak_mb": int(kb) / 1024, "wall": float(wall)}
+
+
+def memory_rows(row, say, quick: bool) -> None:
+    """Peak RSS of kinematic CLI runs as the steps grow: the rewards stream to disk, so it
+    stays flat (10 x 10M steps: 800 MB of rewards; the target is < 300 MB)."""
+    cases = [(10, 20_000)] if quick else [(10, 1_000_000), (10, 10_000_000)]
+    for trials, steps in cases:
+        say(f"benchmark: peak memory, kinematic sga {trials}x{steps:,} (CLI)")
+        got = cli_peak_rss(["--sim", "kinematic", "--algo", "sga", "--trials", str(trials),
+                            "--steps", str(steps)])  # fmt: skip
+        target = "< 300 MB" if steps >= 10_000_000 else ""
+        verdict = ("PASS, " if got["peak_mb"] < 300 else "MISS, ") if target else ""
+        row(f"peak RSS, kinematic sga {trials}x{steps:,}", {"median": got["peak_mb"], "min": None,
+            "max": None, "n": 1}, "MB", target, f"{verdict}rewards {8 * trials * steps / 1e6:.0f}"
+            f" MB on disk, {got['wall']:.0f} s (CLI, fresh process)")  # fmt: skip
+
+
 def ray_task_overhead(tasks: int = 20) -> float | None:
     """Seconds per Ray task of a 1-step kinematic unit beyond the same unit run inline,
     on a local Ray instance started for it (already running: not counted); None without
@@ -352,6 +394,7 @@ def _row_count(quick: bool, cores: int) -> int:
         + 2
         + (0 if quick else 2)
         + (3 if quick else 6 + 5 + 1)
+        + (1 if quick else 2)  # memory_rows
     )
 
 
@@ -509,7 +552,7 @@ def _fig1_rows(t: _Table, quick: bool, full: bool, repeats: int, rates: dict) ->
 
 
 #: The table's sections, in order; `run(only=...)` measures some of them.
-SECTIONS = ("simulators", "learners", "training", "render", "fig1", "scale")
+SECTIONS = ("simulators", "learners", "training", "render", "fig1", "scale", "memory")
 #: What a section's rows are computed from (the learners' share of a control step needs
 #: the env's rate; the Fig. 1 estimates need both training rates).
 _NEEDS = {"learners": {"simulators"}, "fig1": {"training", "render"}}
@@ -550,6 +593,8 @@ def run(
         _fig1_rows(t, quick, full, repeats, {"kinematic": kinematic_rate, "mujoco": mujoco_rate})
     if "scale" in chosen:
         scale_rows(t.row, t.say, quick, full, cores)
+    if "memory" in chosen:
+        memory_rows(t.row, t.say, quick)
     return t.out
 
 

@@ -286,11 +286,27 @@ MUTANTS = [
     Mutant(
         "checkpoint-rewrites-all-rewards",
         "every checkpoint writes all rewards so far again (O(t) per checkpoint)",
-        (("rlsnac/training/run_dir.py", "    a = chunks[-1][1] if chunks else 0\n", "    a = 0\n"),
-         ("rlsnac/training/run_dir.py", "            if a != end or b <= a", "            if b <= a"),
-         ("rlsnac/training/run_dir.py", "            end = b\n",
-          "            end = b\n            parts = parts[-1:]\n")),
+        # (a unit holds only the steps since its last checkpoint, so "all so far" is what
+        # its buffer holds up to t, written into every generation)
+        (("rlsnac/training/trainer.py", '            "t": t,\n',
+          '            "t": t,\n            "rewards_so_far": self.rewards[:, :t].copy(),\n'),),
         ("tests/test_checkpoints.py::test_checkpoint_writes_only_the_new_steps",),
+    ),
+    Mutant(
+        "reward-buffer-never-flushed",
+        "with a run directory a unit still holds all steps' rewards (the buffer is never "
+        "flushed: memory grows with the run; the rewards are unchanged)",
+        (("rlsnac/training/trainer.py", "            width = min(width, int(job.chunk))\n",
+          "            pass\n"),),
+        ("tests/test_checkpoints.py::test_a_full_buffer_forces_a_checkpoint_and_rewards_stay_bit_identical[compiled]",),
+    ),
+    Mutant(
+        "rewards-npy-wrong-order",
+        "rewards.npy is assembled from the chunks in the wrong order (newest first)",
+        (("rlsnac/training/run_dir.py", "            for part in parts:\n",
+          "            for part in parts[::-1]:\n"),),
+        ("tests/test_checkpoints.py::test_a_full_buffer_forces_a_checkpoint_and_rewards_stay_bit_identical[compiled]",
+         "tests/test_checkpoints.py::test_resume_streams_the_chunks_and_is_bit_identical"),
     ),
     Mutant(
         "dead-worker-not-restarted",
