@@ -5,7 +5,8 @@ Targets (on the project's 2-core machine):
     model, substeps and actions; learner update <= 5 % of a control step;
   * speed-up with 2 workers >= 1.8 x;
   * full Fig. 1 reproduction (2 learners x 10 trials x 20,000 steps):
-    MuJoCo <= 120 s, kinematic <= 2 s.
+    MuJoCo <= 120 s, kinematic <= 2 s;
+  * peak RSS of a 10 x 10M-step kinematic CLI run < 300 MB (rewards stream to disk).
 """
 
 from __future__ import annotations
@@ -249,8 +250,14 @@ def train_cost(sim: str, trials: int, steps: int, checkpoints: bool, workers: in
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def cli_train_time(args: list[str]) -> float:
-    """Seconds of `python scripts/train.py ARGS --quiet` in a fresh process, start to exit."""
+_PEAK = ("import resource, subprocess, sys, time; t0 = time.perf_counter(); subprocess.run("
+         "sys.argv[1:], check=True, capture_output=True); t = time.perf_counter() - t0; "
+         "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, t)")  # fmt: skip
+
+
+def cli_train_run(args: list[str]) -> tuple[float, float]:
+    """(seconds, peak MB) of `python scripts/train.py ARGS --quiet`, start to exit, under a
+    fresh parent (`RUSAGE_CHILDREN` is the largest child a process ever waited for)."""
     import subprocess
     import sys
     import tempfile
@@ -259,51 +266,22 @@ def cli_train_time(args: list[str]) -> float:
     script = Path(__file__).resolve().parents[2] / "scripts" / "train.py"
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, str(script), *args, "--quiet", "--out", f"{tmp}/run"]
-        t0 = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True)
-        return time.perf_counter() - t0
-
-
-_PEAK_CODE = """
-import resource, subprocess, sys, time
-t0 = time.perf_counter()
-subprocess.run(sys.argv[1:], check=True, capture_output=True)
-wall = time.perf_counter() - t0
-print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, wall)
-"""
-
-
-def cli_peak_rss(args: list[str]) -> dict:
-    """{"peak_mb", "wall"} of `python scripts/train.py ARGS --quiet` (a run directory in a
-    temp folder): the peak RSS of that process, measured by a fresh parent of its own
-    (`RUSAGE_CHILDREN` is the largest child a process ever waited for)."""
-    import subprocess
-    import sys
-    import tempfile
-    from pathlib import Path
-
-    script = Path(__file__).resolve().parents[2] / "scripts" / "train.py"
-    with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, str(script), *args, "--quiet", "--out", f"{tmp}/run"]
-        out = subprocess.run([sys.executable, "-c", _PEAK_CODE, *cmd], check=True,
-                             capture_output=True, text=True)  # fmt: skip
-    kb, wall = out.stdout.split()
-    return {"peak_mb": int(kb) / 1024, "wall": float(wall)}
+        out = subprocess.run([sys.executable, "-c", _PEAK, *cmd], check=True,
+                             capture_output=True, text=True).stdout.split()  # fmt: skip
+    return float(out[1]), int(out[0]) / 1024
 
 
 def memory_rows(row, say, quick: bool) -> None:
-    """Peak RSS of kinematic CLI runs as the steps grow: the rewards stream to disk, so it
-    stays flat (10 x 10M steps: 800 MB of rewards; the target is < 300 MB)."""
-    cases = [(10, 20_000)] if quick else [(10, 1_000_000), (10, 10_000_000)]
-    for trials, steps in cases:
+    """Peak RSS of kinematic sga CLI runs: flat as the steps grow (rewards go to disk)."""
+    for trials, steps in [(10, 20_000)] if quick else [(10, 1_000_000), (10, 10_000_000)]:
         say(f"benchmark: peak memory, kinematic sga {trials}x{steps:,} (CLI)")
-        got = cli_peak_rss(["--sim", "kinematic", "--algo", "sga", "--trials", str(trials),
-                            "--steps", str(steps)])  # fmt: skip
-        target = "< 300 MB" if steps >= 10_000_000 else ""
-        verdict = ("PASS, " if got["peak_mb"] < 300 else "MISS, ") if target else ""
-        row(f"peak RSS, kinematic sga {trials}x{steps:,}", {"median": got["peak_mb"], "min": None,
-            "max": None, "n": 1}, "MB", target, f"{verdict}rewards {8 * trials * steps / 1e6:.0f}"
-            f" MB on disk, {got['wall']:.0f} s (CLI, fresh process)")  # fmt: skip
+        wall, mb = cli_train_run(["--sim", "kinematic", "--algo", "sga", "--trials",
+                                  str(trials), "--steps", str(steps)])  # fmt: skip
+        target = "< 300 MB" if steps >= 10**7 else ""
+        ok = ("PASS, " if mb < 300 else "MISS, ") if target else ""
+        row(f"peak RSS, kinematic sga {trials}x{steps:,}", {"median": mb, "min": None, "n": 1,
+            "max": None}, "MB", target, f"{ok}{8e-6 * trials * steps:.0f} MB of rewards, "
+            f"{wall:.0f} s")  # fmt: skip
 
 
 def ray_task_overhead(tasks: int = 20) -> float | None:
@@ -352,8 +330,8 @@ def scale_rows(row, say, quick: bool, full: bool, cores: int) -> None:
     if quick:
         return
     say("benchmark: pool start-up (1-step MuJoCo run, fresh process)")
-    start = {w: _repeat(lambda w=w: cli_train_time(
-        ["--sim", "mujoco", "--trials", "2", "--steps", "1", "--workers", str(w)]), 3)
+    start = {w: _repeat(lambda w=w: cli_train_run(
+        ["--sim", "mujoco", "--trials", "2", "--steps", "1", "--workers", str(w)])[0], 3)
         for w in (1, 2)}  # fmt: skip
     row("1-step MuJoCo run, 1 worker (CLI)", start[1], "s")
     row("1-step MuJoCo run, 2 workers (CLI)", start[2], "s")
@@ -366,7 +344,7 @@ def scale_rows(row, say, quick: bool, full: bool, cores: int) -> None:
     for _ in range(3):  # alternating pairs: a change in the machine's load hits both sides
         loads.append(os.getloadavg()[0])
         for w in (1, 2):
-            walls[w].append(cli_train_time([*argv, str(w)]))
+            walls[w].append(cli_train_run([*argv, str(w)])[0])
         ratios.append(walls[1][-1] / walls[2][-1])
     speedup = _stats(ratios)
     row("mujoco 2x10k speed-up, 2 workers / 1 (CLI)", speedup, "x", ">= 1.6",
