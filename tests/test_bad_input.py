@@ -21,7 +21,9 @@ CASES = [
     ("train", ["--algo", "ppo", "--lam", "0.9"], "--lam"),
     ("train", ["--algo", "dqn", "--n-steps", "8"], "--n-steps"),
     # too big for this machine: refused before a run directory exists
-    ("train", ["--trials", "2", "--steps", "100000000000"], "of memory"),
+    # (a run directory streams the rewards to disk: many steps need disk, not memory)
+    ("train", ["--trials", "2", "--steps", "100000000000"], "of disk"),
+    ("train", ["--trials", "1000000000", "--steps", "10"], "of memory"),
     ("sweep", ["--trials", "2", "--steps", "100000000000"], "of memory"),
     # SB3 trials keep no checkpoints: their flags are refused, not silently ignored
     ("train", ["--algo", "ppo", "--checkpoint-seconds", "5"], "--checkpoint-seconds"),
