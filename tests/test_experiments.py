@@ -80,7 +80,8 @@ def test_fig1_tag_with_a_dot_keeps_the_whole_name(tmp_path):
             "--tag", "_lam0.9", "--out", str(tmp_path), "--quiet", "--workers", "1"]  # fmt: skip
     assert fig1_main(argv) == 0
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == [f"fig1_kinematic_lam0.9.{e}" for e in ("json", "npz", "png")]
+    # .meta.json: the volatile metadata beside the results (rlsnac/core/result_files.py)
+    assert names == [f"fig1_kinematic_lam0.9.{e}" for e in ("json", "meta.json", "npz", "png")]
 
 
 def _direct_velocity(config) -> dict:

@@ -8,7 +8,7 @@ import pytest
 
 from rlsnac.cli.limit import limit_main
 from rlsnac.cli.train import train_main
-from rlsnac.core.limits_file import LIMITS_FILE
+from rlsnac.core.limits_file import LIMITS_FILE, RefusedUpdate, update_limits_file
 from rlsnac.experiments.limit.replay import ReplaySettings, replay_runs, store_replay
 
 SMALL = ReplaySettings(screen_seeds=2, final_seeds=3, steps=400, warmup=40, workers=1)
@@ -89,3 +89,43 @@ def test_greedy_replay_plays_the_likelier_action(planted_run, tmp_path):
     store_replay(r, path)
     stored = json.loads(path.read_text())["kinematic"]["replays"]["learned_nac_greedy"]
     assert stored["greedy"] is True and stored["noisy"] == r["best"]["mean"]
+
+
+def test_a_lower_replay_is_refused_and_says_what_the_file_holds(planted_run, tmp_path, capsys):
+    """Committed data only improve: a replay slower than the record under its key (a weak
+    run replayed with --update-limits) is refused, the file is unchanged, and the message
+    names the value on file."""
+    r = replay_runs([planted_run], "kinematic", SMALL, seed=0)
+    path = tmp_path / "limits.json"
+    shutil.copy(LIMITS_FILE, path)
+    data = json.loads(path.read_text())
+    data["kinematic"].setdefault("replays", {})["learned_nac"] = {
+        "noisy": 1.74,
+        "noisy_se": 0.001,
+        "run": "best-run",
+        "trial": 3,
+    }
+    path.write_text(json.dumps(data))
+    before = path.read_bytes()
+    with pytest.raises(RefusedUpdate, match=r"holds the replay learned_nac = 1\.7400.*best-run"):
+        store_replay(r, path)
+    assert path.read_bytes() == before
+
+
+def test_a_lower_search_result_is_refused(tmp_path):
+    """`update_limits_file`: a search that finds less than the limit on file (other
+    settings, a coarser grid) is refused; the replays on file survive a faster one."""
+    path = tmp_path / "limits.json"
+    shutil.copy(LIMITS_FILE, path)
+    entry = json.loads(path.read_text())["kinematic"]
+    result = {"sim": "kinematic", "limit_noisy": entry["limit"] - 0.01,
+              "limit_noise_free": 1.75, "limit_noisy_simulated": 1.74, "limit_logistic": 1.7,
+              "logistic": {"theta": []}, "noise_free": {"cycle": []}, "seed": 0,
+              "settings": {}}  # fmt: skip
+    before = path.read_bytes()
+    with pytest.raises(RefusedUpdate, match=r"holds the kinematic limit = 1\.7421"):
+        update_limits_file(result, path)
+    assert path.read_bytes() == before
+    result["limit_noisy"] = entry["limit"] + 0.01
+    stored = update_limits_file(result, path)
+    assert json.loads(path.read_text())["kinematic"]["limit"] == stored["limit"] > entry["limit"]

@@ -11,7 +11,8 @@ from rlsnac.sims.registry import SIMULATORS
 
 
 def ablation_main(argv: list[str] | None = None) -> int:
-    """Writes renders/ablation_nac-robust.{md,json} (see rlsnac.experiments.ablation)."""
+    """Writes runs/ablation/ablation_nac-robust.{md,json} (`--out renders`: the committed
+    files; see rlsnac.experiments.ablation)."""
     from rlsnac.experiments import ablation
 
     p = Parser(
@@ -22,13 +23,18 @@ def ablation_main(argv: list[str] | None = None) -> int:
     p.add_argument("--mujoco-steps", type=positive_int, default=20_000, help="MuJoCo steps (20000)")
     p.add_argument("--no-mujoco", action="store_true", help="kinematic columns only")
     p.add_argument("--no-long", action="store_true", help="skip the 4 x 1M-step column")
-    p.add_argument("--out", type=Path, default=Path("renders"), help="output folder (renders/)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs") / "ablation",
+        help="output folder (runs/ablation/; --out renders regenerates the committed files)",
+    )
     p.add_argument("--name", default="ablation_nac-robust", help="file stem")
     p.add_argument(
         "--fig1",
         choices=list(SIMULATORS),
         help="instead: Fig. 1 of nac, nac-robust and sga on this simulator "
-        "(renders/fig1_robust_<sim>.{png,npz,json})",
+        "(OUT/fig1_robust_<sim>.{png,npz,json})",
     )
     p.add_argument("--trials", type=positive_int, default=10, help="--fig1: trials (10)")
     p.add_argument("--steps", type=positive_int, default=20_000, help="--fig1: steps (20000)")

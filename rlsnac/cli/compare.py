@@ -34,7 +34,12 @@ def compare_main(argv: list[str] | None = None) -> int:
         help=f"only these ({', '.join(LEARNER_SET)}); default all",
     )  # fmt: skip
     p.add_argument("--merge", action="store_true", help="keep the other learners of existing files")
-    p.add_argument("--out", type=Path, default=Path("renders"), help="output folder (renders/)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs") / "compare",
+        help="output folder (runs/compare/; --out renders regenerates the committed files)",
+    )
     p.add_argument(
         "--runs", type=Path, metavar="DIR",
         help="each learner's run directory goes to DIR/<learner>/ (default "

@@ -31,7 +31,12 @@ def fig1_main(argv: list[str] | None = None) -> int:
     p.add_argument("--smooth", type=positive_int, default=500, help="moving-average steps (500)")
     p.add_argument("--lam", type=finite_float, help="RLS-NAC lambda (paper: 0.5)")
     p.add_argument("--workers", type=positive_int, help="processes for MuJoCo trials")
-    p.add_argument("--out", type=Path, default=Path("renders"), help="output folder (renders/)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs") / "fig1",
+        help="output folder (runs/fig1/; --out renders regenerates the committed files)",
+    )
     p.add_argument("--tag", default="", help="suffix for the file names, e.g. _lam0.9")
     p.add_argument("--from-data", type=Path, metavar="NPZ", help="redraw from a saved .npz")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -19,7 +19,7 @@ from rlsnac.cli._args import (
     nonneg_int,
     positive_int,
 )
-from rlsnac.core.limits_file import LIMITS_FILE
+from rlsnac.core.limits_file import LIMITS_FILE, RefusedUpdate
 from rlsnac.experiments.limit import SEARCHES
 from rlsnac.sims.registry import SIMULATORS
 
@@ -62,7 +62,8 @@ def limit_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--update-limits",
         action="store_true",
-        help=f"store the result's summary under the sim's key in {LIMITS_FILE.name}",
+        help=f"store the result's summary under the sim's key in {LIMITS_FILE.name} "
+        "(refused, exit status 1, if it would lower a value on record)",
     )
     return p
 
@@ -169,7 +170,11 @@ def _replay(args: argparse.Namespace, prog: str) -> int:
     if args.json is not None:
         write_json_atomic(args.json, result)
     if args.update_limits:
-        entry = store_replay(result)
+        try:
+            entry = store_replay(result)
+        except RefusedUpdate as err:
+            print(f"{prog}: refused: {err}", file=sys.stderr)
+            return 1
         print(f"limits.json: {args.sim} limit {entry['limit']:.4f} ({entry['limit_source']})")
     return 0
 
@@ -198,5 +203,9 @@ def limit_main(argv: list[str] | None = None) -> int:
     if args.json is not None:
         write_json_atomic(args.json, result)
     if args.update_limits:
-        update_limits_file(result)
+        try:
+            update_limits_file(result)
+        except RefusedUpdate as err:
+            print(f"{parser.prog}: refused: {err}", file=sys.stderr)
+            return 1
     return 0

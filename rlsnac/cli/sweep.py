@@ -63,7 +63,12 @@ def sweep_main(argv: list[str] | None = None) -> int:
         "left in <out>/<name>.cells/)",
     )
     add_backend_flags(p, "cells")
-    p.add_argument("--out", type=Path, default=Path("renders"), help="output folder (renders/)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs") / "sweep",
+        help="output folder (runs/sweep/; --out renders regenerates the committed files)",
+    )
     p.add_argument("--name", help="file stem (default: sweep_<algo>_<sim>[_<params>])")
     try:
         args = p.parse_args(argv)

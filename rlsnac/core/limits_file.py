@@ -4,6 +4,11 @@ A low-level data reader (json and the file system only; nothing of the searches)
 the training layer may import it: `known_limit(sim)` reads the committed values
 (written by `scripts/limit.py --update-limits`), so plots can show fractions of the
 limit. `limits_entry` and `update_limits_file` write a search result's summary there.
+
+Committed values are only ever improved on purpose: an update that would lower the limit
+on file, or a replay's value on record, is refused (`RefusedUpdate`, naming what the file
+holds) and leaves the file as it was. Each entry carries a stamp `"data": {"date",
+"commit"}` of its last change, which the docs' data lines quote.
 """
 
 from __future__ import annotations
@@ -13,8 +18,10 @@ import math
 import os
 from pathlib import Path
 
+from rlsnac.core.errors import UsageError
+
 __all__ = ["LIMITS_FILE", "committed_entry", "known_limit", "limits_entry"]
-__all__ += ["update_limits_file"]
+__all__ += ["RefusedUpdate", "refuse_if_lower", "stamp", "update_limits_file"]
 
 #: The committed limits, keyed by simulator.
 LIMITS_FILE = Path(__file__).resolve().parent.parent / "data" / "limits.json"
@@ -108,8 +115,38 @@ def _mujoco_entry(result: dict) -> dict:
     }
 
 
-def update_limits_file(result: dict, path: str | os.PathLike = LIMITS_FILE) -> None:
-    """Stores `limits_entry(result)` under the result's sim in `path` (atomically)."""
+class RefusedUpdate(UsageError):
+    """An update that would replace a committed value by a lower one; nothing is written."""
+
+
+def refuse_if_lower(what: str, new: float, old: float | None, path, holds: str = "") -> None:
+    """Raises `RefusedUpdate` if `new` < `old` (the value on record); the message says
+    what `path` holds."""
+    if old is not None and new < old:
+        raise RefusedUpdate(
+            f"{path} holds {what} = {old:.4f}{holds}; this result's {new:.4f} is lower: "
+            "refused, the file is unchanged (committed values are only improved on purpose)"
+        )
+
+
+def stamp() -> dict:
+    """{"date": today (UTC), "commit": HEAD}: when and by what code an entry changed."""
+    import datetime as _dt
+
+    from rlsnac.core.result_files import head_commit
+
+    return {"date": _dt.datetime.now(_dt.UTC).date().isoformat(),
+            "commit": head_commit()}  # fmt: skip
+
+
+def update_limits_file(result: dict, path: str | os.PathLike = LIMITS_FILE) -> dict:
+    """Stores `limits_entry(result)` under the result's sim in `path` (atomically); returns
+    the stored entry.
+
+    The replays on file that the result does not measure again are kept, and the limit is
+    the best of the result's and theirs. If that is below the limit on file the update is
+    refused (`RefusedUpdate`): a search with other settings cannot lower a committed limit.
+    """
     from rlsnac.core.atomic_files import write_json_atomic
 
     try:
@@ -117,5 +154,19 @@ def update_limits_file(result: dict, path: str | os.PathLike = LIMITS_FILE) -> N
             data = json.load(f)
     except FileNotFoundError:
         data = {}
-    data[result["sim"]] = limits_entry(result) | {"units": "cm per control step"}
+    old = data.get(result["sim"]) or {}
+    entry = limits_entry(result) | {"units": "cm per control step"}
+    if "replays" in entry:
+        kept = {k: v for k, v in old.get("replays", {}).items() if k not in entry["replays"]}
+        entry["replays"] = entry["replays"] | kept
+        for key, rep in kept.items():
+            if rep.get("noisy") is not None and rep["noisy"] > entry["limit"]:
+                entry["limit"], entry["limit_source"] = rep["noisy"], key
+    src = f" ({old['limit_source']})" if old.get("limit_source") else ""
+    refuse_if_lower(f"the {result['sim']} limit", entry["limit"], old.get("limit"), path, src)
+    if old and all(old.get(k) == v for k, v in entry.items()):
+        return old  # the same values: the file (and its stamp) unchanged
+    entry["data"] = stamp()
+    data[result["sim"]] = entry
     write_json_atomic(path, data)
+    return entry

@@ -18,8 +18,9 @@ import dataclasses
 import time
 from pathlib import Path
 
-from rlsnac.core.atomic_files import write_bytes_atomic, write_json_atomic, write_npz_atomic
+from rlsnac.core.atomic_files import write_bytes_atomic, write_npz_atomic
 from rlsnac.core.limits_file import known_limit
+from rlsnac.core.result_files import write_results
 from rlsnac.experiments.plots import plot_fig1
 from rlsnac.training.run_config import NACConfig, RobustNACConfig, SGAConfig, TrainConfig
 from rlsnac.training.run_dir import resolved_config, velocity_stats
@@ -114,7 +115,7 @@ def write_ablation(rows: list[dict], stem: str | Path, meta: dict | None = None)
         lines.append(f"| {r['label'].strip()} | " + " | ".join(cells) + " |")
     stem = Path(stem)
     write_bytes_atomic(Path(f"{stem}.md"), ("\n".join(lines) + "\n").encode())
-    write_json_atomic(Path(f"{stem}.json"), {"meta": meta or {}, "rows": rows})
+    write_results(Path(f"{stem}.json"), {"meta": meta or {}, "rows": rows})
 
 
 def fig1_robust(sim: str, out_dir: str | Path, *, trials: int = 10, steps: int = 20_000,
@@ -141,7 +142,7 @@ def fig1_robust(sim: str, out_dir: str | Path, *, trials: int = 10, steps: int =
             "configs": {a: resolved_config(c) for a, c in configs.items()},
             "final_velocity": final}  # fmt: skip
     write_npz_atomic(Path(f"{stem}.npz"), **{f"rewards_{a}": r for a, r in rewards.items()})
-    write_json_atomic(Path(f"{stem}.json"), meta)
+    write_results(Path(f"{stem}.json"), meta)
     title = f"{sim} crawler: mean of {trials} trials, each learner with its defaults"
     names = {"nac": "RLS-NAC, the paper's parameters (λ = 0.5)",
              "nac-robust": "RLS-NAC robust, its defaults (λ = 1, RBF policy)",

@@ -33,9 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
-from rlsnac.core.atomic_files import write_bytes_atomic, write_json_atomic, write_npz_atomic
+from rlsnac.core.atomic_files import write_bytes_atomic, write_npz_atomic
 from rlsnac.core.errors import UsageError
 from rlsnac.core.limits_file import known_limit
+from rlsnac.core.result_files import read_results, write_results
 from rlsnac.experiments.plots import plot_panels, plot_smoothed, trailing_mean
 from rlsnac.learners.registry import LEARNERS, learner_entry
 from rlsnac.training.run_config import TrainConfig, learner_config
@@ -181,7 +182,7 @@ def compare(
     meta = {"sim": sim, "steps": steps, "seed": seed, "window": WINDOW,
             "curve_every": CURVE_EVERY, "limit": known_limit(sim), "learners": {}}  # fmt: skip
     if merge and Path(f"{stem}.json").is_file():
-        old = json.loads(Path(f"{stem}.json").read_text())
+        old = read_results(Path(f"{stem}.json"))
         if old["steps"] != steps or old["seed"] != seed:
             raise UsageError(f"{stem}.json has steps={old['steps']}, seed={old['seed']}; "
                              f"cannot merge steps={steps}, seed={seed}")  # fmt: skip
@@ -207,7 +208,7 @@ def compare(
         order = [k for k in LEARNER_SET if k in curves]
         meta["learners"] = {k: meta["learners"][k] for k in order}
         write_npz_atomic(Path(f"{stem}.npz"), **{k: curves[k] for k in order})
-        write_json_atomic(Path(f"{stem}.json"), meta)
+        write_results(Path(f"{stem}.json"), meta)
         draw(Path(f"{stem}.npz"))
     return meta
 
@@ -222,7 +223,7 @@ def _load(data_path: str | Path, keys=None) -> tuple[dict, dict[str, np.ndarray]
     meta_path = data_path.with_suffix(".json")
     if not data_path.is_file() or not meta_path.is_file():
         raise UsageError(f"{data_path} or {meta_path} is missing; run scripts/compare.py first")
-    meta = json.loads(meta_path.read_text())
+    meta = read_results(meta_path)
     keys = list(meta["learners"]) if keys is None else keys
     with np.load(data_path) as f:
         curves = {meta["learners"][k]["label"] + f" ({f[k].shape[0]} trials)": f[k]
@@ -250,32 +251,46 @@ def _fmt(x: float | None, digits: int = 3) -> str:
     return "n/a" if x is None else f"{x:.{digits}f}"
 
 
+def _cell(a: dict | None, limit: float | None) -> str:
+    """'mean ± std (share of the limit)' of one checkpoint's statistics."""
+    if a is None or a["mean"] is None:
+        return "n/a"
+    share = "" if not limit else f" ({100 * a['mean'] / limit:.0f} %)"
+    std = "" if a["std"] is None else f" ± {a['std']:.3f}"
+    return f"{a['mean']:.3f}{std}{share}"
+
+
+def _final_stats(v: dict) -> dict:
+    ok = [x for x in v["final_per_trial"] if x is not None]
+    return {"mean": float(np.mean(ok)) if ok else None,
+            "std": float(np.std(ok, ddof=1)) if len(ok) > 1 else None}  # fmt: skip
+
+
 def table(meta: dict) -> str:
-    """The Markdown table of a comparison's metadata."""
+    """The Markdown table of a comparison's results (no wall times: those are volatile,
+    in the `.meta.json` sidecar and in renders/timings.json).
+
+    Columns: the checkpoints the run reached and, when the run does not end on one (a
+    short try, e.g. 3,000 steps), its final velocity."""
     limit = meta.get("limit")
     trials = sorted({v["trials"] for v in meta["learners"].values()})
     tr = " or ".join(str(t) for t in trials)
     cols = [c for c in CHECKPOINTS if c <= meta["steps"]]
+    final = meta["steps"] not in cols
+    heads = [f"at {c // 1000}k" for c in cols] + ([f"final ({meta['steps']:,})"] if final else [])
     lines = [
         f"Comparison on the {meta['sim']} crawler: {tr} trials per learner (see the table) × "
         f"{meta['steps']:,} steps, seed {meta['seed']}. Velocity = trailing mean online "
         f"reward over {meta['window']:,} steps, cm/step, mean ± std over trials; limit "
         f"{_fmt(limit)} (docs/limits.md).",
         "",
-        "| learner | trials | " + " | ".join(f"at {c // 1000}k" for c in cols)
-        + " | steps to 90 % of the limit | s per 100k steps | failed |",
-        "| --- | --- | " + " | ".join("---" for _ in cols) + " | --- | --- | --- |",
+        "| learner | trials | " + " | ".join(heads) + " | steps to 90 % of the limit | failed |",
+        "| --- | --- | " + " | ".join("---" for _ in heads) + " | --- | --- |",
     ]  # fmt: skip
     for v in meta["learners"].values():
-        cells = []
-        for c in cols:
-            a = v["at"].get(str(c))
-            if a is None or a["mean"] is None:
-                cells.append("n/a")
-                continue
-            share = "" if not limit else f" ({100 * a['mean'] / limit:.0f} %)"
-            std = "" if a["std"] is None else f" ± {a['std']:.3f}"
-            cells.append(f"{a['mean']:.3f}{std}{share}")
+        cells = [_cell(v["at"].get(str(c)), limit) for c in cols]
+        if final:
+            cells.append(_cell(_final_stats(v), limit))
         r = v["steps_to_90pct"]
         if r is None:
             reach = "n/a"
@@ -283,20 +298,10 @@ def table(meta: dict) -> str:
             reach = "never"
         else:
             reach = f"{r['median']:,.0f} ({r['reached']}/{v['trials']})"
-        lines.append(
-            f"| {v['label']} | {v['trials']} | " + " | ".join(cells)
-            + f" | {reach} | {v['wall_s_per_100k']:.1f} | {v['failed']} |"
-        )  # fmt: skip
-    procs = sorted({v["workers"] for v in meta["learners"].values()})
-    if len(procs) == 1:
-        where = f"{procs[0]} worker process(es)"
-    else:
-        where = "worker processes " + ", ".join(
-            f"{v['label']} {v['workers']}" for v in meta["learners"].values()
-        )
+        lines.append(f"| {v['label']} | {v['trials']} | " + " | ".join(cells)
+                     + f" | {reach} | {v['failed']} |")  # fmt: skip
     lines += ["", "Steps to 90 %: median over the trials that reach it (how many do). "
-              "s per 100k steps: wall time of the learner's run over its trial-steps × 100k, "
-              f"on this machine (2 cores shared with other jobs), {where}."]  # fmt: skip
+              "Wall times: renders/timings.json (docs/performance.md)."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

@@ -10,15 +10,15 @@ resolved configs (`.json`), so it can be redrawn without re-running
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from rlsnac.core.atomic_files import write_json_atomic, write_npz_atomic
+from rlsnac.core.atomic_files import write_npz_atomic
 from rlsnac.core.limits_file import known_limit
+from rlsnac.core.result_files import read_results, write_results
 from rlsnac.experiments.plots import curve_stats, plot_fig1, plot_heatmap
 from rlsnac.experiments.sweep import sweep, write_table
 from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig, learner_config
@@ -96,7 +96,7 @@ def reproduce_fig1(
         "limit": known_limit(sim),
     }
     write_npz_atomic(Path(f"{stem}.npz"), **{f"rewards_{a}": r for a, r in rewards.items()})
-    write_json_atomic(Path(f"{stem}.json"), meta)
+    write_results(Path(f"{stem}.json"), meta)
     draw_fig1(Path(f"{stem}.npz"))
     return meta
 
@@ -107,7 +107,7 @@ def draw_fig1(data_path: str | Path, png_path: str | Path | None = None) -> Path
     meta_path = data_path.with_suffix(".json")
     if not data_path.is_file() or not meta_path.is_file():
         raise ValueError(f"{data_path} or {meta_path} is missing; run reproduce_fig1.py first")
-    meta = json.loads(meta_path.read_text())
+    meta = read_results(meta_path)
     with np.load(data_path) as f:
         curves = {k.removeprefix("rewards_"): f[k] for k in f.files if k.startswith("rewards_")}
     lam = meta["configs"]["nac"]["config"]["learner"]["lam"]

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from rlsnac.core.atomic_files import write_bytes_atomic, write_json_atomic
+from rlsnac.core.result_files import write_results
 from rlsnac.training.backends import die_with_parent
 from rlsnac.training.run_config import TrainConfig
 from rlsnac.training.run_dir import velocity_stats
@@ -193,4 +194,4 @@ def write_table(rows: list[dict], stem: str | Path, meta: dict | None = None) ->
         vel = f"{r['final_velocity_mean']:.3f} ± {r['final_velocity_std']:.3f}"
         lines.append("| " + " | ".join(cells) + f" | {vel} | {r['trials_ok']}/{r['trials']} |")
     write_bytes_atomic(Path(f"{stem}.md"), ("\n".join(lines) + "\n").encode())
-    write_json_atomic(Path(f"{stem}.json"), {"meta": meta or {}, "rows": rows})
+    write_results(Path(f"{stem}.json"), {"meta": meta or {}, "rows": rows})

@@ -144,9 +144,13 @@ def _pool_map(jobs: list, workers: int, log: Callable[[str], None] | None, what:
 def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
     """Adds the replay's best as "learned_<algo>" ("learned_<algo>_greedy" for a greedy
     replay) to the sim's entry in limits.json, and makes it the limit if it is faster;
-    returns the updated entry."""
+    returns the entry.
+
+    A record only improves: if the file already holds a faster "learned_<algo>" the
+    update is refused (`RefusedUpdate`, saying what the file holds) and nothing is
+    written; an equal one leaves the file as it is."""
     from rlsnac.core.atomic_files import write_json_atomic
-    from rlsnac.core.limits_file import LIMITS_FILE
+    from rlsnac.core.limits_file import LIMITS_FILE, refuse_if_lower, stamp
 
     path = LIMITS_FILE if path is None else path
     with open(path) as f:
@@ -157,6 +161,13 @@ def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
     best = result["best"]
     greedy = result["settings"].get("greedy", False)
     key = f"learned_{best['algo']}" + ("_greedy" if greedy else "")
+    old = entry.get("replays", {}).get(key)
+    if old is not None and old.get("noisy") is not None:
+        se, run, trial = old.get("noisy_se", float("nan")), old.get("run"), old.get("trial")
+        holds = f" ± {se:.4f} (run {run}, trial {trial})"
+        refuse_if_lower(f"the replay {key}", best["mean"], old["noisy"], path, holds)
+        if best["mean"] == old["noisy"]:
+            return entry
     entry.setdefault("replays", {})[key] = {
         "noisy": best["mean"], "noisy_se": best["se"], "run": best["run"],
         "trial": best["trial"], "seeds": len(best["per_seed"]),
@@ -165,5 +176,6 @@ def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
     if best["mean"] > entry["limit"]:
         entry["limit"] = best["mean"]
         entry["limit_source"] = key
+    entry["data"] = stamp()
     write_json_atomic(path, data)
     return entry
