@@ -8,6 +8,7 @@ input it raises `rlsnac.core.errors.UsageError`, which the commands print.
 
 from rlsnac.cli.benchmark import benchmark_main
 from rlsnac.cli.compare import compare_main
+from rlsnac.cli.docs import docs_main
 from rlsnac.cli.fig1 import fig1_main
 from rlsnac.cli.limit import limit_main
 from rlsnac.cli.render import render_main
@@ -19,6 +20,7 @@ __all__ = [
     "UsageError",
     "benchmark_main",
     "compare_main",
+    "docs_main",
     "fig1_main",
     "limit_main",
     "render_main",

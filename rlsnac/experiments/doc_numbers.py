@@ -1,0 +1,504 @@
+"""Every results table and headline number of README.md and docs/*.md, from the data.
+
+    python scripts/docs.py            # rewrites the generated parts of the pages
+    python scripts/docs.py --check    # exit 1, naming each stale part
+
+The data are the committed files only (never a local `.meta.json` sidecar):
+`renders/compare_<sim>.json` (+ `.npz`), `renders/fig1_*.json`,
+`renders/ablation_nac-robust.json`, `renders/sweep_*.csv`, `rlsnac/data/limits.json` and
+`renders/timings.json`. A page marks what is generated:
+
+* a block, on lines of their own:
+
+      <!-- generated: NAME ARG... -->
+      ...
+      <!-- /generated -->
+
+  NAME is one of `BLOCKS` (a table, or `data-line`: the date and commit of the page's data);
+* a number inside a sentence: `<!-- n: PATH|FORMAT -->1.911<!-- /n -->`. PATH walks the
+  data with `/` (`limits/mujoco/limit`, `compare/kinematic/learners/ppo/at/100000`,
+  `timings/commands.test_suite`) or names a computed value (`calc/...`, `CALCS`); FORMAT
+  is one of `FORMATS` (`f3`: 3 decimals, `pm3`: mean ± std, `pct:kinematic`: % of that
+  limit, `k`: thousands, `t`: a timing or "not yet measured", ...).
+
+Layer: experiments (reads the data files; imports `comparison` and `ablation` for their
+table formats, so a committed table and its page cannot disagree).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["BLOCKS", "CALCS", "FORMATS", "Stale", "check_pages", "load_data", "render_page"]
+__all__ += ["doc_pages", "write_pages", "ROOT"]
+
+#: The checkout (README.md, docs/, renders/).
+ROOT = Path(__file__).resolve().parents[2]
+
+BLOCK_RE = re.compile(r"(<!-- generated: (.+?) -->\n)(.*?)(<!-- /generated -->)", re.S)
+INLINE_RE = re.compile(r"(<!-- n: (.+?) -->)(.*?)(<!-- /n -->)")
+NOT_MEASURED = "not yet measured"
+
+
+def doc_pages(root: Path = ROOT) -> list[Path]:
+    """README.md and docs/*.md."""
+    return [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+
+
+def _json(path: Path):
+    return json.loads(path.read_text())
+
+
+def load_data(root: Path = ROOT) -> dict:
+    """The committed data, as one tree (the inline markers' paths walk it)."""
+    r = root / "renders"
+    data = {
+        "root": root,
+        "limits": _json(root / "rlsnac" / "data" / "limits.json"),
+        "timings": _json(r / "timings.json")["entries"] if (r / "timings.json").is_file() else {},
+        "compare": {p.stem.removeprefix("compare_"): _json(p)
+                    for p in sorted(r.glob("compare_*.json")) if not p.name.endswith(".meta.json")},
+        "fig1": {p.stem.removeprefix("fig1_"): _json(p)
+                 for p in sorted(r.glob("fig1_*.json")) if not p.name.endswith(".meta.json")},
+        "ablation": _json(r / "ablation_nac-robust.json"),
+        "sweep": {},
+    }  # fmt: skip
+    for p in sorted(r.glob("sweep_*.csv")):
+        with open(p, newline="") as f:
+            data["sweep"][p.stem.removeprefix("sweep_")] = list(csv.DictReader(f))
+    return data
+
+
+# --- values -----------------------------------------------------------------------------
+
+
+def _walk(data: dict, path: str):
+    node = data
+    for part in path.split("/"):
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and part.isdigit():
+            node = node[int(part)]
+        else:
+            raise KeyError(f"no {part!r} in {path}")
+    return node
+
+
+def _dec(n: int) -> Callable[[object, dict], str]:
+    return lambda x, _d: f"{_mean(x):.{n}f}"
+
+
+def _pm(n: int) -> Callable[[object, dict], str]:
+    def fmt(x, _d):
+        mean = x["mean"] if "mean" in x else x["noisy"]
+        std = x.get("std", x.get("noisy_se"))
+        return f"{mean:.{n}f}" if std is None else f"{mean:.{n}f} ± {std:.{n}f}"
+
+    return fmt
+
+
+def _mean(x) -> float:
+    return float(x["mean"] if isinstance(x, dict) else x)
+
+
+def _timing(x, _d) -> str:
+    if x.get("value") is None:
+        return NOT_MEASURED
+    v = float(x["value"])
+    return f"{v:.3g}" if v < 1000 else f"{v:,.0f}"
+
+
+def _timing_when(x, _d) -> str:
+    if x.get("value") is None:
+        return NOT_MEASURED
+    return f"{x['date']}, {x['machine']}"
+
+
+#: FORMAT -> (value, data) -> text.
+FORMATS: dict[str, Callable[[object, dict], str]] = {
+    **{f"f{n}": _dec(n) for n in range(5)},
+    **{f"pm{n}": _pm(n) for n in range(2, 5)},
+    "mean3": lambda x, _d: f"{_mean(x):.3f}",
+    "mean4": lambda x, _d: f"{_mean(x):.4f}",
+    "k": lambda x, _d: f"{float(x) / 1000:.1f}k",
+    "int": lambda x, _d: f"{float(x):,.0f}",
+    "str": lambda x, _d: str(x),
+    "t": _timing,
+    "tu": lambda x, d: _timing(x, d) + ("" if x.get("value") is None else f" {x['unit']}"),
+    "list2": lambda x, _d: ", ".join("stopped" if v is None else f"{v:.2f}" for v in x),
+    "when": _timing_when,
+}
+
+
+def _fmt_pct(x, d: dict, sim: str) -> str:
+    return f"{100 * _mean(x) / d['limits'][sim]['limit']:.0f}"
+
+
+def _curves(d: dict, sim: str) -> dict[str, np.ndarray]:
+    with np.load(d["root"] / "renders" / f"compare_{sim}.npz") as f:
+        return {k: f[k] for k in f.files}
+
+
+def _span(vals: list[float], digits: int) -> str:
+    lo, hi = min(vals), max(vals)
+    return f"{lo:.{digits}f}–{hi:.{digits}f}"
+
+
+def _calc_cost_range(d: dict, sim: str, keys: str, digits: str = "2") -> str:
+    """min–max of the comparison's s per 100k of `keys` (comma-separated)."""
+    vals = [d["timings"][f"compare.{sim}.{k}"]["value"] for k in keys.split(",")]
+    return _span(vals, int(digits))
+
+
+def _calc_cost_ratio(d: dict, sim: str, num: str, keys: str) -> str:
+    """min–max of (s per 100k of `num`) / (s per 100k of each of `keys`)."""
+    t = d["timings"]
+    top = t[f"compare.{sim}.{num}"]["value"]
+    return _span([top / t[f"compare.{sim}.{k}"]["value"] for k in keys.split(",")], 1)
+
+
+def _calc_peak_mean(d: dict, sim: str, key: str) -> str:
+    """The maximum over the curve of the mean over trials."""
+    return f"{np.nanmax(np.nanmean(_curves(d, sim)[key], axis=0)):.3f}"
+
+
+def _calc_peak_window(d: dict, sim: str, key: str) -> str:
+    """The fastest single trial's 1,000-step window."""
+    return f"{np.nanmax(_curves(d, sim)[key]):.3f}"
+
+
+def _calc_min_after(d: dict, sim: str, keys: str, step: str) -> str:
+    """The slowest window of any trial of `keys` after `step` steps."""
+    every = d["compare"][sim]["curve_every"]
+    c = _curves(d, sim)
+    return f"{min(np.nanmin(c[k][:, int(step) // every :]) for k in keys.split(',')):.3f}"
+
+
+def _calc_replay_span(d: dict, sim: str, key: str) -> str:
+    """The limit's margin over a replay: limit − replay, 4 decimals."""
+    lim = d["limits"][sim]
+    return f"{lim['limit'] - lim['replays'][key]['noisy']:.4f}"
+
+
+def _calc_rel_gap(d: dict, sim: str, a: str, b: str, step: str) -> str:
+    """How far `a` is ahead of `b` at `step` in the committed comparison, in % of b."""
+    at = {k: d["compare"][sim]["learners"][k]["at"][step]["mean"] for k in (a, b)}
+    return f"{100 * (at[a] - at[b]) / at[b]:.1f}"
+
+
+def _calc_count_below(d: dict, fig1: str, algo: str, threshold: str) -> str:
+    """How many of a Fig. 1 learner's trials end below `threshold` cm/step."""
+    v = d["fig1"][fig1]["final_velocity"][algo]["per_trial"]
+    return str(sum(1 for x in v if x is None or x < float(threshold)))
+
+
+def _calc_min_trial(d: dict, fig1: str, algo: str) -> str:
+    """A Fig. 1 learner's slowest trial, 2 decimals."""
+    return f"{min(d['fig1'][fig1]['final_velocity'][algo]['per_trial']):.2f}"
+
+
+#: calc/NAME/ARG/... -> NAME(data, *ARGS) -> text.
+CALCS: dict[str, Callable[..., str]] = {
+    "cost_range": _calc_cost_range,
+    "cost_ratio": _calc_cost_ratio,
+    "peak_mean": _calc_peak_mean,
+    "peak_window": _calc_peak_window,
+    "min_after": _calc_min_after,
+    "replay_margin": _calc_replay_span,
+    "rel_gap": _calc_rel_gap,
+    "count_below": _calc_count_below,
+    "min_trial": _calc_min_trial,
+}
+
+
+def value(spec: str, d: dict) -> str:
+    """The text of an inline marker `PATH|FORMAT`."""
+    path, _, fmt = spec.partition("|")
+    if path.startswith("calc/"):
+        name, *args = path.removeprefix("calc/").split("/")
+        if name not in CALCS:
+            raise KeyError(f"unknown calc {name!r} (known: {', '.join(CALCS)})")
+        return CALCS[name](d, *args)
+    x = _walk(d, path)
+    if fmt.startswith("pct:"):
+        return _fmt_pct(x, d, fmt.removeprefix("pct:"))
+    if fmt not in FORMATS:
+        raise KeyError(f"unknown format {fmt!r} in {spec!r} (known: {', '.join(FORMATS)})")
+    return FORMATS[fmt](x, d)
+
+
+# --- blocks -----------------------------------------------------------------------------
+
+
+def _ms(v: dict, digits: int = 3) -> str:
+    return f"{v['mean']:.{digits}f} ± {v['std']:.{digits}f}"
+
+
+def block_fig1_results(d: dict) -> str:
+    """The paper's two learners at 20k steps, both simulators (the README's first table)."""
+    lim = {s: d["limits"][s]["limit"] for s in ("kinematic", "mujoco")}
+    rows = [("RLS-NAC, paper's parameters (λ = 0.5)", "", "nac"),
+            ("RLS-NAC, λ = 0.9 (otherwise the paper's)", "_lam0.9", "nac"),
+            ("SGA, our tuned defaults", "", "sga")]  # fmt: skip
+    best = {s: max((d["fig1"][f"{s}{t}"]["final_velocity"][a]["mean"], (t, a))
+                   for _, t, a in rows)[1] for s in lim}  # fmt: skip
+    out = ["| learner | kinematic | % of limit | MuJoCo | % of limit |",
+           "| --- | --- | --- | --- | --- |"]  # fmt: skip
+    for label, tag, algo in rows:
+        cells = []
+        for s in ("kinematic", "mujoco"):
+            v = d["fig1"][f"{s}{tag}"]["final_velocity"][algo]
+            text = _ms(v)
+            cells += [f"**{text}**" if best[s] == (tag, algo) else text,
+                      f"{100 * v['mean'] / lim[s]:.0f} %"]  # fmt: skip
+        out.append(f"| {label} | " + " | ".join(cells) + " |")
+    out.append(f"| best achievable (limit) | {lim['kinematic']:.3f} | | {lim['mujoco']:.3f} | |")
+    return "\n".join(out) + "\n"
+
+
+def block_compare_headline(d: dict) -> str:
+    """nac-robust against PPO at 5k / 20k / 100k steps and steps to 90 %, both simulators."""
+    sims = ("kinematic", "mujoco")
+    keys = {"nac-robust": "nac-robust", "ppo": "PPO (swept)"}
+    cols = ("5000", "20000", "100000")
+    out = ["| | at 5k | at 20k | at 100k | steps to 90 % |", "| --- | --- | --- | --- | --- |"]
+
+    def cell(k: str, s: str, c: str | None) -> tuple[float, str]:
+        v = d["compare"][s]["learners"][k]
+        if c is None:
+            m = v["steps_to_90pct"]["median"]
+            return -m, f"{m / 1000:.1f}k"
+        m = v["at"][c]["mean"]
+        return m, f"{m:.3f}"
+
+    for k, label in keys.items():
+        parts = []
+        for c in (*cols, None):
+            texts = []
+            for s in sims:
+                score, text = cell(k, s, c)
+                other = cell("ppo" if k == "nac-robust" else "nac-robust", s, c)[0]
+                texts.append(f"**{text}**" if round(score, 3) >= round(other, 3) else text)
+            parts.append(" / ".join(texts))
+        out.append(f"| {label}, kinematic / MuJoCo | " + " | ".join(parts) + " |")
+    return "\n".join(out) + "\n"
+
+
+def block_compare_table(d: dict, sim: str) -> str:
+    """The committed comparison's table (`rlsnac.experiments.comparison.table`)."""
+    from rlsnac.experiments.comparison import table
+
+    return table(d["compare"][sim])
+
+
+def block_ablation_table(d: dict) -> str:
+    """The committed ablation's table (`rlsnac.experiments.ablation.format_cell`)."""
+    from rlsnac.experiments.ablation import format_cell
+
+    rows = d["ablation"]["rows"]
+    cols = list(rows[0]["cells"])
+    lines = ["| learner | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    for r in rows:
+        cells = [format_cell(r["cells"][c]) for c in cols]
+        lines.append(f"| {r['label'].strip()} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _num(x: str) -> str:
+    v = float(x)
+    return f"{v:g}"
+
+
+def block_sweep_grid(d: dict, name: str, row: str, col: str, *fixed: str) -> str:
+    """A sweep CSV as a `row` × `col` grid of mean ± std (FIXED: `key=value` filters);
+    bold where the best cell is; "(n/10 ok)" where trials stopped."""
+    rows = d["sweep"][name]
+    for f in fixed:
+        k, v = f.split("=")
+        rows = [r for r in rows if float(r[k]) == float(v)]
+    rs = sorted({float(r[row]) for r in rows})
+    cs = sorted({float(r[col]) for r in rows})
+    cell = {(float(r[row]), float(r[col])): r for r in rows}
+    best = max(rows, key=lambda r: float(r["final_velocity_mean"]))
+    out = [f"| {row} \\ {col} | " + " | ".join(f"{c:g}" for c in cs) + " |",
+           "|---|" + "---|" * len(cs)]  # fmt: skip
+    for rv in rs:
+        cells = []
+        for cv in cs:
+            r = cell.get((rv, cv))
+            if r is None:
+                cells.append("")
+                continue
+            text = f"{float(r['final_velocity_mean']):.3f} ± {float(r['final_velocity_std']):.3f}"
+            text = text.replace("-0.000", "−0.000").replace("-", "−")
+            if r is best:
+                text = f"**{text}**"
+            if r["trials_ok"] != r["trials"]:
+                text += f" ({r['trials_ok']}/{r['trials']} ok)"
+            cells.append(text)
+        out.append(f"| {rv:g} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+def block_limits_table(d: dict) -> str:
+    """The best achievable velocity of each simulator (limits.md's table)."""
+    k, m = d["limits"]["kinematic"], d["limits"]["mujoco"]
+    rep = m["replays"]
+
+    def pm(r: dict) -> str:
+        return f"{r['noisy']:.4f} ± {r['noisy_se']:.4f}"
+
+    greedy = [key for key in rep if key.endswith("_greedy")]
+    learned = [key for key in rep if key.startswith("learned_") and key not in greedy]
+    replays = "; ".join(
+        [f"{key.removeprefix('learned_')} {pm(rep[key])}" for key in learned]
+        + [f"{key.removeprefix('learned_').removesuffix('_greedy')} greedy {pm(rep[key])}"
+           for key in greedy]
+    )  # fmt: skip
+    lines = [
+        "| | kinematic | MuJoCo |",
+        "| --- | --- | --- |",
+        f"| noise-free, best cycle | {k['limit_noise_free']:.5f} (exact: Karp's max-mean "
+        f"cycle; a {len(k['noise_free_cycle'])}-step cycle) | {m['best_cycle']:.4f} (the best "
+        f"primitive cycle up to length {m['settings']['max_len']}) |",
+        f"| with ε ~ U[−4°, 4°] | **{k['limit_noisy']:.4f}** (average-reward value iteration, "
+        f"{min(k['settings']['resolutions_deg'])}° grid); its policy simulated: "
+        f"{k['limit_noisy_simulated']:.5f} | best cycle {m['best_cycle_noisy']:.4f}; best "
+        f"logistic θ {m['best_logistic']:.4f}; its threshold version "
+        f"{rep['best_threshold']['noisy']:.4f}; learned policies replayed: {replays} |",
+        f"| best in the paper's policy class (logistic, \\|θ\\| ≤ 100) | "
+        f"{k['limit_logistic']:.4f} (cross-entropy search) | {m['best_logistic']:.4f} |",
+        f"| **the limit on file** | **{k['limit']:.4f}** | **{m['limit']:.4f}** "
+        f"(`{m['limit_source']}`) |",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def block_cost_table(d: dict) -> str:
+    """Seconds per 100k trial-steps of each learner in the committed comparisons."""
+    t = d["timings"]
+    keys = list(d["compare"]["kinematic"]["learners"])
+    out = ["| learner | kinematic | MuJoCo | measured |", "| --- | --- | --- | --- |"]
+    for k in keys:
+        cells, when = [], set()
+        for s in ("kinematic", "mujoco"):
+            e = t.get(f"compare.{s}.{k}")
+            cells.append(NOT_MEASURED if e is None or e["value"] is None else f"{e['value']:.3g}")
+            if e is not None and e.get("date"):
+                when.add(e["date"])
+        label = d["compare"]["kinematic"]["learners"][k]["label"]
+        out.append(f"| {label} | " + " | ".join(cells) + f" | {', '.join(sorted(when))} |")
+    return "\n".join(out) + "\n"
+
+
+def block_timings_table(d: dict, prefix: str) -> str:
+    """Every timing whose key starts with `prefix`: value, unit, what, date and machine."""
+    out = ["| measurement | value | unit | date | machine |", "| --- | --- | --- | --- | --- |"]
+    for key, e in d["timings"].items():
+        if not key.startswith(prefix):
+            continue
+        v = _timing(e, d)
+        out.append(f"| {e.get('what') or key} (`{key}`) | {v} | {e.get('unit', '')} | "
+                   f"{e.get('date') or ''} | {e.get('machine') or ''} |")  # fmt: skip
+    return "\n".join(out) + "\n"
+
+
+def _source_line(d: dict, source: str) -> str:
+    kind, _, name = source.partition("/")
+    if kind == "timings":
+        dates = sorted({e["date"] for e in d["timings"].values() if e.get("date")})
+        span = dates[0] if len(dates) == 1 else f"{dates[0]} to {dates[-1]}"
+        return f"renders/timings.json (measured {span})"
+    if kind == "limits":
+        s = d["limits"][name]["data"]
+        return f"rlsnac/data/limits.json [{name}] of {s['date']} ({s['commit'][:7]})"
+    if kind == "sweep":
+        return f"renders/sweep_{name}.csv"
+    obj = d["ablation"] if kind == "ablation" else d[kind][name]
+    file = "ablation_nac-robust" if kind == "ablation" else f"{kind}_{name}"
+    s = obj["data"]
+    return f"renders/{file}.json of {s['date']} ({(s['commit'] or 'no commit')[:7]})"
+
+
+def block_data_line(d: dict, *sources: str) -> str:
+    """The page's data, each with the date and the code commit that produced it."""
+    return ("*Numbers on this page are generated from " + "; ".join(
+        _source_line(d, s) for s in sources) + " by `python scripts/docs.py`.*\n")  # fmt: skip
+
+
+#: NAME -> (data, *ARGS) -> the block's text.
+BLOCKS: dict[str, Callable[..., str]] = {
+    "fig1-results": block_fig1_results,
+    "compare-headline": block_compare_headline,
+    "compare-table": block_compare_table,
+    "ablation-table": block_ablation_table,
+    "sweep-grid": block_sweep_grid,
+    "limits-table": block_limits_table,
+    "cost-table": block_cost_table,
+    "timings-table": block_timings_table,
+    "data-line": block_data_line,
+}
+
+
+# --- pages ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Stale:
+    page: str
+    marker: str
+
+
+def render_page(text: str, d: dict) -> tuple[str, list[str]]:
+    """(the page with every marker regenerated, the markers whose text changed)."""
+    changed: list[str] = []
+
+    def block(m: re.Match) -> str:
+        name, *args = m.group(2).split()
+        if name not in BLOCKS:
+            raise KeyError(f"unknown block {name!r} (known: {', '.join(BLOCKS)})")
+        new = BLOCKS[name](d, *args)
+        if new != m.group(3):
+            changed.append(f"generated: {m.group(2)}")
+        return m.group(1) + new + m.group(4)
+
+    def inline(m: re.Match) -> str:
+        try:
+            new = value(m.group(2), d)
+        except (KeyError, TypeError, ValueError, IndexError) as err:
+            raise KeyError(f"<!-- n: {m.group(2)} -->: {err}") from err
+        if new != m.group(3):
+            changed.append(f"n: {m.group(2)}")
+        return m.group(1) + new + m.group(4)
+
+    text = BLOCK_RE.sub(block, text)
+    return INLINE_RE.sub(inline, text), changed
+
+
+def check_pages(root: Path = ROOT) -> list[Stale]:
+    """Every marker whose text differs from what the data give."""
+    d = load_data(root)
+    stale = []
+    for page in doc_pages(root):
+        _, changed = render_page(page.read_text(), d)
+        stale += [Stale(str(page.relative_to(root)), c) for c in changed]
+    return stale
+
+
+def write_pages(root: Path = ROOT) -> list[Stale]:
+    """Regenerates every page; returns what changed."""
+    d = load_data(root)
+    stale = []
+    for page in doc_pages(root):
+        text, changed = render_page(page.read_text(), d)
+        if changed:
+            page.write_text(text)
+        stale += [Stale(str(page.relative_to(root)), c) for c in changed]
+    return stale
