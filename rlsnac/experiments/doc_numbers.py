@@ -123,7 +123,7 @@ def _timing_when(x, _d) -> str:
 
 #: FORMAT -> (value, data) -> text.
 FORMATS: dict[str, Callable[[object, dict], str]] = {
-    **{f"f{n}": _dec(n) for n in range(5)},
+    **{f"f{n}": _dec(n) for n in range(6)},
     **{f"pm{n}": _pm(n) for n in range(2, 5)},
     "mean3": lambda x, _d: f"{_mean(x):.3f}",
     "mean4": lambda x, _d: f"{_mean(x):.4f}",
@@ -367,7 +367,8 @@ def block_limits_table(d: dict) -> str:
         "| --- | --- | --- |",
         f"| noise-free, best cycle | {k['limit_noise_free']:.5f} (exact: Karp's max-mean "
         f"cycle; a {len(k['noise_free_cycle'])}-step cycle) | {m['best_cycle']:.4f} (the best "
-        f"primitive cycle up to length {m['settings']['max_len']}) |",
+        f"cycle found: every primitive one up to length {m['settings']['max_len']}, then a "
+        f"local search up to length {m['settings']['local_search_max_len']}) |",
         f"| with ε ~ U[−4°, 4°] | **{k['limit_noisy']:.4f}** (average-reward value iteration, "
         f"{min(k['settings']['resolutions_deg'])}° grid); its policy simulated: "
         f"{k['limit_noisy_simulated']:.5f} | best cycle {m['best_cycle_noisy']:.4f}; best "

@@ -398,6 +398,30 @@ MUTANTS = [
         ("tests/test_limit_replay.py::test_store_replay_raises_the_limit_only_when_faster",),
     ),
     Mutant(
+        "committed-figure-changed",
+        "a committed figure changes (nac-robust's 100k-step mean in the kinematic comparison) "
+        "and the docs are not regenerated",
+        (("renders/compare_kinematic.json", '          "mean": 1.7267102934471859,',
+          '          "mean": 1.7167102934471859,'),),
+        ("tests/test_docs.py::test_the_docs_match_the_committed_data",),
+    ),
+    Mutant(
+        "limits-record-lowered",
+        "limit.py --replay --update-limits overwrites a replay's record with a lower value",
+        (("rlsnac/experiments/limit/replay.py",
+          '        refuse_if_lower(f"the replay {key}", best["mean"], old["noisy"], path, holds)\n',
+          ""),),
+        ("tests/test_limit_replay.py::test_a_lower_replay_is_refused_and_says_what_the_file_holds",),
+    ),
+    Mutant(
+        "limits-search-lowered",
+        "limit.py --update-limits stores a search result below the limit on file",
+        (("rlsnac/core/limits_file.py",
+          '    refuse_if_lower(f"the {result[\'sim\']} limit", entry["limit"], old.get("limit"), path, src)\n',
+          ""),),
+        ("tests/test_limit_replay.py::test_a_lower_search_result_is_refused",),
+    ),
+    Mutant(
         "replay-plays-trial-zero",
         "limit.py --replay plays trial 0's policy for every trial",
         (("rlsnac/experiments/limit/replay.py", "run_policy_actions(Path(run_dir), trial,",

@@ -1,0 +1,89 @@
+"""Every number in the docs comes from the data: `scripts/docs.py --check` on the pages.
+
+The generated parts of README.md and docs/*.md (`<!-- generated: ... -->` blocks and
+`<!-- n: ... -->` numbers, rlsnac/experiments/doc_numbers.py) must equal what the
+committed data give; a changed figure in renders/ or rlsnac/data/limits.json without
+regenerated pages fails here, naming each stale part.
+"""
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from rlsnac.cli.docs import docs_main
+from rlsnac.experiments.doc_numbers import NOT_MEASURED, check_pages, load_data, value
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_docs_match_the_committed_data(capsys):
+    """`python scripts/docs.py --check` exits 0 on the committed pages and data."""
+    assert check_pages(ROOT) == []
+    assert docs_main(["--check"]) == 0, capsys.readouterr().err
+
+
+def _copy_tree(tmp_path: Path) -> Path:
+    root = tmp_path / "repo"
+    shutil.copytree(ROOT / "docs", root / "docs")
+    shutil.copytree(ROOT / "renders", root / "renders",
+                    ignore=shutil.ignore_patterns("*.meta.json", "*.png", "*.gif"))  # fmt: skip
+    (root / "rlsnac" / "data").mkdir(parents=True)
+    shutil.copy(ROOT / "rlsnac" / "data" / "limits.json", root / "rlsnac" / "data")
+    shutil.copy(ROOT / "README.md", root)
+    return root
+
+
+def test_check_names_each_stale_block_and_number(tmp_path, capsys):
+    """A changed figure (nac-robust's 100k-step mean in the kinematic comparison) makes
+    --check exit 1 and name the stale block and numbers; a regeneration fixes them."""
+    root = _copy_tree(tmp_path)
+    path = root / "renders" / "compare_kinematic.json"
+    meta = json.loads(path.read_text())
+    meta["learners"]["nac-robust"]["at"]["100000"]["mean"] = 1.6
+    path.write_text(json.dumps(meta))
+    assert docs_main(["--check", "--root", str(root)]) == 1
+    err = capsys.readouterr().err
+    assert "README.md: stale: <!-- generated: compare-headline -->" in err
+    assert "<!-- n: compare/kinematic/learners/nac-robust/at/100000|mean3 -->" in err
+    assert "docs/baselines.md: stale: <!-- generated: compare-table kinematic -->" in err
+    assert docs_main(["--root", str(root)]) == 0
+    assert docs_main(["--check", "--root", str(root)]) == 0
+    assert "1.600" in (root / "README.md").read_text()
+
+
+def test_a_placeholder_timing_reads_not_yet_measured():
+    """The timings the user fills in later are null in renders/timings.json and render as
+    "not yet measured" until they are."""
+    d = load_data(ROOT)
+    for key in ("commands.test_suite", "commands.first_command"):
+        assert key in d["timings"], key
+        entry = d["timings"][key]
+        expected = NOT_MEASURED if entry["value"] is None else f"{entry['value']:.3g}"
+        assert value(f"timings/{key}|t", d) == expected
+
+
+def test_every_timing_has_a_machine_and_a_date():
+    for key, e in load_data(ROOT)["timings"].items():
+        if e["value"] is not None:
+            assert e["machine"] and e["date"] and e["unit"], key
+
+
+def test_window_noise_in_limits_md_is_the_tests_constant():
+    """docs/limits.md's σ of one 1,000-step window is the one tests/test_compare.py
+    allows for (its WINDOW_NOISE is 5 σ)."""
+    from tests.test_compare import WINDOW_NOISE
+
+    assert f"σ ≈ {WINDOW_NOISE / 5:.3f}" in (ROOT / "docs" / "limits.md").read_text()
+
+
+@pytest.mark.parametrize(
+    "page", ["README.md", *sorted(p.name for p in (ROOT / "docs").glob("*.md"))]
+)
+def test_every_page_states_its_data(page):
+    """Each page says the date and commit of the data its numbers come from."""
+    path = ROOT / page if page == "README.md" else ROOT / "docs" / page
+    text = path.read_text()
+    if "<!-- n: " in text or "<!-- generated: " in text:
+        assert "<!-- generated: data-line" in text, page
