@@ -119,3 +119,24 @@ def test_committed_comparison_never_beats_the_limit(sim):
         assert np.nanmax(mean) <= limit + WINDOW_NOISE / np.sqrt(sm.shape[0]), (key, limit)
         finals = [x for x in v["final_per_trial"] if x is not None]
         assert np.mean(finals) <= limit, (key, finals, limit)
+
+
+def test_short_run_table_shows_the_final_velocity():
+    """A try shorter than the first checkpoint (5k) still shows its final velocity."""
+    from rlsnac.experiments.comparison import table
+
+    rewards = np.full((2, 3000), 0.5)
+    st = comparison.row_stats(rewards, 1.742, 1.0, 0)
+    meta = {"sim": "kinematic", "steps": 3000, "seed": 0, "window": 1000, "limit": 1.742,
+            "learners": {"nac": {"label": "RLS-NAC", **st}}}  # fmt: skip
+    text = table(meta)
+    assert "| final (3,000) |" in text and "| RLS-NAC | 2 | 0.500 ± 0.000 (29 %) |" in text
+
+
+def test_expected_duration_comes_from_the_timings_file():
+    from rlsnac.experiments.comparison import expected_seconds
+
+    timings = {"compare.kinematic.ppo": {"value": 400.0}, "compare.kinematic.sga": {"value": None}}
+    got = expected_seconds("kinematic", ["ppo", "sga", "dqn"], {"ppo": 2, "sga": 10, "dqn": 1},
+                           50_000, timings)  # fmt: skip
+    assert got == {"ppo": 400.0, "sga": None, "dqn": None}

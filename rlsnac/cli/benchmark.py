@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from rlsnac.cli._args import Parser, UsageError, positive_int
+from rlsnac.core.timings_file import TIMINGS_FILE
 
 
 def benchmark_main(argv: list[str] | None = None) -> int:
@@ -18,6 +19,11 @@ def benchmark_main(argv: list[str] | None = None) -> int:
     p.add_argument("--full", action="store_true", help="also time full Fig. 1 reproductions")
     p.add_argument("--repeats", type=positive_int, default=3, help="repeats per figure (3)")
     p.add_argument("--json", type=Path, help="also write the results here")
+    p.add_argument(
+        "--write-timings", nargs="?", type=Path, const=TIMINGS_FILE, metavar="FILE",
+        help="record every row in the timings file the docs quote (default "
+        "renders/timings.json), with this machine and today's date",
+    )  # fmt: skip
     p.add_argument(
         "--only", nargs="+", choices=SECTIONS, metavar="SECTION",
         help=f"only these sections ({', '.join(SECTIONS)}; with what they need)",
@@ -39,4 +45,16 @@ def benchmark_main(argv: list[str] | None = None) -> int:
     print(format_table(result))
     if args.json is not None:
         write_json_atomic(args.json, result)
+    if args.write_timings is not None:
+        from rlsnac.core.timings_file import record_timings
+        from rlsnac.experiments.benchmark import timing_entries
+
+        if args.quick:
+            print(f"{p.prog}: error: --write-timings with --quick would record smoke-test "
+                  "numbers; drop one", file=sys.stderr)  # fmt: skip
+            return 2
+        cmd = "python scripts/benchmark.py" + (" --full" if args.full else "")
+        entries, machine = timing_entries(result, cmd)
+        record_timings(entries, args.write_timings, machine=machine)
+        print(f"recorded {len(entries)} timings in {args.write_timings}")
     return 0

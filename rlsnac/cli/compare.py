@@ -53,6 +53,11 @@ def compare_main(argv: list[str] | None = None) -> int:
         "per saved comparison) to OUT/fig1_learners.png; no training",
     )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument(
+        "--write-timings", action="store_true",
+        help="record each trained learner's seconds per 100k trial-steps in "
+        "renders/timings.json (what the docs and the next comparison's ETA read)",
+    )  # fmt: skip
     try:
         args = p.parse_args(argv)
         if args.fig1 is not None:
@@ -89,5 +94,24 @@ def compare_main(argv: list[str] | None = None) -> int:
     from rlsnac.experiments.comparison import table
 
     print(table(meta), end="")
-    print(f"wrote {args.out / f'compare_{args.sim}'}.{{png,md,npz,json}}")
+    for v in meta["learners"].values():
+        if "wall_s_per_100k" in v:
+            print(f"{v['label']}: {v['wall_s_per_100k']:.3g} s per 100k trial-steps "
+                  f"({v['workers']} worker process(es), {v['run']})")  # fmt: skip
+    print(f"wrote {args.out / f'compare_{args.sim}'}.{{png,md,npz,json}} (+ .meta.json)")
+    if args.write_timings:
+        from rlsnac.core.timings_file import TIMINGS_FILE, record_timings
+
+        entries = {
+            f"compare.{args.sim}.{k}": {
+                "value": round(v["wall_s_per_100k"], 3), "unit": "s per 100k trial-steps",
+                "what": f"{k} in a {args.sim} comparison: wall time of its run over its "
+                f"trial-steps x 100k, {v['workers']} worker process(es)",
+                "command": "python scripts/compare.py " + " ".join(argv or sys.argv[1:]),
+            }
+            for k, v in meta["learners"].items()
+            if v.get("run") in ("trained", "resumed") and "wall_s_per_100k" in v
+        }  # fmt: skip
+        record_timings(entries)
+        print(f"recorded {len(entries)} timings in {TIMINGS_FILE}")
     return 0

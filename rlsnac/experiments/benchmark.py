@@ -40,6 +40,7 @@ def machine() -> dict:
         "python": platform.python_version(),
         "numpy": np.__version__,
         "numba": importlib.metadata.version("numba"),
+        "load": round(os.getloadavg()[0], 1) if hasattr(os, "getloadavg") else None,
     }
 
 
@@ -551,6 +552,29 @@ def run(
     if "scale" in chosen:
         scale_rows(t.row, t.say, quick, full, cores)
     return t.out
+
+
+def _slug(name: str) -> str:
+    return "-".join("".join(c if c.isalnum() else " " for c in name.lower()).split())
+
+
+def timing_entries(result: dict, command: str) -> tuple[dict[str, dict], str]:
+    """({"benchmark.<row slug>": entry}, machine line) of a `run()` result, for
+    `rlsnac.core.timings_file.record_timings` (the docs quote them from there)."""
+    m = result["machine"]
+    machine = (
+        f"{m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}, "
+        f"numba {m.get('numba', '?')}, load average {m.get('load', '?')} at start"
+    )
+    entries = {}
+    for r in result["rows"]:
+        note = " ".join(x for x in (r["target"], r["note"]) if x)
+        entries[f"benchmark.{_slug(r['name'])}"] = {
+            "value": r["median"], "min": r["min"], "max": r["max"], "n": r.get("n"),
+            "unit": r["unit"], "what": r["name"] + (f" ({note})" if note else ""),
+            "command": command,
+        }  # fmt: skip
+    return entries, machine
 
 
 def format_table(result: dict) -> str:

@@ -28,6 +28,7 @@ Layer: experiments.
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -153,6 +154,28 @@ def _run_learner(
     return res.rewards, wall, failed, res.workers, "resumed" if resume else "trained"
 
 
+def expected_seconds(
+    sim: str, keys: list[str], trials: dict[str, int], steps: int, timings: dict | None = None
+) -> dict[str, float | None]:
+    """key -> the expected wall time of its run (None if never measured): its seconds per
+    100k trial-steps in renders/timings.json (the committed comparison's, or a later
+    `compare.py --write-timings`) × its trial-steps. A rough guide: the timings were
+    taken on a shared 2-core machine."""
+    from rlsnac.core.timings_file import read_timings
+
+    timings = read_timings() if timings is None else timings
+    out: dict[str, float | None] = {}
+    for k in keys:
+        e = timings.get(f"compare.{sim}.{k}")
+        v = None if e is None else e.get("value")
+        out[k] = None if v is None else float(v) * trials[k] * steps / 100_000
+    return out
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
+
+
 def compare(
     sim: str,
     out_dir: str | Path,
@@ -189,13 +212,28 @@ def compare(
         meta["learners"] = {k: v for k, v in old["learners"].items() if k not in keys}
         with np.load(f"{stem}.npz") as f:
             curves = {k: f[k] for k in meta["learners"]}
+    n_trials = {k: (sb3_trials or trials) if learner_entry(LEARNER_SET[k][0]).trial_trainer
+                is not None else trials for k in keys}  # fmt: skip
+    expected = expected_seconds(sim, keys, n_trials, steps)
+    known = [v for v in expected.values() if v is not None]
+    if log is not None and known:
+        unknown = [k for k, v in expected.items() if v is None]
+        log(
+            f"compare: expected about {_duration(sum(known))} in all (renders/timings.json"
+            + (f"; never measured: {', '.join(unknown)})" if unknown else ")")
+        )
+    started = time.perf_counter()
     for i, key in enumerate(keys):
         # Learners that own their env loop (Stable-Baselines3) keep no checkpoints.
         whole_trials = learner_entry(LEARNER_SET[key][0]).trial_trainer is not None
-        n = (sb3_trials or trials) if whole_trials else trials
+        n = n_trials[key]
         cfg = _config(key, sim, n, steps, seed)
         if log is not None:
-            log(f"compare: {key}/{sim}, {n} trials x {steps} steps ({i + 1} of {len(keys)})")
+            left = [expected[k] for k in keys[i:] if expected[k] is not None]
+            eta = (f"; {_duration(time.perf_counter() - started)} so far, about "
+                   f"{_duration(sum(left))} left" if left else "")  # fmt: skip
+            log(f"compare: {key}/{sim}, {n} trials x {steps} steps ({i + 1} of {len(keys)}"
+                f"{eta})")  # fmt: skip
         run = None if runs_dir is None else Path(runs_dir) / key
         rewards, wall, failed, procs, used = _run_learner(cfg, run, whole_trials, progress, workers)
         if log is not None and run is not None:

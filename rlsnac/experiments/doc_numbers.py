@@ -204,6 +204,29 @@ def _calc_min_trial(d: dict, fig1: str, algo: str) -> str:
     return f"{min(d['fig1'][fig1]['final_velocity'][algo]['per_trial']):.2f}"
 
 
+def _calc_curve_at(d: dict, sim: str, key: str, step: str) -> str:
+    """mean ± std over trials of a comparison curve at `step` (any multiple of its
+    curve_every, e.g. 50,000, which the table does not show)."""
+    every = d["compare"][sim]["curve_every"]
+    v = _curves(d, sim)[key][:, int(step) // every - 1]
+    v = v[np.isfinite(v)]
+    return f"{v.mean():.3f} ± {v.std(ddof=1):.3f}"
+
+
+def _calc_count_fall(d: dict, sim: str, key: str, below: str, after: str) -> str:
+    """How many trials' curves fall below `below` after `after` steps."""
+    every = d["compare"][sim]["curve_every"]
+    c = _curves(d, sim)[key][:, int(after) // every :]
+    return str(int(np.sum(np.nanmin(c, axis=1) < float(below))))
+
+
+def _calc_sweep_best(d: dict, name: str) -> str:
+    """The best cell of a sweep CSV: mean ± std, and its settings."""
+    rows = d["sweep"][name]
+    best = max(rows, key=lambda r: float(r["final_velocity_mean"]))
+    return f"{float(best['final_velocity_mean']):.3f} ± {float(best['final_velocity_std']):.3f}"
+
+
 #: calc/NAME/ARG/... -> NAME(data, *ARGS) -> text.
 CALCS: dict[str, Callable[..., str]] = {
     "cost_range": _calc_cost_range,
@@ -215,6 +238,9 @@ CALCS: dict[str, Callable[..., str]] = {
     "rel_gap": _calc_rel_gap,
     "count_below": _calc_count_below,
     "min_trial": _calc_min_trial,
+    "curve_at": _calc_curve_at,
+    "count_fall": _calc_count_fall,
+    "sweep_best": _calc_sweep_best,
 }
 
 
@@ -400,14 +426,22 @@ def block_cost_table(d: dict) -> str:
 
 
 def block_timings_table(d: dict, prefix: str) -> str:
-    """Every timing whose key starts with `prefix`: value, unit, what, date and machine."""
-    out = ["| measurement | value | unit | date | machine |", "| --- | --- | --- | --- | --- |"]
-    for key, e in d["timings"].items():
-        if not key.startswith(prefix):
-            continue
-        v = _timing(e, d)
-        out.append(f"| {e.get('what') or key} (`{key}`) | {v} | {e.get('unit', '')} | "
-                   f"{e.get('date') or ''} | {e.get('machine') or ''} |")  # fmt: skip
+    """Every timing whose key starts with `prefix`: value, unit, what and date; the
+    machine once below the table if the rows share it, else per row."""
+    rows = {k: e for k, e in d["timings"].items() if k.startswith(prefix)}
+    machines = {e.get("machine") for e in rows.values()}
+    shared = len(machines) == 1
+    head = "| measurement | value | unit | date |" + ("" if shared else " machine |")
+    out = [head, "| --- | --- | --- | --- |" + ("" if shared else " --- |")]
+    for key, e in rows.items():
+        cells = [f"{e.get('what') or key} (`{key}`)", _timing(e, d), e.get("unit", ""),
+                 e.get("date") or ""]  # fmt: skip
+        if not shared:
+            cells.append(e.get("machine") or "")
+        out.append("| " + " | ".join(cells) + " |")
+    if shared and rows:
+        m = machines.pop()
+        out += ["", f"Machine: {m}." if m else "Machine: not yet measured."]
     return "\n".join(out) + "\n"
 
 
@@ -428,6 +462,11 @@ def _source_line(d: dict, source: str) -> str:
     return f"renders/{file}.json of {s['date']} ({(s['commit'] or 'no commit')[:7]})"
 
 
+def block_include(d: dict, name: str) -> str:
+    """A committed table of renders/ (e.g. `sweep_sb3_kinematic.md`), as it is."""
+    return (d["root"] / "renders" / name).read_text()
+
+
 def block_data_line(d: dict, *sources: str) -> str:
     """The page's data, each with the date and the code commit that produced it."""
     return ("*Numbers on this page are generated from " + "; ".join(
@@ -445,6 +484,7 @@ BLOCKS: dict[str, Callable[..., str]] = {
     "cost-table": block_cost_table,
     "timings-table": block_timings_table,
     "data-line": block_data_line,
+    "include": block_include,
 }
 
 
