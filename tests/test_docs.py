@@ -46,7 +46,7 @@ def test_check_names_each_stale_block_and_number(tmp_path, capsys):
     assert docs_main(["--check", "--root", str(root)]) == 1
     err = capsys.readouterr().err
     assert "README.md: stale: <!-- generated: compare-headline -->" in err
-    assert "<!-- n: compare/kinematic/learners/nac-robust/at/100000|mean3 -->" in err
+    assert "<!-- n: compare/kinematic/learners/nac-robust/at/100000#mean3 -->" in err
     assert "docs/baselines.md: stale: <!-- generated: compare-table kinematic -->" in err
     assert docs_main(["--root", str(root)]) == 0
     assert docs_main(["--check", "--root", str(root)]) == 0
@@ -61,7 +61,7 @@ def test_a_placeholder_timing_reads_not_yet_measured():
         assert key in d["timings"], key
         entry = d["timings"][key]
         expected = NOT_MEASURED if entry["value"] is None else f"{entry['value']:.3g}"
-        assert value(f"timings/{key}|t", d) == expected
+        assert value(f"timings/{key}#t", d) == expected
 
 
 def test_every_timing_has_a_machine_and_a_date():

@@ -15,7 +15,8 @@ The data are the committed files only (never a local `.meta.json` sidecar):
       <!-- /generated -->
 
   NAME is one of `BLOCKS` (a table, or `data-line`: the date and commit of the page's data);
-* a number inside a sentence: `<!-- n: PATH|FORMAT -->1.911<!-- /n -->`. PATH walks the
+* a number inside a sentence: `<!-- n: PATH#FORMAT -->1.911<!-- /n -->` (`#`, not `|`,
+  so that a marker may sit in a table cell). PATH walks the
   data with `/` (`limits/mujoco/limit`, `compare/kinematic/learners/ppo/at/100000`,
   `timings/commands.test_suite`) or names a computed value (`calc/...`, `CALCS`); FORMAT
   is one of `FORMATS` (`f3`: 3 decimals, `pm3`: mean ± std, `pct:kinematic`: % of that
@@ -227,6 +228,14 @@ def _calc_sweep_best(d: dict, name: str) -> str:
     return f"{float(best['final_velocity_mean']):.3f} ± {float(best['final_velocity_std']):.3f}"
 
 
+def _calc_sweep_share(d: dict, name: str, frac: str) -> str:
+    """How many cells of a sweep reach `frac` of the kinematic limit: "k/n"."""
+    lim = d["limits"]["kinematic"]["limit"]
+    rows = d["sweep"][name]
+    hit = sum(1 for r in rows if float(r["final_velocity_mean"]) >= float(frac) * lim)
+    return f"{hit}/{len(rows)}"
+
+
 #: calc/NAME/ARG/... -> NAME(data, *ARGS) -> text.
 CALCS: dict[str, Callable[..., str]] = {
     "cost_range": _calc_cost_range,
@@ -241,12 +250,13 @@ CALCS: dict[str, Callable[..., str]] = {
     "curve_at": _calc_curve_at,
     "count_fall": _calc_count_fall,
     "sweep_best": _calc_sweep_best,
+    "sweep_share": _calc_sweep_share,
 }
 
 
 def value(spec: str, d: dict) -> str:
-    """The text of an inline marker `PATH|FORMAT`."""
-    path, _, fmt = spec.partition("|")
+    """The text of an inline marker `PATH#FORMAT`."""
+    path, _, fmt = spec.partition("#")
     if path.startswith("calc/"):
         name, *args = path.removeprefix("calc/").split("/")
         if name not in CALCS:
@@ -467,6 +477,68 @@ def block_include(d: dict, name: str) -> str:
     return (d["root"] / "renders" / name).read_text()
 
 
+#: nac-robust's fields whose "off" value is not the paper learner's (NACConfig) field.
+_ROBUST_OFF = {"reg": 0.0, "rbf": 0, "max_step": 0.0, "policy_rbf": 0, "solve_every": 1,
+               "alpha_tau": 0.0}  # fmt: skip
+
+
+def _field_docs(cls) -> dict[str, str]:
+    """The attribute docstrings of a dataclass, read from its source."""
+    import ast
+    import inspect
+    import textwrap
+
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs = {}
+    for a, b in zip(body, body[1:], strict=False):
+        if (
+            isinstance(a, ast.AnnAssign)
+            and isinstance(b, ast.Expr)
+            and isinstance(b.value, ast.Constant)
+        ):
+            docs[a.target.id] = " ".join(str(b.value.value).split())
+    return docs
+
+
+def _paper_values() -> tuple[dict, dict]:
+    """(nac-robust's defaults, the paper's value of each field or None)."""
+    import dataclasses
+
+    from rlsnac.learners.nac import NACConfig
+    from rlsnac.learners.nac_robust import RobustNACConfig
+
+    robust = {f.name: f.default for f in dataclasses.fields(RobustNACConfig)}
+    paper_cfg = {f.name: f.default for f in dataclasses.fields(NACConfig)}
+    paper = {k: paper_cfg.get(k, _ROBUST_OFF.get(k)) for k in robust}
+    return robust, paper
+
+
+def block_robust_defaults(d: dict) -> str:
+    """nac-robust's fields: flag, default, the paper's value, and the field's docstring
+    (`rlsnac/learners/nac_robust.py` `RobustNACConfig`: the one home of the defaults)."""
+    from rlsnac.learners.nac_robust import RobustNACConfig
+
+    robust, paper = _paper_values()
+    docs = _field_docs(RobustNACConfig)
+    out = ["| flag | default | the paper's | what |", "| --- | --- | --- | --- |"]
+    for k, v in robust.items():
+        p = "(none)" if paper[k] is None else f"{paper[k]:g}"
+        what = docs.get(k, "").replace("|", "\\|")
+        out.append(f"| `--{k.replace('_', '-')}` | {v:g} | {p} | {what} |")
+    return "\n".join(out) + "\n"
+
+
+def block_robust_off_command(d: dict) -> str:
+    """The command that trains nac-robust with every departure off (the paper's algorithm
+    at nac-robust's λ and α), from the dataclasses."""
+    robust, paper = _paper_values()
+    flags = [f"--{k.replace('_', '-')} {paper[k]:g}" for k, v in robust.items()
+             if k not in ("lam", "alpha") and paper[k] is not None and paper[k] != v]  # fmt: skip
+    return ("```bash\npython scripts/train.py --sim kinematic --algo nac-robust "
+            + " ".join(flags) + "   # every departure off\n```\n")  # fmt: skip
+
+
 def block_data_line(d: dict, *sources: str) -> str:
     """The page's data, each with the date and the code commit that produced it."""
     return ("*Numbers on this page are generated from " + "; ".join(
@@ -485,6 +557,8 @@ BLOCKS: dict[str, Callable[..., str]] = {
     "timings-table": block_timings_table,
     "data-line": block_data_line,
     "include": block_include,
+    "robust-defaults": block_robust_defaults,
+    "robust-off-command": block_robust_off_command,
 }
 
 
