@@ -1,0 +1,307 @@
+"""The generated blocks of the docs (`<!-- generated: NAME ARG... -->`): `BLOCKS`.
+
+Each block is a function of the committed data (`rlsnac.experiments.doc_numbers.load_data`)
+and its arguments; `scripts/docs.py` writes its text between the markers. The tables of
+a comparison and of the ablation come from the same functions that write
+`renders/compare_<sim>.md` and `renders/ablation_nac-robust.md`, so a page and a
+committed table cannot disagree.
+
+Layer: experiments.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+NOT_MEASURED = "not yet measured"
+
+
+def _timing(x, _d) -> str:
+    if x.get("value") is None:
+        return NOT_MEASURED
+    v = float(x["value"])
+    return f"{v:.3g}" if v < 1000 else f"{v:,.0f}"
+
+
+def _ms(v: dict, digits: int = 3) -> str:
+    return f"{v['mean']:.{digits}f} ± {v['std']:.{digits}f}"
+
+
+def block_fig1_results(d: dict) -> str:
+    """The paper's two learners at 20k steps, both simulators (the README's first table)."""
+    lim = {s: d["limits"][s]["limit"] for s in ("kinematic", "mujoco")}
+    rows = [("RLS-NAC, paper's parameters (λ = 0.5)", "", "nac"),
+            ("RLS-NAC, λ = 0.9 (otherwise the paper's)", "_lam0.9", "nac"),
+            ("SGA, our tuned defaults", "", "sga")]  # fmt: skip
+    best = {s: max((d["fig1"][f"{s}{t}"]["final_velocity"][a]["mean"], (t, a))
+                   for _, t, a in rows)[1] for s in lim}  # fmt: skip
+    out = ["| learner | kinematic | % of limit | MuJoCo | % of limit |",
+           "| --- | --- | --- | --- | --- |"]  # fmt: skip
+    for label, tag, algo in rows:
+        cells = []
+        for s in ("kinematic", "mujoco"):
+            v = d["fig1"][f"{s}{tag}"]["final_velocity"][algo]
+            text = _ms(v)
+            cells += [f"**{text}**" if best[s] == (tag, algo) else text,
+                      f"{100 * v['mean'] / lim[s]:.0f} %"]  # fmt: skip
+        out.append(f"| {label} | " + " | ".join(cells) + " |")
+    out.append(f"| best achievable (limit) | {lim['kinematic']:.3f} | | {lim['mujoco']:.3f} | |")
+    return "\n".join(out) + "\n"
+
+
+def block_compare_headline(d: dict) -> str:
+    """nac-robust against PPO at 5k / 20k / 100k steps and steps to 90 %, both simulators."""
+    sims = ("kinematic", "mujoco")
+    keys = {"nac-robust": "nac-robust", "ppo": "PPO (swept)"}
+    cols = ("5000", "20000", "100000")
+    out = ["| | at 5k | at 20k | at 100k | steps to 90 % |", "| --- | --- | --- | --- | --- |"]
+
+    def cell(k: str, s: str, c: str | None) -> tuple[float, str]:
+        v = d["compare"][s]["learners"][k]
+        if c is None:
+            m = v["steps_to_90pct"]["median"]
+            return -m, f"{m / 1000:.1f}k"
+        m = v["at"][c]["mean"]
+        return m, f"{m:.3f}"
+
+    for k, label in keys.items():
+        parts = []
+        for c in (*cols, None):
+            texts = []
+            for s in sims:
+                score, text = cell(k, s, c)
+                other = cell("ppo" if k == "nac-robust" else "nac-robust", s, c)[0]
+                texts.append(f"**{text}**" if round(score, 3) >= round(other, 3) else text)
+            parts.append(" / ".join(texts))
+        out.append(f"| {label}, kinematic / MuJoCo | " + " | ".join(parts) + " |")
+    return "\n".join(out) + "\n"
+
+
+def block_compare_table(d: dict, sim: str) -> str:
+    """The committed comparison's table (`rlsnac.experiments.comparison.table`)."""
+    from rlsnac.experiments.comparison import table
+
+    return table(d["compare"][sim])
+
+
+def block_ablation_table(d: dict) -> str:
+    """The committed ablation's table (`rlsnac.experiments.ablation.format_cell`)."""
+    from rlsnac.experiments.ablation import format_cell
+
+    rows = d["ablation"]["rows"]
+    cols = list(rows[0]["cells"])
+    lines = ["| learner | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    for r in rows:
+        cells = [format_cell(r["cells"][c]) for c in cols]
+        lines.append(f"| {r['label'].strip()} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def block_sweep_grid(d: dict, name: str, row: str, col: str, *fixed: str) -> str:
+    """A sweep CSV as a `row` × `col` grid of mean ± std (FIXED: `key=value` filters);
+    bold where the best cell is; "(n/10 ok)" where trials stopped."""
+    rows = d["sweep"][name]
+    for f in fixed:
+        k, v = f.split("=")
+        rows = [r for r in rows if float(r[k]) == float(v)]
+    rs = sorted({float(r[row]) for r in rows})
+    cs = sorted({float(r[col]) for r in rows})
+    cell = {(float(r[row]), float(r[col])): r for r in rows}
+    best = max(rows, key=lambda r: float(r["final_velocity_mean"]))
+    out = [f"| {row} \\ {col} | " + " | ".join(f"{c:g}" for c in cs) + " |",
+           "|---|" + "---|" * len(cs)]  # fmt: skip
+    for rv in rs:
+        cells = []
+        for cv in cs:
+            r = cell.get((rv, cv))
+            if r is None:
+                cells.append("")
+                continue
+            text = f"{float(r['final_velocity_mean']):.3f} ± {float(r['final_velocity_std']):.3f}"
+            text = text.replace("-0.000", "−0.000").replace("-", "−")
+            if r is best:
+                text = f"**{text}**"
+            if r["trials_ok"] != r["trials"]:
+                text += f" ({r['trials_ok']}/{r['trials']} ok)"
+            cells.append(text)
+        out.append(f"| {rv:g} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+def block_limits_table(d: dict) -> str:
+    """The best achievable velocity of each simulator (limits.md's table)."""
+    k, m = d["limits"]["kinematic"], d["limits"]["mujoco"]
+    rep = m["replays"]
+
+    def pm(r: dict) -> str:
+        return f"{r['noisy']:.4f} ± {r['noisy_se']:.4f}"
+
+    greedy = [key for key in rep if key.endswith("_greedy")]
+    learned = [key for key in rep if key.startswith("learned_") and key not in greedy]
+    replays = "; ".join(
+        [f"{key.removeprefix('learned_')} {pm(rep[key])}" for key in learned]
+        + [f"{key.removeprefix('learned_').removesuffix('_greedy')} greedy {pm(rep[key])}"
+           for key in greedy]
+    )  # fmt: skip
+    lines = [
+        "| | kinematic | MuJoCo |",
+        "| --- | --- | --- |",
+        f"| noise-free, best cycle | {k['limit_noise_free']:.5f} (exact: Karp's max-mean "
+        f"cycle; a {len(k['noise_free_cycle'])}-step cycle) | {m['best_cycle']:.4f} (the best "
+        f"cycle found: every primitive one up to length {m['settings']['max_len']}, then a "
+        f"local search up to length {m['settings']['local_search_max_len']}) |",
+        f"| with ε ~ U[−4°, 4°] | **{k['limit_noisy']:.4f}** (average-reward value iteration, "
+        f"{min(k['settings']['resolutions_deg'])}° grid); its policy simulated: "
+        f"{k['limit_noisy_simulated']:.5f} | best cycle {m['best_cycle_noisy']:.4f}; best "
+        f"logistic θ {m['best_logistic']:.4f}; its threshold version "
+        f"{rep['best_threshold']['noisy']:.4f}; learned policies replayed: {replays} |",
+        f"| best in the paper's policy class (logistic, \\|θ\\| ≤ 100) | "
+        f"{k['limit_logistic']:.4f} (cross-entropy search) | {m['best_logistic']:.4f} |",
+        f"| **the limit on file** | **{k['limit']:.4f}** | **{m['limit']:.4f}** "
+        f"(`{m['limit_source']}`) |",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def block_cost_table(d: dict) -> str:
+    """Seconds per 100k trial-steps of each learner in the committed comparisons."""
+    t = d["timings"]
+    keys = list(d["compare"]["kinematic"]["learners"])
+    out = ["| learner | kinematic | MuJoCo | measured |", "| --- | --- | --- | --- |"]
+    for k in keys:
+        cells, when = [], set()
+        for s in ("kinematic", "mujoco"):
+            e = t.get(f"compare.{s}.{k}")
+            cells.append(NOT_MEASURED if e is None or e["value"] is None else f"{e['value']:.3g}")
+            if e is not None and e.get("date"):
+                when.add(e["date"])
+        label = d["compare"]["kinematic"]["learners"][k]["label"]
+        out.append(f"| {label} | " + " | ".join(cells) + f" | {', '.join(sorted(when))} |")
+    return "\n".join(out) + "\n"
+
+
+def block_timings_table(d: dict, prefix: str) -> str:
+    """Every timing whose key starts with `prefix`: value, unit, what and date; the
+    machine once below the table if the rows share it, else per row."""
+    rows = {k: e for k, e in d["timings"].items() if k.startswith(prefix)}
+    machines = {e.get("machine") for e in rows.values()}
+    shared = len(machines) == 1
+    head = "| measurement | value | unit | date |" + ("" if shared else " machine |")
+    out = [head, "| --- | --- | --- | --- |" + ("" if shared else " --- |")]
+    for key, e in rows.items():
+        cells = [f"{e.get('what') or key} (`{key}`)", _timing(e, d), e.get("unit", ""),
+                 e.get("date") or ""]  # fmt: skip
+        if not shared:
+            cells.append(e.get("machine") or "")
+        out.append("| " + " | ".join(cells) + " |")
+    if shared and rows:
+        m = machines.pop()
+        out += ["", f"Machine: {m}." if m else "Machine: not yet measured."]
+    return "\n".join(out) + "\n"
+
+
+def _source_line(d: dict, source: str) -> str:
+    kind, _, name = source.partition("/")
+    if kind == "timings":
+        dates = sorted({e["date"] for e in d["timings"].values() if e.get("date")})
+        span = dates[0] if len(dates) == 1 else f"{dates[0]} to {dates[-1]}"
+        return f"renders/timings.json (measured {span})"
+    if kind == "limits":
+        s = d["limits"][name]["data"]
+        return f"rlsnac/data/limits.json [{name}] of {s['date']} ({s['commit'][:7]})"
+    if kind == "sweep":
+        return f"renders/sweep_{name}.csv"
+    obj = d["ablation"] if kind == "ablation" else d[kind][name]
+    file = "ablation_nac-robust" if kind == "ablation" else f"{kind}_{name}"
+    s = obj["data"]
+    return f"renders/{file}.json of {s['date']} ({(s['commit'] or 'no commit')[:7]})"
+
+
+def block_include(d: dict, name: str) -> str:
+    """A committed table of renders/ (e.g. `sweep_sb3_kinematic.md`), as it is."""
+    return (d["root"] / "renders" / name).read_text()
+
+
+#: nac-robust's fields whose "off" value is not the paper learner's (NACConfig) field.
+_ROBUST_OFF = {"reg": 0.0, "rbf": 0, "max_step": 0.0, "policy_rbf": 0, "solve_every": 1,
+               "alpha_tau": 0.0}  # fmt: skip
+
+
+def _field_docs(cls) -> dict[str, str]:
+    """The attribute docstrings of a dataclass, read from its source."""
+    import ast
+    import inspect
+    import textwrap
+
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs = {}
+    for a, b in zip(body, body[1:], strict=False):
+        if (
+            isinstance(a, ast.AnnAssign)
+            and isinstance(b, ast.Expr)
+            and isinstance(b.value, ast.Constant)
+        ):
+            docs[a.target.id] = " ".join(str(b.value.value).split())
+    return docs
+
+
+def _paper_values() -> tuple[dict, dict]:
+    """(nac-robust's defaults, the paper's value of each field or None)."""
+    import dataclasses
+
+    from rlsnac.learners.nac import NACConfig
+    from rlsnac.learners.nac_robust import RobustNACConfig
+
+    robust = {f.name: f.default for f in dataclasses.fields(RobustNACConfig)}
+    paper_cfg = {f.name: f.default for f in dataclasses.fields(NACConfig)}
+    paper = {k: paper_cfg.get(k, _ROBUST_OFF.get(k)) for k in robust}
+    return robust, paper
+
+
+def block_robust_defaults(d: dict) -> str:
+    """nac-robust's fields: flag, default, the paper's value, and the field's docstring
+    (`rlsnac/learners/nac_robust.py` `RobustNACConfig`: the one home of the defaults)."""
+    from rlsnac.learners.nac_robust import RobustNACConfig
+
+    robust, paper = _paper_values()
+    docs = _field_docs(RobustNACConfig)
+    out = ["| flag | default | the paper's | what |", "| --- | --- | --- | --- |"]
+    for k, v in robust.items():
+        p = "(none)" if paper[k] is None else f"{paper[k]:g}"
+        what = docs.get(k, "").replace("|", "\\|")
+        out.append(f"| `--{k.replace('_', '-')}` | {v:g} | {p} | {what} |")
+    return "\n".join(out) + "\n"
+
+
+def block_robust_off_command(d: dict) -> str:
+    """The command that trains nac-robust with every departure off (the paper's algorithm
+    at nac-robust's λ and α), from the dataclasses."""
+    robust, paper = _paper_values()
+    flags = [f"--{k.replace('_', '-')} {paper[k]:g}" for k, v in robust.items()
+             if k not in ("lam", "alpha") and paper[k] is not None and paper[k] != v]  # fmt: skip
+    return ("```bash\npython scripts/train.py --sim kinematic --algo nac-robust "
+            + " ".join(flags) + "   # every departure off\n```\n")  # fmt: skip
+
+
+def block_data_line(d: dict, *sources: str) -> str:
+    """The page's data, each with the date and the code commit that produced it."""
+    return ("*Numbers on this page are generated from " + "; ".join(
+        _source_line(d, s) for s in sources) + " by `python scripts/docs.py`.*\n")  # fmt: skip
+
+
+#: NAME -> (data, *ARGS) -> the block's text.
+BLOCKS: dict[str, Callable[..., str]] = {
+    "fig1-results": block_fig1_results,
+    "compare-headline": block_compare_headline,
+    "compare-table": block_compare_table,
+    "ablation-table": block_ablation_table,
+    "sweep-grid": block_sweep_grid,
+    "limits-table": block_limits_table,
+    "cost-table": block_cost_table,
+    "timings-table": block_timings_table,
+    "data-line": block_data_line,
+    "include": block_include,
+    "robust-defaults": block_robust_defaults,
+    "robust-off-command": block_robust_off_command,
+}
