@@ -53,6 +53,7 @@ def test_store_replay_raises_the_limit_only_when_faster(planted_run, tmp_path):
     assert json.loads(path.read_text())["kinematic"]["replays"]["learned_nac"]["trial"] == 0
     data = json.loads(path.read_text())
     data["kinematic"]["limit"], data["kinematic"]["limit_source"] = 9.0, "x"
+    del data["kinematic"]["replays"]["learned_nac"]  # a new record, but slower than the limit
     path.write_text(json.dumps(data))
     entry = store_replay(r, path)
     assert entry["limit"] == 9.0 and entry["limit_source"] == "x"  # faster on file: kept
