@@ -1,9 +1,10 @@
 """Every registered learner side by side (and RLS-NAC at λ = 0.9), on one simulator.
 
-    python scripts/compare.py --sim kinematic        # renders/compare_kinematic.{png,md,npz,json}
+    python scripts/compare.py --sim kinematic        # runs/compare/compare_kinematic.{png,md,npz,json}
+    python scripts/compare.py --sim kinematic --out renders   # the committed files
     python scripts/compare.py --from-data renders/compare_kinematic.npz   # redraw, no training
     python scripts/compare.py --fig1 renders/compare_kinematic.npz renders/compare_mujoco.npz
-                                           # renders/fig1_learners.png (nac, robust, sga, ppo)
+                                           # OUT/fig1_learners.png (nac, robust, sga, ppo)
 
 Every learner trains `trials` trials of `steps` steps from the same root seed (trial k
 of every learner meets the same motor-noise stream), with its package defaults (SB3's

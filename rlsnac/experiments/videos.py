@@ -1,7 +1,7 @@
 """Watching the crawler: offscreen MuJoCo videos and kinematic stick-figure animations.
 
-    python scripts/render.py --gait crawl --steps 40 --out renders/crawl.mp4
-    python scripts/render.py --policy runs/RUN --trial 0 --steps 200 --out renders/learned.gif
+    python scripts/render.py --gait crawl --steps 40 --out runs/crawl.mp4
+    python scripts/render.py --policy runs/RUN --trial 0 --steps 200 --out runs/learned.gif
 
 Each simulator films itself (`SIMULATORS[sim].frames`: `rlsnac.sims.mujoco_camera`,
 `rlsnac.sims.stick_figure`); every frame carries the step, the distance travelled and
