@@ -144,3 +144,33 @@ def test_fig1_curves_are_direct_runs_of_both_configs(tmp_path):
         fv = rewards[:, -1000:].mean(axis=1)
         assert info["final_velocity"][algo]["per_trial"] == list(fv)
         assert info["final_velocity"][algo]["mean"] == pytest.approx(fv.mean(), rel=1e-12)
+
+
+def test_trying_a_command_writes_under_runs_not_renders(tmp_path, monkeypatch):
+    """Without --out, the commands that regenerate committed files write under runs/:
+    trying one never overwrites renders/ (docs/reproduction.md)."""
+    from rlsnac.cli import compare_main
+
+    monkeypatch.chdir(tmp_path)
+    tiny = ["--trials", "2", "--steps", "100", "--workers", "1"]
+    assert fig1_main([*tiny, "--smooth", "10", "--quiet"]) == 0
+    assert sweep_main([*tiny, "--lams", "0.5", "--alphas", "3e-4"]) == 0
+    assert compare_main(["--learners", "sga", "--runs", "none", "--quiet", *tiny]) == 0
+    assert not (tmp_path / "renders").exists()
+    written = {p.parent.name for p in (tmp_path / "runs").rglob("*.json")}
+    assert {"fig1", "compare"} <= written and (tmp_path / "runs" / "sweep").is_dir()
+
+
+def test_identical_results_rewrite_identical_bytes(tmp_path):
+    """The volatile metadata (commit, versions, wall times) goes to the .meta.json
+    sidecar: rerunning the same experiment leaves the result file byte for byte as it
+    was, so regenerating renders/ leaves `git status` clean; the sidecar changes."""
+    argv = ["--trials", "2", "--steps", "100", "--smooth", "10", "--out", str(tmp_path),
+            "--quiet", "--workers", "1"]  # fmt: skip
+    assert fig1_main(argv) == 0
+    first = (tmp_path / "fig1_kinematic.json").read_bytes()
+    side = json.loads((tmp_path / "fig1_kinematic.meta.json").read_text())
+    assert "wall_time_s" in side and "versions" in json.dumps(side)
+    assert b"wall_time_s" not in first and b"git_commit" not in first
+    assert fig1_main(argv) == 0
+    assert (tmp_path / "fig1_kinematic.json").read_bytes() == first
