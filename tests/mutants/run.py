@@ -422,6 +422,12 @@ MUTANTS = [
         ("tests/test_limit_replay.py::test_a_lower_search_result_is_refused",),
     ),
     Mutant(
+        "results-keep-wall-times",
+        "a result file keeps its wall times (regenerating identical results dirties git)",
+        (("rlsnac/core/result_files.py", '"wall_time_s", "wall_s", ', ""),),
+        ("tests/test_experiments.py::test_identical_results_rewrite_identical_bytes",),
+    ),
+    Mutant(
         "replay-plays-trial-zero",
         "limit.py --replay plays trial 0's policy for every trial",
         (("rlsnac/experiments/limit/replay.py", "run_policy_actions(Path(run_dir), trial,",
