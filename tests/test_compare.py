@@ -140,3 +140,16 @@ def test_expected_duration_comes_from_the_timings_file():
     got = expected_seconds("kinematic", ["ppo", "sga", "dqn"], {"ppo": 2, "sga": 10, "dqn": 1},
                            50_000, timings)  # fmt: skip
     assert got == {"ppo": 400.0, "sga": None, "dqn": None}
+
+
+@pytest.mark.parametrize("sim", ["kinematic", "mujoco"])
+def test_committed_comparison_redraws_byte_for_byte(sim, tmp_path):
+    """`--from-data` on the committed comparison gives back its table and figure
+    exactly (no sidecar needed: the results file is all it reads)."""
+    import shutil
+
+    for ext in ("npz", "json"):
+        shutil.copy(ROOT / "renders" / f"compare_{sim}.{ext}", tmp_path)
+    png, md = comparison.draw(tmp_path / f"compare_{sim}.npz")
+    assert md.read_bytes() == (ROOT / "renders" / f"compare_{sim}.md").read_bytes()
+    assert png.read_bytes() == (ROOT / "renders" / f"compare_{sim}.png").read_bytes()
