@@ -1,6 +1,6 @@
 """Every registered learner side by side (and RLS-NAC at λ = 0.9), on one simulator.
 
-    python scripts/compare.py --sim kinematic        # runs/compare/compare_kinematic.{png,md,npz,json}
+    python scripts/compare.py --sim kinematic        # runs/compare/compare_kinematic.*
     python scripts/compare.py --sim kinematic --out renders   # the committed files
     python scripts/compare.py --from-data renders/compare_kinematic.npz   # redraw, no training
     python scripts/compare.py --fig1 renders/compare_kinematic.npz renders/compare_mujoco.npz

@@ -1,7 +1,7 @@
 """The paper's experiments: Fig. 1 (RLS-NAC vs SGA) and a sensitivity grid.
 
     python scripts/reproduce_fig1.py --sim kinematic     # runs/fig1/fig1_kinematic.{png,npz,json}
-    python scripts/sweep.py                              # runs/sweep/sweep_nac_kinematic.{md,csv,png}
+    python scripts/sweep.py                              # runs/sweep/sweep_nac_kinematic.*
     (--out renders: the committed files)
 
 Every figure is written with the data it was drawn from (`.npz`) and the
