@@ -1,9 +1,10 @@
 """Every registered learner side by side (and RLS-NAC at λ = 0.9), on one simulator.
 
-    python scripts/compare.py --sim kinematic        # renders/compare_kinematic.{png,md,npz,json}
+    python scripts/compare.py --sim kinematic        # runs/compare/compare_kinematic.*
+    python scripts/compare.py --sim kinematic --out renders   # the committed files
     python scripts/compare.py --from-data renders/compare_kinematic.npz   # redraw, no training
     python scripts/compare.py --fig1 renders/compare_kinematic.npz renders/compare_mujoco.npz
-                                           # renders/fig1_learners.png (nac, robust, sga, ppo)
+                                           # OUT/fig1_learners.png (nac, robust, sga, ppo)
 
 Every learner trains `trials` trials of `steps` steps from the same root seed (trial k
 of every learner meets the same motor-noise stream), with its package defaults (SB3's
@@ -28,14 +29,16 @@ Layer: experiments.
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from rlsnac.core.atomic_files import write_bytes_atomic, write_json_atomic, write_npz_atomic
+from rlsnac.core.atomic_files import write_bytes_atomic, write_npz_atomic
 from rlsnac.core.errors import UsageError
 from rlsnac.core.limits_file import known_limit
+from rlsnac.core.result_files import read_results, write_results
 from rlsnac.experiments.plots import plot_panels, plot_smoothed, trailing_mean
 from rlsnac.learners.registry import LEARNERS, learner_entry
 from rlsnac.training.run_config import TrainConfig, learner_config
@@ -152,6 +155,28 @@ def _run_learner(
     return res.rewards, wall, failed, res.workers, "resumed" if resume else "trained"
 
 
+def expected_seconds(
+    sim: str, keys: list[str], trials: dict[str, int], steps: int, timings: dict | None = None
+) -> dict[str, float | None]:
+    """key -> the expected wall time of its run (None if never measured): its seconds per
+    100k trial-steps in renders/timings.json (the committed comparison's, or a later
+    `compare.py --write-timings`) × its trial-steps. A rough guide: the timings were
+    taken on a shared 2-core machine."""
+    from rlsnac.core.timings_file import read_timings
+
+    timings = read_timings() if timings is None else timings
+    out: dict[str, float | None] = {}
+    for k in keys:
+        e = timings.get(f"compare.{sim}.{k}")
+        v = None if e is None else e.get("value")
+        out[k] = None if v is None else float(v) * trials[k] * steps / 100_000
+    return out
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
+
+
 def compare(
     sim: str,
     out_dir: str | Path,
@@ -181,20 +206,35 @@ def compare(
     meta = {"sim": sim, "steps": steps, "seed": seed, "window": WINDOW,
             "curve_every": CURVE_EVERY, "limit": known_limit(sim), "learners": {}}  # fmt: skip
     if merge and Path(f"{stem}.json").is_file():
-        old = json.loads(Path(f"{stem}.json").read_text())
+        old = read_results(Path(f"{stem}.json"))
         if old["steps"] != steps or old["seed"] != seed:
             raise UsageError(f"{stem}.json has steps={old['steps']}, seed={old['seed']}; "
                              f"cannot merge steps={steps}, seed={seed}")  # fmt: skip
         meta["learners"] = {k: v for k, v in old["learners"].items() if k not in keys}
         with np.load(f"{stem}.npz") as f:
             curves = {k: f[k] for k in meta["learners"]}
+    n_trials = {k: (sb3_trials or trials) if learner_entry(LEARNER_SET[k][0]).trial_trainer
+                is not None else trials for k in keys}  # fmt: skip
+    expected = expected_seconds(sim, keys, n_trials, steps)
+    known = [v for v in expected.values() if v is not None]
+    if log is not None and known:
+        unknown = [k for k, v in expected.items() if v is None]
+        log(
+            f"compare: expected about {_duration(sum(known))} in all (renders/timings.json"
+            + (f"; never measured: {', '.join(unknown)})" if unknown else ")")
+        )
+    started = time.perf_counter()
     for i, key in enumerate(keys):
         # Learners that own their env loop (Stable-Baselines3) keep no checkpoints.
         whole_trials = learner_entry(LEARNER_SET[key][0]).trial_trainer is not None
-        n = (sb3_trials or trials) if whole_trials else trials
+        n = n_trials[key]
         cfg = _config(key, sim, n, steps, seed)
         if log is not None:
-            log(f"compare: {key}/{sim}, {n} trials x {steps} steps ({i + 1} of {len(keys)})")
+            left = [expected[k] for k in keys[i:] if expected[k] is not None]
+            eta = (f"; {_duration(time.perf_counter() - started)} so far, about "
+                   f"{_duration(sum(left))} left" if left else "")  # fmt: skip
+            log(f"compare: {key}/{sim}, {n} trials x {steps} steps ({i + 1} of {len(keys)}"
+                f"{eta})")  # fmt: skip
         run = None if runs_dir is None else Path(runs_dir) / key
         rewards, wall, failed, procs, used = _run_learner(cfg, run, whole_trials, progress, workers)
         if log is not None and run is not None:
@@ -207,7 +247,7 @@ def compare(
         order = [k for k in LEARNER_SET if k in curves]
         meta["learners"] = {k: meta["learners"][k] for k in order}
         write_npz_atomic(Path(f"{stem}.npz"), **{k: curves[k] for k in order})
-        write_json_atomic(Path(f"{stem}.json"), meta)
+        write_results(Path(f"{stem}.json"), meta)
         draw(Path(f"{stem}.npz"))
     return meta
 
@@ -222,7 +262,7 @@ def _load(data_path: str | Path, keys=None) -> tuple[dict, dict[str, np.ndarray]
     meta_path = data_path.with_suffix(".json")
     if not data_path.is_file() or not meta_path.is_file():
         raise UsageError(f"{data_path} or {meta_path} is missing; run scripts/compare.py first")
-    meta = json.loads(meta_path.read_text())
+    meta = read_results(meta_path)
     keys = list(meta["learners"]) if keys is None else keys
     with np.load(data_path) as f:
         curves = {meta["learners"][k]["label"] + f" ({f[k].shape[0]} trials)": f[k]
@@ -250,32 +290,46 @@ def _fmt(x: float | None, digits: int = 3) -> str:
     return "n/a" if x is None else f"{x:.{digits}f}"
 
 
+def _cell(a: dict | None, limit: float | None) -> str:
+    """'mean ± std (share of the limit)' of one checkpoint's statistics."""
+    if a is None or a["mean"] is None:
+        return "n/a"
+    share = "" if not limit else f" ({100 * a['mean'] / limit:.0f} %)"
+    std = "" if a["std"] is None else f" ± {a['std']:.3f}"
+    return f"{a['mean']:.3f}{std}{share}"
+
+
+def _final_stats(v: dict) -> dict:
+    ok = [x for x in v["final_per_trial"] if x is not None]
+    return {"mean": float(np.mean(ok)) if ok else None,
+            "std": float(np.std(ok, ddof=1)) if len(ok) > 1 else None}  # fmt: skip
+
+
 def table(meta: dict) -> str:
-    """The Markdown table of a comparison's metadata."""
+    """The Markdown table of a comparison's results (no wall times: those are volatile,
+    in the `.meta.json` sidecar and in renders/timings.json).
+
+    Columns: the checkpoints the run reached and, when the run does not end on one (a
+    short try, e.g. 3,000 steps), its final velocity."""
     limit = meta.get("limit")
     trials = sorted({v["trials"] for v in meta["learners"].values()})
     tr = " or ".join(str(t) for t in trials)
     cols = [c for c in CHECKPOINTS if c <= meta["steps"]]
+    final = meta["steps"] not in cols
+    heads = [f"at {c // 1000}k" for c in cols] + ([f"final ({meta['steps']:,})"] if final else [])
     lines = [
         f"Comparison on the {meta['sim']} crawler: {tr} trials per learner (see the table) × "
         f"{meta['steps']:,} steps, seed {meta['seed']}. Velocity = trailing mean online "
         f"reward over {meta['window']:,} steps, cm/step, mean ± std over trials; limit "
         f"{_fmt(limit)} (docs/limits.md).",
         "",
-        "| learner | trials | " + " | ".join(f"at {c // 1000}k" for c in cols)
-        + " | steps to 90 % of the limit | s per 100k steps | failed |",
-        "| --- | --- | " + " | ".join("---" for _ in cols) + " | --- | --- | --- |",
+        "| learner | trials | " + " | ".join(heads) + " | steps to 90 % of the limit | failed |",
+        "| --- | --- | " + " | ".join("---" for _ in heads) + " | --- | --- |",
     ]  # fmt: skip
     for v in meta["learners"].values():
-        cells = []
-        for c in cols:
-            a = v["at"].get(str(c))
-            if a is None or a["mean"] is None:
-                cells.append("n/a")
-                continue
-            share = "" if not limit else f" ({100 * a['mean'] / limit:.0f} %)"
-            std = "" if a["std"] is None else f" ± {a['std']:.3f}"
-            cells.append(f"{a['mean']:.3f}{std}{share}")
+        cells = [_cell(v["at"].get(str(c)), limit) for c in cols]
+        if final:
+            cells.append(_cell(_final_stats(v), limit))
         r = v["steps_to_90pct"]
         if r is None:
             reach = "n/a"
@@ -283,20 +337,10 @@ def table(meta: dict) -> str:
             reach = "never"
         else:
             reach = f"{r['median']:,.0f} ({r['reached']}/{v['trials']})"
-        lines.append(
-            f"| {v['label']} | {v['trials']} | " + " | ".join(cells)
-            + f" | {reach} | {v['wall_s_per_100k']:.1f} | {v['failed']} |"
-        )  # fmt: skip
-    procs = sorted({v["workers"] for v in meta["learners"].values()})
-    if len(procs) == 1:
-        where = f"{procs[0]} worker process(es)"
-    else:
-        where = "worker processes " + ", ".join(
-            f"{v['label']} {v['workers']}" for v in meta["learners"].values()
-        )
+        lines.append(f"| {v['label']} | {v['trials']} | " + " | ".join(cells)
+                     + f" | {reach} | {v['failed']} |")  # fmt: skip
     lines += ["", "Steps to 90 %: median over the trials that reach it (how many do). "
-              "s per 100k steps: wall time of the learner's run over its trial-steps × 100k, "
-              f"on this machine (2 cores shared with other jobs), {where}."]  # fmt: skip
+              "Wall times: renders/timings.json (docs/performance.md)."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
