@@ -12,7 +12,8 @@ from rlsnac.core.timings_file import TIMINGS_FILE
 def benchmark_main(argv: list[str] | None = None) -> int:
     """`scripts/benchmark.py`: the speed table (and --json)."""
     from rlsnac.core.atomic_files import write_json_atomic
-    from rlsnac.experiments.benchmark import SECTIONS, format_table, run
+    from rlsnac.experiments.benchmark import SECTIONS, run
+    from rlsnac.experiments.benchmark_report import format_table
 
     p = Parser(prog="benchmark.py", description="Speed of the simulators, learners and renderer.")
     p.add_argument("--quick", action="store_true", help="short measurements (a smoke test)")
@@ -47,7 +48,7 @@ def benchmark_main(argv: list[str] | None = None) -> int:
         write_json_atomic(args.json, result)
     if args.write_timings is not None:
         from rlsnac.core.timings_file import record_timings
-        from rlsnac.experiments.benchmark import timing_entries
+        from rlsnac.experiments.benchmark_report import timing_entries
 
         if args.quick:
             print(f"{p.prog}: error: --write-timings with --quick would record smoke-test "
