@@ -99,7 +99,8 @@ def _reference_q(learner, trial, gamma, beta, v_max):
 def test_planned_q_is_the_fixed_point_of_the_current_model():
     """With enough sweeps per step the learner's Q is, at every step, the optimistic
     model's fixed point for the counts so far (not for an older model)."""
-    cfg = MBIEConfig(shoulder_deg=13.0, elbow_deg=13.0, coarsen=0, sweeps=400, gamma=0.9)
+    cfg = MBIEConfig(shoulder_deg=13.0, elbow_deg=13.0, coarsen=0, sweeps=400, gamma=0.9,
+                     factored=0)  # fmt: skip
     learner = MBIELearner(cfg, 1)
     seeds = trial_seeds(0, 1)
     sim = KinematicCrawler([seeds[0][0]])
@@ -109,6 +110,58 @@ def test_planned_q_is_the_fixed_point_of_the_current_model():
         kinematic_loop.advance(learner, sim, uniforms, t, t + 1, 1e100, active, rewards)
         if t in (40, 249):
             want = _reference_q(learner, 0, cfg.gamma, cfg.beta, cfg.v_max)
+            np.testing.assert_allclose(learner.q[0], want, rtol=1e-9, atol=1e-9)
+
+
+def _reference_q_factored(learner, trial, gamma, beta, v_max, pool):
+    """Value iteration to convergence, in numpy, on the learner's factored model: each
+    joint's own moves, every untried pair's reward from its coarse pair (or r_max)."""
+    c = learner.config
+    (b1, b2), _ = c.fine
+    (cb1, cb2), _ = c.coarse
+    r_max = v_max * (1.0 - gamma)
+    n, rsum = learner.n[trial], learner.rsum[trial]
+    n_c, rsum_c = learner.coarse_n[trial], learner.coarse_rsum[trial]
+    m1, m2 = learner.joint1[trial], learner.joint2[trial]
+    s = b1 * b2
+    p = np.zeros((s, 4, s))  # P(c' | c, a) = P_1 P_2
+    seen = np.zeros((s, 4), bool)
+    r = np.full((s, 4), r_max)
+    for x, a in itertools.product(range(s), range(4)):
+        i1, i2, a1, a2 = x // b2, x % b2, a & 1, a >> 1
+        t1, t2 = m1[i1, a1].sum(), m2[i2, a2].sum()
+        seen[x, a] = t1 > 0 and t2 > 0
+        for o1, o2 in itertools.product(range(m1.shape[2]), range(m2.shape[2])):
+            w = m1[i1, a1, o1] * m2[i2, a2, o2]
+            if w:
+                j = (i1 + (2 * a1 - 1) * o1) * b2 + i2 + (2 * a2 - 1) * o2
+                p[x, a, j] += w / (t1 * t2)
+        cc = mbie.cell_index(-1 + (2 * i1 + 1) / b1, cb1) * cb2 + mbie.cell_index(
+            -1 + (2 * i2 + 1) / b2, cb2)  # fmt: skip
+        if n[x, a] >= 1:
+            r[x, a] = rsum[x, a] / n[x, a] + beta / np.sqrt(n[x, a])
+        elif n_c[cc, a] > 0:
+            r[x, a] = min(r_max, rsum_c[cc, a] / n_c[cc, a] + beta / np.sqrt(n_c[cc, a]) + pool)
+    v = np.full(s, v_max)
+    for _ in range(3000):
+        q = np.where(seen, r + gamma * p @ v, v_max)
+        v = q.max(axis=1)
+    return q
+
+
+def test_factored_plan_is_the_fixed_point_of_the_factored_model():
+    """The same for the factored model (the default): the fine plan is, at every step,
+    the fixed point of the joints' own transition counts and the pooled optimism."""
+    cfg = MBIEConfig(shoulder_deg=6.5, elbow_deg=13.0, sweeps=400, gamma=0.9, pool_bonus=0.2)
+    learner = MBIELearner(cfg, 1)
+    seeds = trial_seeds(3, 1)
+    sim = KinematicCrawler([seeds[0][0]])
+    uniforms = BlockUniform([seeds[0][1]], (2,))
+    active, rewards = np.ones(1, bool), np.zeros((1, 1))
+    for t in range(300):
+        kinematic_loop.advance(learner, sim, uniforms, t, t + 1, 1e100, active, rewards)
+        if t in (30, 299):
+            want = _reference_q_factored(learner, 0, cfg.gamma, cfg.beta, cfg.v_max, 0.2)
             np.testing.assert_allclose(learner.q[0], want, rtol=1e-9, atol=1e-9)
 
 
@@ -185,6 +238,8 @@ def test_resume_from_a_state_file_is_bit_identical(tmp_path):
         ("r_max", float("inf"), "r_max=inf is not finite"),
         ("plan_every", 2.5, "plan_every=2.5 is not a positive integer"),
         ("sweeps", 0, "sweeps=0 is not a positive integer"),
+        ("factored", 2, "factored=2 is not 0 or 1"),
+        ("pool_bonus", -1.0, "pool_bonus=-1.0 is outside"),
     ],
 )
 def test_bad_config_is_refused_in_one_line(field, value, message):

@@ -141,6 +141,17 @@ class MBIEConfig:
     sweeps: int = 1
     """Gauss-Seidel value-iteration sweeps per plan and level, warm-started; a positive
     integer."""
+    factored: int = 1
+    """1: plan the fine grid on the factored transition model P_1(i_1' | i_1, a_1)
+    P_2(i_2' | i_2, a_2) (each joint's own counts, shared by every cell and action that
+    move that joint from that cell that way) instead of per-pair counts; an untried pair
+    is then optimistic in its reward only, r_opt + gamma sum P V (V_max while either
+    joint's factor is unseen), and the coarse level is a reward pool, not planned. 0:
+    per-pair counts and the coarse back-off above. 0 or 1."""
+    pool_bonus: float = 0.3
+    """Factored only: an untried fine pair's optimistic reward r_opt is
+    min(r_max, R_coarse + beta / sqrt(n_coarse) + pool_bonus) of its coarse cell's pair
+    once that pair is tried (r_max before, or without a coarse level), cm; >= 0."""
 
     def __post_init__(self):
         top = float(_SPANS_DEG.min())
@@ -155,6 +166,10 @@ class MBIEConfig:
         validation.in_range("r_max", self.r_max, 0.0, math.inf, False, True)
         validation.positive_int("plan_every", self.plan_every)
         validation.positive_int("sweeps", self.sweeps)
+        validation.nonneg_int("factored", self.factored)
+        if self.factored > 1:
+            raise UsageError(f"factored={self.factored} is not 0 or 1")
+        validation.in_range("pool_bonus", self.pool_bonus, 0.0, math.inf, False, True)
 
     @property
     def fine(self) -> tuple[tuple[int, int], tuple[int, int]]:
@@ -185,7 +200,7 @@ def level_sizes(bins, reach) -> tuple[int, int, int]:
 #: Where each constant sits in the learner's `cfg` array (F*: fine grid, C*: coarse grid,
 #: CB1 = 0 without one).
 (GAMMA, BETA, VMAX, PLAN_EVERY, SWEEPS, KNOWN,
- FB1, FB2, FW1, FW2, CB1, CB2, CW1, CW2) = range(14)  # fmt: skip
+ FB1, FB2, FW1, FW2, CB1, CB2, CW1, CW2, FACTORED, POOL) = range(16)  # fmt: skip
 _TH = NUM_JOINTS * STATE_DIM  # the unused theta (2, 3) at the row's start
 _HUGE = float(np.finfo(np.float64).max)  # row_within(x, _HUGE): x is finite
 
@@ -270,23 +285,107 @@ def plan(n, rsum, n_next, q, v, sweeps, known, gamma, beta, v_max, b1, b2, w2,
             v[c] = best
 
 
+@njit(cache=True, error_model="numpy")
+def count_joints(m1, m2, s_t, a, s_tp1, b1, b2, w1, w2) -> None:
+    """Each joint's factor counts its own move: m_i[i_i, bit i of a, d_i] += 1."""
+    i1, i2 = cell_index(s_t[0], b1), cell_index(s_t[1], b2)
+    j1, j2 = cell_index(s_tp1[0], b1), cell_index(s_tp1[1], b2)
+    a1, a2 = a & 1, (a >> 1) & 1
+    d1 = min(max((j1 - i1) * (1 if a1 else -1), 0), w1)
+    d2 = min(max((j2 - i2) * (1 if a2 else -1), 0), w2)
+    m1[i1, a1, d1] += 1.0
+    m2[i2, a2, d2] += 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def plan_factored(n, rsum, q, v, m1, m2, n_c, rsum_c, sweeps, known, gamma, beta, v_max,
+                  pool, b1, b2, cb1, cb2) -> None:  # fmt: skip
+    """`sweeps` Gauss-Seidel sweeps of value iteration on the factored model, in place:
+
+        Q(c, a) = V_max                      if joint i_1's or i_2's factor is unseen,
+                  r(c, a) + gamma sum_{d_1, d_2} P_1(d_1 | i_1, a_1) P_2(d_2 | i_2, a_2)
+                  V(i_1 + g_1 d_1, i_2 + g_2 d_2)   else,
+        r(c, a) = R(c, a) + beta / sqrt(n(c, a))    if n(c, a) >= known,
+                  min(r_max, R_c + beta / sqrt(n_c) + pool) of the coarse cell's pair
+                                                    if that is tried (cb1 > 0),
+                  r_max                             else; r_max = V_max (1 - gamma)."""
+    r_max = v_max * (1.0 - gamma)
+    k1, k2 = m1.shape[2], m2.shape[2]
+    for _ in range(sweeps):
+        for c in range(v.shape[0]):
+            i1, i2 = c // b2, c % b2
+            cc = 0
+            if cb1 > 0:
+                x1 = -1.0 + (2.0 * i1 + 1.0) / b1
+                x2 = -1.0 + (2.0 * i2 + 1.0) / b2
+                cc = cell_index(x1, cb1) * cb2 + cell_index(x2, cb2)
+            best = -np.inf
+            for a in range(NUM_ACTIONS):
+                a1, a2 = a & 1, (a >> 1) & 1
+                g1 = 1 if a1 else -1
+                g2 = 1 if a2 else -1
+                t1 = 0.0
+                for o in range(k1):
+                    t1 += m1[i1, a1, o]
+                t2 = 0.0
+                for o in range(k2):
+                    t2 += m2[i2, a2, o]
+                if t1 == 0.0 or t2 == 0.0:
+                    qa = v_max
+                else:
+                    cnt = n[c, a]
+                    if cnt >= known:
+                        r = rsum[c, a] / cnt + beta / np.sqrt(cnt)
+                    elif cb1 > 0 and n_c[cc, a] > 0.0:
+                        r = rsum_c[cc, a] / n_c[cc, a] + beta / np.sqrt(n_c[cc, a]) + pool
+                        r = min(r, r_max)
+                    else:
+                        r = r_max
+                    acc = 0.0
+                    for o1 in range(k1):
+                        p1 = m1[i1, a1, o1]
+                        if p1 != 0.0:
+                            row = (i1 + g1 * o1) * b2 + i2
+                            inner = 0.0
+                            for o2 in range(k2):
+                                p2 = m2[i2, a2, o2]
+                                if p2 != 0.0:
+                                    inner += p2 * v[row + g2 * o2]
+                            acc += p1 * inner
+                    qa = r + gamma * acc / (t1 * t2)
+                q[c, a] = qa
+                best = max(best, qa)
+            v[c] = best
+
+
 @cfunc(STEP_SIGNATURE, cache=True, error_model="numpy")
 def mbie_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
-    """One step for one trial, in place: each level's model counts the transition, then
-    (every plan_every steps, counting t from 0) the planner sweeps the coarse level, then
-    the fine one. Row: theta (6), fine level, coarse level (if any), t (1)."""
+    """One step for one trial, in place: each level's model and each joint's factor count
+    the transition, then (every plan_every steps, counting t from 0) the planner sweeps
+    the coarse level, then the fine one (factored: the fine one only). Row: theta (6),
+    fine level, coarse level (if any), m_1 (b_1, 2, W_1 + 1), m_2 (b_2, 2, W_2 + 1),
+    t (1)."""
     fb1, fb2, fw1, fw2 = int(cfg[FB1]), int(cfg[FB2]), int(cfg[FW1]), int(cfg[FW2])
     cb1, cb2, cw1, cw2 = int(cfg[CB1]), int(cfg[CB2]), int(cfg[CW1]), int(cfg[CW2])
     n, rsum, n_next, q, v, end = level(state, _TH, fb1, fb2, fw1, fw2)
     n_c, rsum_c, n_next_c, q_c, v_c, end_c = level(state, end, cb1, cb2, cw1, cw2)
+    o_m2 = end_c + fb1 * 2 * (fw1 + 1)
+    end_c = o_m2 + fb2 * 2 * (fw2 + 1)
+    m1 = state[o_m2 - fb1 * 2 * (fw1 + 1) : o_m2].reshape((fb1, 2, fw1 + 1))
+    m2 = state[o_m2:end_c].reshape((fb2, 2, fw2 + 1))
     a = (1 if a_t[0] >= 0.0 else 0) + (2 if a_t[1] >= 0.0 else 0)
     t = int(state[end_c])
     state[end_c] = t + 1.0
     count(n, rsum, n_next, s_t, a, r_t, s_tp1, fb1, fb2, fw1, fw2)
+    count_joints(m1, m2, s_t, a, s_tp1, fb1, fb2, fw1, fw2)
     gamma, beta, v_max, sweeps = cfg[GAMMA], cfg[BETA], cfg[VMAX], int(cfg[SWEEPS])
     if cb1 > 0:
         count(n_c, rsum_c, n_next_c, s_t, a, r_t, s_tp1, cb1, cb2, cw1, cw2)
     if (t + 1) % int(cfg[PLAN_EVERY]) == 0:
+        if cfg[FACTORED] != 0.0:
+            plan_factored(n, rsum, q, v, m1, m2, n_c, rsum_c, sweeps, cfg[KNOWN], gamma,
+                          beta, v_max, cfg[POOL], fb1, fb2, cb1, cb2)  # fmt: skip
+            return
         if cb1 > 0:
             plan(n_c, rsum_c, n_next_c, q_c, v_c, sweeps, 1.0, gamma, beta, v_max,
                  cb1, cb2, cw2, q_c, 0, 0)  # fmt: skip
@@ -355,17 +454,21 @@ class MBIELearner(RowLearner):
                     f"{prefix}q": (s, NUM_ACTIONS),
                     f"{prefix}v": (s,),
                 })  # fmt: skip
+            (b1, b2), (w1, w2) = config.fine
+            self.layout["joint1"] = (b1, 2, w1 + 1)
+            self.layout["joint2"] = (b2, 2, w2 + 1)
             self.layout["count"] = ()
         super().__init__(config, num_trials)
 
     @property
     def kernel_config(self) -> tuple[float, ...]:
         """In the order GAMMA, BETA, VMAX, PLAN_EVERY, SWEEPS, KNOWN, FB1, FB2, FW1, FW2,
-        CB1, CB2, CW1, CW2."""
+        CB1, CB2, CW1, CW2, FACTORED, POOL."""
         c = self.config
         (fb, fw), (cb, cw) = c.fine, c.coarse
         return (c.gamma, c.beta, c.v_max, float(c.plan_every), float(c.sweeps),
-                float(c.known), *map(float, (*fb, *fw, *cb, *cw)))  # fmt: skip
+                float(c.known), *map(float, (*fb, *fw, *cb, *cw)), float(c.factored),
+                c.pool_bonus)  # fmt: skip
 
     def initial_row(self) -> np.ndarray:
         """Empty models (all counts 0), Q = V = V_max everywhere, t = 0."""
@@ -375,7 +478,8 @@ class MBIELearner(RowLearner):
             block = np.zeros(width)
             block[4 * s * (2 + k) :] = self.config.v_max
             parts.append(block)
-        parts.append(np.zeros(1))
+        (b1, b2), (w1, w2) = self.config.fine
+        parts.append(np.zeros(2 * (b1 * (w1 + 1) + b2 * (w2 + 1)) + 1))
         return np.concatenate(parts)
 
     def policy_arrays(self) -> dict[str, np.ndarray]:
