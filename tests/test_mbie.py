@@ -113,7 +113,7 @@ def test_planned_q_is_the_fixed_point_of_the_current_model():
             np.testing.assert_allclose(learner.q[0], want, rtol=1e-9, atol=1e-9)
 
 
-def _reference_q_factored(learner, trial, gamma, beta, v_max, pool):
+def _reference_q_factored(learner, trial, gamma, beta, v_max, pool, own=0):
     """Value iteration to convergence, in numpy, on the learner's factored model: each
     joint's own moves, every untried pair's reward from its coarse pair (or r_max)."""
     c = learner.config
@@ -123,6 +123,7 @@ def _reference_q_factored(learner, trial, gamma, beta, v_max, pool):
     n, rsum = learner.n[trial], learner.rsum[trial]
     n_c, rsum_c = learner.coarse_n[trial], learner.coarse_rsum[trial]
     m1, m2 = learner.joint1[trial], learner.joint2[trial]
+    n_next, w2 = learner.n_next[trial], c.fine[1][1]
     s = b1 * b2
     p = np.zeros((s, 4, s))  # P(c' | c, a) = P_1 P_2
     seen = np.zeros((s, 4), bool)
@@ -138,6 +139,11 @@ def _reference_q_factored(learner, trial, gamma, beta, v_max, pool):
                 p[x, a, j] += w / (t1 * t2)
         cc = mbie.cell_index(-1 + (2 * i1 + 1) / b1, cb1) * cb2 + mbie.cell_index(
             -1 + (2 * i2 + 1) / b2, cb2)  # fmt: skip
+        if own and n[x, a] >= own:  # its own successor counts
+            seen[x, a] = True
+            p[x, a] = 0.0
+            for o in np.flatnonzero(n_next[x, a]):
+                p[x, a, _successor(x, a, o, b2, w2)] += n_next[x, a, o] / n[x, a]
         if n[x, a] >= 1:
             r[x, a] = rsum[x, a] / n[x, a] + beta / np.sqrt(n[x, a])
         elif n_c[cc, a] > 0:
@@ -149,10 +155,13 @@ def _reference_q_factored(learner, trial, gamma, beta, v_max, pool):
     return q
 
 
-def test_factored_plan_is_the_fixed_point_of_the_factored_model():
-    """The same for the factored model (the default): the fine plan is, at every step,
-    the fixed point of the joints' own transition counts and the pooled optimism."""
-    cfg = MBIEConfig(shoulder_deg=6.5, elbow_deg=13.0, sweeps=400, gamma=0.9, pool_bonus=0.2)
+@pytest.mark.parametrize("own", [0, 2])
+def test_factored_plan_is_the_fixed_point_of_the_factored_model(own):
+    """The same for the factored model: the fine plan is, at every step, the fixed point
+    of the joints' own transition counts (a pair's own once tried `own` times) and the
+    pooled optimism."""
+    cfg = MBIEConfig(shoulder_deg=6.5, elbow_deg=13.0, sweeps=400, gamma=0.9, pool_bonus=0.2,
+                     factored=1, own_after=own)  # fmt: skip
     learner = MBIELearner(cfg, 1)
     seeds = trial_seeds(3, 1)
     sim = KinematicCrawler([seeds[0][0]])
@@ -161,7 +170,7 @@ def test_factored_plan_is_the_fixed_point_of_the_factored_model():
     for t in range(300):
         kinematic_loop.advance(learner, sim, uniforms, t, t + 1, 1e100, active, rewards)
         if t in (30, 299):
-            want = _reference_q_factored(learner, 0, cfg.gamma, cfg.beta, cfg.v_max, 0.2)
+            want = _reference_q_factored(learner, 0, cfg.gamma, cfg.beta, cfg.v_max, 0.2, own)
             np.testing.assert_allclose(learner.q[0], want, rtol=1e-9, atol=1e-9)
 
 
@@ -240,6 +249,7 @@ def test_resume_from_a_state_file_is_bit_identical(tmp_path):
         ("sweeps", 0, "sweeps=0 is not a positive integer"),
         ("factored", 2, "factored=2 is not 0 or 1"),
         ("pool_bonus", -1.0, "pool_bonus=-1.0 is outside"),
+        ("own_after", -1, "own_after=-1 is not a non-negative integer"),
     ],
 )
 def test_bad_config_is_refused_in_one_line(field, value, message):

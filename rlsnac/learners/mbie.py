@@ -152,6 +152,10 @@ class MBIEConfig:
     """Factored only: an untried fine pair's optimistic reward r_opt is
     min(r_max, R_coarse + beta / sqrt(n_coarse) + pool_bonus) of its coarse cell's pair
     once that pair is tried (r_max before, or without a coarse level), cm; >= 0."""
+    own_after: int = 0
+    """Factored only: a pair tried own_after times plans with its own successor counts
+    (the MBIE-EB backup) instead of the factored P_1 P_2; 0 = never. A non-negative
+    integer."""
 
     def __post_init__(self):
         top = float(_SPANS_DEG.min())
@@ -170,6 +174,7 @@ class MBIEConfig:
         if self.factored > 1:
             raise UsageError(f"factored={self.factored} is not 0 or 1")
         validation.in_range("pool_bonus", self.pool_bonus, 0.0, math.inf, False, True)
+        validation.nonneg_int("own_after", self.own_after)
 
     @property
     def fine(self) -> tuple[tuple[int, int], tuple[int, int]]:
@@ -200,7 +205,7 @@ def level_sizes(bins, reach) -> tuple[int, int, int]:
 #: Where each constant sits in the learner's `cfg` array (F*: fine grid, C*: coarse grid,
 #: CB1 = 0 without one).
 (GAMMA, BETA, VMAX, PLAN_EVERY, SWEEPS, KNOWN,
- FB1, FB2, FW1, FW2, CB1, CB2, CW1, CW2, FACTORED, POOL) = range(16)  # fmt: skip
+ FB1, FB2, FW1, FW2, CB1, CB2, CW1, CW2, FACTORED, POOL, OWN) = range(17)  # fmt: skip
 _TH = NUM_JOINTS * STATE_DIM  # the unused theta (2, 3) at the row's start
 _HUGE = float(np.finfo(np.float64).max)  # row_within(x, _HUGE): x is finite
 
@@ -298,11 +303,12 @@ def count_joints(m1, m2, s_t, a, s_tp1, b1, b2, w1, w2) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def plan_factored(n, rsum, q, v, m1, m2, n_c, rsum_c, sweeps, known, gamma, beta, v_max,
-                  pool, b1, b2, cb1, cb2) -> None:  # fmt: skip
+def plan_factored(n, rsum, n_next, q, v, m1, m2, n_c, rsum_c, sweeps, known, gamma, beta,
+                  v_max, pool, own, b1, b2, w2, cb1, cb2) -> None:  # fmt: skip
     """`sweeps` Gauss-Seidel sweeps of value iteration on the factored model, in place:
 
-        Q(c, a) = V_max                      if joint i_1's or i_2's factor is unseen,
+        Q(c, a) = backup(c, a) (own counts)  if own > 0 and n(c, a) >= own,
+                  V_max                      else if joint i_1's or i_2's factor is unseen,
                   r(c, a) + gamma sum_{d_1, d_2} P_1(d_1 | i_1, a_1) P_2(d_2 | i_2, a_2)
                   V(i_1 + g_1 d_1, i_2 + g_2 d_2)   else,
         r(c, a) = R(c, a) + beta / sqrt(n(c, a))    if n(c, a) >= known,
@@ -330,7 +336,9 @@ def plan_factored(n, rsum, q, v, m1, m2, n_c, rsum_c, sweeps, known, gamma, beta
                 t2 = 0.0
                 for o in range(k2):
                     t2 += m2[i2, a2, o]
-                if t1 == 0.0 or t2 == 0.0:
+                if own > 0 and n[c, a] >= own:
+                    qa = backup(n, rsum, n_next, v, c, a, gamma, beta, b2, w2)
+                elif t1 == 0.0 or t2 == 0.0:
                     qa = v_max
                 else:
                     cnt = n[c, a]
@@ -383,8 +391,9 @@ def mbie_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
         count(n_c, rsum_c, n_next_c, s_t, a, r_t, s_tp1, cb1, cb2, cw1, cw2)
     if (t + 1) % int(cfg[PLAN_EVERY]) == 0:
         if cfg[FACTORED] != 0.0:
-            plan_factored(n, rsum, q, v, m1, m2, n_c, rsum_c, sweeps, cfg[KNOWN], gamma,
-                          beta, v_max, cfg[POOL], fb1, fb2, cb1, cb2)  # fmt: skip
+            plan_factored(n, rsum, n_next, q, v, m1, m2, n_c, rsum_c, sweeps, cfg[KNOWN],
+                          gamma, beta, v_max, cfg[POOL], cfg[OWN], fb1, fb2, fw2, cb1,
+                          cb2)  # fmt: skip
             return
         if cb1 > 0:
             plan(n_c, rsum_c, n_next_c, q_c, v_c, sweeps, 1.0, gamma, beta, v_max,
@@ -463,12 +472,12 @@ class MBIELearner(RowLearner):
     @property
     def kernel_config(self) -> tuple[float, ...]:
         """In the order GAMMA, BETA, VMAX, PLAN_EVERY, SWEEPS, KNOWN, FB1, FB2, FW1, FW2,
-        CB1, CB2, CW1, CW2, FACTORED, POOL."""
+        CB1, CB2, CW1, CW2, FACTORED, POOL, OWN."""
         c = self.config
         (fb, fw), (cb, cw) = c.fine, c.coarse
         return (c.gamma, c.beta, c.v_max, float(c.plan_every), float(c.sweeps),
                 float(c.known), *map(float, (*fb, *fw, *cb, *cw)), float(c.factored),
-                c.pool_bonus)  # fmt: skip
+                c.pool_bonus, float(c.own_after))  # fmt: skip
 
     def initial_row(self) -> np.ndarray:
         """Empty models (all counts 0), Q = V = V_max everywhere, t = 0."""
