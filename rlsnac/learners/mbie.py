@@ -47,7 +47,32 @@ n_t(c, a) = 0: R-max's m). With a coarse level, the fine one backs off to it:
     Q_t(c, a) = Q_t^coarse(C(c), a)                                    if n_t(c, a) < known,
 
 C(c) the coarse cell that holds c's centre, the MBIE-EB backup otherwise, so fine cells
-start from the coarse plan and its optimism instead of exploring each fine pair. Each
+start from the coarse plan and its optimism instead of exploring each fine pair
+(`factored` = 0).
+
+Factored model (`factored` = 1, the default). Each joint's motion depends only on its
+own angle and its own direction bit, so the transition factorizes,
+P(c' | c, a) = P_1(i_1' | i_1, a_1) P_2(i_2' | i_2, a_2), and each factor is learned from
+its own counts m_i(i_i, a_i, d_i) (13 x 2 x 7 and 22 x 2 x 4 entries at the defaults,
+shared by every cell and action that move joint i from cell i_i that way, instead of
+1,144 pairs x 28 successors). The reward depends on both joints' start and end angles
+and stays per pair; only it is unknown for an untried pair, so the optimism is in the
+reward only (R-max with known transitions):
+
+    Q_t(c, a) = V_max                                  if either factor of (c, a) is unseen,
+    Q_t(c, a) = r_t(c, a) + gamma sum_{d_1, d_2} P_1(d_1 | i_1, a_1) P_2(d_2 | i_2, a_2)
+                V_t(i_1 + g_1 d_1, i_2 + g_2 d_2)      otherwise,
+    r_t(c, a) = R_t(c, a) + beta / sqrt(n_t(c, a))     if n_t(c, a) >= known,
+    r_t(c, a) = min(r_max, R^c_t(C(c), a) + beta / sqrt(n^c_t(C(c), a)) + pool_bonus)
+                                                       if the coarse pair is tried,
+    r_t(c, a) = r_max                                  otherwise,
+
+the coarse level pooling the reward of its fine cells (the reward is smooth in the angles
+except at contact changes; pool_bonus covers the spread within a coarse cell), and not
+planned itself. r_max must bound a single step's reward (a stroke moves the body up to
+~7.9 cm, though the gait averages 1.74): r_max = 3 left the stroke's pairs unexplored
+and the gait at ~1.69-1.71. With `own_after` > 0 a pair tried that often plans with its
+own successor counts (the MBIE-EB backup above) instead. Each
 operator is a gamma-contraction in the max norm, so its fixed point Q* exists, is unique
 and is what repeated sweeps converge to from any start. Every `plan_every` steps the
 learner runs `sweeps` Gauss-Seidel sweeps of the coarse level, then of the fine one,
@@ -71,9 +96,11 @@ state, or one that needs generalization between cells, is not for this learner.
 State row per trial (`rlsnac.learners.base.RowLearner`): theta (2, 3) (zeros: there is
 no logistic policy; the layout starts with it), then per level (fine, coarse: empty
 without one) n (S, 4), rsum (S, 4), n_next (S, 4, K) counts by offset
-(K = (W_1 + 1)(W_2 + 1)), q (S, 4), v (S,); then the step count t. The step for one trial
-is `mbie_step`, the policy `mbie_act`, the check `mbie_healthy`: fixed-signature kernels
-run by the compiled kinematic loop and step by step alike. Measured: docs/model_based.md.
+(K = (W_1 + 1)(W_2 + 1)), q (S, 4), v (S,); then the joints' factors
+m_1 (b_1, 2, W_1 + 1), m_2 (b_2, 2, W_2 + 1) (fine grid; counted in both modes) and the
+step count t. The step for one trial is `mbie_step`, the policy `mbie_act`, the check
+`mbie_healthy`: fixed-signature kernels run by the compiled kinematic loop and step by
+step alike. Measured: docs/model_based.md.
 """
 
 from __future__ import annotations
@@ -129,13 +156,16 @@ class MBIEConfig:
     (plain MBIE-EB on the fine grid). 0 or an integer >= 2."""
     known: int = 1
     """A fine pair plans with its own model once tried `known` times; before, it takes the
-    coarse plan's Q (no coarse level: V_max, R-max's m). A positive integer."""
+    coarse plan's Q (no coarse level: V_max, R-max's m; factored: its own reward once
+    tried `known` times, the pooled one before). A positive integer."""
     gamma: float = 0.98
     """Discount of the planner's value iteration, in (0, 1)."""
-    beta: float = 0.3
+    beta: float = 0.5
     """MBIE-EB bonus beta / sqrt(n(c, a)) on a tried pair's reward, cm; >= 0 (0: none)."""
-    r_max: float = 3.0
-    """Optimism for an untried (coarse) pair: Q = r_max / (1 - gamma) (R-max), cm; >= 0."""
+    r_max: float = 8.0
+    """Optimism for an untried (coarse) pair: Q = r_max / (1 - gamma) (R-max), cm; >= 0;
+    factored: also the most an untried pair's reward can be (the crawler's best single
+    step, a stroke, is ~7.9 cm, though its gait averages 1.74)."""
     plan_every: int = 1
     """Replan every plan_every steps (1: after every transition), a positive integer."""
     sweeps: int = 1
@@ -148,7 +178,7 @@ class MBIEConfig:
     is then optimistic in its reward only, r_opt + gamma sum P V (V_max while either
     joint's factor is unseen), and the coarse level is a reward pool, not planned. 0:
     per-pair counts and the coarse back-off above. 0 or 1."""
-    pool_bonus: float = 0.3
+    pool_bonus: float = 1.5
     """Factored only: an untried fine pair's optimistic reward r_opt is
     min(r_max, R_coarse + beta / sqrt(n_coarse) + pool_bonus) of its coarse cell's pair
     once that pair is tried (r_max before, or without a coarse level), cm; >= 0."""
@@ -307,14 +337,14 @@ def plan_factored(n, rsum, n_next, q, v, m1, m2, n_c, rsum_c, sweeps, known, gam
                   v_max, pool, own, b1, b2, w2, cb1, cb2) -> None:  # fmt: skip
     """`sweeps` Gauss-Seidel sweeps of value iteration on the factored model, in place:
 
-        Q(c, a) = backup(c, a) (own counts)  if own > 0 and n(c, a) >= own,
-                  V_max                      else if joint i_1's or i_2's factor is unseen,
-                  r(c, a) + gamma sum_{d_1, d_2} P_1(d_1 | i_1, a_1) P_2(d_2 | i_2, a_2)
-                  V(i_1 + g_1 d_1, i_2 + g_2 d_2)   else,
-        r(c, a) = R(c, a) + beta / sqrt(n(c, a))    if n(c, a) >= known,
-                  min(r_max, R_c + beta / sqrt(n_c) + pool) of the coarse cell's pair
-                                                    if that is tried (cb1 > 0),
-                  r_max                             else; r_max = V_max (1 - gamma)."""
+    Q(c, a) = backup(c, a) (own counts)  if own > 0 and n(c, a) >= own,
+              V_max                      else if joint i_1's or i_2's factor is unseen,
+              r(c, a) + gamma sum_{d_1, d_2} P_1(d_1 | i_1, a_1) P_2(d_2 | i_2, a_2)
+              V(i_1 + g_1 d_1, i_2 + g_2 d_2)   else,
+    r(c, a) = R(c, a) + beta / sqrt(n(c, a))    if n(c, a) >= known,
+              min(r_max, R_c + beta / sqrt(n_c) + pool) of the coarse cell's pair
+                                                if that is tried (cb1 > 0),
+              r_max                             else; r_max = V_max (1 - gamma)."""
     r_max = v_max * (1.0 - gamma)
     k1, k2 = m1.shape[2], m2.shape[2]
     for _ in range(sweeps):
