@@ -512,6 +512,7 @@ MUTANTS = [
         (("rlsnac/learners/mbie.py", "    if (t + 1) % int(cfg[PLAN_EVERY]) == 0:\n",
           "    if t + 1 == int(cfg[PLAN_EVERY]):\n"),),
         ("tests/test_mbie.py::test_planned_q_is_the_fixed_point_of_the_current_model",
+         "tests/test_mbie.py::test_factored_plan_is_the_fixed_point_of_the_factored_model",
          "tests/test_mbie.py::test_learns_quickly_on_the_kinematic_crawler"),
     ),
     Mutant(
