@@ -47,7 +47,32 @@ n_t(c, a) = 0: R-max's m). With a coarse level, the fine one backs off to it:
     Q_t(c, a) = Q_t^coarse(C(c), a)                                    if n_t(c, a) < known,
 
 C(c) the coarse cell that holds c's centre, the MBIE-EB backup otherwise, so fine cells
-start from the coarse plan and its optimism instead of exploring each fine pair. Each
+start from the coarse plan and its optimism instead of exploring each fine pair
+(`factored` = 0).
+
+Factored model (`factored` = 1, the default). Each joint's motion depends only on its
+own angle and its own direction bit, so the transition factorizes,
+P(c' | c, a) = P_1(i_1' | i_1, a_1) P_2(i_2' | i_2, a_2), and each factor is learned from
+its own counts m_i(i_i, a_i, d_i) (13 x 2 x 7 and 22 x 2 x 4 entries at the defaults,
+shared by every cell and action that move joint i from cell i_i that way, instead of
+1,144 pairs x 28 successors). The reward depends on both joints' start and end angles
+and stays per pair; only it is unknown for an untried pair, so the optimism is in the
+reward only (R-max with known transitions):
+
+    Q_t(c, a) = V_max                                  if either factor of (c, a) is unseen,
+    Q_t(c, a) = r_t(c, a) + gamma sum_{d_1, d_2} P_1(d_1 | i_1, a_1) P_2(d_2 | i_2, a_2)
+                V_t(i_1 + g_1 d_1, i_2 + g_2 d_2)      otherwise,
+    r_t(c, a) = R_t(c, a) + beta / sqrt(n_t(c, a))     if n_t(c, a) >= known,
+    r_t(c, a) = min(r_max, R^c_t(C(c), a) + beta / sqrt(n^c_t(C(c), a)) + pool_bonus)
+                                                       if the coarse pair is tried,
+    r_t(c, a) = r_max                                  otherwise,
+
+the coarse level pooling the reward of its fine cells (the reward is smooth in the angles
+except at contact changes; pool_bonus covers the spread within a coarse cell), and not
+planned itself. r_max must bound a single step's reward (a stroke moves the body up to
+~7.9 cm, though the gait averages 1.74): r_max = 3 left the stroke's pairs unexplored
+and the gait at ~1.69-1.71. With `own_after` > 0 a pair tried that often plans with its
+own successor counts (the MBIE-EB backup above) instead. Each
 operator is a gamma-contraction in the max norm, so its fixed point Q* exists, is unique
 and is what repeated sweeps converge to from any start. Every `plan_every` steps the
 learner runs `sweeps` Gauss-Seidel sweeps of the coarse level, then of the fine one,
@@ -71,9 +96,11 @@ state, or one that needs generalization between cells, is not for this learner.
 State row per trial (`rlsnac.learners.base.RowLearner`): theta (2, 3) (zeros: there is
 no logistic policy; the layout starts with it), then per level (fine, coarse: empty
 without one) n (S, 4), rsum (S, 4), n_next (S, 4, K) counts by offset
-(K = (W_1 + 1)(W_2 + 1)), q (S, 4), v (S,); then the step count t. The step for one trial
-is `mbie_step`, the policy `mbie_act`, the check `mbie_healthy`: fixed-signature kernels
-run by the compiled kinematic loop and step by step alike. Measured: docs/model_based.md.
+(K = (W_1 + 1)(W_2 + 1)), q (S, 4), v (S,); then the joints' factors
+m_1 (b_1, 2, W_1 + 1), m_2 (b_2, 2, W_2 + 1) (fine grid; counted in both modes) and the
+step count t. The step for one trial is `mbie_step`, the policy `mbie_act`, the check
+`mbie_healthy`: fixed-signature kernels run by the compiled kinematic loop and step by
+step alike. Measured: docs/model_based.md.
 """
 
 from __future__ import annotations
@@ -129,17 +156,35 @@ class MBIEConfig:
     (plain MBIE-EB on the fine grid). 0 or an integer >= 2."""
     known: int = 1
     """A fine pair plans with its own model once tried `known` times; before, it takes the
-    coarse plan's Q (no coarse level: V_max, R-max's m). A positive integer."""
+    coarse plan's Q (no coarse level: V_max, R-max's m; factored: its own reward once
+    tried `known` times, the pooled one before). A positive integer."""
     gamma: float = 0.98
     """Discount of the planner's value iteration, in (0, 1)."""
-    beta: float = 0.3
+    beta: float = 0.5
     """MBIE-EB bonus beta / sqrt(n(c, a)) on a tried pair's reward, cm; >= 0 (0: none)."""
-    r_max: float = 3.0
-    """Optimism for an untried (coarse) pair: Q = r_max / (1 - gamma) (R-max), cm; >= 0."""
+    r_max: float = 8.0
+    """Optimism for an untried (coarse) pair: Q = r_max / (1 - gamma) (R-max), cm; >= 0;
+    factored: also the most an untried pair's reward can be (the crawler's best single
+    step, a stroke, is ~7.9 cm, though its gait averages 1.74)."""
     plan_every: int = 1
     """Replan every plan_every steps (1: after every transition), a positive integer."""
     sweeps: int = 1
     """Gauss-Seidel value-iteration sweeps per plan and level, warm-started; a positive
+    integer."""
+    factored: int = 1
+    """1: plan the fine grid on the factored transition model P_1(i_1' | i_1, a_1)
+    P_2(i_2' | i_2, a_2) (each joint's own counts, shared by every cell and action that
+    move that joint from that cell that way) instead of per-pair counts; an untried pair
+    is then optimistic in its reward only, r_opt + gamma sum P V (V_max while either
+    joint's factor is unseen), and the coarse level is a reward pool, not planned. 0:
+    per-pair counts and the coarse back-off above. 0 or 1."""
+    pool_bonus: float = 1.5
+    """Factored only: an untried fine pair's optimistic reward r_opt is
+    min(r_max, R_coarse + beta / sqrt(n_coarse) + pool_bonus) of its coarse cell's pair
+    once that pair is tried (r_max before, or without a coarse level), cm; >= 0."""
+    own_after: int = 0
+    """Factored only: a pair tried own_after times plans with its own successor counts
+    (the MBIE-EB backup) instead of the factored P_1 P_2; 0 = never. A non-negative
     integer."""
 
     def __post_init__(self):
@@ -155,6 +200,11 @@ class MBIEConfig:
         validation.in_range("r_max", self.r_max, 0.0, math.inf, False, True)
         validation.positive_int("plan_every", self.plan_every)
         validation.positive_int("sweeps", self.sweeps)
+        validation.nonneg_int("factored", self.factored)
+        if self.factored > 1:
+            raise UsageError(f"factored={self.factored} is not 0 or 1")
+        validation.in_range("pool_bonus", self.pool_bonus, 0.0, math.inf, False, True)
+        validation.nonneg_int("own_after", self.own_after)
 
     @property
     def fine(self) -> tuple[tuple[int, int], tuple[int, int]]:
@@ -185,7 +235,7 @@ def level_sizes(bins, reach) -> tuple[int, int, int]:
 #: Where each constant sits in the learner's `cfg` array (F*: fine grid, C*: coarse grid,
 #: CB1 = 0 without one).
 (GAMMA, BETA, VMAX, PLAN_EVERY, SWEEPS, KNOWN,
- FB1, FB2, FW1, FW2, CB1, CB2, CW1, CW2) = range(14)  # fmt: skip
+ FB1, FB2, FW1, FW2, CB1, CB2, CW1, CW2, FACTORED, POOL, OWN) = range(17)  # fmt: skip
 _TH = NUM_JOINTS * STATE_DIM  # the unused theta (2, 3) at the row's start
 _HUGE = float(np.finfo(np.float64).max)  # row_within(x, _HUGE): x is finite
 
@@ -270,23 +320,111 @@ def plan(n, rsum, n_next, q, v, sweeps, known, gamma, beta, v_max, b1, b2, w2,
             v[c] = best
 
 
+@njit(cache=True, error_model="numpy")
+def count_joints(m1, m2, s_t, a, s_tp1, b1, b2, w1, w2) -> None:
+    """Each joint's factor counts its own move: m_i[i_i, bit i of a, d_i] += 1."""
+    i1, i2 = cell_index(s_t[0], b1), cell_index(s_t[1], b2)
+    j1, j2 = cell_index(s_tp1[0], b1), cell_index(s_tp1[1], b2)
+    a1, a2 = a & 1, (a >> 1) & 1
+    d1 = min(max((j1 - i1) * (1 if a1 else -1), 0), w1)
+    d2 = min(max((j2 - i2) * (1 if a2 else -1), 0), w2)
+    m1[i1, a1, d1] += 1.0
+    m2[i2, a2, d2] += 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def plan_factored(n, rsum, n_next, q, v, m1, m2, n_c, rsum_c, sweeps, known, gamma, beta,
+                  v_max, pool, own, b1, b2, w2, cb1, cb2) -> None:  # fmt: skip
+    """`sweeps` Gauss-Seidel sweeps of value iteration on the factored model, in place:
+
+    Q(c, a) = backup(c, a) (own counts)  if own > 0 and n(c, a) >= own,
+              V_max                      else if joint i_1's or i_2's factor is unseen,
+              r(c, a) + gamma sum_{d_1, d_2} P_1(d_1 | i_1, a_1) P_2(d_2 | i_2, a_2)
+              V(i_1 + g_1 d_1, i_2 + g_2 d_2)   else,
+    r(c, a) = R(c, a) + beta / sqrt(n(c, a))    if n(c, a) >= known,
+              min(r_max, R_c + beta / sqrt(n_c) + pool) of the coarse cell's pair
+                                                if that is tried (cb1 > 0),
+              r_max                             else; r_max = V_max (1 - gamma)."""
+    r_max = v_max * (1.0 - gamma)
+    k1, k2 = m1.shape[2], m2.shape[2]
+    for _ in range(sweeps):
+        for c in range(v.shape[0]):
+            i1, i2 = c // b2, c % b2
+            cc = 0
+            if cb1 > 0:
+                x1 = -1.0 + (2.0 * i1 + 1.0) / b1
+                x2 = -1.0 + (2.0 * i2 + 1.0) / b2
+                cc = cell_index(x1, cb1) * cb2 + cell_index(x2, cb2)
+            best = -np.inf
+            for a in range(NUM_ACTIONS):
+                a1, a2 = a & 1, (a >> 1) & 1
+                g1 = 1 if a1 else -1
+                g2 = 1 if a2 else -1
+                t1 = 0.0
+                for o in range(k1):
+                    t1 += m1[i1, a1, o]
+                t2 = 0.0
+                for o in range(k2):
+                    t2 += m2[i2, a2, o]
+                if own > 0 and n[c, a] >= own:
+                    qa = backup(n, rsum, n_next, v, c, a, gamma, beta, b2, w2)
+                elif t1 == 0.0 or t2 == 0.0:
+                    qa = v_max
+                else:
+                    cnt = n[c, a]
+                    if cnt >= known:
+                        r = rsum[c, a] / cnt + beta / np.sqrt(cnt)
+                    elif cb1 > 0 and n_c[cc, a] > 0.0:
+                        r = rsum_c[cc, a] / n_c[cc, a] + beta / np.sqrt(n_c[cc, a]) + pool
+                        r = min(r, r_max)
+                    else:
+                        r = r_max
+                    acc = 0.0
+                    for o1 in range(k1):
+                        p1 = m1[i1, a1, o1]
+                        if p1 != 0.0:
+                            row = (i1 + g1 * o1) * b2 + i2
+                            inner = 0.0
+                            for o2 in range(k2):
+                                p2 = m2[i2, a2, o2]
+                                if p2 != 0.0:
+                                    inner += p2 * v[row + g2 * o2]
+                            acc += p1 * inner
+                    qa = r + gamma * acc / (t1 * t2)
+                q[c, a] = qa
+                best = max(best, qa)
+            v[c] = best
+
+
 @cfunc(STEP_SIGNATURE, cache=True, error_model="numpy")
 def mbie_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
-    """One step for one trial, in place: each level's model counts the transition, then
-    (every plan_every steps, counting t from 0) the planner sweeps the coarse level, then
-    the fine one. Row: theta (6), fine level, coarse level (if any), t (1)."""
+    """One step for one trial, in place: each level's model and each joint's factor count
+    the transition, then (every plan_every steps, counting t from 0) the planner sweeps
+    the coarse level, then the fine one (factored: the fine one only). Row: theta (6),
+    fine level, coarse level (if any), m_1 (b_1, 2, W_1 + 1), m_2 (b_2, 2, W_2 + 1),
+    t (1)."""
     fb1, fb2, fw1, fw2 = int(cfg[FB1]), int(cfg[FB2]), int(cfg[FW1]), int(cfg[FW2])
     cb1, cb2, cw1, cw2 = int(cfg[CB1]), int(cfg[CB2]), int(cfg[CW1]), int(cfg[CW2])
     n, rsum, n_next, q, v, end = level(state, _TH, fb1, fb2, fw1, fw2)
     n_c, rsum_c, n_next_c, q_c, v_c, end_c = level(state, end, cb1, cb2, cw1, cw2)
+    o_m2 = end_c + fb1 * 2 * (fw1 + 1)
+    end_c = o_m2 + fb2 * 2 * (fw2 + 1)
+    m1 = state[o_m2 - fb1 * 2 * (fw1 + 1) : o_m2].reshape((fb1, 2, fw1 + 1))
+    m2 = state[o_m2:end_c].reshape((fb2, 2, fw2 + 1))
     a = (1 if a_t[0] >= 0.0 else 0) + (2 if a_t[1] >= 0.0 else 0)
     t = int(state[end_c])
     state[end_c] = t + 1.0
     count(n, rsum, n_next, s_t, a, r_t, s_tp1, fb1, fb2, fw1, fw2)
+    count_joints(m1, m2, s_t, a, s_tp1, fb1, fb2, fw1, fw2)
     gamma, beta, v_max, sweeps = cfg[GAMMA], cfg[BETA], cfg[VMAX], int(cfg[SWEEPS])
     if cb1 > 0:
         count(n_c, rsum_c, n_next_c, s_t, a, r_t, s_tp1, cb1, cb2, cw1, cw2)
     if (t + 1) % int(cfg[PLAN_EVERY]) == 0:
+        if cfg[FACTORED] != 0.0:
+            plan_factored(n, rsum, n_next, q, v, m1, m2, n_c, rsum_c, sweeps, cfg[KNOWN],
+                          gamma, beta, v_max, cfg[POOL], cfg[OWN], fb1, fb2, fw2, cb1,
+                          cb2)  # fmt: skip
+            return
         if cb1 > 0:
             plan(n_c, rsum_c, n_next_c, q_c, v_c, sweeps, 1.0, gamma, beta, v_max,
                  cb1, cb2, cw2, q_c, 0, 0)  # fmt: skip
@@ -355,17 +493,21 @@ class MBIELearner(RowLearner):
                     f"{prefix}q": (s, NUM_ACTIONS),
                     f"{prefix}v": (s,),
                 })  # fmt: skip
+            (b1, b2), (w1, w2) = config.fine
+            self.layout["joint1"] = (b1, 2, w1 + 1)
+            self.layout["joint2"] = (b2, 2, w2 + 1)
             self.layout["count"] = ()
         super().__init__(config, num_trials)
 
     @property
     def kernel_config(self) -> tuple[float, ...]:
         """In the order GAMMA, BETA, VMAX, PLAN_EVERY, SWEEPS, KNOWN, FB1, FB2, FW1, FW2,
-        CB1, CB2, CW1, CW2."""
+        CB1, CB2, CW1, CW2, FACTORED, POOL, OWN."""
         c = self.config
         (fb, fw), (cb, cw) = c.fine, c.coarse
         return (c.gamma, c.beta, c.v_max, float(c.plan_every), float(c.sweeps),
-                float(c.known), *map(float, (*fb, *fw, *cb, *cw)))  # fmt: skip
+                float(c.known), *map(float, (*fb, *fw, *cb, *cw)), float(c.factored),
+                c.pool_bonus, float(c.own_after))  # fmt: skip
 
     def initial_row(self) -> np.ndarray:
         """Empty models (all counts 0), Q = V = V_max everywhere, t = 0."""
@@ -375,7 +517,8 @@ class MBIELearner(RowLearner):
             block = np.zeros(width)
             block[4 * s * (2 + k) :] = self.config.v_max
             parts.append(block)
-        parts.append(np.zeros(1))
+        (b1, b2), (w1, w2) = self.config.fine
+        parts.append(np.zeros(2 * (b1 * (w1 + 1) + b2 * (w2 + 1)) + 1))
         return np.concatenate(parts)
 
     def policy_arrays(self) -> dict[str, np.ndarray]:
