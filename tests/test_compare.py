@@ -150,3 +150,39 @@ def test_committed_comparison_redraws_byte_for_byte(sim, tmp_path):
     png, md = comparison.draw(tmp_path / f"compare_{sim}.npz")
     assert md.read_bytes() == (ROOT / "renders" / f"compare_{sim}.md").read_bytes()
     assert png.read_bytes() == (ROOT / "renders" / f"compare_{sim}.png").read_bytes()
+
+
+def test_regret_from_the_curves_equals_the_sum_over_the_raw_rewards():
+    """Regret read off the saved curves is Σ (limit − r_t) over the raw rewards."""
+    from rlsnac.experiments.comparison import (
+        CURVE_EVERY,
+        REGRET_STEPS,
+        WINDOW,
+        regret_curves,
+        regret_stats,
+    )
+    from rlsnac.experiments.plots import trailing_mean
+
+    rng = np.random.default_rng(3)
+    rewards = rng.uniform(0.0, 3.0, (4, 25_000))
+    limit = 1.742
+    curves = trailing_mean(rewards, WINDOW)[:, CURVE_EVERY - 1 :: CURVE_EVERY]
+    direct = (limit * REGRET_STEPS - rewards[:, :REGRET_STEPS].sum(axis=1)) / 100.0
+    stats = regret_stats(curves, limit, CURVE_EVERY, WINDOW)
+    assert np.allclose(stats["per_trial"], direct, rtol=0, atol=1e-9)
+    every_window = regret_curves(curves, limit, CURVE_EVERY, WINDOW)
+    assert every_window.shape == (4, 25)
+    t = 7_000  # any multiple of the window
+    expect = (limit * t - rewards[:, :t].sum(axis=1)) / 100.0
+    assert np.allclose(every_window[:, t // WINDOW - 1], expect, rtol=0, atol=1e-9)
+
+
+def test_the_committed_comparisons_have_a_regret_column():
+    for sim in ("kinematic", "mujoco"):
+        meta = json.loads((ROOT / "renders" / f"compare_{sim}.json").read_text())
+        md = (ROOT / "renders" / f"compare_{sim}.md").read_text()
+        assert "regret, first 20k steps (m)" in md
+        for v in meta["learners"].values():
+            g = v["regret_20k"]
+            assert 0 < g["mean"] < meta["limit"] * 200  # metres lost over 20k steps
+            assert f"| {g['mean']:.1f} ± {g['std']:.1f} |" in md

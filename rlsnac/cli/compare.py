@@ -52,6 +52,11 @@ def compare_main(argv: list[str] | None = None) -> int:
         help="draw the Fig. 1-style figure (RLS-NAC paper and robust, SGA, PPO; one panel "
         "per saved comparison) to OUT/fig1_learners.png; no training",
     )  # fmt: skip
+    p.add_argument(
+        "--regret", nargs="+", type=Path, metavar="NPZ",
+        help="draw every learner's cumulative regret (one panel per saved comparison) to "
+        "OUT/regret.png; no training",
+    )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument(
         "--write-timings", action="store_true",
@@ -60,6 +65,11 @@ def compare_main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     try:
         args = p.parse_args(argv)
+        if args.regret is not None:
+            from rlsnac.experiments.comparison import draw_regret
+
+            print(f"drew {draw_regret(args.regret, args.out / 'regret.png')}")
+            return 0
         if args.fig1 is not None:
             from rlsnac.experiments.comparison import draw_fig1_learners
 

@@ -111,6 +111,34 @@ def row_stats(rewards: np.ndarray, limit: float | None, wall: float, failed: int
     }
 
 
+#: The learning cost is counted over the first this many steps.
+REGRET_STEPS = 20_000
+
+
+def regret_curves(curves: np.ndarray, limit: float, every: int, window: int) -> np.ndarray:
+    """Cumulative regret Σ_{t < T} (limit − r_t) in metres at T = window, 2 window, ...,
+    per trial (trials, T_max / window), from the trailing-mean curves (trials, steps /
+    every) of a comparison: the curve at step T = k window is the mean reward of the
+    window [T − window, T), so consecutive windows add up to the rewards' sum exactly."""
+    if window % every:
+        raise ValueError(f"window {window} is not a multiple of the curves' spacing {every}")
+    idx = np.arange(window // every - 1, curves.shape[1], window // every)
+    lost_cm = limit * window - window * curves[:, idx]
+    return np.cumsum(lost_cm, axis=1) / 100.0
+
+
+def regret_stats(curves: np.ndarray, limit: float | None, every: int, window: int) -> dict | None:
+    """{"mean", "std", "per_trial"} of the regret over the first REGRET_STEPS steps (m);
+    None without a limit or a run that short. A trial that stopped counts from then on
+    as moving at 0 (NaN rewards lose the whole velocity)."""
+    if limit is None or curves.shape[1] * every < REGRET_STEPS:
+        return None
+    k = REGRET_STEPS // window
+    per = regret_curves(np.nan_to_num(curves, nan=0.0), limit, every, window)[:, k - 1]
+    return {"mean": float(per.mean()), "std": float(per.std(ddof=1)) if per.size > 1 else None,
+            "per_trial": [float(x) for x in per]}  # fmt: skip
+
+
 def _run_learner(
     cfg: TrainConfig, run: Path | None, whole_trials: bool, progress: bool, workers: int | None
 ) -> tuple[np.ndarray, float, int, int, str]:
@@ -244,6 +272,7 @@ def compare(
                                  "workers": procs, "run": used, **stats}  # fmt: skip
         sm = trailing_mean(rewards, WINDOW)[:, CURVE_EVERY - 1 :: CURVE_EVERY]
         curves[key] = sm
+        meta["learners"][key]["regret_20k"] = regret_stats(sm, meta["limit"], CURVE_EVERY, WINDOW)
         order = [k for k in LEARNER_SET if k in curves]
         meta["learners"] = {k: meta["learners"][k] for k in order}
         write_npz_atomic(Path(f"{stem}.npz"), **{k: curves[k] for k in order})
@@ -286,6 +315,29 @@ def draw_fig1_learners(data_paths: list[str | Path], out: str | Path, keys=FIG1_
     return Path(out)
 
 
+def draw_regret(data_paths: list[str | Path], out: str | Path, upto: int = 100_000) -> Path:
+    """Cumulative regret of every learner of saved comparisons, one panel per simulator,
+    over the first `upto` steps; no training. Returns the PNG path."""
+    panels = []
+    for data_path in data_paths:
+        meta, curves = _load(data_path)
+        if meta.get("limit") is None:
+            raise UsageError(f"{data_path} has no limit: regret is measured against it")
+        every, window = int(meta["curve_every"]), int(meta["window"])
+        n = upto // every
+        regret = {label: regret_curves(np.nan_to_num(c[:, :n], nan=0.0), meta["limit"], every,
+                                       window) for label, c in curves.items()}  # fmt: skip
+        panels.append({"title": f"{meta['sim']} crawler (limit {meta['limit']:.3f})",
+                       "curves": regret, "every": window, "limit": None})  # fmt: skip
+    plot_panels(
+        panels,
+        out,
+        ylabel="cumulative regret Σ (limit − r_t), m",
+        suptitle="The cost of learning: distance lost against the limit, seed 0",
+    )
+    return Path(out)
+
+
 def _fmt(x: float | None, digits: int = 3) -> str:
     return "n/a" if x is None else f"{x:.{digits}f}"
 
@@ -323,8 +375,9 @@ def table(meta: dict) -> str:
         f"reward over {meta['window']:,} steps, cm/step, mean ± std over trials; limit "
         f"{_fmt(limit)} (docs/limits.md).",
         "",
-        "| learner | trials | " + " | ".join(heads) + " | steps to 90 % of the limit | failed |",
-        "| --- | --- | " + " | ".join("---" for _ in heads) + " | --- | --- |",
+        "| learner | trials | " + " | ".join(heads) + " | steps to 90 % of the limit | "
+        f"regret, first {REGRET_STEPS // 1000}k steps (m) | failed |",
+        "| --- | --- | " + " | ".join("---" for _ in heads) + " | --- | --- | --- |",
     ]  # fmt: skip
     for v in meta["learners"].values():
         cells = [_cell(v["at"].get(str(c)), limit) for c in cols]
@@ -337,9 +390,18 @@ def table(meta: dict) -> str:
             reach = "never"
         else:
             reach = f"{r['median']:,.0f} ({r['reached']}/{v['trials']})"
+        g = v.get("regret_20k")
+        regret = (
+            "n/a"
+            if g is None
+            else f"{g['mean']:.1f}" + ("" if g["std"] is None else f" ± {g['std']:.1f}")
+        )
         lines.append(f"| {v['label']} | {v['trials']} | " + " | ".join(cells)
-                     + f" | {reach} | {v['failed']} |")  # fmt: skip
+                     + f" | {reach} | {regret} | {v['failed']} |")  # fmt: skip
     lines += ["", "Steps to 90 %: median over the trials that reach it (how many do). "
+              f"Regret: the distance lost against the limit, Σ (limit − r_t) over the first "
+              f"{REGRET_STEPS:,} steps, in metres, mean ± std over trials (a stopped trial "
+              "counts as standing still). "
               "Wall times: renders/timings.json (docs/performance.md)."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
