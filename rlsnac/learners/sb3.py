@@ -5,11 +5,35 @@ They own their env loop, so they do not step in lock-step with the trainer like 
 `rlsnac.training.whole_trials` in the trainer's processes. What they share with the other
 learners: the env (the Gymnasium adapter `rlsnac.sims.gym_env` over the same dm_env
 simulators, Discrete(4) actions = the four direction pairs), the seeding (trial k's
-env seed is `trial_seeds(seed, trials)[k][0]`, the same motor-noise stream as the
-other learners' trial k; SB3's own seed comes from `[k][1]`), the reward record
+env seed is `trial_seeds(seed, trials)[k][0]`, meant as the same motor-noise stream as the
+other learners' trial k, but see "Note on seeds" below; SB3's own seed comes from `[k][1]`),
+the reward record
 (`rewards.npy` holds the online training reward of every step, as for the others),
 the run directory and the summary. Each trial is one continuing episode that is
-never reset (`rlsnac.sims.gym_env`), exactly `steps` env steps long.
+never reset (`rlsnac.sims.gym_env`), exactly `steps` env steps long (over all its envs).
+
+Batched trials (`n_envs` > 1, `--n-envs N`). One trial is still one SB3 model, now learning
+from N crawlers stepped as one batch: an SB3 `VecEnv` (`rlsnac.learners.sb3_vec`) over the
+Gymnasium vector env (`rlsnac.sims.gym_vector_env`, the trainer's batch simulators), not N
+processes. Seeds: trial k's env seed seeds the batch, so env j of trial k is env j of
+`CrawlerVectorEnv(N, dm_seed=trial_seeds(seed, trials)[k][0])`, i.e. its noise stream is
+`trial_seeds(that env seed, N)[j][0]`; SB3's seed is `[k][1]`'s as before (it does not
+re-seed the batch). `steps` stays the trial's total env steps (a multiple of N: `steps / N`
+vector steps), so budgets compare at equal samples, and `rewards.npy` keeps its shape
+(trials, steps): entry u*N + j is env j's reward at vector step u (the concatenation, in
+env-step order). So the summary's velocity (mean over the last 1,000 entries) is the mean
+over the last 1,000 samples, the last 1000/N vector steps of all N envs, for any N;
+a mean over the N envs per vector step would have shortened the record N-fold and made
+curves of different N incomparable at equal samples. PPO/A2C's `n_steps` is per env (a
+rollout is n_steps * N samples); DQN's `train_freq` counts vector steps and its target
+update SB3 divides by N. A MuJoCo physics failure in any env ends the trial there (NaN
+from that entry on), as with one env. n_envs 1 is the single-env trial below, unchanged
+bit for bit (tested against a plain SB3 run).
+
+Note on seeds (unchanged from before, for n_envs 1): SB3's `set_random_seed` calls
+`env.seed(seed)`, so the single env's first reset re-seeds its motor noise with SB3's seed;
+trial k's noise stream is therefore `make_env(sim, seed=<SB3's seed of trial k>)`, not
+`[k][0]`'s stream (the other learners' trial k).
 
 The saved policy is SB3's own zip, one per trial, stored as bytes in policy.npz
 (`sb3_zip_<k>`); `policy_actions` loads it for `scripts/render.py` (sampling the
@@ -52,11 +76,16 @@ class SB3Config:
     """Discount factor, in [0, 1]."""
     hidden: int = 64
     """Units in each of the two hidden layers of the SB3 networks."""
+    n_envs: int = 1
+    """Crawlers one SB3 model learns from at once, stepped as one batch (an SB3 VecEnv over
+    `rlsnac.sims.gym_vector_env`); `steps` stays the trial's total env steps, so it must be a
+    multiple of n_envs. 1: one env, as before. PPO/A2C's n_steps is per env."""
 
     def __post_init__(self):
         validation.positive("learning_rate", self.learning_rate)
         validation.in_range("gamma", self.gamma, 0.0, 1.0, False, False)
         validation.positive_int("hidden", self.hidden)
+        validation.positive_int("n_envs", self.n_envs)
 
 
 @dataclass(frozen=True)
@@ -207,9 +236,10 @@ def _algo_name(config) -> str:
 
 
 def sb3_kwargs(config) -> dict:
-    """The SB3 constructor arguments of a config (everything but `hidden`)."""
+    """The SB3 constructor arguments of a config (everything but `hidden` and `n_envs`)."""
     kw = asdict(config)
     hidden = kw.pop("hidden")
+    kw.pop("n_envs")
     kw["policy_kwargs"] = {"net_arch": [hidden, hidden]}
     return kw
 
@@ -222,6 +252,17 @@ def _int_seed(seed: np.random.SeedSequence) -> int:
     return int(seed.generate_state(1, np.uint32)[0])
 
 
+def steps_per_env(train_config) -> int:
+    """The vector steps of a trial: `steps` / n_envs, or a UsageError unless it divides."""
+    n, steps = int(train_config.learner.n_envs), int(train_config.steps)
+    if steps % n:
+        raise validation.UsageError(
+            f"steps={steps} is not a multiple of n_envs={n} (steps counts the trial's env "
+            "steps over all its envs)"
+        )
+    return steps // n
+
+
 def train_trial(
     train_config,
     env_seed: np.random.SeedSequence,
@@ -229,48 +270,80 @@ def train_trial(
     stop=None,
     report: Callable[[int], None] | None = None,
 ) -> dict:
-    """One trial: SB3 learns on one continuing episode of exactly `steps` env steps.
+    """One trial: SB3 learns on one continuing episode of exactly `steps` env steps, from
+    one env (n_envs 1) or from n_envs envs stepped as one batch (`steps` / n_envs steps of
+    each; module docstring, "Batched trials").
 
     Returns {"rewards" (steps,) with NaN after a failure, "policy" {name: uint8 array},
-    "events", "t" (steps done), "interrupted"}.
+    "events", "t" (env steps done), "interrupted"}.
     """
     torch, sb3 = import_torch()  # before the env: no GL/MuJoCo state exists yet
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from rlsnac.sims.gym_env import CrawlerGymEnv
-
     name = _algo_name(train_config.learner)
     steps = int(train_config.steps)
+    n_envs = int(train_config.learner.n_envs)
+    steps_per_env(train_config)
     rewards = np.full(steps, np.nan)
     events: list[dict] = []
-    env = CrawlerGymEnv(train_config.sim, noise=train_config.noise, dm_seed=env_seed)
-    failure = simulator_entry(train_config.sim).failures()
-
     state = {"t": 0, "interrupted": False}
-    step_env = env.step
 
-    def recording_step(action):
-        t = state["t"]
-        try:
-            out = step_env(action)
-        except failure as err:
-            events.append({"trial": None, "step": t, "what": "physics", "message": str(err)})
-            raise _Stop from err
-        if t < steps:
-            rewards[t] = out[1]
-        state["t"] = t + 1
-        return out
+    if n_envs == 1:
+        from rlsnac.sims.gym_env import CrawlerGymEnv
 
-    env.step = recording_step
+        env = CrawlerGymEnv(train_config.sim, noise=train_config.noise, dm_seed=env_seed)
+        failure = simulator_entry(train_config.sim).failures()
+        step_env = env.step
+
+        def recording_step(action):
+            t = state["t"]
+            try:
+                out = step_env(action)
+            except failure as err:
+                events.append({"trial": None, "step": t, "what": "physics", "message": str(err)})
+                raise _Stop from err
+            if t < steps:
+                rewards[t] = out[1]
+            state["t"] = t + 1
+            return out
+
+        env.step = recording_step
+    else:
+        from rlsnac.learners.sb3_vec import BatchFailure, CrawlerSB3VecEnv
+        from rlsnac.sims.gym_vector_env import CrawlerVectorEnv
+
+        env = CrawlerSB3VecEnv(
+            CrawlerVectorEnv(n_envs, train_config.sim, noise=train_config.noise, dm_seed=env_seed)
+        )
+        step_wait = env.step_wait
+
+        def recording_step_wait():
+            t = state["t"]
+            try:
+                out = step_wait()
+            except BatchFailure as err:
+                events.append({"trial": None, "step": t + err.index, "what": "physics",
+                               "message": f"env {err.index} of {n_envs}: {err}"})  # fmt: skip
+                raise _Stop from err
+            # Env-step order: vector step u's N rewards are entries u*N .. u*N + N-1.
+            rewards[t : t + n_envs] = env.last_rewards[: max(0, min(n_envs, steps - t))]
+            state["t"] = t + n_envs
+            return out
+
+        env.step_wait = recording_step_wait
+
+    poll = {"next": 64}
 
     class Progress(BaseCallback):
         def _on_step(self) -> bool:
             t = state["t"]
-            if report is not None and t % 64 == 0:
-                report(t)
-            if stop is not None and t % 64 == 0 and stop.is_set():
-                state["interrupted"] = True
-                return False
+            if t >= poll["next"]:
+                poll["next"] = (t // 64 + 1) * 64
+                if report is not None:
+                    report(t)
+                if stop is not None and stop.is_set():
+                    state["interrupted"] = True
+                    return False
             return t < steps
 
     seed = _int_seed(learner_seed)

@@ -59,6 +59,12 @@ def train(
             f"--resume is not supported for --algo {config.algo}: it keeps no checkpoints "
             "(Stable-Baselines3 owns its loop); start the run again"
         )
+    n_envs = int(getattr(config.learner, "n_envs", 1))
+    if config.steps % n_envs:
+        raise UsageError(
+            f"--steps {config.steps} is not a multiple of --n-envs {n_envs} (steps counts a "
+            "trial's env steps over all its envs)"
+        )
     workers = min(int(workers or os.cpu_count() or 1), config.trials)
     jobs = [TrialJob(config, [k], trainer) for k in range(config.trials)]
     bar = None

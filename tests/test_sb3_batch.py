@@ -1,0 +1,98 @@
+"""SB3 on the batch simulators (`--n-envs N`): one model learning from N crawlers stepped as
+one SB3 VecEnv (`rlsnac.learners.sb3_vec`); n_envs 1 is the single-env trial unchanged."""
+
+import numpy as np
+import pytest
+
+from rlsnac.core.errors import UsageError
+from rlsnac.core.seeding import trial_seeds
+from rlsnac.learners import sb3
+from rlsnac.learners.registry import learner_config
+from rlsnac.training.run_config import TrainConfig
+from rlsnac.training.trainer import train
+
+SMALL = {
+    "ppo": {"n_steps": 64, "batch_size": 32, "n_epochs": 2},
+    "a2c": {},
+    "dqn": {"learning_starts": 50, "batch_size": 16},
+}
+
+
+def _cfg(algo, steps=400, trials=2, seed=3, sim="kinematic", **kw):
+    return TrainConfig(sim=sim, algo=algo, trials=trials, steps=steps, seed=seed,
+                       learner=learner_config(algo, **{**SMALL[algo], **kw}))  # fmt: skip
+
+
+def _plain_sb3_trial(cfg, k):
+    """Trial k as the package ran it before n_envs existed: SB3 on one CrawlerGymEnv, the
+    online reward of every step recorded by a wrapper."""
+    import gymnasium as gym
+
+    torch, sb = sb3.import_torch()
+    from rlsnac.sims.gym_env import CrawlerGymEnv
+
+    env_seed, learner_seed = trial_seeds(cfg.seed, cfg.trials)[k]
+    rewards = []
+
+    class Record(gym.Wrapper):
+        def step(self, action):
+            out = self.env.step(action)
+            rewards.append(out[1])
+            return out
+
+    env = CrawlerGymEnv(cfg.sim, noise=cfg.noise, dm_seed=env_seed)
+    cls = {"ppo": sb.PPO, "a2c": sb.A2C, "dqn": sb.DQN}[cfg.algo]
+    model = cls("MlpPolicy", Record(env), seed=int(learner_seed.generate_state(1, np.uint32)[0]),
+                device="cpu", verbose=0, **sb3.sb3_kwargs(cfg.learner))  # fmt: skip
+    model.learn(total_timesteps=cfg.steps)
+    return np.array(rewards[: cfg.steps])
+
+
+@pytest.mark.parametrize("algo", ["ppo", "a2c", "dqn"])
+def test_n_envs_1_is_the_single_env_trial_bit_for_bit(algo):
+    cfg = _cfg(algo, trials=2)
+    assert cfg.learner.n_envs == 1  # the default
+    res = train(cfg, workers=1)
+    for k in range(2):
+        np.testing.assert_array_equal(res.rewards[k], _plain_sb3_trial(cfg, k))
+
+
+@pytest.mark.parametrize("algo", ["ppo", "a2c", "dqn"])
+def test_n_envs_4_is_deterministic_from_the_seed(algo):
+    cfg = _cfg(algo, n_envs=4)
+    a, b = train(cfg, workers=1), train(cfg, workers=2)
+    assert a.rewards.shape == (2, 400) and np.all(np.isfinite(a.rewards))
+    np.testing.assert_array_equal(a.rewards, b.rewards)
+    one = train(TrainConfig(**{**cfg.__dict__, "trials": 1}), workers=1)
+    np.testing.assert_array_equal(one.rewards[0], a.rewards[0])  # trial 0 alone: the same
+    assert not np.array_equal(a.rewards[0], a.rewards[1])
+    single = train(_cfg(algo), workers=1)
+    assert not np.array_equal(single.rewards, a.rewards)  # the batch is used
+
+
+def test_the_vec_env_adapter_speaks_sb3():
+    """SB3's VecEnv conventions over the batch: obs (N, 2), float32 rewards, N info dicts."""
+    from rlsnac.learners.sb3_vec import CrawlerSB3VecEnv
+    from rlsnac.sims.gym_vector_env import CrawlerVectorEnv
+
+    cfg = _cfg("ppo", n_envs=4, steps=64, trials=1, n_steps=16, batch_size=16)
+    res = train(cfg, workers=1)
+    env_seed, _ = trial_seeds(cfg.seed, 1)[0]
+    venv = CrawlerSB3VecEnv(CrawlerVectorEnv(4, "kinematic", dm_seed=env_seed))
+    assert venv.reset().shape == (4, 2)
+    assert np.all(np.isfinite(res.rewards)) and res.rewards.shape == (1, 64)
+    venv.step_async(np.zeros(4, dtype=np.int64))
+    obs, r, dones, infos = venv.step_wait()
+    assert r.dtype == np.float32 and dones.tolist() == [False] * 4 and len(infos) == 4
+    assert set(infos[0]) == {"x_position", "x_velocity", "turn_deg", "reward_forward"}
+    assert venv.get_attr("num_envs") == [4] * 4 and venv.env_is_wrapped(object) == [False] * 4
+
+
+def test_steps_not_a_multiple_of_n_envs_is_refused():
+    with pytest.raises(UsageError, match="multiple of --n-envs 3"):
+        train(_cfg("ppo", steps=100, n_envs=3), workers=1)
+
+
+def test_n_envs_is_validated():
+    with pytest.raises(UsageError, match="n_envs"):
+        learner_config("ppo", n_envs=0)
