@@ -244,6 +244,26 @@ def sb3_kwargs(config) -> dict:
     return kw
 
 
+ZOO_ENV_ID = "rlsnac/Crawler-v0"  # rlsnac.sims.gym_env.ENV_ID (a test checks they agree)
+
+
+def zoo_hyperparams(config, sim: str, steps: int, noise: bool = True) -> dict:
+    """RL Zoo 3's hyperparameters of one run of `config` (the translation of our fields to
+    Zoo's names, in one place): SB3's constructor arguments (`sb3_kwargs`), `policy`,
+    `policy_kwargs` as the string Zoo evaluates, `n_envs`, `n_timesteps` (= steps, env
+    steps over all envs, as ours) and `env_kwargs` (the simulator and the motor noise)."""
+    kw = sb3_kwargs(config)
+    net = kw.pop("policy_kwargs")["net_arch"]
+    return {
+        "policy": "MlpPolicy",
+        "n_timesteps": int(steps),
+        "n_envs": int(config.n_envs),
+        "env_kwargs": {"sim": sim, "noise": bool(noise)},
+        "policy_kwargs": f"dict(net_arch={list(net)!r})",
+        **kw,
+    }
+
+
 class _Stop(Exception):
     """Raised inside SB3's loop to end a trial (physics failure)."""
 

@@ -505,6 +505,19 @@ MUTANTS = [
           "        os.replace(tmp, path)\n        tmp = str(path)\n        with os.fdopen(fd, \"wb\") as f:\n"),),
         ("tests/test_full_disk.py::test_a_failed_write_leaves_the_old_file_whole",),
     ),
+    Mutant(
+        "zoo-yaml-stale-default",
+        "PPO's n_steps default changes but the shipped RL Zoo file keeps the old value",
+        (("rlsnac/learners/sb3.py", "    n_steps: int = 512\n", "    n_steps: int = 256\n"),),
+        ("tests/test_zoo.py::test_zoo_files_equal_the_cli_defaults[ppo-kinematic]",),
+    ),
+    Mutant(
+        "zoo-translation-drops-gamma",
+        "the Zoo translation writes SB3's default gamma instead of ours (file regenerated)",
+        (("rlsnac/learners/sb3.py", '        **kw,\n    }\n', '        **kw,\n        "gamma": 0.9,\n    }\n'),
+         ("rlsnac/data/zoo/a2c_mujoco.yml", "  gamma: 0.99\n", "  gamma: 0.9\n")),
+        ("tests/test_zoo.py::test_zoo_files_equal_the_cli_defaults[a2c-mujoco]",),
+    ),
 ]  # fmt: skip
 
 

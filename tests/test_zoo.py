@@ -1,0 +1,77 @@
+"""RL Zoo 3 on rlsnac/Crawler-v0: the shipped hyperparameter files (rlsnac/data/zoo/) are
+the CLI's defaults, and `rl_zoo3.train` / `rl_zoo3.enjoy` run with them."""
+
+import dataclasses
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rlsnac.learners import sb3
+from rlsnac.sims.gym_env import ENV_ID
+from rlsnac.sims.registry import SIMULATORS
+from rlsnac.training import zoo
+from rlsnac.training.run_config import TrainConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+CASES = [(algo, sim) for algo in sb3.ALGOS for sim in SIMULATORS]
+#: Our field -> (Zoo's key, how the value is written there); every other field keeps its name.
+RENAMED = {"hidden": ("policy_kwargs", lambda h: f"dict(net_arch=[{h}, {h}])")}
+
+
+def test_zoo_env_id_is_the_registered_one():
+    assert sb3.ZOO_ENV_ID == ENV_ID
+
+
+@pytest.mark.parametrize(("algo", "sim"), CASES)
+def test_zoo_files_equal_the_cli_defaults(algo, sim):
+    yaml = pytest.importorskip("yaml")
+    path = Path(zoo.zoo_path(algo, sim))
+    text = path.read_text()
+    hp = yaml.safe_load(text)[ENV_ID]
+    config = sb3.CONFIGS[algo]()
+    defaults = TrainConfig(sim=sim, algo=algo, learner=config)
+    # Every field of the config dataclass, at its default, under its Zoo name.
+    for field in dataclasses.fields(config):
+        key, write = RENAMED.get(field.name, (field.name, lambda v: v))
+        assert hp[key] == write(getattr(config, field.name)), (field.name, hp.get(key))
+    assert hp["n_timesteps"] == defaults.steps
+    assert hp["env_kwargs"] == {"sim": sim, "noise": defaults.noise}
+    assert hp["policy"] == "MlpPolicy"
+    expected = {f.name for f in dataclasses.fields(config)} - set(RENAMED)
+    expected |= {k for k, _ in RENAMED.values()} | {"n_timesteps", "env_kwargs", "policy"}
+    assert set(hp) == expected  # nothing else
+    assert text == zoo.zoo_yaml(algo, sim), (
+        f"{path} is stale; regenerate it with: python -m rlsnac.training.zoo"
+    )
+
+
+def test_zoo_files_are_package_data():
+    pyproject = (ROOT / "pyproject.toml").read_text()
+    assert '"data/zoo/*.yml"' in pyproject
+    assert sorted(os.listdir(zoo.ZOO_DIR)) == sorted(f"{a}_{s}.yml" for a, s in CASES)
+
+
+def test_rl_zoo_trains_and_enjoys_ppo(tmp_path):
+    """The commands of docs/baselines.md, shortened (-n 2000 training steps, 50 enjoyed)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    common = ["--algo", "ppo", "--env", ENV_ID, "--gym-packages", "rlsnac", "-f", "logs",
+              "--num-threads", "1"]  # fmt: skip
+    train = subprocess.run(
+        [sys.executable, "-m", "rl_zoo3.train", *common, "--conf-file",
+         zoo.zoo_path("ppo", "kinematic"), "-n", "2000", "--seed", "0", "--eval-freq", "-1"],
+        capture_output=True, text=True, timeout=900, cwd=tmp_path, env=env,
+    )  # fmt: skip
+    assert train.returncode == 0, train.stderr[-3000:]
+    model = tmp_path / "logs" / "ppo" / "rlsnac-Crawler-v0_1" / "rlsnac-Crawler-v0.zip"
+    assert model.is_file(), train.stdout[-2000:]
+    assert "total_timesteps      | 2048" in train.stdout  # PPO stops at its rollout's end
+    enjoy = subprocess.run(
+        [sys.executable, "-m", "rl_zoo3.enjoy", *common, "--exp-id", "1", "-n", "50",
+         "--no-render"],
+        capture_output=True, text=True, timeout=600, cwd=tmp_path, env=env,
+    )  # fmt: skip
+    assert enjoy.returncode == 0, enjoy.stderr[-3000:]
+    assert "Loading logs/ppo/rlsnac-Crawler-v0_1/rlsnac-Crawler-v0.zip" in enjoy.stdout
