@@ -103,7 +103,8 @@ def test_every_new_algo_runs_on_both_sims(sim, algo):
 def ppo_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("ppo") / "run"
     proc = _cli("--sim", "kinematic", "--algo", "ppo", "--trials", "2", "--steps", "400",
-                "--workers", "1", "--quiet", "--out", str(out), *SMALL["ppo"])  # fmt: skip
+                "--workers", "1", "--quiet", "--out", str(out), "--checkpoint-every", "128",
+                *SMALL["ppo"])  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     return out
 
@@ -120,6 +121,15 @@ def test_sb3_run_dir_contract(ppo_run):
     assert len(summary["final_velocity"]) == 2
     with np.load(ppo_run / "policy.npz") as f:
         assert {"sb3_zip_0", "sb3_zip_1", "algo", "sim"} <= set(f.files)
+        zips = [f[f"sb3_zip_{k}"].tobytes() for k in range(2)]
+    # policy-<k>.zip: the same model, as SB3 saves it, loadable by SB3 itself
+    from stable_baselines3 import PPO
+
+    for k in range(2):
+        path = ppo_run / f"policy-{k}.zip"
+        assert path.read_bytes() == zips[k]
+        model = PPO.load(path, device="cpu")
+        assert model.n_steps == 64 and model.num_timesteps >= 400
 
 
 def test_sb3_same_seed_same_rewards_any_workers_or_trials(ppo_run, tmp_path):
@@ -132,10 +142,29 @@ def test_sb3_same_seed_same_rewards_any_workers_or_trials(ppo_run, tmp_path):
     )
 
 
-def test_sb3_resume_is_refused_in_one_line(ppo_run):
-    proc = _cli("--resume", str(ppo_run))
+def test_sb3_max_restarts_is_refused_in_one_line(tmp_path):
+    proc = _cli("--algo", "ppo", "--steps", "64", "--trials", "1", "--max-restarts", "2",
+                "--out", str(tmp_path / "r"))  # fmt: skip
     assert proc.returncode == 2
-    assert proc.stderr.strip().count("\n") == 0 and "--resume is not supported" in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and "--max-restarts does not apply" in proc.stderr
+
+
+def test_sb3_run_keeps_checkpoints_and_resumes(ppo_run, tmp_path):
+    """An SB3 run checkpoints each trial (tests/test_sb3_batch.py: bit-identical resume);
+    a killed run's --resume continues them: here the finished trials' final generation is
+    removed along with the summary, so both trials continue from an earlier one."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(ppo_run, run)
+    for unit in sorted((run / "checkpoints").glob("unit-*")):
+        gens = sorted(unit.glob("sb3-*.npz"))
+        assert len(gens) == 2, gens
+        gens[-1].unlink()
+    (run / "summary.json").unlink()
+    proc = _cli("--resume", str(run), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    np.testing.assert_array_equal(np.load(run / "rewards.npy"), np.load(ppo_run / "rewards.npy"))
 
 
 @pytest.mark.parametrize("algo", ["ppo", "qlearn"])

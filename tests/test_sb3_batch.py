@@ -96,3 +96,35 @@ def test_steps_not_a_multiple_of_n_envs_is_refused():
 def test_n_envs_is_validated():
     with pytest.raises(UsageError, match="n_envs"):
         learner_config("ppo", n_envs=0)
+
+
+@pytest.mark.parametrize(
+    ("algo", "sim", "n_envs"),
+    [("ppo", "kinematic", 1), ("dqn", "kinematic", 4), ("a2c", "kinematic", 4),
+     ("a2c", "mujoco", 1), ("dqn", "mujoco", 2)],
+)  # fmt: skip
+def test_sb3_resume_is_bit_identical(tmp_path, algo, sim, n_envs):
+    """Checkpoints change nothing; a trial continued from an intermediate checkpoint (its
+    final one removed, as if killed after the intermediate one) ends bit for bit as the
+    uninterrupted trial: SB3's save/load (model zip, DQN's replay buffer) plus the RNGs
+    and the simulator's state."""
+    steps = 400 if sim == "kinematic" else 96
+    cfg = _cfg(
+        algo, steps=steps, sim=sim, n_envs=n_envs, **({"n_steps": 16} if algo == "ppo" else {})
+    )
+    plain = train(cfg, workers=1)
+    res = train(cfg, workers=1, run_dir=tmp_path, checkpoint_every=32)
+    np.testing.assert_array_equal(res.rewards, plain.rewards)
+    for unit in sorted((tmp_path / "checkpoints").glob("unit-*")):
+        newest = sorted(unit.glob("sb3-*.npz"))[-1]
+        stem = newest.name[: -len(".npz")]
+        for f in unit.glob(stem + "*"):
+            f.unlink()
+    again = train(cfg, workers=1, run_dir=tmp_path, resume=True)
+    assert all(0 < t < steps for t in again.resumed_from_step), again.resumed_from_step
+    np.testing.assert_array_equal(again.rewards, plain.rewards)
+    assert again.events == plain.events
+    # a finished trial's final checkpoint is its result: resuming it trains nothing
+    done = train(cfg, workers=1, run_dir=tmp_path, resume=True)
+    np.testing.assert_array_equal(done.rewards, plain.rewards)
+    assert done.resumed_from_step == [steps] * 2

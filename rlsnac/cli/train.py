@@ -246,25 +246,15 @@ def _parse(parser: Parser, argv: list[str] | None):
 
 
 def _resolve_checkpoint_flags(args: argparse.Namespace, config: TrainConfig) -> None:
-    """Fills in the checkpoint flags' defaults; a learner that keeps no checkpoints refuses
-    them, so none is silently ignored."""
-    if not LEARNERS[config.algo].resumable:
-        given = [
-            flag
-            for flag, value in (
-                ("--checkpoint-every", args.checkpoint_every or None),
-                ("--checkpoint-seconds", args.checkpoint_seconds),
-                ("--max-restarts", args.max_restarts),
-            )
-            if value is not None
-        ]
-        if given:
+    """Fills in the checkpoint flags' defaults; a whole-trial learner (SB3) refuses
+    --max-restarts, which it would ignore (none is silently ignored)."""
+    if not LEARNERS[config.algo].restartable:
+        if args.max_restarts:
             raise UsageError(
-                f"{given[0]} does not apply to --algo {config.algo}: it keeps no checkpoints "
-                "(it owns its env loop)"
+                f"--max-restarts does not apply to --algo {config.algo}: a failed trial is not "
+                "restarted (it owns its env loop); resume the run from its checkpoints"
             )
-        args.checkpoint_seconds, args.max_restarts = 0.0, 0
-        return
+        args.max_restarts = 0
     if args.checkpoint_seconds is None:
         args.checkpoint_seconds = CHECKPOINT_SECONDS
     if args.max_restarts is None:
@@ -484,7 +474,7 @@ def _clear_run(out: Path) -> None:
 
     for name in RESULT_FILES:
         (out / name).unlink(missing_ok=True)
-    for f in (out / "video.mp4",):
+    for f in (out / "video.mp4", *out.glob("policy-*.zip")):
         f.unlink(missing_ok=True)
     ck = out / CHECKPOINT_DIR
     if ck.is_dir():
@@ -492,5 +482,6 @@ def _clear_run(out: Path) -> None:
             f.unlink(missing_ok=True)
         for unit in ck.glob("unit-*"):
             if unit.is_dir():
-                for f in [*unit.glob("state-*.npz*"), *unit.glob("rewards-*.npy")]:
+                for f in [*unit.glob("state-*.npz*"), *unit.glob("rewards-*.npy"),
+                          *unit.glob("sb3-*")]:  # fmt: skip
                     f.unlink(missing_ok=True)

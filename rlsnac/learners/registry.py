@@ -39,7 +39,8 @@ class LearnerEntry:
     """One line for --help."""
     trial_trainer: Callable[..., dict] | None = None
     """For a learner that owns its env loop (Stable-Baselines3): trial_trainer(train_config,
-    env_seed, learner_seed, stop, report) runs one whole trial (see
+    env_seed, learner_seed, stop, report, checkpoint, checkpoint_every, checkpoint_seconds,
+    resume) runs one whole trial, checkpointing it in its own folder (see
     `rlsnac.training.whole_trials`); `learner` is then unused. None: a lock-step `Learner`."""
     policy_actions: Callable[..., Callable] | None = None
     """policy_actions(run_dir, trial, seed, greedy=False) -> act(obs) -> directions, for the
@@ -52,7 +53,14 @@ class LearnerEntry:
 
     @property
     def resumable(self) -> bool:
-        """Whether `--resume` can continue it (whole-trial learners keep no checkpoints)."""
+        """Whether `--resume` can continue it: every learner here checkpoints (the SB3 ones
+        by SB3's own save/load, `rlsnac.learners.sb3`)."""
+        return True
+
+    @property
+    def restartable(self) -> bool:
+        """Whether a unit is restarted after a worker died (`--max-restarts`): not a
+        whole-trial learner's (resume the run from its checkpoints instead)."""
         return self.trial_trainer is None
 
     def fields(self) -> list[dataclasses.Field]:

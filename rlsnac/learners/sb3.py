@@ -35,9 +35,33 @@ Note on seeds (unchanged from before, for n_envs 1): SB3's `set_random_seed` cal
 trial k's noise stream is therefore `make_env(sim, seed=<SB3's seed of trial k>)`, not
 `[k][0]`'s stream (the other learners' trial k).
 
-The saved policy is SB3's own zip, one per trial, stored as bytes in policy.npz
-(`sb3_zip_<k>`); `policy_actions` loads it for `scripts/render.py` (sampling the
-stochastic policy for PPO/A2C, greedy for DQN, as SB3's `predict`).
+Checkpoints and resume. With a run directory, each trial checkpoints itself into
+`<run>/checkpoints/unit-<k>/` (`_Checkpoints`): SB3's own `save` (the model zip: weights,
+optimizer state, `num_timesteps`, `_last_obs`, DQN's `_n_calls` and epsilon), DQN's
+`save_replay_buffer`, and a state file (`rlsnac.core.state_files`) with the rewards so far,
+the events, the global RNG states SB3 draws from (torch: action sampling; numpy: DQN's
+epsilon and the replay/minibatch sampling; Python's), the action space's generator (DQN's
+random actions) and the simulator's state (the noise streams and poses). A checkpoint is
+taken only at a rollout start (`BaseCallback._on_rollout_start`: after the previous update,
+before the next rollout; PPO/A2C every n_steps * n_envs samples, DQN every train_freq
+vector steps), the one point of SB3's loop where nothing else is in flight (PPO's rollout
+buffer is empty), at the first one after every `checkpoint_every` steps (or
+`checkpoint_seconds`), on a stop request (the trial runs on to the next rollout start,
+<= n_steps * n_envs samples) and at the end. Resume loads the newest whole generation
+(`load(..., force_reset=False)`, `load_replay_buffer`), restores the RNGs and the
+simulator, and calls `learn(steps + 1 - num_timesteps, reset_num_timesteps=False)`, the
+same total as the uninterrupted run (so DQN's epsilon schedule is the same): the rewards
+are bit-identical to an uninterrupted run (tested for PPO, A2C, DQN, n_envs 1 and > 1,
+both simulators). Not covered: a checkpoint mid-rollout (SB3 does not save PPO's rollout
+buffer), a different torch build or machine on resume (torch's float kernels), and a
+restart after a worker died (`--max-restarts` is refused: resume the run). DQN's
+replay-buffer pickle holds the whole allocated buffer (~50 MB at buffer_size 1e6), twice
+per trial (the newest two generations are kept; a finished trial's holds none).
+
+The saved policy is SB3's own zip, one per trial, `policy-<k>.zip` in the run directory
+(`PPO.load`-able) and the same bytes in policy.npz (`sb3_zip_<k>`); `policy_actions`
+loads it for `scripts/render.py` (sampling the stochastic policy for PPO/A2C, greedy for
+DQN, as SB3's `predict`).
 
 Install: `pip install -e ".[baselines]"` (torch 2.13.0 CPU, stable-baselines3 2.9.2).
 torch is imported only by `train_trial` and `policy_actions` (`import_torch`), and
@@ -53,7 +77,9 @@ from __future__ import annotations
 
 import io
 import os
+import random
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
@@ -289,13 +315,22 @@ def train_trial(
     learner_seed: np.random.SeedSequence,
     stop=None,
     report: Callable[[int], None] | None = None,
+    checkpoint: str | None = None,
+    checkpoint_every: int = 0,
+    checkpoint_seconds: float = 0.0,
+    resume: bool = False,
 ) -> dict:
     """One trial: SB3 learns on one continuing episode of exactly `steps` env steps, from
     one env (n_envs 1) or from n_envs envs stepped as one batch (`steps` / n_envs steps of
     each; module docstring, "Batched trials").
 
+    `checkpoint`: the trial's checkpoint folder (None: none), written at the first rollout
+    start after every `checkpoint_every` env steps (or, when that is 0, `checkpoint_seconds`
+    of wall time), on a stop request, and at the end; `resume` continues from the newest
+    one there, bit for bit (module docstring, "Checkpoints and resume").
+
     Returns {"rewards" (steps,) with NaN after a failure, "policy" {name: uint8 array},
-    "events", "t" (env steps done), "interrupted"}.
+    "events", "t" (env steps done), "interrupted", "resumed_from" (env step)}.
     """
     torch, sb3 = import_torch()  # before the env: no GL/MuJoCo state exists yet
     from stable_baselines3.common.callbacks import BaseCallback
@@ -352,32 +387,86 @@ def train_trial(
 
         env.step_wait = recording_step_wait
 
+    ck = _Checkpoints(checkpoint, name) if checkpoint else None
+    saved = ck.newest() if (ck is not None and resume) else None
+    if saved is not None and saved["state"]["done"]:  # the trial had finished: its result
+        st = saved["state"]
+        env.close()
+        return {"rewards": np.asarray(st["rewards"], dtype=np.float64),
+                "policy": np.frombuffer(saved["zip"], dtype=np.uint8).copy(),
+                "events": list(st["events"]), "t": int(st["t"]), "interrupted": False,
+                "resumed_from": int(st["t"])}  # fmt: skip
     poll = {"next": 64}
+    timing = {"last_t": 0, "last_time": time.monotonic()}
+
+    def save_checkpoint(model, done: bool) -> None:
+        t = state["t"]
+        ck.save(t, model, {
+            "version": 1, "t": t, "done": done, "rewards": rewards[: min(t, steps)].copy(),
+            "events": events, **({} if done else _rng_state(torch, model)),
+            "env": {} if done else _env_state(env, train_config.sim, n_envs),
+        })  # fmt: skip
+        timing["last_t"], timing["last_time"] = t, time.monotonic()
 
     class Progress(BaseCallback):
+        def _on_rollout_start(self) -> None:
+            # After the previous update, before the next rollout: the one point of SB3's
+            # loop from which a saved model, RNGs and env continue bit for bit.
+            if ck is None or state["t"] == 0:
+                return
+            if state["interrupted"]:
+                save_checkpoint(self.model, done=False)
+                raise _Stop
+            due = (checkpoint_every and state["t"] - timing["last_t"] >= checkpoint_every) or (
+                not checkpoint_every
+                and checkpoint_seconds
+                and time.monotonic() - timing["last_time"] >= checkpoint_seconds
+            )
+            if due:
+                save_checkpoint(self.model, done=False)
+
         def _on_step(self) -> bool:
             t = state["t"]
             if t >= poll["next"]:
                 poll["next"] = (t // 64 + 1) * 64
                 if report is not None:
                     report(t)
-                if stop is not None and stop.is_set():
+                if stop is not None and stop.is_set() and not state["interrupted"]:
                     state["interrupted"] = True
-                    return False
-            return t < steps
+                    if ck is None:
+                        return False  # no checkpoints: stop now
+            return t < steps  # with checkpoints, a stop waits for the rollout's end
 
-    seed = _int_seed(learner_seed)
     cls = {"ppo": sb3.PPO, "a2c": sb3.A2C, "dqn": sb3.DQN}[name]
-    model = cls(
-        "MlpPolicy", env, seed=seed, device="cpu", verbose=0, **sb3_kwargs(train_config.learner)
-    )
+    if saved is None:
+        seed = _int_seed(learner_seed)
+        model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0,
+                    **sb3_kwargs(train_config.learner))  # fmt: skip
+        total, fresh = steps + 1, True
+    else:
+        model, venv = _load(cls, saved, env, n_envs, train_config.sim, torch)
+        st = saved["state"]
+        state["t"] = int(st["t"])
+        rewards[: state["t"]] = st["rewards"]
+        events.extend(st["events"])
+        poll["next"] = (state["t"] // 64 + 1) * 64
+        timing["last_t"] = state["t"]
+        # learn() adds num_timesteps to total_timesteps: the same total, so the same
+        # schedules (DQN's epsilon) as the uninterrupted run.
+        total, fresh = steps + 1 - model.num_timesteps, False
+    resumed_from = state["t"]
     # SB3 resets the env once at the start of learn(); the trial's single episode starts here.
     try:
-        model.learn(total_timesteps=steps + 1, callback=Progress(), progress_bar=False)
+        model.learn(total_timesteps=total, callback=Progress(), progress_bar=False,
+                    reset_num_timesteps=fresh)  # fmt: skip
     except _Stop:
         pass
     if report is not None:
         report(state["t"])
+    if state["t"] >= steps:
+        state["interrupted"] = False  # the stop came after the last rollout had started
+    if ck is not None and not state["interrupted"]:
+        save_checkpoint(model, done=True)
     buf = io.BytesIO()
     model.save(buf)
     env.close()
@@ -387,7 +476,117 @@ def train_trial(
         "events": events,
         "t": min(state["t"], steps),
         "interrupted": state["interrupted"],
+        "resumed_from": resumed_from,
     }
+
+
+def _rng_state(torch, model) -> dict:
+    """The global RNGs SB3 draws from (torch: action sampling; numpy: DQN's epsilon and the
+    replay/minibatch sampling; Python's) and the action space's (DQN's random actions)."""
+    name, keys, pos, has_gauss, cached = np.random.get_state()  # noqa: NPY002 (SB3's own)
+    return {
+        "torch_rng": torch.get_rng_state().numpy().copy(),
+        "np_random": [str(name), np.asarray(keys).copy(), int(pos), int(has_gauss), float(cached)],
+        "py_random": random.getstate(),
+        "space_rng": model.action_space.np_random.bit_generator.state,
+    }
+
+
+def _env_state(env, sim: str, n_envs: int) -> dict:
+    if n_envs > 1:
+        return env.get_state()  # the batch simulator's
+    dm = env.dm_env
+    return dm.sim.get_state() if sim == "kinematic" else dm.get_state()
+
+
+def _load(cls, saved: dict, env, n_envs: int, sim: str, torch):
+    """The model of a checkpoint on a fresh `env`, with the RNGs and the env as they were."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    venv = env if n_envs > 1 else DummyVecEnv([lambda: Monitor(env)])  # as SB3 wraps it
+    model = cls.load(io.BytesIO(saved["zip"]), env=venv, device="cpu", force_reset=False)
+    if saved["replay"] is not None:
+        model.load_replay_buffer(io.BytesIO(saved["replay"]))
+    venv.reset()  # the wrappers' bookkeeping; the simulator's state is set next
+    st = saved["state"]
+    if n_envs > 1:
+        env.set_state(st["env"])
+    elif sim == "kinematic":
+        env.dm_env.sim.set_state(st["env"])
+    else:
+        env.dm_env.set_state(st["env"])
+    torch.set_rng_state(torch.from_numpy(np.asarray(st["torch_rng"], dtype=np.uint8)))
+    name, keys, pos, has_gauss, cached = st["np_random"]
+    keys = np.asarray(keys, dtype=np.uint32)
+    np.random.set_state((name, keys, pos, has_gauss, cached))  # noqa: NPY002 (SB3's own)
+    random.setstate(_tuples(st["py_random"]))
+    model.action_space.np_random.bit_generator.state = st["space_rng"]
+    return model, venv
+
+
+def _tuples(x):
+    return tuple(_tuples(v) for v in x) if isinstance(x, (list, tuple)) else x
+
+
+class _Checkpoints:
+    """A trial's SB3 checkpoints in one folder: generation t is `sb3-<t>.zip` (SB3's
+    `save`), `sb3-<t>-replay.pkl` (DQN: SB3's `save_replay_buffer`, a pickle) and
+    `sb3-<t>.npz` (the rest, `rlsnac.core.state_files`: no pickle), written in that order,
+    each atomically, so the .npz marks a whole generation; the newest two are kept."""
+
+    KEEP = 2
+
+    def __init__(self, folder: str, algo: str):
+        self.folder, self.replay = folder, algo == "dqn"
+
+    def _path(self, t: int, suffix: str) -> str:
+        return os.path.join(self.folder, f"sb3-{t:012d}{suffix}")
+
+    def save(self, t: int, model, tree: dict) -> None:
+        """Generation t; a finished trial's (tree["done"]) holds no replay buffer."""
+        from rlsnac.core.atomic_files import write_bytes_atomic
+        from rlsnac.core.state_files import write_state
+
+        os.makedirs(self.folder, exist_ok=True)
+        buf = io.BytesIO()
+        model.save(buf)
+        write_bytes_atomic(self._path(t, ".zip"), buf.getvalue())
+        if self.replay and not tree["done"]:
+            rb = io.BytesIO()
+            model.save_replay_buffer(rb)
+            write_bytes_atomic(self._path(t, "-replay.pkl"), rb.getvalue())
+        write_state(self._path(t, ".npz"), tree, fsync=True)
+        for old in self._steps()[: -self.KEEP]:
+            for suffix in (".npz", ".zip", "-replay.pkl"):
+                try:
+                    os.unlink(self._path(old, suffix))
+                except FileNotFoundError:
+                    pass
+
+    def _steps(self) -> list[int]:
+        if not os.path.isdir(self.folder):
+            return []
+        names = [f for f in os.listdir(self.folder) if f.startswith("sb3-") and f.endswith(".npz")]
+        return sorted(int(f[4:-4]) for f in names if f[4:-4].isdigit())
+
+    def newest(self) -> dict | None:
+        """The newest generation that reads whole: {"state", "zip", "replay"}; None: none."""
+        from rlsnac.core.state_files import StateFileError, read_state
+
+        for t in reversed(self._steps()):
+            try:
+                tree = read_state(self._path(t, ".npz"))
+                with open(self._path(t, ".zip"), "rb") as f:
+                    data = f.read()
+                replay = None
+                if self.replay and not tree["done"]:
+                    with open(self._path(t, "-replay.pkl"), "rb") as f:
+                        replay = f.read()
+            except (StateFileError, OSError, KeyError):
+                continue
+            return {"state": tree, "zip": data, "replay": replay}
+        return None
 
 
 def policy_actions(

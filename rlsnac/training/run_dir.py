@@ -3,6 +3,7 @@
     <run>/config.json     the resolved config, library versions, git commit (written first)
     <run>/rewards.npy     float64 (trials, steps), cm per step; NaN after a trial stopped
     <run>/policy.npz      final theta per trial and what is needed to reload it
+    <run>/policy-<k>.zip  SB3 learners: trial k's model as SB3 saves it (`PPO.load`-able)
     <run>/summary.json    final velocities, events, speed (written last: marks a complete run)
     <run>/checkpoints/    units.json (the trial grouping) and one folder per unit:
         unit-XXX/state-<t>.npz           a generation: every state needed to continue from
@@ -31,6 +32,7 @@ import numpy as np
 
 from rlsnac.core import robot
 from rlsnac.core.atomic_files import (
+    write_bytes_atomic,
     write_json_atomic,
     write_npy_atomic,
     write_npz_atomic,
@@ -374,7 +376,8 @@ def start_run(config: TrainConfig, out_dir: str | Path) -> None:
 
 
 def write_run(result: TrainResult, out_dir: str | Path) -> dict:
-    """Writes config.json (if missing), rewards.npy, policy.npz, summary.json atomically.
+    """Writes config.json (if missing), rewards.npy, policy.npz, (SB3) policy-<k>.zip per
+    trial and summary.json atomically.
 
     Returns the summary. summary.json is written last: it marks a complete run.
     """
@@ -395,8 +398,22 @@ def write_run(result: TrainResult, out_dir: str | Path) -> dict:
         joint_lower_deg=robot.JOINT_LOWER_DEG,
         joint_upper_deg=robot.JOINT_UPPER_DEG,
     )
+    for key, data in policy.items():  # SB3: each trial's model, as SB3 saves it
+        if key.startswith(SB3_ZIP_KEY):
+            trial = int(key[len(SB3_ZIP_KEY) :])
+            write_bytes_atomic(out / sb3_policy_name(trial), np.asarray(data).tobytes())
     write_json_atomic(out / "summary.json", summary)
     return summary
+
+
+#: policy.npz's key of SB3 trial k's model zip (bytes): f"{SB3_ZIP_KEY}{k}".
+SB3_ZIP_KEY = "sb3_zip_"
+
+
+def sb3_policy_name(trial: int) -> str:
+    """The file of SB3 trial `trial`'s model in a run directory, `PPO.load`-able (or A2C's,
+    DQN's): the same bytes as policy.npz's sb3_zip_<trial>."""
+    return f"policy-{trial}.zip"
 
 
 def load_policy(run_dir: str | Path, trial: int = 0) -> np.ndarray:

@@ -300,14 +300,14 @@ def _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restart
         raise ValueError(f"max_restarts={max_restarts!r} is not an integer >= 0")
 
 
-def _refuse_checkpoint_args(algo, checkpoint_every, checkpoint_seconds, compiled) -> None:
-    """A learner that owns its env loop keeps no checkpoints: their settings would be
+def _refuse_checkpoint_args(algo, max_restarts, compiled) -> None:
+    """A learner that owns its env loop checkpoints its own way (`whole_trials`) but is not
+    restarted after a worker failure, and has no row kernels: those settings would be
     ignored, so they are refused (one line each)."""
-    if checkpoint_every or checkpoint_seconds:
-        what = "checkpoint_every" if checkpoint_every else "checkpoint_seconds"
+    if max_restarts:
         raise UsageError(
-            f"{what} does not apply to --algo {algo}: it keeps no checkpoints (it owns its "
-            "env loop); drop it"
+            f"max_restarts does not apply to --algo {algo}: a failed trial is not restarted "
+            "(resume the run from its checkpoints instead); pass 0"
         )
     if not compiled:
         raise UsageError(f"compiled=False does not apply to --algo {algo}: it has no row kernels")
@@ -326,7 +326,7 @@ def train(
     resume: bool = False,
     compiled: bool = True,
     checkpoint_seconds: float = 0.0,
-    max_restarts: int = 3,
+    max_restarts: int | None = None,
     backend: str = "local",
     address: str | None = None,
 ) -> TrainResult:
@@ -342,7 +342,8 @@ def train(
         (False: the step-by-step loop MuJoCo units use; same rewards bit for bit).
       checkpoint_seconds: with checkpoint_every = 0, wall time between checkpoints
         (0 = only at the end or on a stop). Either way the rewards do not change.
-      max_restarts: how often the pool may be restarted after a worker died.
+      max_restarts: how often the pool may be restarted after a worker died (None: 3; a
+        whole-trial learner (SB3) is not restarted: None means 0 and more is refused).
       backend: "local" (this process or a process pool) or "ray" (each unit a Ray task;
         joins `address` / $RAY_ADDRESS, else starts a local Ray for the run). Workers
         default to the cluster's CPUs. Same results either way.
@@ -353,20 +354,23 @@ def train(
       CheckpointError: `resume` and a unit's checkpoints are all unusable (or pickles).
       WorkerFailed: a worker died after `max_restarts` restarts (checkpoints are kept).
     """
+    trainer = learner_entry(config.algo).trial_trainer
+    if max_restarts is None:
+        max_restarts = 3 if trainer is None else 0
     _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restarts)
     if backend not in ("local", "ray"):
         raise ValueError(f"backend={backend!r}; expected 'local' or 'ray'")
-    trainer = learner_entry(config.algo).trial_trainer
     if trainer is not None:  # owns its env loop (Stable-Baselines3): one whole trial per unit
-        _refuse_checkpoint_args(config.algo, checkpoint_every, checkpoint_seconds, compiled)
+        _refuse_checkpoint_args(config.algo, max_restarts, compiled)
         from rlsnac.training import whole_trials
 
         with backends.ray_session(address) if backend == "ray" else contextlib.nullcontext():
             if backend == "ray":
                 workers = workers or backends.ray_cpus()
             result, stopped_at = whole_trials.train(
-                config, progress, workers, resume, trainer, backend=backend
-            )
+                config, progress, workers, resume, trainer, backend=backend, run_dir=run_dir,
+                checkpoint_every=checkpoint_every, checkpoint_seconds=checkpoint_seconds,
+            )  # fmt: skip
         if result is None:
             raise Interrupted(stopped_at)
         return result

@@ -5,8 +5,10 @@
 or in the trainer's worker processes (`rlsnac.training.backends`, `--workers` as for MuJoCo),
 seeded from `rlsnac.core.seeding.trial_seeds` like every other learner; the result is the
 same `TrainResult` (online rewards (trials, steps), events, the policy arrays for
-policy.npz). There are no checkpoints: `resume` is refused (a UsageError). A stop
-request (Ctrl-C) ends the trials at a step boundary; the run then cannot be resumed.
+policy.npz). Checkpoints (with a run directory): each trial's own, SB3's save/load plus
+the RNGs and the simulator's state (`rlsnac.learners.sb3`, "Checkpoints and resume"),
+bit-identical on resume. A stop request (Ctrl-C) ends each trial at its next rollout
+start, after a checkpoint; `--resume` continues from there.
 
 Layer: training.
 """
@@ -23,7 +25,7 @@ import numpy as np
 from rlsnac.core.errors import UsageError
 from rlsnac.core.seeding import trial_seeds
 from rlsnac.training import backends
-from rlsnac.training.run_dir import TrainResult
+from rlsnac.training.run_dir import SB3_ZIP_KEY, TrainResult, unit_dir
 
 
 @dataclasses.dataclass
@@ -34,6 +36,11 @@ class TrialJob:
     """One trial: [k]."""
     trainer: object
     """The registry's trial_trainer, resolved in the parent."""
+    checkpoint: str | None = None
+    """The trial's checkpoint folder, `<run>/checkpoints/unit-<k>/` (None: none)."""
+    checkpoint_every: int = 0
+    checkpoint_seconds: float = 0.0
+    resume: bool = False
 
 
 def _run_trial(job: TrialJob, unit_index: int = 0, stop=None, on_progress=None) -> dict:
@@ -42,23 +49,33 @@ def _run_trial(job: TrialJob, unit_index: int = 0, stop=None, on_progress=None) 
     env_seed, learner_seed = trial_seeds(job.config.seed, job.config.trials)[k]
     report = backends.progress_reporter(unit_index, on_progress)
 
-    out = job.trainer(job.config, env_seed, learner_seed, stop=stop, report=report)
+    out = job.trainer(job.config, env_seed, learner_seed, stop=stop, report=report,
+                      checkpoint=job.checkpoint, checkpoint_every=job.checkpoint_every,
+                      checkpoint_seconds=job.checkpoint_seconds, resume=job.resume)  # fmt: skip
     events = [{**ev, "trial": k} for ev in out["events"]]
     return {**out, "trial_ids": [k], "events": events}
 
 
 def train(
-    config, progress: bool, workers: int | None, resume: bool, trainer, backend: str = "local"
+    config,
+    progress: bool,
+    workers: int | None,
+    resume: bool,
+    trainer,
+    backend: str = "local",
+    run_dir=None,
+    checkpoint_every: int = 0,
+    checkpoint_seconds: float = 0.0,
 ):
     """(TrainResult, None) or (None, step) when stopped on request at `step`.
 
+    `run_dir`: checkpoints go to `<run_dir>/checkpoints/unit-<k>/` (trial k), by the
+    trainer's own save/load (`rlsnac.learners.sb3`, "Checkpoints and resume"); `resume`
+    continues each trial from its newest one (a trial without one starts afresh).
     `backend` "ray" (inside `backends.ray_session`): each trial is a Ray task; the same
     rewards bit for bit (each trial is seeded alone and SB3 runs single-threaded)."""
-    if resume:
-        raise UsageError(
-            f"--resume is not supported for --algo {config.algo}: it keeps no checkpoints "
-            "(Stable-Baselines3 owns its loop); start the run again"
-        )
+    if resume and run_dir is None:
+        raise UsageError("resume needs the run directory that holds the checkpoints")
     n_envs = int(getattr(config.learner, "n_envs", 1))
     if config.steps % n_envs:
         raise UsageError(
@@ -66,7 +83,11 @@ def train(
             "trial's env steps over all its envs)"
         )
     workers = min(int(workers or os.cpu_count() or 1), config.trials)
-    jobs = [TrialJob(config, [k], trainer) for k in range(config.trials)]
+    jobs = [
+        TrialJob(config, [k], trainer, unit_dir(run_dir, k), int(checkpoint_every),
+                 float(checkpoint_seconds), bool(resume))
+        for k in range(config.trials)
+    ]  # fmt: skip
     bar = None
     if progress:
         from tqdm import tqdm
@@ -86,7 +107,7 @@ def train(
     for o in outs:
         (k,) = o["trial_ids"]
         rewards[k] = o["rewards"]
-        policy[f"sb3_zip_{k}"] = o["policy"]
+        policy[f"{SB3_ZIP_KEY}{k}"] = o["policy"]
         events.extend(o["events"])
     events.sort(key=lambda e: (e["step"], e["trial"]))
     result = TrainResult(
@@ -97,8 +118,8 @@ def train(
         events=events,
         wall_time_s=time.perf_counter() - start,
         workers=workers,
-        trial_steps_run=sum(int(o["t"]) for o in outs),
-        resumed_from_step=[0] * config.trials,
+        trial_steps_run=sum(int(o["t"]) - int(o.get("resumed_from", 0)) for o in outs),
+        resumed_from_step=[int(o.get("resumed_from", 0)) for o in outs],
         policy=policy,
     )
     return result, None
