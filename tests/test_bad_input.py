@@ -23,10 +23,10 @@ CASES = [
     # too big for this machine: refused before a run directory exists
     ("train", ["--trials", "2", "--steps", "100000000000"], "of memory"),
     ("sweep", ["--trials", "2", "--steps", "100000000000"], "of memory"),
-    # SB3 trials keep no checkpoints: their flags are refused, not silently ignored
-    ("train", ["--algo", "ppo", "--checkpoint-seconds", "5"], "--checkpoint-seconds"),
-    ("train", ["--algo", "a2c", "--checkpoint-every", "100"], "--checkpoint-every"),
+    # SB3 trials checkpoint but are not restarted: --max-restarts is refused, not ignored
     ("train", ["--algo", "dqn", "--max-restarts", "1"], "--max-restarts"),
+    # --steps counts the env steps over all --n-envs envs
+    ("train", ["--algo", "ppo", "--n-envs", "3", "--steps", "100"], "--n-envs 3"),
     (
         "render",
         ["--gait", "crawl", "--sim", "kinematic", "--camera", "fixed", "--out", "{empty}/v.mp4"],

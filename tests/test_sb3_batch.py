@@ -90,7 +90,7 @@ def test_the_vec_env_adapter_speaks_sb3():
 
 def test_steps_not_a_multiple_of_n_envs_is_refused():
     with pytest.raises(UsageError, match="multiple of --n-envs 3"):
-        train(_cfg("ppo", steps=100, n_envs=3), workers=1)
+        _cfg("ppo", steps=100, n_envs=3)
 
 
 def test_n_envs_is_validated():

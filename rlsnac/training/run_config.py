@@ -71,6 +71,12 @@ class TrainConfig:
                 f"learner config {type(self.learner).__name__} does not match "
                 f"algo={self.algo!r}; expected {expected.__name__}"
             )
+        n_envs = getattr(self.learner, "n_envs", 1)  # SB3: steps counts all envs' steps
+        if self.steps % n_envs:
+            raise UsageError(
+                f"--steps {self.steps} is not a multiple of --n-envs {n_envs} (steps counts a "
+                "trial's env steps over all its envs)"
+            )
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
