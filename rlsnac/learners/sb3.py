@@ -5,15 +5,64 @@ They own their env loop, so they do not step in lock-step with the trainer like 
 `rlsnac.training.whole_trials` in the trainer's processes. What they share with the other
 learners: the env (the Gymnasium adapter `rlsnac.sims.gym_env` over the same dm_env
 simulators, Discrete(4) actions = the four direction pairs), the seeding (trial k's
-env seed is `trial_seeds(seed, trials)[k][0]`, the same motor-noise stream as the
-other learners' trial k; SB3's own seed comes from `[k][1]`), the reward record
+env seed is `trial_seeds(seed, trials)[k][0]`, meant as the same motor-noise stream as the
+other learners' trial k, but see "Note on seeds" below; SB3's own seed comes from `[k][1]`),
+the reward record
 (`rewards.npy` holds the online training reward of every step, as for the others),
 the run directory and the summary. Each trial is one continuing episode that is
-never reset (`rlsnac.sims.gym_env`), exactly `steps` env steps long.
+never reset (`rlsnac.sims.gym_env`), exactly `steps` env steps long (over all its envs).
 
-The saved policy is SB3's own zip, one per trial, stored as bytes in policy.npz
-(`sb3_zip_<k>`); `policy_actions` loads it for `scripts/render.py` (sampling the
-stochastic policy for PPO/A2C, greedy for DQN, as SB3's `predict`).
+Batched trials (`n_envs` > 1, `--n-envs N`). One trial is still one SB3 model, now learning
+from N crawlers stepped as one batch: an SB3 `VecEnv` (`rlsnac.learners.sb3_vec`) over the
+Gymnasium vector env (`rlsnac.sims.gym_vector_env`, the trainer's batch simulators), not N
+processes. Seeds: trial k's env seed seeds the batch, so env j of trial k is env j of
+`CrawlerVectorEnv(N, dm_seed=trial_seeds(seed, trials)[k][0])`, i.e. its noise stream is
+`trial_seeds(that env seed, N)[j][0]`; SB3's seed is `[k][1]`'s as before (it does not
+re-seed the batch). `steps` stays the trial's total env steps (a multiple of N: `steps / N`
+vector steps), so budgets compare at equal samples, and `rewards.npy` keeps its shape
+(trials, steps): entry u*N + j is env j's reward at vector step u (the concatenation, in
+env-step order). So the summary's velocity (mean over the last 1,000 entries) is the mean
+over the last 1,000 samples, the last 1000/N vector steps of all N envs, for any N;
+a mean over the N envs per vector step would have shortened the record N-fold and made
+curves of different N incomparable at equal samples. PPO/A2C's `n_steps` is per env (a
+rollout is n_steps * N samples); DQN's `train_freq` counts vector steps and its target
+update SB3 divides by N. A MuJoCo physics failure in any env ends the trial there (NaN
+from that entry on), as with one env. n_envs 1 is the single-env trial below, unchanged
+bit for bit (tested against a plain SB3 run).
+
+Note on seeds (unchanged from before, for n_envs 1): SB3's `set_random_seed` calls
+`env.seed(seed)`, so the single env's first reset re-seeds its motor noise with SB3's seed;
+trial k's noise stream is therefore `make_env(sim, seed=<SB3's seed of trial k>)`, not
+`[k][0]`'s stream (the other learners' trial k).
+
+Checkpoints and resume. With a run directory, each trial checkpoints itself into
+`<run>/checkpoints/unit-<k>/` (`rlsnac.learners.sb3_checkpoints`): SB3's own `save` (the
+model zip: weights, optimizer state, `num_timesteps`, `_last_obs`, DQN's `_n_calls` and
+epsilon), DQN's
+`save_replay_buffer`, and a state file (`rlsnac.core.state_files`) with the rewards so far,
+the events, the global RNG states SB3 draws from (torch: action sampling; numpy: DQN's
+epsilon and the replay/minibatch sampling; Python's), the action space's generator (DQN's
+random actions) and the simulator's state (the noise streams and poses). A checkpoint is
+taken only at a rollout start (`BaseCallback._on_rollout_start`: after the previous update,
+before the next rollout; PPO/A2C every n_steps * n_envs samples, DQN every train_freq
+vector steps), the one point of SB3's loop where nothing else is in flight (PPO's rollout
+buffer is empty), at the first one after every `checkpoint_every` steps (or
+`checkpoint_seconds`), on a stop request (the trial runs on to the next rollout start,
+<= n_steps * n_envs samples) and at the end. Resume loads the newest whole generation
+(`load(..., force_reset=False)`, `load_replay_buffer`), restores the RNGs and the
+simulator, and calls `learn(steps + 1 - num_timesteps, reset_num_timesteps=False)`, the
+same total as the uninterrupted run (so DQN's epsilon schedule is the same): the rewards
+are bit-identical to an uninterrupted run (tested for PPO, A2C, DQN, n_envs 1 and > 1,
+both simulators). Not covered: a checkpoint mid-rollout (SB3 does not save PPO's rollout
+buffer), a different torch build or machine on resume (torch's float kernels), and a
+restart after a worker died (`--max-restarts` is refused: resume the run). DQN's
+replay-buffer pickle holds the whole allocated buffer (~50 MB at buffer_size 1e6), twice
+per trial (the newest two generations are kept; a finished trial's holds none).
+
+The saved policy is SB3's own zip, one per trial, `policy-<k>.zip` in the run directory
+(`PPO.load`-able) and the same bytes in policy.npz (`sb3_zip_<k>`); `policy_actions`
+loads it for `scripts/render.py` (sampling the stochastic policy for PPO/A2C, greedy for
+DQN, as SB3's `predict`).
 
 Install: `pip install -e ".[baselines]"` (torch 2.13.0 CPU, stable-baselines3 2.9.2).
 torch is imported only by `train_trial` and `policy_actions` (`import_torch`), and
@@ -30,6 +79,7 @@ from __future__ import annotations
 import io
 import os
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
@@ -52,11 +102,16 @@ class SB3Config:
     """Discount factor, in [0, 1]."""
     hidden: int = 64
     """Units in each of the two hidden layers of the SB3 networks."""
+    n_envs: int = 1
+    """Crawlers one SB3 model learns from at once, stepped as one batch (an SB3 VecEnv over
+    `rlsnac.sims.gym_vector_env`); `steps` stays the trial's total env steps, so it must be a
+    multiple of n_envs. 1: one env, as before. PPO/A2C's n_steps is per env."""
 
     def __post_init__(self):
         validation.positive("learning_rate", self.learning_rate)
         validation.in_range("gamma", self.gamma, 0.0, 1.0, False, False)
         validation.positive_int("hidden", self.hidden)
+        validation.positive_int("n_envs", self.n_envs)
 
 
 @dataclass(frozen=True)
@@ -207,11 +262,32 @@ def _algo_name(config) -> str:
 
 
 def sb3_kwargs(config) -> dict:
-    """The SB3 constructor arguments of a config (everything but `hidden`)."""
+    """The SB3 constructor arguments of a config (everything but `hidden` and `n_envs`)."""
     kw = asdict(config)
     hidden = kw.pop("hidden")
+    kw.pop("n_envs")
     kw["policy_kwargs"] = {"net_arch": [hidden, hidden]}
     return kw
+
+
+ZOO_ENV_ID = "rlsnac/Crawler-v0"  # rlsnac.sims.gym_env.ENV_ID (a test checks they agree)
+
+
+def zoo_hyperparams(config, sim: str, steps: int, noise: bool = True) -> dict:
+    """RL Zoo 3's hyperparameters of one run of `config` (the translation of our fields to
+    Zoo's names, in one place): SB3's constructor arguments (`sb3_kwargs`), `policy`,
+    `policy_kwargs` as the string Zoo evaluates, `n_envs`, `n_timesteps` (= steps, env
+    steps over all envs, as ours) and `env_kwargs` (the simulator and the motor noise)."""
+    kw = sb3_kwargs(config)
+    net = kw.pop("policy_kwargs")["net_arch"]
+    return {
+        "policy": "MlpPolicy",
+        "n_timesteps": int(steps),
+        "n_envs": int(config.n_envs),
+        "env_kwargs": {"sim": sim, "noise": bool(noise)},
+        "policy_kwargs": f"dict(net_arch={list(net)!r})",
+        **kw,
+    }
 
 
 class _Stop(Exception):
@@ -222,69 +298,177 @@ def _int_seed(seed: np.random.SeedSequence) -> int:
     return int(seed.generate_state(1, np.uint32)[0])
 
 
+def steps_per_env(train_config) -> int:
+    """The vector steps of a trial: `steps` / n_envs, or a UsageError unless it divides."""
+    n, steps = int(train_config.learner.n_envs), int(train_config.steps)
+    if steps % n:
+        raise validation.UsageError(
+            f"steps={steps} is not a multiple of n_envs={n} (steps counts the trial's env "
+            "steps over all its envs)"
+        )
+    return steps // n
+
+
 def train_trial(
     train_config,
     env_seed: np.random.SeedSequence,
     learner_seed: np.random.SeedSequence,
     stop=None,
     report: Callable[[int], None] | None = None,
+    checkpoint: str | None = None,
+    checkpoint_every: int = 0,
+    checkpoint_seconds: float = 0.0,
+    resume: bool = False,
 ) -> dict:
-    """One trial: SB3 learns on one continuing episode of exactly `steps` env steps.
+    """One trial: SB3 learns on one continuing episode of exactly `steps` env steps, from
+    one env (n_envs 1) or from n_envs envs stepped as one batch (`steps` / n_envs steps of
+    each; module docstring, "Batched trials").
+
+    `checkpoint`: the trial's checkpoint folder (None: none), written at the first rollout
+    start after every `checkpoint_every` env steps (or, when that is 0, `checkpoint_seconds`
+    of wall time), on a stop request, and at the end; `resume` continues from the newest
+    one there, bit for bit (module docstring, "Checkpoints and resume").
 
     Returns {"rewards" (steps,) with NaN after a failure, "policy" {name: uint8 array},
-    "events", "t" (steps done), "interrupted"}.
+    "events", "t" (env steps done), "interrupted", "resumed_from" (env step)}.
     """
     torch, sb3 = import_torch()  # before the env: no GL/MuJoCo state exists yet
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from rlsnac.sims.gym_env import CrawlerGymEnv
-
     name = _algo_name(train_config.learner)
     steps = int(train_config.steps)
+    n_envs = int(train_config.learner.n_envs)
+    steps_per_env(train_config)
     rewards = np.full(steps, np.nan)
     events: list[dict] = []
-    env = CrawlerGymEnv(train_config.sim, noise=train_config.noise, dm_seed=env_seed)
-    failure = simulator_entry(train_config.sim).failures()
-
     state = {"t": 0, "interrupted": False}
-    step_env = env.step
 
-    def recording_step(action):
+    if n_envs == 1:
+        from rlsnac.sims.gym_env import CrawlerGymEnv
+
+        env = CrawlerGymEnv(train_config.sim, noise=train_config.noise, dm_seed=env_seed)
+        failure = simulator_entry(train_config.sim).failures()
+        step_env = env.step
+
+        def recording_step(action):
+            t = state["t"]
+            try:
+                out = step_env(action)
+            except failure as err:
+                events.append({"trial": None, "step": t, "what": "physics", "message": str(err)})
+                raise _Stop from err
+            if t < steps:
+                rewards[t] = out[1]
+            state["t"] = t + 1
+            return out
+
+        env.step = recording_step
+    else:
+        from rlsnac.learners.sb3_vec import BatchFailure, CrawlerSB3VecEnv
+        from rlsnac.sims.gym_vector_env import CrawlerVectorEnv
+
+        env = CrawlerSB3VecEnv(
+            CrawlerVectorEnv(n_envs, train_config.sim, noise=train_config.noise, dm_seed=env_seed)
+        )
+        step_wait = env.step_wait
+
+        def recording_step_wait():
+            t = state["t"]
+            try:
+                out = step_wait()
+            except BatchFailure as err:
+                events.append({"trial": None, "step": t + err.index, "what": "physics",
+                               "message": f"env {err.index} of {n_envs}: {err}"})  # fmt: skip
+                raise _Stop from err
+            # Env-step order: vector step u's N rewards are entries u*N .. u*N + N-1.
+            rewards[t : t + n_envs] = env.last_rewards[: max(0, min(n_envs, steps - t))]
+            state["t"] = t + n_envs
+            return out
+
+        env.step_wait = recording_step_wait
+
+    from rlsnac.learners.sb3_checkpoints import Checkpoints, env_state, load, rng_state
+
+    ck = Checkpoints(checkpoint, name) if checkpoint else None
+    saved = ck.newest() if (ck is not None and resume) else None
+    if saved is not None and saved["state"]["done"]:  # the trial had finished: its result
+        st = saved["state"]
+        env.close()
+        return {"rewards": np.asarray(st["rewards"], dtype=np.float64),
+                "policy": np.frombuffer(saved["zip"], dtype=np.uint8).copy(),
+                "events": list(st["events"]), "t": int(st["t"]), "interrupted": False,
+                "resumed_from": int(st["t"])}  # fmt: skip
+    poll = {"next": 64}
+    timing = {"last_t": 0, "last_time": time.monotonic()}
+
+    def save_checkpoint(model, done: bool) -> None:
         t = state["t"]
-        try:
-            out = step_env(action)
-        except failure as err:
-            events.append({"trial": None, "step": t, "what": "physics", "message": str(err)})
-            raise _Stop from err
-        if t < steps:
-            rewards[t] = out[1]
-        state["t"] = t + 1
-        return out
-
-    env.step = recording_step
+        ck.save(t, model, {
+            "version": 1, "t": t, "done": done, "rewards": rewards[: min(t, steps)].copy(),
+            "events": events, **({} if done else rng_state(torch, model)),
+            "env": {} if done else env_state(env, train_config.sim, n_envs),
+        })  # fmt: skip
+        timing["last_t"], timing["last_time"] = t, time.monotonic()
 
     class Progress(BaseCallback):
+        def _on_rollout_start(self) -> None:
+            # After the previous update, before the next rollout: the one point of SB3's
+            # loop from which a saved model, RNGs and env continue bit for bit.
+            if ck is None or state["t"] == 0:
+                return
+            if state["interrupted"]:
+                save_checkpoint(self.model, done=False)
+                raise _Stop
+            due = (checkpoint_every and state["t"] - timing["last_t"] >= checkpoint_every) or (
+                not checkpoint_every
+                and checkpoint_seconds
+                and time.monotonic() - timing["last_time"] >= checkpoint_seconds
+            )
+            if due:
+                save_checkpoint(self.model, done=False)
+
         def _on_step(self) -> bool:
             t = state["t"]
-            if report is not None and t % 64 == 0:
-                report(t)
-            if stop is not None and t % 64 == 0 and stop.is_set():
-                state["interrupted"] = True
-                return False
-            return t < steps
+            if t >= poll["next"]:
+                poll["next"] = (t // 64 + 1) * 64
+                if report is not None:
+                    report(t)
+                if stop is not None and stop.is_set() and not state["interrupted"]:
+                    state["interrupted"] = True
+                    if ck is None:
+                        return False  # no checkpoints: stop now
+            return t < steps  # with checkpoints, a stop waits for the rollout's end
 
-    seed = _int_seed(learner_seed)
     cls = {"ppo": sb3.PPO, "a2c": sb3.A2C, "dqn": sb3.DQN}[name]
-    model = cls(
-        "MlpPolicy", env, seed=seed, device="cpu", verbose=0, **sb3_kwargs(train_config.learner)
-    )
+    if saved is None:
+        seed = _int_seed(learner_seed)
+        model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0,
+                    **sb3_kwargs(train_config.learner))  # fmt: skip
+        total, fresh = steps + 1, True
+    else:
+        model, venv = load(cls, saved, env, n_envs, train_config.sim, torch)
+        st = saved["state"]
+        state["t"] = int(st["t"])
+        rewards[: state["t"]] = st["rewards"]
+        events.extend(st["events"])
+        poll["next"] = (state["t"] // 64 + 1) * 64
+        timing["last_t"] = state["t"]
+        # learn() adds num_timesteps to total_timesteps: the same total, so the same
+        # schedules (DQN's epsilon) as the uninterrupted run.
+        total, fresh = steps + 1 - model.num_timesteps, False
+    resumed_from = state["t"]
     # SB3 resets the env once at the start of learn(); the trial's single episode starts here.
     try:
-        model.learn(total_timesteps=steps + 1, callback=Progress(), progress_bar=False)
+        model.learn(total_timesteps=total, callback=Progress(), progress_bar=False,
+                    reset_num_timesteps=fresh)  # fmt: skip
     except _Stop:
         pass
     if report is not None:
         report(state["t"])
+    if state["t"] >= steps:
+        state["interrupted"] = False  # the stop came after the last rollout had started
+    if ck is not None and not state["interrupted"]:
+        save_checkpoint(model, done=True)
     buf = io.BytesIO()
     model.save(buf)
     env.close()
@@ -294,6 +478,7 @@ def train_trial(
         "events": events,
         "t": min(state["t"], steps),
         "interrupted": state["interrupted"],
+        "resumed_from": resumed_from,
     }
 
 

@@ -95,8 +95,8 @@ MUTANTS = [
     Mutant(
         "wheel-without-model",
         "the wheel does not carry rlsnac/sims/models/crawler.xml",
-        (("pyproject.toml", 'rlsnac = ["data/*.json", "sims/models/*.xml"]',
-          'rlsnac = ["data/*.json"]  # sims/models/*.xml'),),
+        (("pyproject.toml", 'rlsnac = ["data/*.json", "data/zoo/*.yml", "sims/models/*.xml"]',
+          'rlsnac = ["data/*.json", "data/zoo/*.yml"]  # sims/models/*.xml'),),
         ("tests/test_mujoco_model.py::test_packaged_model_is_the_repository_model",),
     ),
     Mutant(
@@ -568,6 +568,19 @@ MUTANTS = [
           "        return (c.gamma, 0.0, 0.0,"),),
         ("tests/test_mbie.py::test_optimism_prefers_untried_actions",
          "tests/test_mbie.py::test_learns_quickly_on_the_kinematic_crawler"),
+    ),
+    Mutant(
+        "zoo-yaml-stale-default",
+        "PPO's n_steps default changes but the shipped RL Zoo file keeps the old value",
+        (("rlsnac/learners/sb3.py", "    n_steps: int = 512\n", "    n_steps: int = 256\n"),),
+        ("tests/test_zoo.py::test_zoo_files_equal_the_cli_defaults[ppo-kinematic]",),
+    ),
+    Mutant(
+        "zoo-translation-drops-gamma",
+        "the Zoo translation writes SB3's default gamma instead of ours (file regenerated)",
+        (("rlsnac/learners/sb3.py", '        **kw,\n    }\n', '        **kw,\n        "gamma": 0.9,\n    }\n'),
+         ("rlsnac/data/zoo/a2c_mujoco.yml", "  gamma: 0.99\n", "  gamma: 0.9\n")),
+        ("tests/test_zoo.py::test_zoo_files_equal_the_cli_defaults[a2c-mujoco]",),
     ),
 ]  # fmt: skip
 
