@@ -50,30 +50,37 @@ def block_fig1_results(d: dict) -> str:
 
 
 def block_compare_headline(d: dict) -> str:
-    """nac-robust against PPO at 5k / 20k / 100k steps and steps to 90 %, both simulators."""
+    """The model-based learner, nac-robust and PPO at 5k / 20k / 100k steps, steps to 90 %
+    and the regret over the first 20k steps, both simulators; the best of each in bold."""
     sims = ("kinematic", "mujoco")
-    keys = {"nac-robust": "nac-robust", "ppo": "PPO (swept)"}
-    cols = ("5000", "20000", "100000")
-    out = ["| | at 5k | at 20k | at 100k | steps to 90 % |", "| --- | --- | --- | --- | --- |"]
+    labels = {"mbie": "mbie (model-based)", "nac-robust": "nac-robust", "ppo": "PPO (swept)"}
+    keys = [k for k in labels if all(k in d["compare"][s]["learners"] for s in sims)]
+    cols = ("5000", "20000", "100000", "reach", "regret")
+    out = ["| | at 5k | at 20k | at 100k | steps to 90 % | regret to 20k, m |",
+           "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
 
-    def cell(k: str, s: str, c: str | None) -> tuple[float, str]:
+    def cell(k: str, s: str, c: str) -> tuple[float, str]:
+        """(score, higher is better; the text) of one cell."""
         v = d["compare"][s]["learners"][k]
-        if c is None:
+        if c == "reach":
             m = v["steps_to_90pct"]["median"]
             return -m, f"{m / 1000:.1f}k"
+        if c == "regret":
+            m = v["regret_20k"]["mean"]
+            return -round(m), f"{m:.0f}"
         m = v["at"][c]["mean"]
-        return m, f"{m:.3f}"
+        return round(m, 3), f"{m:.3f}"
 
-    for k, label in keys.items():
+    for k in keys:
         parts = []
-        for c in (*cols, None):
+        for c in cols:
             texts = []
             for s in sims:
                 score, text = cell(k, s, c)
-                other = cell("ppo" if k == "nac-robust" else "nac-robust", s, c)[0]
-                texts.append(f"**{text}**" if round(score, 3) >= round(other, 3) else text)
+                best = max(cell(o, s, c)[0] for o in keys)
+                texts.append(f"**{text}**" if score >= best else text)
             parts.append(" / ".join(texts))
-        out.append(f"| {label}, kinematic / MuJoCo | " + " | ".join(parts) + " |")
+        out.append(f"| {labels[k]}, kinematic / MuJoCo | " + " | ".join(parts) + " |")
     return "\n".join(out) + "\n"
 
 
