@@ -26,18 +26,21 @@ __all__ = ["TIMINGS_FILE", "machine_line", "read_timings", "record_timings"]
 TIMINGS_FILE = Path(__file__).resolve().parents[2] / "renders" / "timings.json"
 
 
-def machine_line() -> str:
-    """This machine in one line: CPU model, cores, Python."""
-    model = platform.processor() or "unknown CPU"
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo), or what `platform` knows."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
                 if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
+                    return line.split(":", 1)[1].strip()
     except OSError:
         pass
-    return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    return platform.processor() or "unknown CPU"
+
+
+def machine_line() -> str:
+    """This machine in one line: CPU model, cores, Python."""
+    return f"{cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
 def read_timings(path: str | os.PathLike = TIMINGS_FILE) -> dict[str, dict]:
