@@ -16,8 +16,8 @@ def compare_main(argv: list[str] | None = None) -> int:
 
     p = Parser(
         prog="compare.py",
-        description="Train every learner (RLS-NAC, SGA, Q-learning, PPO, A2C, DQN) on one "
-        "simulator; write a figure, a table and their data.",
+        description=f"Train every learner ({', '.join(LEARNERS)}) on one simulator; write a "
+        "figure, a table and their data.",
     )
     p.add_argument(
         "--sim", choices=list(SIMULATORS), default="kinematic", help="simulator (kinematic)"

@@ -18,8 +18,8 @@ mean online reward over the 1,000 steps before t (cm/step). The table per learne
   over its trial-steps), and the trials that failed (a physics or learner event).
 
 Data: `.npz` holds each learner's trailing-mean curves every `CURVE_EVERY` steps
-(trials, steps / CURVE_EVERY), not the raw rewards (10 trials x 100k steps x 7 learners
-would be ~56 MB); `.json` the resolved configs, the table and the wall times. Learners
+(trials, steps / CURVE_EVERY), not the raw rewards (10 trials x 100k steps x 9 rows
+would be 72 MB); `.json` the resolved configs, the table and the wall times. Learners
 are trained one after the other and the files are rewritten after each, so a long run
 keeps what it finished; `learners=` and `merge=True` add learners to existing files.
 
