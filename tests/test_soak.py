@@ -5,7 +5,7 @@ the process pool and on a Ray cluster.
 Half of the moments are inside a checkpoint write: every atomic rename is delayed (a
 `sitecustomize` on the run's PYTHONPATH, so pool and Ray workers have it too) and the
 kill lands while the written file is still a `.tmp`. The other half are at a random time
-after the process started (start-up, training, checkpoints, the final files).
+after the run's next checkpoint (training, checkpoints, the final files).
 
 Slow (minutes): `python -m pytest -m slow tests/test_soak.py`.
 """
@@ -34,9 +34,9 @@ def _slow_replace(src, dst, *args, **kwargs):
 os.replace = _slow_replace
 """
 RUNS = {
-    "kinematic": ["--sim", "kinematic", "--algo", "sga", "--trials", "3", "--steps", "60000",
+    "kinematic": ["--sim", "kinematic", "--algo", "sga", "--trials", "3", "--steps", "120000",
                   "--checkpoint-every", "1000"],
-    "mujoco": ["--sim", "mujoco", "--trials", "2", "--steps", "1500", "--workers", "2",
+    "mujoco": ["--sim", "mujoco", "--trials", "2", "--steps", "3000", "--workers", "2",
                "--checkpoint-every", "50"],
 }  # fmt: skip
 
@@ -44,6 +44,11 @@ RUNS = {
 def _env(hooks: Path) -> dict:
     path = os.pathsep.join(p for p in (str(hooks), os.environ.get("PYTHONPATH")) if p)
     return {**os.environ, "PYTHONPATH": path}
+
+
+def _newest(run: Path) -> tuple:
+    """The newest checkpoint generation of every unit (a new one = progress)."""
+    return tuple(sorted(p.name for p in run.glob("checkpoints/unit-*/state-*.npz")))[-4:]
 
 
 def _temp_files(run: Path) -> bool:
@@ -59,18 +64,22 @@ def _soak(args: list[str], run: Path, seed: int, env: dict, after_kill=None) -> 
             cmd = [*TRAIN, *args, "--out", str(run), "--overwrite"]
         else:
             backend = args[args.index("--backend") :] if "--backend" in args else []
-            cmd = [*TRAIN, "--resume", str(run), "--quiet", *backend]
+            every = args[args.index("--checkpoint-every") :][:2]  # not part of config.json
+            cmd = [*TRAIN, "--resume", str(run), "--quiet", *every, *backend]
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 start_new_session=True)  # fmt: skip
         if kills < KILLS:
+            # Each kill comes after at most the segment's first new checkpoint, so 30 kills
+            # cannot finish the run (it has many more checkpoints than that).
             inside_write = bool(rng.integers(2))
+            before = _newest(run)
             t0 = time.monotonic()
-            wait = rng.uniform(0.3, 4.0)
             while proc.poll() is None and time.monotonic() - t0 < 120:
                 if inside_write and _temp_files(run):
                     time.sleep(rng.uniform(0, PAUSE / 2))
                     break
-                if not inside_write and time.monotonic() - t0 >= wait:
+                if not inside_write and _newest(run) != before:
+                    time.sleep(rng.uniform(0, 0.2))  # training, a checkpoint or the end
                     break
                 time.sleep(0.002)
             if proc.poll() is None:
