@@ -1,4 +1,4 @@
-"""The README's folder tree (a line per module) against the package: a module added
+"""docs/layout.md's folder tree (a line per module) against the package: a module added
 or moved shows up here until the tree is updated."""
 
 from pathlib import Path
@@ -7,8 +7,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "rlsnac"
 
 
 def test_the_readme_tree_lists_every_module():
-    """The README's folder tree names every module of the package, and nothing else."""
-    readme = (PACKAGE.parent / "README.md").read_text()
+    """docs/layout.md's folder tree names every module of the package, and nothing else."""
+    readme = (PACKAGE.parent / "docs" / "layout.md").read_text()
     block = readme.split("```text\nrlsnac/\n", 1)[1].split("```", 1)[0]
     listed, folder = set(), ""
     for line in block.splitlines():
