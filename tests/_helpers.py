@@ -168,6 +168,12 @@ def pids_holding(needle: str) -> list[int]:
     return [p.pid for p in processes() if needle in p.cmdline]
 
 
+#: Ray settings for test clusters: a killed node is declared dead after 3 refused health
+#: checks 1 s apart (Ray's default: 5, 3 s apart), so a test of a lost node waits ~3 s, not
+#: ~15 s. A live but loaded node still has Ray's 10 s timeout to answer each check.
+RAY_FAST_NODE_DEATH = {"health_check_period_ms": 1000, "health_check_failure_threshold": 3}
+
+
 @contextlib.contextmanager
 def ray_start_cluster(nodes: int = 2, cpus: int = 1, env: dict | None = None):
     """(address, temp dir) of a head node and `nodes - 1` more, `cpus` CPUs each, started
@@ -175,7 +181,8 @@ def ray_start_cluster(nodes: int = 2, cpus: int = 1, env: dict | None = None):
     found by its temp folder) is killed."""
     temp = tempfile.mkdtemp(prefix="rr", dir="/tmp")  # short: Ray's socket paths are bounded
     port = free_port()
-    env = {**(os.environ if env is None else env), "RAY_USAGE_STATS_ENABLED": "0"}
+    env = {**(os.environ if env is None else env), "RAY_USAGE_STATS_ENABLED": "0",
+           **{f"RAY_{k}": str(v) for k, v in RAY_FAST_NODE_DEATH.items()}}  # fmt: skip
     ray = [sys.executable, "-m", "ray.scripts.scripts", "start", f"--num-cpus={cpus}"]
     try:
         subprocess.run([*ray, "--head", f"--port={port}", f"--temp-dir={temp}",

@@ -56,10 +56,12 @@ def test_qlearn_learns_and_its_parameters_matter():
     res = train(base, workers=1)
     assert np.nanmean(res.rewards[:, -1000:]) > 0.5  # it learns to crawl
     slow = train(
-        TrainConfig(**{**base.__dict__, "learner": learner_config("qlearn", alpha=0.05)}),
+        TrainConfig(
+            **{**base.__dict__, "steps": 2000, "learner": learner_config("qlearn", alpha=0.05)}
+        ),
         workers=1,
     )
-    assert not np.array_equal(slow.rewards, res.rewards)  # the learning rate is used
+    assert not np.array_equal(slow.rewards, res.rewards[:, :2000])  # the learning rate is used
     assert set(res.policy) == {"q"} and res.policy["q"].shape == (3, 36, 4)
 
 

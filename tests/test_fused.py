@@ -166,9 +166,6 @@ from rlsnac.training import kinematic_loop
 from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig
 from rlsnac.training.trainer import make_learner, train
 
-sim, algo = sys.argv[1], sys.argv[2]
-learner = NACConfig(lam=0.9) if algo == "nac" else SGAConfig()
-
 
 def misses():
     return sum(len(d.stats.cache_misses) for d in kinematic_loop._dispatchers())
@@ -179,71 +176,74 @@ def signatures():
             for d in kinematic_loop._dispatchers()}
 
 
-cfg = TrainConfig(sim=sim, algo=algo, trials=3, steps=70, learner=learner)
-jit = kinematic_loop.warm_up(lambda n: make_learner(cfg, n), kinematic=sim == "kinematic")
-warm, before = signatures(), misses()
-res = train(cfg, workers=1)
-print(json.dumps({"jit": jit, "warm": warm, "run": signatures(),
-                  "run_compiled": misses() - before, "run_jit": res.jit}))
+out = {}
+for case in sys.argv[1:]:
+    sim, algo = case.split("-")
+    learner = NACConfig(lam=0.9) if algo == "nac" else SGAConfig()
+    cfg = TrainConfig(sim=sim, algo=algo, trials=3, steps=70, learner=learner)
+    jit = kinematic_loop.warm_up(lambda n: make_learner(cfg, n), kinematic=sim == "kinematic")
+    warm, before = signatures(), misses()
+    res = train(cfg, workers=1)
+    out[case] = {"jit": jit, "warm": warm, "run": signatures(),
+                 "run_compiled": misses() - before, "run_jit": res.jit}
+print(json.dumps(out))
 """
 
+#: (sim-algo, a kernel its run calls): each compiles kernels the others do not.
+COLD_CASES = {
+    "kinematic-nac": "rlsnac.training.kinematic_loop._chunk",
+    "mujoco-sga": "rlsnac.learners.base._batch_step",
+}
 
-def _cold_env(cache: Path) -> dict:
-    return env_with(NUMBA_CACHE_DIR=str(cache))
 
-
-def _probe(sim: str, algo: str, cache: Path) -> dict:
+def _probe(cache: Path) -> dict:
+    """One fresh process with NUMBA_CACHE_DIR=`cache`: warm_up then train, for each case."""
     proc = subprocess.run(
-        [sys.executable, "-c", _PROBE, sim, algo],
-        capture_output=True, text=True, timeout=300, env=_cold_env(cache), cwd=ROOT,
+        [sys.executable, "-c", _PROBE, *COLD_CASES],
+        capture_output=True, text=True, timeout=300, env=env_with(NUMBA_CACHE_DIR=str(cache)),
+        cwd=ROOT,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize(
-    "sim,algo,kernel",
-    [
-        ("kinematic", "nac", "rlsnac.training.kinematic_loop._chunk"),
-        ("mujoco", "sga", "rlsnac.learners.base._batch_step"),
-    ],
-)
-def test_warm_up_from_a_cold_cache(sim, algo, kernel, tmp_path):
-    """With an empty cache warm_up compiles the run's kernels for the run's argument types:
-    the run after it compiles nothing and adds no signature; a second process loads all."""
-    cold = _probe(sim, algo, tmp_path)
-    assert cold["jit"]["compiled"] > 0
-    assert cold["warm"][kernel], f"{kernel} has no compiled signature after warm_up"
-    assert cold["run_compiled"] == 0
-    assert cold["run"] == cold["warm"]  # every kernel the run called had its types already
-    assert cold["run_jit"]["compiled"] == 0  # train()'s own warm-up found them compiled
-    warm = _probe(sim, algo, tmp_path)
-    assert warm["jit"]["compiled"] == 0 and warm["run_compiled"] == 0
-    # The kernels the run calls directly were loaded from the cache, with the same types
-    # (the kernels they call are linked into their cached code and stay unloaded).
-    loaded = {k: v for k, v in warm["warm"].items() if v}
-    assert loaded and all(cold["warm"][k] == v for k, v in loaded.items())
+def _train_cli(cache: Path, out: Path) -> tuple[str, dict]:
+    """train.py --algo sga (kinematic) in a fresh process with NUMBA_CACHE_DIR=`cache`."""
+    proc = subprocess.run(
+        [*script("train"), "--algo", "sga", "--trials", "2",
+         "--steps", "50", "--quiet", "--out", str(out)],
+        capture_output=True, text=True, timeout=300, env=env_with(NUMBA_CACHE_DIR=str(cache)),
+        cwd=ROOT,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return proc.stderr, json.loads((out / "summary.json").read_text())
 
 
-def test_train_cli_notes_the_compile_from_a_cold_cache(tmp_path):
-    """train.py prints a note when numba compiled kernels, and summary.json counts them."""
+def test_warm_up_from_a_cold_cache(tmp_path):
+    """From an empty numba cache: train.py notes the compile and summary.json counts it;
+    warm_up compiles each later run's missing kernels for the run's argument types, so the
+    run after it compiles nothing and adds no signature; a second process loads them all
+    and train.py notes nothing. (One cache for all: each case compiles once.)"""
     cache = tmp_path / "cache"
-
-    def run(name):
-        out = tmp_path / name
-        proc = subprocess.run(
-            [*script("train"), "--algo", "sga", "--trials", "2",
-             "--steps", "50", "--quiet", "--out", str(out)],
-            capture_output=True, text=True, timeout=300, env=_cold_env(cache), cwd=ROOT,
-        )  # fmt: skip
-        assert proc.returncode == 0, proc.stderr
-        return proc.stderr, json.loads((out / "summary.json").read_text())
-
-    err, summary = run("cold")
+    err, summary = _train_cli(cache, tmp_path / "cold")
     n = summary["kernels_compiled"]
     assert n > 0
     assert f"note: numba compiled {n} kernels for this machine in" in err
     assert summary["kernel_warmup_s"] > 0
-    err, summary = run("warm")
+    cold_runs = _probe(cache)
+    warm_runs = _probe(cache)
+    for case, kernel in COLD_CASES.items():
+        cold, warm = cold_runs[case], warm_runs[case]
+        assert cold["jit"]["compiled"] > 0, case  # kernels the runs before did not need
+        assert cold["warm"][kernel], f"{kernel} has no compiled signature after warm_up"
+        assert cold["run_compiled"] == 0, case
+        assert cold["run"] == cold["warm"]  # every kernel the run called had its types already
+        assert cold["run_jit"]["compiled"] == 0  # train()'s own warm-up found them compiled
+        assert warm["jit"]["compiled"] == 0 and warm["run_compiled"] == 0, case
+        # The kernels the run calls directly were loaded from the cache, with the same types
+        # (the kernels they call are linked into their cached code and stay unloaded).
+        loaded = {k: v for k, v in warm["warm"].items() if v}
+        assert loaded and all(cold["warm"][k] == v for k, v in loaded.items()), case
+    err, summary = _train_cli(cache, tmp_path / "warm")
     assert summary["kernels_compiled"] == 0
     assert "note:" not in err

@@ -9,7 +9,13 @@ import pytest
 from rlsnac.cli.limit import limit_main
 from rlsnac.cli.train import train_main
 from rlsnac.core.limits_file import LIMITS_FILE, RefusedUpdate, update_limits_file
-from rlsnac.experiments.limit.replay import ReplaySettings, replay_runs, store_replay
+from rlsnac.experiments.limit.replay import (
+    ReplaySettings,
+    policy_folder,
+    replay_record,
+    replay_runs,
+    store_replay,
+)
 
 SMALL = ReplaySettings(screen_seeds=2, final_seeds=3, steps=400, warmup=40, workers=1)
 
@@ -57,6 +63,31 @@ def test_store_replay_raises_the_limit_only_when_faster(planted_run, tmp_path):
     path.write_text(json.dumps(data))
     entry = store_replay(r, path)
     assert entry["limit"] == 9.0 and entry["limit_source"] == "x"  # faster on file: kept
+
+
+def test_stored_replay_keeps_the_best_trials_policy_and_replays_exactly(planted_run, tmp_path):
+    """The record names a one-trial copy of the best trial's policy beside the limits file
+    (here trial 1 of a run whose trials are swapped), and playing it again over the
+    record's seeds gives the record's per-seed values bit for bit."""
+    swapped = tmp_path / "swapped"
+    shutil.copytree(planted_run, swapped)
+    with np.load(swapped / "policy.npz") as f:
+        arrays = dict(f)
+    arrays["theta"] = arrays["theta"][::-1].copy()
+    np.savez(swapped / "policy.npz", **arrays)
+    r = replay_runs([swapped], "kinematic", SMALL, seed=2)
+    assert r["best"]["trial"] == 1
+    path = tmp_path / "data" / "limits.json"
+    path.parent.mkdir()
+    shutil.copy(LIMITS_FILE, path)
+    store_replay(r, path)
+    rec = json.loads(path.read_text())["kinematic"]["replays"]["learned_nac"]
+    folder = policy_folder(rec["policy"])
+    assert folder == (path.parent / "policies" / "kinematic_learned_nac").resolve()
+    assert json.loads((folder / "config.json").read_text())["config"]["trials"] == 1
+    assert rec["trained"]["trial"] == 1 and rec["per_seed"] == r["best"]["per_seed"]
+    assert replay_record("kinematic", rec) == rec["per_seed"]
+    assert replay_record("kinematic", rec, seeds=[2]) == rec["per_seed"][2:]
 
 
 def test_replay_bad_input_is_one_line(planted_run, tmp_path, capsys):

@@ -15,7 +15,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _helpers import ROOT, env_with, mujoco_or_skip, processes, script, wait_until
+from _helpers import (
+    RAY_FAST_NODE_DEATH,
+    ROOT,
+    env_with,
+    mujoco_or_skip,
+    processes,
+    script,
+    wait_until,
+)
 
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
 
@@ -33,7 +41,10 @@ from rlsnac.training.trainer import train  # noqa: E402
 def cluster():
     from ray.cluster_utils import Cluster
 
-    c = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    c = Cluster(
+        initialize_head=True,
+        head_node_args={"num_cpus": 1, "_system_config": dict(RAY_FAST_NODE_DEATH)},
+    )
     try:
         c.add_node(num_cpus=1)
         c.wait_for_nodes()

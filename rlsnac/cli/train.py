@@ -110,6 +110,14 @@ def train_parser() -> Parser:
     add_backend_flags(p, "trials")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
+        "--tensorboard",
+        metavar="DIR",
+        default=None,
+        help="TensorBoard logs in DIR, one run per trial: the velocity and reward (every "
+        "learner, written at the end) and SB3's own scalars (live); results never depend "
+        "on it (pip install -e '.[tensorboard]')",
+    )
+    p.add_argument(
         "--video",
         action="store_true",
         default=None,
@@ -326,6 +334,17 @@ def train_main(argv: list[str] | None = None) -> int:
         return 2
     if _preflight(parser.prog, args, config):
         return 1
+    if args.tensorboard is not None:
+        from rlsnac.training.tensorboard_logs import check_log_dir
+
+        try:
+            check_log_dir(args.tensorboard)
+        except ImportError as err:
+            print(f"{parser.prog}: error: {err}", file=sys.stderr)
+            return 1
+        except UsageError as err:
+            print(f"{parser.prog}: error: {err}", file=sys.stderr)
+            return 2
     if args.resume is not None and (out / "summary.json").exists():
         print(f"{out}: the run is already complete (summary.json exists); nothing to do")
         return 0
@@ -373,6 +392,7 @@ def _train_and_report(prog: str, args, config: TrainConfig, out: Path, progress:
             max_restarts=args.max_restarts,
             backend=args.backend,
             address=args.address,
+            tensorboard=args.tensorboard,
         )
     except KeyboardInterrupt:  # --backend ray: the tasks were cancelled, checkpoints kept
         print(
@@ -438,6 +458,9 @@ def _report(prog: str, args, config: TrainConfig, result, out: Path) -> int:
         f"{config.steps} steps), {summary['wall_time_s']:.1f} s, "
         f"{summary['steps_per_s']:.0f} trial-steps/s -> {out}"
     )
+    if args.tensorboard is not None:
+        print(f"tensorboard: a run per trial in {args.tensorboard} "
+              f"(tensorboard --logdir {args.tensorboard})")  # fmt: skip
     for ev in summary["events"]:
         print(
             f"  trial {ev['trial']} stopped at step {ev['step']}: {ev['message']}", file=sys.stderr

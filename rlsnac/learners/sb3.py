@@ -69,7 +69,7 @@ torch is imported only by `train_trial` and `policy_actions` (`import_torch`), a
 before the trial's env exists: importing torch's compiler stack (triton, with its own
 LLVM) after Mesa's llvmpipe (EGL, its own LLVM) is loaded can crash with SIGSEGV;
 `import_torch` also makes triton unimportable in the process, so the order does not
-matter either (docs/design.md, "torch and GL").
+matter either (docs/decisions.md, "torch and GL").
 
 Layer: learners (imports the simulators' Gymnasium env and the base).
 """
@@ -319,6 +319,7 @@ def train_trial(
     checkpoint_every: int = 0,
     checkpoint_seconds: float = 0.0,
     resume: bool = False,
+    tensorboard: str | None = None,
 ) -> dict:
     """One trial: SB3 learns on one continuing episode of exactly `steps` env steps, from
     one env (n_envs 1) or from n_envs envs stepped as one batch (`steps` / n_envs steps of
@@ -328,6 +329,8 @@ def train_trial(
     start after every `checkpoint_every` env steps (or, when that is 0, `checkpoint_seconds`
     of wall time), on a stop request, and at the end; `resume` continues from the newest
     one there, bit for bit (module docstring, "Checkpoints and resume").
+    `tensorboard`: a folder for SB3's own TensorBoard log of the trial (its logger's
+    scalars, live; the rewards are the same with or without it).
 
     Returns {"rewards" (steps,) with NaN after a failure, "policy" {name: uint8 array},
     "events", "t" (env steps done), "interrupted", "resumed_from" (env step)}.
@@ -456,6 +459,10 @@ def train_trial(
         # learn() adds num_timesteps to total_timesteps: the same total, so the same
         # schedules (DQN's epsilon) as the uninterrupted run.
         total, fresh = steps + 1 - model.num_timesteps, False
+    if tensorboard is not None:
+        from stable_baselines3.common.logger import configure
+
+        model.set_logger(configure(tensorboard, ["tensorboard"]))
     resumed_from = state["t"]
     # SB3 resets the env once at the start of learn(); the trial's single episode starts here.
     try:

@@ -366,6 +366,7 @@ def train(
     max_restarts: int | None = None,
     backend: str = "local",
     address: str | None = None,
+    tensorboard: str | Path | None = None,
 ) -> TrainResult:
     """Runs the experiment `config` and returns its rewards and final state.
 
@@ -397,6 +398,10 @@ def train(
     _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restarts)
     if backend not in ("local", "ray"):
         raise ValueError(f"backend={backend!r}; expected 'local' or 'ray'")
+    if tensorboard is not None:
+        from rlsnac.training.tensorboard_logs import check_log_dir
+
+        check_log_dir(tensorboard)
     if trainer is not None:  # owns its env loop (Stable-Baselines3): one whole trial per unit
         _refuse_checkpoint_args(config.algo, max_restarts, compiled)
         from rlsnac.training import whole_trials
@@ -407,17 +412,23 @@ def train(
             result, stopped_at = whole_trials.train(
                 config, progress, workers, resume, trainer, backend=backend, run_dir=run_dir,
                 checkpoint_every=checkpoint_every, checkpoint_seconds=checkpoint_seconds,
+                tensorboard=tensorboard,
             )  # fmt: skip
         if result is None:
             raise Interrupted(stopped_at)
-        return result
-    if backend == "ray":
+    elif backend == "ray":
         with backends.ray_session(address):
-            return _train(config, progress, workers or backends.ray_cpus(), run_dir,
-                          checkpoint_every, resume, compiled, checkpoint_seconds, max_restarts,
-                          backend)  # fmt: skip
-    return _train(config, progress, workers, run_dir, checkpoint_every, resume, compiled,
-                  checkpoint_seconds, max_restarts, backend)  # fmt: skip
+            result = _train(config, progress, workers or backends.ray_cpus(), run_dir,
+                            checkpoint_every, resume, compiled, checkpoint_seconds,
+                            max_restarts, backend)  # fmt: skip
+    else:
+        result = _train(config, progress, workers, run_dir, checkpoint_every, resume, compiled,
+                        checkpoint_seconds, max_restarts, backend)  # fmt: skip
+    if tensorboard is not None:
+        from rlsnac.training.tensorboard_logs import write_scalars
+
+        write_scalars(result.rewards, tensorboard, window=config.window)
+    return result
 
 
 def _train(config, progress, workers, run_dir, checkpoint_every, resume, compiled,

@@ -26,6 +26,7 @@ from rlsnac.core.errors import UsageError
 from rlsnac.core.seeding import trial_seeds
 from rlsnac.training import backends
 from rlsnac.training.run_dir import SB3_ZIP_KEY, TrainResult, unit_dir
+from rlsnac.training.tensorboard_logs import trial_log_dir
 
 
 @dataclasses.dataclass
@@ -41,6 +42,8 @@ class TrialJob:
     checkpoint_every: int = 0
     checkpoint_seconds: float = 0.0
     resume: bool = False
+    tensorboard: str | None = None
+    """The trial's TensorBoard folder, `<DIR>/trial-<k>/` (None: no live log)."""
 
 
 def _run_trial(job: TrialJob, unit_index: int = 0, stop=None, on_progress=None) -> dict:
@@ -51,7 +54,8 @@ def _run_trial(job: TrialJob, unit_index: int = 0, stop=None, on_progress=None) 
 
     out = job.trainer(job.config, env_seed, learner_seed, stop=stop, report=report,
                       checkpoint=job.checkpoint, checkpoint_every=job.checkpoint_every,
-                      checkpoint_seconds=job.checkpoint_seconds, resume=job.resume)  # fmt: skip
+                      checkpoint_seconds=job.checkpoint_seconds, resume=job.resume,
+                      tensorboard=job.tensorboard)  # fmt: skip
     events = [{**ev, "trial": k} for ev in out["events"]]
     return {**out, "trial_ids": [k], "events": events}
 
@@ -66,6 +70,7 @@ def train(
     run_dir=None,
     checkpoint_every: int = 0,
     checkpoint_seconds: float = 0.0,
+    tensorboard=None,
 ):
     """(TrainResult, None) or (None, step) when stopped on request at `step`.
 
@@ -85,7 +90,8 @@ def train(
     workers = min(int(workers or os.cpu_count() or 1), config.trials)
     jobs = [
         TrialJob(config, [k], trainer, unit_dir(run_dir, k), int(checkpoint_every),
-                 float(checkpoint_seconds), bool(resume))
+                 float(checkpoint_seconds), bool(resume),
+                 None if tensorboard is None else str(trial_log_dir(tensorboard, k)))
         for k in range(config.trials)
     ]  # fmt: skip
     bar = None

@@ -95,8 +95,8 @@ MUTANTS = [
     Mutant(
         "wheel-without-model",
         "the wheel does not carry rlsnac/sims/models/crawler.xml",
-        (("pyproject.toml", 'rlsnac = ["data/*.json", "data/zoo/*.yml", "sims/models/*.xml"]',
-          'rlsnac = ["data/*.json", "data/zoo/*.yml"]  # sims/models/*.xml'),),
+        (("pyproject.toml", 'rlsnac = ["data/*.json", "data/zoo/*.yml", "data/policies/*/*", "sims/models/*.xml"]',
+          'rlsnac = ["data/*.json", "data/zoo/*.yml", "data/policies/*/*"]  # models'),),
         ("tests/test_mujoco_model.py::test_packaged_model_is_the_repository_model",),
     ),
     Mutant(
@@ -142,7 +142,7 @@ MUTANTS = [
         "no-compile-note",
         "train.py prints no note when numba compiled kernels",
         (("rlsnac/cli/train.py", 'if summary.get("kernels_compiled"):', "if False:"),),
-        ("tests/test_fused.py::test_train_cli_notes_the_compile_from_a_cold_cache",),
+        ("tests/test_fused.py::test_warm_up_from_a_cold_cache",),
     ),
     Mutant(
         "fixed-camera-is-tracking",

@@ -36,7 +36,7 @@ import numpy as np
 from rlsnac.core.errors import UsageError
 from rlsnac.experiments.limit.common import child_seeds_of, int_seed, mean_se
 
-__all__ = ["ReplaySettings", "replay_runs", "store_replay"]
+__all__ = ["ReplaySettings", "policy_folder", "replay_record", "replay_runs", "store_replay"]
 
 
 @dataclass(frozen=True)
@@ -141,18 +141,45 @@ def _pool_map(jobs: list, workers: int, log: Callable[[str], None] | None, what:
         return list(pool.map(_measure, jobs))
 
 
+def policy_folder(ref: str | os.PathLike) -> Path:
+    """The folder a replay record's "policy" names: a path under the package's parent
+    (`rlsnac/data/policies/...`, inside the repository and the installed package), or an
+    absolute one."""
+    import rlsnac
+
+    ref = Path(ref)
+    return ref if ref.is_absolute() else Path(rlsnac.__file__).resolve().parent.parent / ref
+
+
+def _policy_ref(folder: Path) -> str:
+    """`folder` as a record names it: relative to the package's parent if it is inside."""
+    import rlsnac
+
+    root = Path(rlsnac.__file__).resolve().parent.parent
+    try:
+        return folder.resolve().relative_to(root).as_posix()
+    except ValueError:
+        return str(folder.resolve())
+
+
 def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
     """Adds the replay's best as "learned_<algo>" ("learned_<algo>_greedy" for a greedy
     replay) to the sim's entry in limits.json, and makes it the limit if it is faster;
     returns the entry.
 
+    The best trial's policy is kept beside the file (`policies/<sim>_<key>/`, a one-trial
+    run directory: `rlsnac.training.trial_export.export_trial`), and the record names it and
+    holds the per-seed values, so the replay can be repeated exactly
+    (`replay_record`).
+
     A record only improves: if the file already holds a faster "learned_<algo>" the
     update is refused (`RefusedUpdate`, saying what the file holds) and nothing is
-    written; an equal one leaves the file as it is."""
+    written; an equal one with its policy kept leaves the file as it is."""
     from rlsnac.core.atomic_files import write_json_atomic
     from rlsnac.core.limits_file import LIMITS_FILE, refuse_if_lower, stamp
+    from rlsnac.training.trial_export import export_trial
 
-    path = LIMITS_FILE if path is None else path
+    path = LIMITS_FILE if path is None else Path(path)
     with open(path) as f:
         data = json.load(f)
     entry = data.get(result["sim"])
@@ -163,15 +190,21 @@ def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
     key = f"learned_{best['algo']}" + ("_greedy" if greedy else "")
     old = entry.get("replays", {}).get(key)
     if old is not None and old.get("noisy") is not None:
-        se, run, trial = old.get("noisy_se", float("nan")), old.get("run"), old.get("trial")
-        holds = f" ± {se:.4f} (run {run}, trial {trial})"
+        se, trial = old.get("noisy_se", float("nan")), old.get("trial")
+        where = old.get("policy") or old.get("run")
+        holds = f" ± {se:.4f} ({where}, trial {trial})"
         refuse_if_lower(f"the replay {key}", best["mean"], old["noisy"], path, holds)
-        if best["mean"] == old["noisy"]:
+        if best["mean"] == old["noisy"] and old.get("policy"):
             return entry
+    folder = Path(path).resolve().parent / "policies" / f"{result['sim']}_{key}"
+    export_trial(best["run"], best["trial"], folder)
+    source = json.loads((Path(best["run"]) / "config.json").read_text())["config"]
     entry.setdefault("replays", {})[key] = {
-        "noisy": best["mean"], "noisy_se": best["se"], "run": best["run"],
-        "trial": best["trial"], "seeds": len(best["per_seed"]),
-        "steps": result["settings"]["steps"], "greedy": greedy,
+        "noisy": best["mean"], "noisy_se": best["se"], "policy": _policy_ref(folder),
+        "trial": 0, "trained": {"trial": best["trial"], "config": source},
+        "seeds": len(best["per_seed"]), "per_seed": best["per_seed"], "seed": result["seed"],
+        "steps": result["settings"]["steps"], "warmup": result["settings"]["warmup"],
+        "greedy": greedy,
     }  # fmt: skip
     if best["mean"] > entry["limit"]:
         entry["limit"] = best["mean"]
@@ -179,3 +212,15 @@ def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
     entry["data"] = stamp()
     write_json_atomic(path, data)
     return entry
+
+
+def replay_record(sim: str, record: dict, seeds: Sequence[int] | None = None) -> list[float]:
+    """Plays a record's kept policy again over the record's final seeds (all of them, or
+    the indices `seeds`): the values equal the record's "per_seed" bit for bit."""
+    _, final_ss = child_seeds_of(record["seed"], 2)
+    final = [int_seed(s) for s in final_ss.spawn(record["seeds"])]
+    folder = str(policy_folder(record["policy"]))
+    picked = range(len(final)) if seeds is None else seeds
+    steps, warmup = record["steps"], record.get("warmup", ReplaySettings.warmup)
+    return [_measure((folder, record["trial"], final[i], steps, warmup, record["greedy"]))
+            for i in picked]  # fmt: skip
