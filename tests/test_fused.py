@@ -189,7 +189,7 @@ for case in sys.argv[1:]:
 print(json.dumps(out))
 """
 
-#: (sim-algo, a kernel its run calls): each compiles kernels the others do not.
+#: (sim-algo, a kernel its run calls), run in this order in one process.
 COLD_CASES = {
     "kinematic-nac": "rlsnac.training.kinematic_loop._chunk",
     "mujoco-sga": "rlsnac.learners.base._batch_step",
@@ -208,9 +208,9 @@ def _probe(cache: Path) -> dict:
 
 
 def _train_cli(cache: Path, out: Path) -> tuple[str, dict]:
-    """train.py --algo sga (kinematic) in a fresh process with NUMBA_CACHE_DIR=`cache`."""
+    """train.py --sim mujoco --algo sga in a fresh process with NUMBA_CACHE_DIR=`cache`."""
     proc = subprocess.run(
-        [*script("train"), "--algo", "sga", "--trials", "2",
+        [*script("train"), "--sim", "mujoco", "--algo", "sga", "--trials", "2",
          "--steps", "50", "--quiet", "--out", str(out)],
         capture_output=True, text=True, timeout=300, env=env_with(NUMBA_CACHE_DIR=str(cache)),
         cwd=ROOT,
@@ -223,7 +223,9 @@ def test_warm_up_from_a_cold_cache(tmp_path):
     """From an empty numba cache: train.py notes the compile and summary.json counts it;
     warm_up compiles each later run's missing kernels for the run's argument types, so the
     run after it compiles nothing and adds no signature; a second process loads them all
-    and train.py notes nothing. (One cache for all: each case compiles once.)"""
+    and train.py notes nothing. (One cache for all, so each kernel compiles once: the
+    MuJoCo run compiles the step-by-step kernels, the kinematic run then the compiled
+    loop's.)"""
     cache = tmp_path / "cache"
     err, summary = _train_cli(cache, tmp_path / "cold")
     n = summary["kernels_compiled"]
@@ -232,9 +234,9 @@ def test_warm_up_from_a_cold_cache(tmp_path):
     assert summary["kernel_warmup_s"] > 0
     cold_runs = _probe(cache)
     warm_runs = _probe(cache)
+    assert cold_runs["kinematic-nac"]["jit"]["compiled"] > 0  # the compiled loop's kernels
     for case, kernel in COLD_CASES.items():
         cold, warm = cold_runs[case], warm_runs[case]
-        assert cold["jit"]["compiled"] > 0, case  # kernels the runs before did not need
         assert cold["warm"][kernel], f"{kernel} has no compiled signature after warm_up"
         assert cold["run_compiled"] == 0, case
         assert cold["run"] == cold["warm"]  # every kernel the run called had its types already

@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -306,6 +307,30 @@ def test_target_transient_reaches_the_periodic_targets():
 
 # --------------------------------------------------------------------------------------------
 # Committed limits and the command line.
+
+
+def test_the_policy_that_sets_the_limit_is_committed_and_replays_to_it():
+    """A limit set by a learned policy names the policy, kept inside the package (a few kB,
+    a one-trial run directory); its per-seed values average to the limit, and playing it
+    again over its first seed gives that seed's value bit for bit. (The kinematic limit is
+    computed, by value iteration: `scripts/limit.py --sim kinematic` derives its policy.)"""
+    import rlsnac
+    from rlsnac.experiments.limit.replay import policy_folder, replay_record
+
+    data = json.loads(limits_file.LIMITS_FILE.read_text())
+    sourced = {sim: e for sim, e in data.items() if e.get("limit_source")}
+    assert "mujoco" in sourced and "limit_source" not in data["kinematic"]
+    for sim, entry in sourced.items():
+        rec = entry["replays"][entry["limit_source"]]
+        folder = policy_folder(rec["policy"])
+        assert not Path(rec["policy"]).is_absolute()
+        assert folder.is_relative_to(Path(rlsnac.__file__).resolve().parent / "data")
+        assert sum(f.stat().st_size for f in folder.iterdir()) < 400_000
+        assert entry["limit"] == rec["noisy"] == pytest.approx(np.mean(rec["per_seed"]), 1e-12)
+        assert rec["noisy_se"] == pytest.approx(
+            np.std(rec["per_seed"], ddof=1) / math.sqrt(rec["seeds"]), 1e-9
+        )
+        assert replay_record(sim, rec, seeds=[0]) == rec["per_seed"][:1]
 
 
 def test_known_limit_reads_the_committed_file(monkeypatch, tmp_path, noise_free):

@@ -612,6 +612,11 @@ def test_packaged_model_is_the_repository_model(tmp_path):
     packaged = site / "rlsnac" / "sims" / "models" / "crawler.xml"
     assert packaged.is_file() and not packaged.is_symlink()
     assert packaged.read_bytes() == (ROOT / "models" / "crawler.xml").read_bytes()
+    # ... and the policies that set the limits (rlsnac/data/policies/), byte for byte.
+    kept = sorted((ROOT / "rlsnac" / "data" / "policies").glob("*/*"))
+    assert kept and all(
+        (site / f.relative_to(ROOT)).read_bytes() == f.read_bytes() for f in kept
+    ), kept
     # Outside the checkout, the installed package loads its own copy.
     code = (
         "import mujoco, rlsnac.sims.mujoco_crawler as c; print(c.MODEL_PATH); "

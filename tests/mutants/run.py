@@ -582,6 +582,33 @@ MUTANTS = [
          ("rlsnac/data/zoo/a2c_mujoco.yml", "  gamma: 0.99\n", "  gamma: 0.9\n")),
         ("tests/test_zoo.py::test_zoo_files_equal_the_cli_defaults[a2c-mujoco]",),
     ),
+    Mutant(
+        "limit-policy-replayed-sampled",
+        "the kept policy of a replay record is played sampled, whatever the record says",
+        (("rlsnac/experiments/limit/replay.py", 'steps, warmup, record["greedy"]))',
+          "steps, warmup, False))"),),
+        ("tests/test_limit.py::test_the_policy_that_sets_the_limit_is_committed_and_replays_to_it",),
+    ),
+    Mutant(
+        "export-keeps-trial-0",
+        "export_trial keeps trial 0's policy, whichever trial was asked for",
+        (("rlsnac/training/trial_export.py", "arrays[key] = f[key][trial : trial + 1]",
+          "arrays[key] = f[key][0:1]"),),
+        ("tests/test_limit_replay.py::test_stored_replay_keeps_the_best_trials_policy_and_replays_exactly",),
+    ),
+    Mutant(
+        "tensorboard-velocity-window",
+        "the logged velocity averages the last 100 steps instead of the run's window",
+        (("rlsnac/training/tensorboard_logs.py", "w = min(window, t)", "w = min(every, t)"),),
+        ("tests/test_tensorboard.py::test_every_trial_logs_its_velocity_and_reward_and_results_do_not_change",),
+    ),
+    Mutant(
+        "sb3-tensorboard-ignored",
+        "--tensorboard does not reach SB3's logger",
+        (("rlsnac/learners/sb3.py", 'model.set_logger(configure(tensorboard, ["tensorboard"]))',
+          "pass"),),
+        ("tests/test_tensorboard.py::test_sb3_trials_log_sb3s_scalars_too_and_keep_their_rewards",),
+    ),
 ]  # fmt: skip
 
 
