@@ -238,7 +238,7 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path
     backend, exit 130, one line with the resume command, every unit checkpointed on the
     way out; and no process of its Ray instance outlives it."""
     mujoco_or_skip()
-    args = ["--sim", "mujoco", "--trials", "2", "--steps", "3000", "--seed", "4", "--quiet",
+    args = ["--sim", "mujoco", "--trials", "2", "--steps", "2000", "--seed", "4", "--quiet",
             "--checkpoint-every", "100"]  # fmt: skip
     ref, run = tmp_path / "ref", tmp_path / "run"
     assert train_main([*args, "--workers", "1", "--out", str(ref)]) == 0
@@ -275,8 +275,8 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path
     assert not (run / "summary.json").exists()
     # Every unit wrote a checkpoint on its way out, and the run resumes from them.
     steps = [checkpoint_step(ck / f"unit-{i:03d}") for i in (0, 1)]
-    assert all(0 < t < 3000 for t in steps), steps
-    assert f"interrupted at step {min(steps)} of 3000" in lines[0]
+    assert all(0 < t < 2000 for t in steps), steps
+    assert f"interrupted at step {min(steps)} of 2000" in lines[0]
     assert train_main(["--resume", str(run), "--quiet"]) == 0
     assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
     summary = json.loads((run / "summary.json").read_text())

@@ -55,7 +55,13 @@ def test_lost_ray_node_heals_bit_identical_with_one_line(two_nodes, tmp_path):
     ours = set(pids_holding(temp))
     (raylet,) = [p.pid for p in processes() if p.pid in ours and p.argv[0].endswith("/raylet")
                  and f"{temp}/" in p.cmdline and "sockets/raylet.1" in p.cmdline]  # fmt: skip
-    os.kill(raylet, signal.SIGKILL)
+    # The whole node: its raylet and every process it started (a unit's worker would
+    # otherwise run on for a moment, and might hand in its result before it died).
+    for pid in [p.pid for p in processes(parent=raylet)] + [raylet]:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err
     assert np.load(run / "rewards.npy").tobytes() == np.load(local / "rewards.npy").tobytes()
