@@ -190,9 +190,9 @@ def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
     key = f"learned_{best['algo']}" + ("_greedy" if greedy else "")
     old = entry.get("replays", {}).get(key)
     if old is not None and old.get("noisy") is not None:
-        se, trial = old.get("noisy_se", float("nan")), old.get("trial")
-        where = old.get("policy") or old.get("run")
-        holds = f" ± {se:.4f} ({where}, trial {trial})"
+        se = old.get("noisy_se", float("nan"))
+        where = old.get("policy") or f"{old.get('run')}, trial {old.get('trial')}"
+        holds = f" ± {se:.4f} ({where})"
         refuse_if_lower(f"the replay {key}", best["mean"], old["noisy"], path, holds)
         if best["mean"] == old["noisy"] and old.get("policy"):
             return entry
