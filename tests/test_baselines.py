@@ -18,7 +18,7 @@ from rlsnac.training.trainer import train
 SB3 = ["ppo", "a2c", "dqn"]
 #: Small settings so that every SB3 learner updates within a few hundred steps.
 SMALL = {
-    "ppo": ["--n-steps", "64", "--batch-size", "32", "--n-epochs", "2"],
+    "ppo": ["--n-steps", "8", "--batch-size", "64", "--n-epochs", "2"],  # 8 x 16 envs
     "a2c": [],
     "dqn": ["--learning-starts", "50", "--batch-size", "16"],
 }
@@ -79,7 +79,7 @@ def test_qlearn_trials_independent_of_grouping():
 #: The same small settings as library overrides.
 SMALL_CFG = {
     "qlearn": {},
-    "ppo": {"n_steps": 64, "batch_size": 32, "n_epochs": 2},
+    "ppo": {"n_steps": 8, "batch_size": 64, "n_epochs": 2},
     "a2c": {},
     "dqn": {"learning_starts": 50, "batch_size": 16},
 }
@@ -88,7 +88,7 @@ SMALL_CFG = {
 @pytest.mark.parametrize("sim", ["kinematic", "mujoco"])
 @pytest.mark.parametrize("algo", ["qlearn", *SB3])
 def test_every_new_algo_runs_on_both_sims(sim, algo):
-    steps = 300 if sim == "kinematic" else 100
+    steps = 320 if sim == "kinematic" else 96  # multiples of PPO's 16 envs
     cfg = TrainConfig(sim=sim, algo=algo, trials=2, steps=steps,
                       learner=learner_config(algo, **SMALL_CFG[algo]))  # fmt: skip
     res = train(cfg, workers=1)
@@ -114,7 +114,7 @@ def test_sb3_run_dir_contract(ppo_run):
     cfg = json.loads((ppo_run / "config.json").read_text())
     learner = cfg["config"]["learner"]
     assert set(learner) == {f.name for f in LEARNERS["ppo"].fields()}  # every hyperparameter
-    assert learner["n_steps"] == 64 and learner["learning_rate"] == 1e-3
+    assert learner["n_steps"] == 8 and learner["n_envs"] == LEARNERS["ppo"].config().n_envs
     for pkg in ("torch", "stable-baselines3", "gymnasium", "numpy"):
         assert cfg["versions"][pkg], pkg
     summary = json.loads((ppo_run / "summary.json").read_text())
@@ -130,7 +130,7 @@ def test_sb3_run_dir_contract(ppo_run):
         path = ppo_run / f"policy-{k}.zip"
         assert path.read_bytes() == zips[k]
         model = PPO.load(path, device="cpu")
-        assert model.n_steps == 64 and model.num_timesteps >= 400
+        assert model.n_steps == 8 and model.num_timesteps >= 400
 
 
 def test_sb3_same_seed_same_rewards_any_workers_or_trials(ppo_run, tmp_path):
@@ -204,8 +204,8 @@ from rlsnac.training.run_config import TrainConfig
 from rlsnac.learners.registry import learner_config
 from rlsnac.training.run_dir import write_run
 from rlsnac.training.trainer import train
-cfg = TrainConfig(sim="mujoco", algo="ppo", trials=1, steps=150,
-                  learner=learner_config("ppo", n_steps=64, batch_size=32, n_epochs=2))
+cfg = TrainConfig(sim="mujoco", algo="ppo", trials=1, steps=160,
+                  learner=learner_config("ppo", n_steps=8, batch_size=64, n_epochs=2))
 res = train(cfg, workers=1)
 assert "torch" in sys.modules and np.all(np.isfinite(res.rewards))
 assert sys.modules.get("triton", "absent") is None  # made unimportable before the env

@@ -6,6 +6,8 @@ It renders offscreen (EGL): `gl` skips it, naming the reason, where no GL contex
 import json
 import os
 
+import pytest
+
 from rlsnac.cli import benchmark_main
 
 
@@ -23,9 +25,16 @@ def test_benchmark_quick_prints_table_and_json(gl, tmp_path, capsys):
         "render 320x240",
         "kinematic + RLS-NAC, N=100",
         "mujoco.rollout lock-step",
+        "PPO kinematic: defaults / one env",
     ):
         assert any(needle in n for n in names), needle
     assert all(r["median"] > 0 for r in rows)
+    # PPO's timing pair: the defaults' seconds over one env's (its first row), same samples
+    one_env, defaults = [r for r in rows if r["name"].startswith("PPO kinematic 1x")]
+    assert "n_envs 1" in one_env["name"] and "defaults: n_envs 16" in defaults["name"]
+    ratio = next(r for r in rows if r["name"] == "PPO kinematic: defaults / one env")
+    assert ratio["median"] == pytest.approx(defaults["median"] / one_env["median"])
+    assert ratio["target"] == "<= 0.35"
     # The progress lines count the rows against the number the time-left estimate expects.
     from rlsnac.experiments.benchmark import _row_count
 

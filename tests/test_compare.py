@@ -1,11 +1,13 @@
 """scripts/compare.py: the table's numbers, the files, the redraw, and the committed result."""
 
 import json
+import signal
 import subprocess
+import time
 
 import numpy as np
 import pytest
-from _helpers import ROOT, script
+from _helpers import ROOT, script, wait_until
 
 from rlsnac.core.limits_file import known_limit
 from rlsnac.experiments import comparison
@@ -80,6 +82,39 @@ def test_learner_runs_are_run_dirs_reused_when_finished(tmp_path):
     assert (runs / "sga" / "summary.json").is_file()
 
 
+def test_ctrl_c_is_one_line_and_the_same_command_resumes_sb3_bit_for_bit(tmp_path):
+    """SIGINT: one line naming the runs and the command, exit 130; SB3's trial checkpointed
+    itself on the way out, and the same command resumes it (not started again) to the
+    rewards of an uninterrupted comparison."""
+    pytest.importorskip("stable_baselines3")
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    argv = ["--sim", "kinematic", "--learners", "ppo", "--trials", "1", "--steps", "16384",
+            "--runs", str(runs), "--out", str(out), "--quiet"]  # fmt: skip
+    proc = subprocess.Popen([*script("compare"), *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        wait_until(lambda: (runs / "ppo" / "config.json").is_file(), "the run", proc=proc)
+        time.sleep(0.5)  # into train(), whose handler turns SIGINT into a stop
+        proc.send_signal(signal.SIGINT)
+        err = proc.communicate(timeout=300)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert f"the runs are in {runs}" in err and f"python scripts/compare.py {argv[0]}" in err
+    assert not (runs / "ppo" / "summary.json").exists()
+    again = subprocess.run([*script("compare"), *argv], capture_output=True, text=True,
+                           timeout=300)  # fmt: skip
+    assert again.returncode == 0, again.stderr
+    resumed = json.loads((runs / "ppo" / "summary.json").read_text())["resumed_from_step"]
+    assert 0 < resumed[0] < 16384, resumed
+    comparison.compare("kinematic", tmp_path / "ref", trials=1, steps=16384, learners=["ppo"],
+                       runs_dir=tmp_path / "ref-runs")  # fmt: skip
+    uninterrupted = np.load(tmp_path / "ref-runs" / "ppo" / "rewards.npy")
+    assert np.load(runs / "ppo" / "rewards.npy").tobytes() == uninterrupted.tobytes()
+
+
 def test_bad_learner_name_is_one_line(tmp_path):
     proc = subprocess.run(
         [*script("compare"), "--learners", "trpo",
@@ -111,9 +146,13 @@ def test_committed_comparison_never_beats_the_limit(sim):
         curves = {k: f[k] for k in f.files}
     for key, v in meta["learners"].items():
         sm = curves[key]
-        assert np.nanmax(sm) <= limit + WINDOW_NOISE, (key, np.nanmax(sm), limit)
+        # A batched trial's 1,000-sample window spans 1000 / n_envs control steps of its
+        # envs, which move in step (the same start, one policy): its noise is that of a
+        # window n_envs times shorter, sqrt(n_envs) times the one-env noise.
+        noise = WINDOW_NOISE * np.sqrt(v["config"]["config"]["learner"].get("n_envs", 1))
+        assert np.nanmax(sm) <= limit + noise, (key, np.nanmax(sm), limit)
         mean = np.nanmean(sm, axis=0)
-        assert np.nanmax(mean) <= limit + WINDOW_NOISE / np.sqrt(sm.shape[0]), (key, limit)
+        assert np.nanmax(mean) <= limit + noise / np.sqrt(sm.shape[0]), (key, limit)
         finals = [x for x in v["final_per_trial"] if x is not None]
         assert np.mean(finals) <= limit, (key, finals, limit)
 

@@ -18,8 +18,8 @@ from rlsnac.training.run_dir import generations
 
 TRAIN = script("train")
 RUNS = {
-    "kinematic": ["--sim", "kinematic", "--algo", "sga", "--trials", "2", "--steps", "1000000",
-                  "--checkpoint-every", "50000"],
+    "kinematic": ["--sim", "kinematic", "--algo", "sga", "--trials", "2", "--steps", "400000",
+                  "--checkpoint-every", "20000"],
     "mujoco": ["--sim", "mujoco", "--trials", "2", "--steps", "300", "--workers", "2",
                "--checkpoint-every", "30"],
 }  # fmt: skip

@@ -84,11 +84,11 @@ def test_ray_backend_is_bit_identical_to_local(sim, cluster, tmp_path):
 def test_sb3_trials_run_as_ray_tasks_bit_identical_to_local(cluster, tmp_path):
     """--backend ray --algo ppo runs each SB3 trial as a Ray task (not silently local)."""
     pytest.importorskip("stable_baselines3")
-    args = ["--algo", "ppo", "--trials", "2", "--steps", "300", "--seed", "3", "--quiet"]
+    args = ["--algo", "ppo", "--trials", "2", "--steps", "320", "--seed", "3", "--quiet"]
     assert train_main([*args, "--workers", "1", "--out", str(tmp_path / "local")]) == 0
     assert train_main([*args, "--backend", "ray", "--out", str(tmp_path / "ray")]) == 0
     rewards = [np.load(tmp_path / d / "rewards.npy") for d in ("local", "ray")]
-    assert rewards[0].shape == (2, 300)
+    assert rewards[0].shape == (2, 320)
     assert rewards[0].tobytes() == rewards[1].tobytes()
     # one trial per CPU of the 2-node cluster: the trials really went to Ray
     assert json.loads((tmp_path / "ray" / "summary.json").read_text())["workers"] == 2

@@ -19,13 +19,14 @@ from _helpers import (
     wait_until,
 )
 
+from rlsnac.cli import train_main
 from rlsnac.training.run_dir import generations
 
 pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
 pytestmark = pytest.mark.xdist_group("ray")
 
 TRAIN = script("train")
-ARGS = ["--sim", "mujoco", "--trials", "2", "--steps", "3000", "--checkpoint-every", "200",
+ARGS = ["--sim", "mujoco", "--trials", "2", "--steps", "2000", "--checkpoint-every", "200",
         "--seed", "11", "--quiet"]  # fmt: skip
 
 
@@ -39,8 +40,7 @@ def test_lost_ray_node_heals_bit_identical_with_one_line(two_nodes, tmp_path):
     mujoco_or_skip()
     address, temp = two_nodes
     local = tmp_path / "local"
-    subprocess.run([*TRAIN, *ARGS, "--workers", "1", "--out", str(local)], check=True,
-                   capture_output=True, timeout=600)  # fmt: skip
+    assert train_main([*ARGS, "--workers", "1", "--out", str(local)]) == 0  # no start-up
     run = tmp_path / "ray"
     proc = subprocess.Popen(
         [*TRAIN, *ARGS, "--backend", "ray", "--address", address, "--out", str(run)],

@@ -50,8 +50,7 @@ def _plain_sb3_trial(cfg, k):
 
 @pytest.mark.parametrize("algo", ["ppo", "a2c", "dqn"])
 def test_n_envs_1_is_the_single_env_trial_bit_for_bit(algo):
-    cfg = _cfg(algo, trials=2)
-    assert cfg.learner.n_envs == 1  # the default
+    cfg = _cfg(algo, trials=2, n_envs=1)
     res = train(cfg, workers=1)
     for k in range(2):
         np.testing.assert_array_equal(res.rewards[k], _plain_sb3_trial(cfg, k))
@@ -67,7 +66,7 @@ def test_n_envs_4_is_deterministic_from_the_seed(algo):
     one = train(TrainConfig(**{**cfg.__dict__, "trials": 1}), workers=1)
     np.testing.assert_array_equal(one.rewards[0], a.rewards[0])  # trial 0 alone: the same
     assert not np.array_equal(a.rewards[0], a.rewards[1])
-    single = train(_cfg(algo), workers=1)
+    single = train(_cfg(algo, n_envs=1), workers=1)
     assert not np.array_equal(single.rewards, a.rewards)  # the batch is used
 
 
@@ -90,8 +89,11 @@ def test_the_vec_env_adapter_speaks_sb3():
 
 
 def test_steps_not_a_multiple_of_n_envs_is_refused():
-    with pytest.raises(UsageError, match="multiple of --n-envs 3"):
+    with pytest.raises(UsageError, match="multiple of --n-envs 3") as err:
         _cfg("ppo", steps=100, n_envs=3)
+    assert "use --steps 99 or 102, or another --n-envs" in str(err.value)  # the nearest two
+    with pytest.raises(UsageError, match="use --steps 16, or another"):
+        _cfg("ppo", steps=10)  # PPO's default 16 envs
 
 
 def test_n_envs_is_validated():

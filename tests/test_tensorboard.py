@@ -55,7 +55,7 @@ def test_rewriting_replaces_the_log_and_a_stopped_trial_ends_at_its_last_finite_
 
 def test_sb3_trials_log_sb3s_scalars_too_and_keep_their_rewards(tmp_path):
     pytest.importorskip("stable_baselines3")
-    args = ["--algo", "ppo", "--trials", "1", "--steps", "256", "--n-steps", "64",
+    args = ["--algo", "ppo", "--trials", "1", "--steps", "256", "--n-steps", "4",
             "--batch-size", "32", "--n-epochs", "1", "--seed", "2", "--quiet"]  # fmt: skip
     assert train_main([*args, "--out", str(tmp_path / "plain")]) == 0
     tb = tmp_path / "tb"

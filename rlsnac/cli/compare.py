@@ -13,6 +13,7 @@ from rlsnac.sims.registry import SIMULATORS
 def compare_main(argv: list[str] | None = None) -> int:
     """`scripts/compare.py`; returns the exit status."""
     from rlsnac.experiments.comparison import LEARNER_SET, compare, draw
+    from rlsnac.training.trainer import Interrupted
 
     p = Parser(
         prog="compare.py",
@@ -101,6 +102,13 @@ def compare_main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError) as err:
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
+    except Interrupted as stop:
+        again = "python scripts/compare.py " + " ".join(argv if argv is not None else sys.argv[1:])
+        where = f"; the runs are in {runs}" if runs is not None else " (--runs none: nothing kept)"
+        print(f"{p.prog}: interrupted at step {stop.step} of a learner's run{where}. Continue "
+              f"with the same command (finished learners are reused, the interrupted one "
+              f"resumes from its checkpoints): {again}", file=sys.stderr)  # fmt: skip
+        return 130
     from rlsnac.experiments.comparison import table
 
     print(table(meta), end="")
@@ -120,7 +128,9 @@ def compare_main(argv: list[str] | None = None) -> int:
                 "command": "python scripts/compare.py " + " ".join(argv or sys.argv[1:]),
             }
             for k, v in meta["learners"].items()
-            if v.get("run") in ("trained", "resumed") and "wall_s_per_100k" in v
+            # not the learners --merge kept from the existing files: their runs are older
+            if k in (args.learners or LEARNER_SET)
+            and v.get("run") in ("trained", "resumed") and "wall_s_per_100k" in v
         }  # fmt: skip
         record_timings(entries)
         print(f"recorded {len(entries)} timings in {TIMINGS_FILE}")

@@ -21,6 +21,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from rlsnac.core.robot import STEP_DEG
+from rlsnac.experiments.benchmark_sb3 import sb3_installed, sb3_rows
 from rlsnac.experiments.benchmark_vector import mujoco_vector_vs_raw
 from rlsnac.learners.registry import LEARNERS
 from rlsnac.training.run_config import TrainConfig
@@ -369,6 +370,7 @@ def _row_count(quick: bool, cores: int) -> int:
         + (0 if quick else 2)
         + (3 if quick else 6 + 5 + 1)
         + (1 if quick else 2)  # memory_rows
+        + ((3 if quick else 6) if sb3_installed() else 0)  # sb3_rows
     )
 
 
@@ -539,7 +541,7 @@ def _fig1_rows(t: _Table, quick: bool, full: bool, repeats: int, rates: dict) ->
 
 
 #: The table's sections, in order; `run(only=...)` measures some of them.
-SECTIONS = ("simulators", "learners", "training", "render", "fig1", "scale", "memory")
+SECTIONS = ("simulators", "learners", "training", "render", "fig1", "scale", "memory", "sb3")
 #: What a section's rows are computed from (the learners' share of a control step needs
 #: the env's rate; the Fig. 1 estimates need both training rates).
 _NEEDS = {"learners": {"simulators"}, "fig1": {"training", "render"}}
@@ -582,4 +584,6 @@ def run(
         scale_rows(t.row, t.say, quick, full, cores)
     if "memory" in chosen:
         memory_rows(t.row, t.say, quick)
+    if "sb3" in chosen:
+        sb3_rows(t, quick, full)
     return t.out

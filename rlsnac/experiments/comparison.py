@@ -140,7 +140,7 @@ def regret_stats(curves: np.ndarray, limit: float | None, every: int, window: in
 
 
 def _run_learner(
-    cfg: TrainConfig, run: Path | None, whole_trials: bool, progress: bool, workers: int | None
+    cfg: TrainConfig, run: Path | None, progress: bool, workers: int | None
 ) -> tuple[np.ndarray, float, int, int, str]:
     """(rewards, wall seconds, failed trials, worker processes, "trained" | "resumed" |
     "reused") of one learner.
@@ -148,9 +148,9 @@ def _run_learner(
     With a run directory the learner's run is a normal `scripts/train.py` run directory
     (config.json, rewards.npy, policy.npz, summary.json; `scripts/render.py --policy`
     films it, `scripts/limit.py --replay` measures it): a finished one with the same
-    resolved config is reused, an unfinished one is resumed from its checkpoints
-    (whole-trial SB3 learners have none: started again); "the same" compares the
-    experiment's config, not the library versions or git commit beside it. So a killed
+    resolved config is reused, an unfinished one is resumed from its checkpoints (SB3's
+    too: its trials checkpoint themselves); "the same" compares the experiment's config,
+    not the library versions or git commit beside it. So a killed
     comparison loses at most what ran since a learner's last checkpoint. A resumed
     learner's wall time covers only what it ran after the resume.
     """
@@ -171,11 +171,11 @@ def _run_learner(
                 f"{run} holds another run (its config.json differs from this comparison's "
                 "learner); move it away or choose another runs folder"
             )
-        resume = same and not whole_trials and (run / "checkpoints").is_dir()
+        resume = same and (run / "checkpoints").is_dir()
         start_run(cfg, run)
-    seconds = 0.0 if run is None or whole_trials else 30.0  # SB3 trials keep no checkpoints
-    res = train(cfg, progress=progress, workers=workers, run_dir=None if whole_trials else run,
-                resume=resume, checkpoint_seconds=seconds)  # fmt: skip
+    seconds = 0.0 if run is None else 30.0
+    res = train(cfg, progress=progress, workers=workers, run_dir=run, resume=resume,
+                checkpoint_seconds=seconds)  # fmt: skip
     wall = res.wall_time_s
     if run is not None:
         write_run(res, run)
@@ -253,8 +253,6 @@ def compare(
         )
     started = time.perf_counter()
     for i, key in enumerate(keys):
-        # Learners that own their env loop (Stable-Baselines3) keep no checkpoints.
-        whole_trials = learner_entry(LEARNER_SET[key][0]).trial_trainer is not None
         n = n_trials[key]
         cfg = _config(key, sim, n, steps, seed)
         if log is not None:
@@ -264,7 +262,7 @@ def compare(
             log(f"compare: {key}/{sim}, {n} trials x {steps} steps ({i + 1} of {len(keys)}"
                 f"{eta})")  # fmt: skip
         run = None if runs_dir is None else Path(runs_dir) / key
-        rewards, wall, failed, procs, used = _run_learner(cfg, run, whole_trials, progress, workers)
+        rewards, wall, failed, procs, used = _run_learner(cfg, run, progress, workers)
         if log is not None and run is not None:
             log(f"compare: {key}/{sim} {'reused' if used == 'reused' else 'written'}: {run}")
         stats = row_stats(rewards, meta["limit"], wall, failed)

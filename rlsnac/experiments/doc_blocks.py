@@ -184,6 +184,17 @@ def block_cost_table(d: dict) -> str:
                 when.add(e["date"])
         label = d["compare"]["kinematic"]["learners"][k]["label"]
         out.append(f"| {label} | " + " | ".join(cells) + f" | {', '.join(sorted(when))} |")
+    totals = []
+    for s in ("kinematic", "mujoco"):
+        c = d["compare"][s]
+        seconds = [None if (e := t.get(f"compare.{s}.{k}")) is None or e["value"] is None
+                   else e["value"] * v["trials"] * c["steps"] / 100_000
+                   for k, v in c["learners"].items()]  # fmt: skip
+        known = sum(x for x in seconds if x is not None) / 60
+        some = "" if None not in seconds else " (not all measured)"
+        totals.append(f"{'≥ ' if some else ''}{known:.0f}{some}")
+    out.append(f"| **the whole comparison, minutes** (each learner's trials × steps) | "
+               f"**{totals[0]}** | **{totals[1]}** | |")  # fmt: skip
     return "\n".join(out) + "\n"
 
 

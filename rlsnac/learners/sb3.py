@@ -105,7 +105,8 @@ class SB3Config:
     n_envs: int = 1
     """Crawlers one SB3 model learns from at once, stepped as one batch (an SB3 VecEnv over
     `rlsnac.sims.gym_vector_env`); `steps` stays the trial's total env steps, so it must be a
-    multiple of n_envs. 1: one env, as before. PPO/A2C's n_steps is per env."""
+    multiple of n_envs. 1: one env (PPO and A2C default to 16, DQN to 4). PPO/A2C's
+    n_steps is per env."""
 
     def __post_init__(self):
         validation.positive("learning_rate", self.learning_rate)
@@ -116,13 +117,17 @@ class SB3Config:
 
 @dataclass(frozen=True)
 class PPOConfig(SB3Config):
-    """SB3 PPO with an MLP policy over the Gymnasium env; learning_rate and n_steps from
-    the sweep in docs/baselines.md, the rest SB3's defaults (SB3's own: learning_rate
-    3e-4, n_steps 2048, batch_size 64, n_epochs 10, gae_lambda 0.95, clip_range 0.2)."""
+    """SB3 PPO with an MLP policy over the Gymnasium env; n_envs, n_steps, batch_size and
+    learning_rate from the sweeps in docs/baselines.md (16 crawlers of one batch, rollouts
+    of 32 x 16 = 512 samples, minibatches of 256), the rest SB3's defaults (SB3's own:
+    learning_rate 3e-4, n_steps 2048, batch_size 64, n_epochs 10, gae_lambda 0.95,
+    clip_range 0.2)."""
 
-    n_steps: int = 512
-    """Env steps per rollout (PPO, A2C) before each update."""
-    batch_size: int = 64
+    learning_rate: float = 2e-3  # the base's docstring
+    n_envs: int = 16  # the base's docstring
+    n_steps: int = 32
+    """Env steps per rollout (PPO, A2C) before each update, per env."""
+    batch_size: int = 256
     """Minibatch size of each gradient step (PPO, DQN)."""
     n_epochs: int = 10
     """PPO: passes over each rollout."""
@@ -147,11 +152,14 @@ class PPOConfig(SB3Config):
 
 @dataclass(frozen=True)
 class A2CConfig(SB3Config):
-    """SB3 A2C with an MLP policy; learning_rate and n_steps from the sweep in
-    docs/baselines.md (SB3's defaults: learning_rate 7e-4, n_steps 5, gae_lambda 1)."""
+    """SB3 A2C with an MLP policy; n_envs, n_steps and learning_rate from the sweeps in
+    docs/baselines.md (16 crawlers of one batch, rollouts of 32 x 16 samples; SB3's
+    defaults: learning_rate 7e-4, n_steps 5, gae_lambda 1)."""
 
+    learning_rate: float = 3e-3  # the base's docstring
+    n_envs: int = 16  # the base's docstring
     n_steps: int = 32
-    """Env steps per rollout (PPO, A2C) before each update."""
+    """Env steps per rollout (PPO, A2C) before each update, per env."""
     gae_lambda: float = 1.0
     """GAE lambda of the advantage estimate (PPO, A2C), in [0, 1]."""
     ent_coef: float = 0.0
@@ -166,21 +174,23 @@ class A2CConfig(SB3Config):
 
 @dataclass(frozen=True)
 class DQNConfig(SB3Config):
-    """SB3 DQN with an MLP Q-network; learning_rate, learning_starts and
-    target_update_interval from the sweep in docs/baselines.md (SB3's defaults:
+    """SB3 DQN with an MLP Q-network; learning_rate, learning_starts,
+    target_update_interval, n_envs and train_freq from the sweeps in docs/baselines.md (4
+    crawlers of one batch, a gradient step after every vector step; SB3's defaults:
     learning_rate 1e-4, learning_starts 100, batch_size 32, train_freq 4,
     target_update_interval 10000, exploration_fraction 0.1, exploration_final_eps 0.05,
     buffer 1e6)."""
 
     learning_rate: float = 5e-4  # the base's docstring; DQN's own default
+    n_envs: int = 4  # the base's docstring
     batch_size: int = 32
     """Minibatch size of each gradient step (PPO, DQN)."""
     learning_starts: int = 1000
     """DQN: env steps before the first gradient step."""
-    train_freq: int = 4
-    """DQN: env steps between gradient steps."""
+    train_freq: int = 1
+    """DQN: vector steps (of all n_envs envs at once) between gradient steps."""
     target_update_interval: int = 1000
-    """DQN: env steps between target-network updates."""
+    """DQN: env steps between target-network updates (SB3 counts them over all envs)."""
     exploration_fraction: float = 0.1
     """DQN: share of the run over which epsilon decays from 1 to its final value, (0, 1]."""
     exploration_final_eps: float = 0.05
@@ -298,17 +308,6 @@ def _int_seed(seed: np.random.SeedSequence) -> int:
     return int(seed.generate_state(1, np.uint32)[0])
 
 
-def steps_per_env(train_config) -> int:
-    """The vector steps of a trial: `steps` / n_envs, or a UsageError unless it divides."""
-    n, steps = int(train_config.learner.n_envs), int(train_config.steps)
-    if steps % n:
-        raise validation.UsageError(
-            f"steps={steps} is not a multiple of n_envs={n} (steps counts the trial's env "
-            "steps over all its envs)"
-        )
-    return steps // n
-
-
 def train_trial(
     train_config,
     env_seed: np.random.SeedSequence,
@@ -340,8 +339,7 @@ def train_trial(
 
     name = _algo_name(train_config.learner)
     steps = int(train_config.steps)
-    n_envs = int(train_config.learner.n_envs)
-    steps_per_env(train_config)
+    n_envs = int(train_config.learner.n_envs)  # TrainConfig checked that it divides steps
     rewards = np.full(steps, np.nan)
     events: list[dict] = []
     state = {"t": 0, "interrupted": False}
@@ -459,10 +457,11 @@ def train_trial(
         # learn() adds num_timesteps to total_timesteps: the same total, so the same
         # schedules (DQN's epsilon) as the uninterrupted run.
         total, fresh = steps + 1 - model.num_timesteps, False
-    if tensorboard is not None:
-        from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.logger import Logger, configure
 
-        model.set_logger(configure(tensorboard, ["tensorboard"]))
+    # Without a logger of its own, SB3's learn() makes an empty /tmp/SB3-<time> folder.
+    model.set_logger(configure(tensorboard, ["tensorboard"]) if tensorboard is not None
+                     else Logger(folder=None, output_formats=[]))  # fmt: skip
     resumed_from = state["t"]
     # SB3 resets the env once at the start of learn(); the trial's single episode starts here.
     try:

@@ -73,9 +73,11 @@ class TrainConfig:
             )
         n_envs = getattr(self.learner, "n_envs", 1)  # SB3: steps counts all envs' steps
         if self.steps % n_envs:
+            lower = self.steps - self.steps % n_envs
+            near = f"--steps {lower} or {lower + n_envs}" if lower else f"--steps {n_envs}"
             raise UsageError(
                 f"--steps {self.steps} is not a multiple of --n-envs {n_envs} (steps counts a "
-                "trial's env steps over all its envs)"
+                f"trial's env steps over all its envs): use {near}, or another --n-envs"
             )
 
     def to_dict(self) -> dict:

@@ -81,12 +81,6 @@ def train(
     rewards bit for bit (each trial is seeded alone and SB3 runs single-threaded)."""
     if resume and run_dir is None:
         raise UsageError("resume needs the run directory that holds the checkpoints")
-    n_envs = int(getattr(config.learner, "n_envs", 1))
-    if config.steps % n_envs:
-        raise UsageError(
-            f"--steps {config.steps} is not a multiple of --n-envs {n_envs} (steps counts a "
-            "trial's env steps over all its envs)"
-        )
     workers = min(int(workers or os.cpu_count() or 1), config.trials)
     jobs = [
         TrialJob(config, [k], trainer, unit_dir(run_dir, k), int(checkpoint_every),

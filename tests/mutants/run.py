@@ -571,8 +571,8 @@ MUTANTS = [
     ),
     Mutant(
         "zoo-yaml-stale-default",
-        "PPO's n_steps default changes but the shipped RL Zoo file keeps the old value",
-        (("rlsnac/learners/sb3.py", "    n_steps: int = 512\n", "    n_steps: int = 256\n"),),
+        "PPO's batch_size default changes but the shipped RL Zoo file keeps the old value",
+        (("rlsnac/learners/sb3.py", "    batch_size: int = 256\n", "    batch_size: int = 128\n"),),
         ("tests/test_zoo.py::test_zoo_files_equal_the_cli_defaults[ppo-kinematic]",),
     ),
     Mutant(
@@ -603,10 +603,31 @@ MUTANTS = [
         ("tests/test_tensorboard.py::test_every_trial_logs_its_velocity_and_reward_and_results_do_not_change",),
     ),
     Mutant(
+        "compare-restarts-sb3",
+        "the comparison starts an unfinished SB3 run again instead of resuming it",
+        (("rlsnac/experiments/comparison.py", 'resume = same and (run / "checkpoints").is_dir()',
+          "resume = False"),),
+        ("tests/test_compare.py::test_ctrl_c_is_one_line_and_the_same_command_resumes_sb3_bit_for_bit",),
+    ),
+    Mutant(
+        "compare-ctrl-c-traceback",
+        "Ctrl-C on compare.py ends in a traceback",
+        (("rlsnac/cli/compare.py", "    except Interrupted as stop:\n", "    except KeyError as stop:\n"),),
+        ("tests/test_compare.py::test_ctrl_c_is_one_line_and_the_same_command_resumes_sb3_bit_for_bit",),
+    ),
+    Mutant(
+        "benchmark-sb3-ratio-inverted",
+        "the PPO timing pair's ratio is one env over the defaults",
+        (("rlsnac/experiments/benchmark_sb3.py",
+          'ratio, target = seconds["defaults"] / seconds["one env"], PPO_BATCH_TARGET[sim]',
+          'ratio, target = seconds["one env"] / seconds["defaults"], PPO_BATCH_TARGET[sim]'),),
+        ("tests/test_benchmark.py::test_benchmark_quick_prints_table_and_json",),
+    ),
+    Mutant(
         "sb3-tensorboard-ignored",
         "--tensorboard does not reach SB3's logger",
-        (("rlsnac/learners/sb3.py", 'model.set_logger(configure(tensorboard, ["tensorboard"]))',
-          "pass"),),
+        (("rlsnac/learners/sb3.py", 'configure(tensorboard, ["tensorboard"]) if tensorboard',
+          "configure(tensorboard, []) if tensorboard"),),
         ("tests/test_tensorboard.py::test_sb3_trials_log_sb3s_scalars_too_and_keep_their_rewards",),
     ),
 ]  # fmt: skip

@@ -6,12 +6,12 @@
 rlsnac/Crawler-v0:
   policy: MlpPolicy
   n_timesteps: 20000
-  n_envs: 1
+  n_envs: 16
   env_kwargs:
     sim: kinematic
     noise: true
   policy_kwargs: 'dict(net_arch=[64, 64])'
-  learning_rate: 0.001
+  learning_rate: 0.003
   gamma: 0.99
   n_steps: 32
   gae_lambda: 1.0

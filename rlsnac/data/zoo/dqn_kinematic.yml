@@ -6,7 +6,7 @@
 rlsnac/Crawler-v0:
   policy: MlpPolicy
   n_timesteps: 20000
-  n_envs: 1
+  n_envs: 4
   env_kwargs:
     sim: kinematic
     noise: true
@@ -15,7 +15,7 @@ rlsnac/Crawler-v0:
   gamma: 0.99
   batch_size: 32
   learning_starts: 1000
-  train_freq: 4
+  train_freq: 1
   target_update_interval: 1000
   exploration_fraction: 0.1
   exploration_final_eps: 0.05

@@ -6,15 +6,15 @@
 rlsnac/Crawler-v0:
   policy: MlpPolicy
   n_timesteps: 20000
-  n_envs: 1
+  n_envs: 16
   env_kwargs:
     sim: mujoco
     noise: true
   policy_kwargs: 'dict(net_arch=[64, 64])'
-  learning_rate: 0.001
+  learning_rate: 0.002
   gamma: 0.99
-  n_steps: 512
-  batch_size: 64
+  n_steps: 32
+  batch_size: 256
   n_epochs: 10
   gae_lambda: 0.95
   clip_range: 0.2
