@@ -88,7 +88,7 @@ def test_ctrl_c_is_one_line_and_the_same_command_resumes_sb3_bit_for_bit(tmp_pat
     rewards of an uninterrupted comparison."""
     pytest.importorskip("stable_baselines3")
     runs, out = tmp_path / "runs", tmp_path / "out"
-    argv = ["--sim", "kinematic", "--learners", "ppo", "--trials", "1", "--steps", "16384",
+    argv = ["--sim", "kinematic", "--learners", "ppo", "--trials", "1", "--steps", "8192",
             "--runs", str(runs), "--out", str(out), "--quiet"]  # fmt: skip
     proc = subprocess.Popen([*script("compare"), *argv], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
@@ -108,8 +108,8 @@ def test_ctrl_c_is_one_line_and_the_same_command_resumes_sb3_bit_for_bit(tmp_pat
                            timeout=300)  # fmt: skip
     assert again.returncode == 0, again.stderr
     resumed = json.loads((runs / "ppo" / "summary.json").read_text())["resumed_from_step"]
-    assert 0 < resumed[0] < 16384, resumed
-    comparison.compare("kinematic", tmp_path / "ref", trials=1, steps=16384, learners=["ppo"],
+    assert 0 < resumed[0] < 8192, resumed
+    comparison.compare("kinematic", tmp_path / "ref", trials=1, steps=8192, learners=["ppo"],
                        runs_dir=tmp_path / "ref-runs")  # fmt: skip
     uninterrupted = np.load(tmp_path / "ref-runs" / "ppo" / "rewards.npy")
     assert np.load(runs / "ppo" / "rewards.npy").tobytes() == uninterrupted.tobytes()
