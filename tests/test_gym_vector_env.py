@@ -5,6 +5,8 @@ env seed (`trial_seeds(s, N)[k][0]`) and the trainer's trial k; with a time limi
 env under Gymnasium's TimeLimit and reset as next-step autoreset does.
 """
 
+import os
+
 import gymnasium
 import numpy as np
 import pytest
@@ -266,3 +268,32 @@ def test_the_single_env_seeds_match_the_trainers_trials():
         assert env_ss.spawn_key == root[k].spawn(2)[0].spawn_key
         assert env_ss.entropy == root[k].entropy
     assert robot.NUM_JOINTS == 2
+
+
+def test_mujoco_threads_give_the_one_thread_results_bit_for_bit():
+    """num_threads splits the envs over threads (their physics on the cores at once): each
+    env's own data and noise, so any thread count steps every env exactly as one thread
+    does, through an autoreset too; the default is one thread per core."""
+    actions = _actions(12, seed=5)
+    walks = []
+    for threads in (1, 2, 3):
+        envs = _vec("mujoco", num_threads=threads, max_episode_steps=5)
+        assert envs.unwrapped.num_threads == threads
+        walks.append(_vector_walk(envs, actions, seed=4))
+        envs.close()
+    for other in walks[1:]:
+        for key in ("obs", "reward", "truncated"):
+            assert np.array(other[key]).tobytes() == np.array(walks[0][key]).tobytes(), key
+        for a, b in zip(walks[0]["info"], other["info"], strict=True):
+            assert all(a[k].tobytes() == b[k].tobytes() for k in KEYS)
+    assert np.array(walks[0]["reward"]).any(axis=0).all()  # every env moved
+    cores = min(os.cpu_count() or 1, N)
+    assert _vec("mujoco").unwrapped.num_threads == cores
+
+
+def test_num_threads_is_validated_and_refused_where_it_means_nothing():
+    with pytest.raises(ValueError, match="num_threads=0; expected a positive integer"):
+        _vec("mujoco", num_threads=0)
+    with pytest.raises(ValueError, match="num_threads=2: the kinematic crawlers step in one"):
+        _vec("kinematic", num_threads=2)
+    assert _vec("kinematic", num_threads=1).unwrapped.num_threads == 1

@@ -424,15 +424,19 @@ def _env_rows(t: _Table, quick: bool, repeats: int) -> float:
         "env / raw rate (interleaved)", ratio, "ratio", ">= 0.95",
         "PASS" if ratio["median"] >= 0.95 else "MISS",
     )  # fmt: skip
-    # The Gymnasium vector env (make_vec, N = 8 crawlers per call) against the same N bare
-    # mj_step loops: what the Python around the physics costs a vector-env user.
+    # The Gymnasium vector env (make_vec, N = 8 crawlers per call, its default threads: one
+    # per core) against the same N bare mj_step loops in one thread: what a vector-env user
+    # gets against the plain physics.
     n = VECTOR_ENVS
+    threads = min(os.cpu_count() or 1, n)
     vec = [mujoco_vector_vs_raw(n, 25 if quick else 250, seed) for seed in range(repeats)]
-    t.row(f"mujoco vector env, N={n} (make_vec)", _stats([v for v, _ in vec]), "env-steps/s")
-    t.row(f"mujoco raw mj_step loops, N={n}", _stats([r for _, r in vec]), "env-steps/s")
+    t.row(f"mujoco vector env, N={n} (make_vec)", _stats([v for v, _ in vec]), "env-steps/s",
+          "", f"{threads} thread(s)")  # fmt: skip
+    t.row(f"mujoco raw mj_step loops, N={n}", _stats([r for _, r in vec]), "env-steps/s",
+          "", "one thread")  # fmt: skip
     vratio = _stats([v / r for v, r in vec])
     t.row("vector env / raw rate (interleaved)", vratio, "ratio", ">= 0.95",
-          "PASS" if vratio["median"] >= 0.95 else "MISS")  # fmt: skip
+          ("PASS" if vratio["median"] >= 0.95 else "MISS") + f", {threads} thread(s)")  # fmt: skip
     return env_rate
 
 

@@ -369,7 +369,10 @@ def train_trial(
         from rlsnac.sims.gym_vector_env import CrawlerVectorEnv
 
         env = CrawlerSB3VecEnv(
-            CrawlerVectorEnv(n_envs, train_config.sim, noise=train_config.noise, dm_seed=env_seed)
+            # One thread: the trainer's worker processes already fill the cores.
+            CrawlerVectorEnv(
+                n_envs, train_config.sim, noise=train_config.noise, num_threads=1, dm_seed=env_seed
+            )  # fmt: skip
         )
         step_wait = env.step_wait
 

@@ -35,6 +35,7 @@ Layer: simulators.
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -77,6 +78,7 @@ class CrawlerVectorEnv(VectorEnv):
         camera_id: int | None = None,
         xml_file: str | None = None,
         max_episode_steps: int | None = None,
+        num_threads: int | None = None,
         dm_seed: int | np.random.SeedSequence | None = None,
     ):
         if (
@@ -93,6 +95,23 @@ class CrawlerVectorEnv(VectorEnv):
             raise ValueError(
                 f"max_episode_steps={max_episode_steps!r}; expected a positive integer or None"
             )
+        if num_threads is not None and (
+            isinstance(num_threads, bool)
+            or not isinstance(num_threads, (int, np.integer))
+            or num_threads < 1
+        ):
+            raise ValueError(f"num_threads={num_threads!r}; expected a positive integer or None")
+        if sim == "kinematic" and num_threads not in (None, 1):
+            raise ValueError(
+                f"num_threads={num_threads}: the kinematic crawlers step in one compiled call; "
+                "num_threads applies to sim='mujoco'"
+            )
+        # MuJoCo: the envs are split over threads; mj_step releases the GIL, so their
+        # physics runs on the cores at once (each env's own data and RNG: the same
+        # results for any thread count). Default: one thread per core, at most one per env.
+        cores = min(os.cpu_count() or 1, int(num_envs))
+        self.num_threads = 1 if sim == "kinematic" else int(num_threads or cores)
+        self._pool = None
         self.render_mode = check_render_mode(render_mode, self.metadata)
         self.camera = check_options(sim, actions, camera_name, camera_id, xml_file)
         self.num_envs = int(num_envs)
@@ -199,6 +218,9 @@ class CrawlerVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs) -> None:
         del kwargs
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
         if self._batch is not None and self.sim == "mujoco":
             for env in self._batch.envs:
                 env.close()
@@ -233,11 +255,27 @@ class CrawlerVectorEnv(VectorEnv):
         return rewards, crawler.angles_deg - before
 
     def _step_mujoco(self, directions: np.ndarray, resetting: np.ndarray, truncated: np.ndarray):
-        batch, n = self._batch, self.num_envs
+        n, threads = self.num_envs, self.num_threads
         rewards = np.zeros(n)
         turn = np.zeros((n, robot.NUM_JOINTS))
+        out = (directions, resetting, truncated, rewards, turn)
+        if threads == 1:
+            self._step_mujoco_envs(range(n), *out)
+            return rewards, turn
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(threads, thread_name_prefix="crawler-vector")
+        chunks = [range(k * n // threads, (k + 1) * n // threads) for k in range(threads)]
+        for job in [self._pool.submit(self._step_mujoco_envs, c, *out) for c in chunks]:
+            job.result()  # re-raises what went wrong in a thread
+        return rewards, turn
+
+    def _step_mujoco_envs(self, envs: range, directions, resetting, truncated, rewards, turn):
+        """One control step of the MuJoCo envs `envs`, into their rows of the outputs."""
+        batch = self._batch
         obs, failure, advance, degrees = batch._obs, batch._failure, batch.advance, math.degrees
-        for k in range(n):
+        for k in envs:
             if resetting[k]:
                 ts = batch.envs[k].reset()
                 obs[k] = ts.observation[robot.OBS_KEY]
@@ -256,7 +294,6 @@ class CrawlerVectorEnv(VectorEnv):
                 self._failed = True
                 continue
             turn[k] = (degrees(act.item(i0)) - b0, degrees(act.item(i1)) - b1)
-        return rewards, turn
 
     def _observe(self) -> np.ndarray:
         return self._batch.observe()

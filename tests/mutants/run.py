@@ -624,6 +624,14 @@ MUTANTS = [
         ("tests/test_benchmark.py::test_benchmark_quick_prints_table_and_json",),
     ),
     Mutant(
+        "vector-threads-skip-an-env",
+        "each thread's share of the MuJoCo vector env leaves out its last env",
+        (("rlsnac/sims/gym_vector_env.py",
+          "chunks = [range(k * n // threads, (k + 1) * n // threads) for k in range(threads)]",
+          "chunks = [range(k * n // threads, (k + 1) * n // threads - 1) for k in range(threads)]"),),
+        ("tests/test_gym_vector_env.py::test_mujoco_threads_give_the_one_thread_results_bit_for_bit",),
+    ),
+    Mutant(
         "sb3-tensorboard-ignored",
         "--tensorboard does not reach SB3's logger",
         (("rlsnac/learners/sb3.py", 'configure(tensorboard, ["tensorboard"]) if tensorboard',
