@@ -38,19 +38,13 @@ def sb3_rows(t, quick: bool, full: bool) -> None:
             t0 = time.perf_counter()
             train(cfg, workers=1)
             seconds[name] = time.perf_counter() - t0
-            label = "n_envs 1, n_steps 512, batch 64" if kw else _ppo_defaults()
-            t.row(f"PPO {sim} 1x{steps}, {label}",
+            c = cfg.learner
+            label = f"n_envs {c.n_envs}, n_steps {c.n_steps}, batch {c.batch_size}"
+            t.row(f"PPO {sim} 1x{steps}, {'defaults: ' if not kw else ''}{label}",
                   {"median": seconds[name], "min": None, "max": None, "n": 1}, "s")  # fmt: skip
         ratio, target = seconds["defaults"] / seconds["one env"], PPO_BATCH_TARGET[sim]
         t.derived(f"PPO {sim}: defaults / one env", ratio, "x", f"<= {target}", ratio <= target,
                   "same samples, one process")  # fmt: skip
-
-
-def _ppo_defaults() -> str:
-    from rlsnac.learners.registry import learner_config
-
-    c = learner_config("ppo")
-    return f"defaults: n_envs {c.n_envs}, n_steps {c.n_steps}, batch {c.batch_size}"
 
 
 def sb3_installed() -> bool:

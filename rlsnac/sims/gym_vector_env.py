@@ -81,26 +81,9 @@ class CrawlerVectorEnv(VectorEnv):
         num_threads: int | None = None,
         dm_seed: int | np.random.SeedSequence | None = None,
     ):
-        if (
-            isinstance(num_envs, bool)
-            or not isinstance(num_envs, (int, np.integer))
-            or num_envs < 1
-        ):
-            raise ValueError(f"num_envs={num_envs!r}; expected a positive integer")
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, (int, np.integer))
-            or max_episode_steps < 1
-        ):
-            raise ValueError(
-                f"max_episode_steps={max_episode_steps!r}; expected a positive integer or None"
-            )
-        if num_threads is not None and (
-            isinstance(num_threads, bool)
-            or not isinstance(num_threads, (int, np.integer))
-            or num_threads < 1
-        ):
-            raise ValueError(f"num_threads={num_threads!r}; expected a positive integer or None")
+        _check_count("num_envs", num_envs, none_ok=False)
+        _check_count("max_episode_steps", max_episode_steps)
+        _check_count("num_threads", num_threads)
         if sim == "kinematic" and num_threads not in (None, 1):
             raise ValueError(
                 f"num_threads={num_threads}: the kinematic crawlers step in one compiled call; "
@@ -335,6 +318,15 @@ class CrawlerVectorEnv(VectorEnv):
         if bad.any():
             raise ValueError(f"actions have entries {a[bad].tolist()} outside [-1, 1]")
         return np.where(a >= 0.0, 1.0, -1.0)
+
+
+def _check_count(name: str, value, none_ok: bool = True) -> None:
+    """A ValueError naming `value` unless it is a positive integer (or None, if allowed)."""
+    if value is None and none_ok:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        expected = "a positive integer or None" if none_ok else "a positive integer"
+        raise ValueError(f"{name}={value!r}; expected {expected}")
 
 
 def _act_addresses(physics) -> np.ndarray:
