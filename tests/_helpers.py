@@ -163,6 +163,26 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def pids_with_open_files_in(folder: str) -> list[int]:
+    """The processes with a file under `folder` open."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fds = list((entry / "fd").iterdir())
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                if os.readlink(fd).startswith(f"{folder}/"):
+                    out.append(int(entry.name))
+                    break
+            except OSError:
+                continue
+    return out
+
+
 def pids_holding(needle: str) -> list[int]:
     """The processes whose command line holds `needle`."""
     return [p.pid for p in processes() if needle in p.cmdline]
@@ -178,7 +198,7 @@ RAY_FAST_NODE_DEATH = {"health_check_period_ms": 1000, "health_check_failure_thr
 def ray_start_cluster(nodes: int = 2, cpus: int = 1, env: dict | None = None):
     """(address, temp dir) of a head node and `nodes - 1` more, `cpus` CPUs each, started
     with `ray start`; at exit every process of this cluster (and only those: they are
-    found by its temp folder) is killed."""
+    found by its temp folder, or by the environment entry they inherit) is killed."""
     temp = tempfile.mkdtemp(prefix="rr", dir="/tmp")  # short: Ray's socket paths are bounded
     port = free_port()
     env = {**(os.environ if env is None else env), "RAY_USAGE_STATS_ENABLED": "0",
@@ -193,9 +213,15 @@ def ray_start_cluster(nodes: int = 2, cpus: int = 1, env: dict | None = None):
                            capture_output=True, env=env, timeout=120)  # fmt: skip
         yield f"127.0.0.1:{port}", temp
     finally:
-        for pid in pids_holding(temp):
+
+        def ours() -> set[int]:
+            # Ray's agents name neither the folder nor the port in their command lines (nor
+            # inherit the environment): they are found by the log files they hold open there.
+            return (set(pids_holding(temp)) | set(pids_with_open_files_in(temp))) - {os.getpid()}
+
+        for pid in ours():
             try:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-        wait_until(lambda: not pids_holding(temp), "the test cluster's processes to end", 30)
+        wait_until(lambda: not ours(), "the test cluster's processes to end", 30)

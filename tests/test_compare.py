@@ -104,9 +104,9 @@ def test_ctrl_c_is_one_line_and_the_same_command_resumes_sb3_bit_for_bit(tmp_pat
     assert err.count("\n") == 1 and "Traceback" not in err, err
     assert f"the runs are in {runs}" in err and f"python scripts/compare.py {argv[0]}" in err
     assert not (runs / "ppo" / "summary.json").exists()
-    again = subprocess.run([*script("compare"), *argv], capture_output=True, text=True,
-                           timeout=300)  # fmt: skip
-    assert again.returncode == 0, again.stderr
+    from rlsnac.cli import compare_main  # the same command again, in this process
+
+    assert compare_main(argv) == 0
     resumed = json.loads((runs / "ppo" / "summary.json").read_text())["resumed_from_step"]
     assert 0 < resumed[0] < 8192, resumed
     comparison.compare("kinematic", tmp_path / "ref", trials=1, steps=8192, learners=["ppo"],

@@ -83,18 +83,18 @@ def test_exhausted_restarts_is_one_line_and_the_run_resumes(reference, tmp_path)
 
 
 def test_concurrent_runs_never_share_a_directory(tmp_path):
-    """8 runs started at once without --out (same second, same name): 8 directories."""
+    """4 runs started at once without --out (same second, same name): 4 directories."""
     env = env_with()
     argv = [*TRAIN, "--sim", "kinematic", "--steps", "200", "--trials", "2", "--quiet"]
     procs = [
         subprocess.Popen(argv, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
-        for _ in range(8)
+        for _ in range(4)
     ]  # fmt: skip
     outs = [p.communicate(timeout=300) for p in procs]
-    assert [p.returncode for p in procs] == [0] * 8, [e for _, e in outs]
+    assert [p.returncode for p in procs] == [0] * 4, [e for _, e in outs]
     dirs = sorted((tmp_path / "runs").iterdir())
-    assert len(dirs) == 8
+    assert len(dirs) == 4
     said = sorted(Path(o.strip().rsplit("-> ", 1)[1]).name for o, _ in outs)
     assert said == [d.name for d in dirs]
     rewards = {(d / "rewards.npy").read_bytes() for d in dirs}

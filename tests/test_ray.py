@@ -20,6 +20,7 @@ from _helpers import (
     ROOT,
     env_with,
     mujoco_or_skip,
+    pids_with_open_files_in,
     processes,
     script,
     wait_until,
@@ -263,8 +264,13 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-        wait_until(lambda: not _tagged(tag), "its Ray's end", 20, interval=0.2, fail=False)
-        left = _tagged(tag)
+
+        # Ray's agents do not inherit the environment: they are found by their open logs.
+        def left_over() -> list:
+            return _tagged(tag) + pids_with_open_files_in(ray_tmp)
+
+        wait_until(lambda: not left_over(), "its Ray's end", 20, interval=0.2, fail=False)
+        left = left_over()
         shutil.rmtree(ray_tmp, ignore_errors=True)
     assert left == [], left
     assert proc.returncode == 130, err
