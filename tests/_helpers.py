@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import io
 import os
 import signal
 import socket
@@ -30,6 +31,18 @@ SIMS = list(SIMULATORS)
 def script(name: str) -> list[str]:
     """The command that runs `scripts/<name>.py` with this interpreter."""
     return [sys.executable, str(ROOT / "scripts" / f"{name}.py")]
+
+
+def run_main(main: Callable[[list[str]], int], *argv: str) -> subprocess.CompletedProcess:
+    """A command's `*_main(argv)` in this process, as `subprocess.run` would report the script
+    (returncode, stdout, stderr): for tests of what a command does, not of its process."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(argv))
+        except SystemExit as exit_:  # argparse's usage errors
+            code = exit_.code if isinstance(exit_.code, int) else 1
+    return subprocess.CompletedProcess(list(argv), code, out.getvalue(), err.getvalue())
 
 
 def env_with(**extra: str) -> dict[str, str]:

@@ -8,8 +8,9 @@ import sys
 
 import numpy as np
 import pytest
-from _helpers import script
+from _helpers import run_main
 
+from rlsnac.cli import render_main, train_main
 from rlsnac.learners import qlearn
 from rlsnac.learners.registry import LEARNERS, learner_config
 from rlsnac.training.run_config import TrainConfig
@@ -24,11 +25,8 @@ SMALL = {
 }
 
 
-def _cli(*argv, cwd=None, env=None):
-    return subprocess.run(
-        [*script("train"), *argv],
-        capture_output=True, text=True, timeout=600, cwd=cwd, env=env,
-    )  # fmt: skip
+def _cli(*argv):
+    return run_main(train_main, *argv)
 
 
 # --- Q-learning ----------------------------------------------------------------------------
@@ -176,12 +174,9 @@ def test_render_films_the_new_learners(ppo_run, tmp_path, algo):
         assert _cli("--algo", "qlearn", "--trials", "1", "--steps", "300", "--quiet",
                     "--out", str(run)).returncode == 0  # fmt: skip
     video = tmp_path / "v.gif"
-    proc = subprocess.run(
-        [*script("render"), "--policy", str(run), "--trial",
-         "0", "--steps", "3", "--frames-per-step", "1", "--width", "160", "--height", "120",
-         "--out", str(video), "--quiet"],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+    proc = run_main(render_main, "--policy", str(run), "--trial", "0", "--steps", "3",
+                    "--frames-per-step", "1", "--width", "160", "--height", "120",
+                    "--out", str(video), "--quiet")  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert video.stat().st_size > 0 and "kinematic" in proc.stdout
 

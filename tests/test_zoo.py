@@ -3,11 +3,11 @@ the CLI's defaults, and `rl_zoo3.train` / `rl_zoo3.enjoy` run with them."""
 
 import dataclasses
 import os
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from _helpers import ROOT
 
 from rlsnac.learners import sb3
 from rlsnac.sims.gym_env import ENV_ID
@@ -15,7 +15,6 @@ from rlsnac.sims.registry import SIMULATORS
 from rlsnac.training import zoo
 from rlsnac.training.run_config import TrainConfig
 
-ROOT = Path(__file__).resolve().parents[1]
 CASES = [(algo, sim) for algo in sb3.ALGOS for sim in SIMULATORS]
 #: Our field -> (Zoo's key, how the value is written there); every other field keeps its name.
 RENAMED = {"hidden": ("policy_kwargs", lambda h: f"dict(net_arch=[{h}, {h}])")}
@@ -54,24 +53,27 @@ def test_zoo_files_are_package_data():
     assert sorted(os.listdir(zoo.ZOO_DIR)) == sorted(f"{a}_{s}.yml" for a, s in CASES)
 
 
-def test_rl_zoo_trains_and_enjoys_ppo(tmp_path):
-    """The commands of docs/baselines.md, shortened (-n 2000 training steps, 50 enjoyed)."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+def test_rl_zoo_trains_and_enjoys_ppo(tmp_path, monkeypatch, capsys):
+    """The commands of docs/baselines.md, shortened (-n 2000 training steps, 50 enjoyed),
+    through RL Zoo's own entry points in this process (`python -m rl_zoo3.train ARGS` is
+    `rl_zoo3.train.train()` with those ARGS), so its imports are paid once."""
+    pytest.importorskip("rl_zoo3")
+    from rl_zoo3.enjoy import enjoy
+    from rl_zoo3.train import train
+
+    monkeypatch.chdir(tmp_path)
     common = ["--algo", "ppo", "--env", ENV_ID, "--gym-packages", "rlsnac", "-f", "logs",
               "--num-threads", "1"]  # fmt: skip
-    train = subprocess.run(
-        [sys.executable, "-m", "rl_zoo3.train", *common, "--conf-file",
-         zoo.zoo_path("ppo", "kinematic"), "-n", "2000", "--seed", "0", "--eval-freq", "-1"],
-        capture_output=True, text=True, timeout=900, cwd=tmp_path, env=env,
-    )  # fmt: skip
-    assert train.returncode == 0, train.stderr[-3000:]
+    monkeypatch.setattr(sys, "argv", [
+        "train.py", *common, "--conf-file", zoo.zoo_path("ppo", "kinematic"), "-n", "2000",
+        "--seed", "0", "--eval-freq", "-1",
+    ])  # fmt: skip
+    train()
+    out = capsys.readouterr().out
     model = tmp_path / "logs" / "ppo" / "rlsnac-Crawler-v0_1" / "rlsnac-Crawler-v0.zip"
-    assert model.is_file(), train.stdout[-2000:]
-    assert "total_timesteps      | 2048" in train.stdout  # PPO stops at its rollout's end
-    enjoy = subprocess.run(
-        [sys.executable, "-m", "rl_zoo3.enjoy", *common, "--exp-id", "1", "-n", "50",
-         "--no-render"],
-        capture_output=True, text=True, timeout=600, cwd=tmp_path, env=env,
-    )  # fmt: skip
-    assert enjoy.returncode == 0, enjoy.stderr[-3000:]
-    assert "Loading logs/ppo/rlsnac-Crawler-v0_1/rlsnac-Crawler-v0.zip" in enjoy.stdout
+    assert model.is_file(), out[-2000:]
+    assert "total_timesteps      | 2048" in out  # PPO stops at its rollout's end
+    monkeypatch.setattr(sys, "argv", ["enjoy.py", *common, "--exp-id", "1", "-n", "50",
+                                      "--no-render"])  # fmt: skip
+    enjoy()
+    assert "Loading logs/ppo/rlsnac-Crawler-v0_1/rlsnac-Crawler-v0.zip" in capsys.readouterr().out
