@@ -12,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _helpers import mujoco_or_skip, script, wait_until
+from _helpers import mujoco_or_skip, run_main, script, wait_until
 
+from rlsnac.cli import train_main
 from rlsnac.training.run_dir import generations
 
 TRAIN = script("train")
@@ -65,7 +66,7 @@ def test_a_full_disk_stops_the_run_in_one_line_and_resume_is_bit_identical(
         mujoco_or_skip()
     args = [*RUNS[sim], "--seed", "5", "--quiet"]
     ref = tmp_path / "ref"
-    subprocess.run([*TRAIN, *args, "--out", str(ref)], check=True, capture_output=True)
+    assert train_main([*args, "--out", str(ref)]) == 0
     run = small_disk / "run"
     proc = subprocess.Popen(
         [*TRAIN, *args, "--out", str(run)], stderr=subprocess.PIPE, text=True,
@@ -90,9 +91,7 @@ def test_a_full_disk_stops_the_run_in_one_line_and_resume_is_bit_identical(
     # the generation written before the disk filled is intact
     assert (unit / newest).read_bytes() == kept
     filler.unlink()
-    resumed = subprocess.run(
-        [*TRAIN, "--resume", str(run), "--quiet"], capture_output=True, text=True, timeout=300
-    )
+    resumed = run_main(train_main, "--resume", str(run), "--quiet")
     assert resumed.returncode == 0, resumed.stderr
     assert np.load(run / "rewards.npy").tobytes() == np.load(ref / "rewards.npy").tobytes()
 
