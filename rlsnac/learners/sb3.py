@@ -117,11 +117,11 @@ class SB3Config:
 
 @dataclass(frozen=True)
 class PPOConfig(SB3Config):
-    """SB3 PPO with an MLP policy over the Gymnasium env; n_envs, n_steps, batch_size and
-    learning_rate from the sweeps in docs/baselines.md (16 crawlers of one batch, rollouts
-    of 32 x 16 = 512 samples, minibatches of 256), the rest SB3's defaults (SB3's own:
-    learning_rate 3e-4, n_steps 2048, batch_size 64, n_epochs 10, gae_lambda 0.95,
-    clip_range 0.2)."""
+    """SB3 PPO with an MLP policy over the Gymnasium env; n_envs, n_steps, batch_size,
+    learning_rate and gae_lambda from the sweeps in docs/baselines.md (16 crawlers of one
+    batch, rollouts of 32 x 16 = 512 samples, minibatches of 256), the rest SB3's defaults
+    (SB3's own: learning_rate 3e-4, n_steps 2048, batch_size 64, n_epochs 10, gae_lambda
+    0.95, clip_range 0.2)."""
 
     learning_rate: float = 2e-3  # the base's docstring
     n_envs: int = 16  # the base's docstring
@@ -131,7 +131,7 @@ class PPOConfig(SB3Config):
     """Minibatch size of each gradient step (PPO, DQN)."""
     n_epochs: int = 10
     """PPO: passes over each rollout."""
-    gae_lambda: float = 0.95
+    gae_lambda: float = 0.9
     """GAE lambda of the advantage estimate (PPO, A2C), in [0, 1]."""
     clip_range: float = 0.2
     """PPO: clip range of the probability ratio, > 0."""

@@ -16,6 +16,6 @@ rlsnac/Crawler-v0:
   n_steps: 32
   batch_size: 256
   n_epochs: 10
-  gae_lambda: 0.95
+  gae_lambda: 0.9
   clip_range: 0.2
   ent_coef: 0.0
