@@ -211,7 +211,7 @@ RAY_FAST_NODE_DEATH = {"health_check_period_ms": 1000, "health_check_failure_thr
 def ray_start_cluster(nodes: int = 2, cpus: int = 1, env: dict | None = None):
     """(address, temp dir) of a head node and `nodes - 1` more, `cpus` CPUs each, started
     with `ray start`; at exit every process of this cluster (and only those: they are
-    found by its temp folder, or by the environment entry they inherit) is killed."""
+    found by its temp folder: in their command lines or their open files) is killed."""
     temp = tempfile.mkdtemp(prefix="rr", dir="/tmp")  # short: Ray's socket paths are bounded
     port = free_port()
     env = {**(os.environ if env is None else env), "RAY_USAGE_STATS_ENABLED": "0",
