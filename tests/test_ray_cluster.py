@@ -70,3 +70,23 @@ def test_lost_ray_node_heals_bit_identical_with_one_line(two_nodes, tmp_path):
     assert "continues from step" in lines[0]
     assert "(raylet)" not in out + err and "worker_pool.cc" not in out + err, out + err
     assert len(out.strip().splitlines()) == 1  # the run's own summary line
+
+
+def test_a_raylets_last_log_lines_stay_off_the_terminal(capsys):
+    """What Ray's driver prints when a raylet dies (its last log lines, "pid" raylet) is
+    dropped during a run; a worker's own lines still pass. (Whether a dying raylet's
+    lines reach the driver at all depends on Ray's timing: the test above sees them only
+    sometimes, so the filter is also tested on its own.)"""
+    from ray._private import worker
+
+    from rlsnac.training.backends import _quiet_ray_errors
+
+    def batch(pid, text: str) -> dict:
+        return {"pid": pid, "ip": "127.0.0.1", "is_err": True, "lines": [text],
+                "task_name": None, "actor_name": None, "job": "01000000"}  # fmt: skip
+
+    with _quiet_ray_errors():
+        worker.print_to_stdstream(batch("raylet", "worker_pool.cc:612: a raylet's line"), False)
+        worker.print_to_stdstream(batch(4242, "a worker's own line"), False)
+    err = capsys.readouterr().err
+    assert "worker_pool.cc" not in err and "a worker's own line" in err, err

@@ -542,7 +542,8 @@ MUTANTS = [
         "Ray's raylet log lines reach the user's terminal",
         (("rlsnac/training/backends.py", '        if data.get("pid") == "raylet":\n            return\n',
           ""),),
-        ("tests/test_ray_cluster.py::test_lost_ray_node_heals_bit_identical_with_one_line",),
+        ("tests/test_ray_cluster.py::test_lost_ray_node_heals_bit_identical_with_one_line",
+         "tests/test_ray_cluster.py::test_a_raylets_last_log_lines_stay_off_the_terminal"),
     ),
     Mutant(
         "rename-before-write",
