@@ -603,7 +603,10 @@ def test_packaged_model_is_the_repository_model(tmp_path):
                                       "runs", "renders"),
     )  # fmt: skip
     pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
-    subprocess.run([*pip, "wheel", "--no-deps", "-w", str(tmp_path / "dist"), str(src)],
+    # The build backend of pyproject's [build-system] from this venv (`.[test]` pins it), not
+    # an isolated build env that pip would first create and fill (~3 s).
+    subprocess.run([*pip, "wheel", "--no-deps", "--no-build-isolation", "-w",
+                    str(tmp_path / "dist"), str(src)],
                    check=True, capture_output=True, timeout=300)  # fmt: skip
     (wheel,) = (tmp_path / "dist").glob("rlsnac-*.whl")
     site = tmp_path / "site"
