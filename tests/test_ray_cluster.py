@@ -90,3 +90,25 @@ def test_a_raylets_last_log_lines_stay_off_the_terminal(capsys):
         worker.print_to_stdstream(batch(4242, "a worker's own line"), False)
     err = capsys.readouterr().err
     assert "worker_pool.cc" not in err and "a worker's own line" in err, err
+
+
+def test_a_raylet_line_printed_while_ray_shuts_down_stays_off_the_terminal(monkeypatch, capsys):
+    """Ray's error listener runs until `ray.shutdown()` joins it, and a lost node's message
+    often arrives after the run's last result: the filter holds through the shutdown."""
+    import ray
+    from ray._private import worker
+
+    from rlsnac.training import backends
+
+    def shutdown() -> None:  # what the listener thread does on its way out
+        worker.print_to_stdstream({"pid": "raylet", "is_err": False, "lines": [
+            "The node with node id: f0c5 has been marked dead"]}, ignore_prefix=False)  # fmt: skip
+
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(ray, "init", lambda **kwargs: None)
+    monkeypatch.setattr(ray, "shutdown", shutdown)
+    monkeypatch.delenv(backends.RAY_LOGS_ENV, raising=False)
+    with backends.ray_session():
+        pass
+    out, err = capsys.readouterr()
+    assert "marked dead" not in out + err, out + err

@@ -367,11 +367,11 @@ def ray_session(address: str | None = None) -> Iterator[None]:
         runtime_env={"env_vars": env},
     )
     quiet = _quiet_ray_errors() if not os.environ.get(RAY_LOGS_ENV) else contextlib.nullcontext()
-    try:
-        with quiet:
+    with quiet:  # around the shutdown too: Ray's error listener prints until it is joined
+        try:
             yield
-    finally:
-        ray.shutdown()
+        finally:
+            ray.shutdown()
 
 
 #: Set (to anything) to see Ray's own messages; by default a run prints only its own lines.

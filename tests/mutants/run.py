@@ -546,6 +546,15 @@ MUTANTS = [
          "tests/test_ray_cluster.py::test_a_raylets_last_log_lines_stay_off_the_terminal"),
     ),
     Mutant(
+        "ray-logs-at-shutdown",
+        "Ray's messages printed while it shuts down reach the terminal",
+        (("rlsnac/training/backends.py",
+          "    with quiet:  # around the shutdown too: Ray's error listener prints until it is joined\n"
+          "        try:\n            yield\n        finally:\n            ray.shutdown()\n",
+          "    try:\n        with quiet:\n            yield\n    finally:\n        ray.shutdown()\n"),),
+        ("tests/test_ray_cluster.py::test_a_raylet_line_printed_while_ray_shuts_down_stays_off_the_terminal",),
+    ),
+    Mutant(
         "rename-before-write",
         "the atomic writer renames its temp file into place before the data is in it",
         (("rlsnac/core/atomic_files.py", "        with os.fdopen(fd, \"wb\") as f:\n",
