@@ -137,12 +137,31 @@ def _read(pid: int) -> Proc | None:
         return None
 
 
+def _holds_a_file_under(entry: Path, folder: str) -> bool:
+    try:
+        fds = list((entry / "fd").iterdir())
+    except OSError:
+        return False
+    for fd in fds:
+        try:
+            if os.readlink(fd).startswith(f"{folder}/"):
+                return True
+        except OSError:  # closed meanwhile
+            continue
+    return False
+
+
 def processes(
-    *, parent: int | None = None, cmdline_starts: str | None = None, environ: str | None = None
+    *,
+    parent: int | None = None,
+    cmdline_starts: str | None = None,
+    environ: str | None = None,
+    open_under: str | None = None,
 ) -> list[Proc]:
     """This machine's processes (a /proc scan, in pid order): those whose parent is
     `parent`, whose command line starts with `cmdline_starts`, whose environment holds the
-    entry `environ` ("NAME=value"); every one of the filters given."""
+    entry `environ` ("NAME=value"), that hold a file under the folder `open_under` open;
+    every one of the filters given."""
     out = []
     for entry in sorted((p for p in Path("/proc").iterdir() if p.name.isdigit()),
                         key=lambda p: int(p.name)):  # fmt: skip
@@ -157,6 +176,8 @@ def processes(
                     continue
             except OSError:
                 continue
+        if open_under is not None and not _holds_a_file_under(entry, open_under):
+            continue
         out.append(p)
     return out
 
@@ -174,26 +195,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def pids_with_open_files_in(folder: str) -> list[int]:
-    """The processes with a file under `folder` open."""
-    out = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fds = list((entry / "fd").iterdir())
-        except OSError:
-            continue
-        for fd in fds:
-            try:
-                if os.readlink(fd).startswith(f"{folder}/"):
-                    out.append(int(entry.name))
-                    break
-            except OSError:
-                continue
-    return out
 
 
 def pids_holding(needle: str) -> list[int]:
@@ -230,7 +231,8 @@ def ray_start_cluster(nodes: int = 2, cpus: int = 1, env: dict | None = None):
         def ours() -> set[int]:
             # Ray's agents name neither the folder nor the port in their command lines (nor
             # inherit the environment): they are found by the log files they hold open there.
-            return (set(pids_holding(temp)) | set(pids_with_open_files_in(temp))) - {os.getpid()}
+            held = {p.pid for p in processes(open_under=temp)}
+            return (set(pids_holding(temp)) | held) - {os.getpid()}
 
         for pid in ours():
             try:

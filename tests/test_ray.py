@@ -20,7 +20,6 @@ from _helpers import (
     ROOT,
     env_with,
     mujoco_or_skip,
-    pids_with_open_files_in,
     processes,
     script,
     wait_until,
@@ -266,8 +265,9 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path
             proc.communicate()
 
         # Ray's agents do not inherit the environment: they are found by their open logs.
-        def left_over() -> list:
-            return _tagged(tag) + pids_with_open_files_in(ray_tmp)
+        def left_over() -> list[str]:
+            held = processes(open_under=ray_tmp)
+            return _tagged(tag) + [p.argv[0] if p.argv else "" for p in held]
 
         wait_until(lambda: not left_over(), "its Ray's end", 20, interval=0.2, fail=False)
         left = left_over()

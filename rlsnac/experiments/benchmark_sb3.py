@@ -29,7 +29,8 @@ def sb3_rows(t, quick: bool, full: bool) -> None:
 
     import_torch()  # once, before the clocks: neither side of a pair pays torch's import
     steps = 512 if quick else (100_000 if full else 20_000)
-    for sim in ("kinematic",) if quick else ("kinematic", "mujoco"):
+    sims = list(PPO_BATCH_TARGET)  # the simulators the pair has a target for
+    for sim in sims[:1] if quick else sims:
         seconds = {}
         for name, kw in (("one env", PPO_ONE_ENV), ("defaults", {})):
             cfg = TrainConfig(sim=sim, algo="ppo", trials=1, steps=steps,
