@@ -220,7 +220,8 @@ def _train_cli(cache: Path, out: Path) -> tuple[str, dict]:
 
 
 def test_warm_up_from_a_cold_cache(tmp_path):
-    """From an empty numba cache: train.py notes the compile and summary.json counts it;
+    """From an empty numba cache: train.py compiles its own learner's kernels only, notes
+    the compile and summary.json counts it;
     warm_up compiles each later run's missing kernels for the run's argument types, so the
     run after it compiles nothing and adds no signature; a second process loads them all
     and train.py notes nothing. (One cache for all, so each kernel compiles once: the
@@ -228,6 +229,9 @@ def test_warm_up_from_a_cold_cache(tmp_path):
     loop's.)"""
     cache = tmp_path / "cache"
     err, summary = _train_cli(cache, tmp_path / "cold")
+    # The SGA run compiled SGA's row kernels (when first used), no other learner's.
+    cached = {f.name.split(".")[0] for f in cache.rglob("*.nbi")}
+    assert "sga" in cached and not cached & {"nac", "nac_robust", "mbie", "qlearn"}, cached
     n = summary["kernels_compiled"]
     assert n > 0
     assert f"note: numba compiled {n} kernels for this machine in" in err

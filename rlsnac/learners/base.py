@@ -13,12 +13,14 @@ once, for one trial, as three compiled functions of fixed signature:
     healthy(state_k, cfg, limit) -> bool  finite and |x| <= limit where it matters
 
 `cfg` is the learner's constants as a float64 array. `act` defaults to the paper's
-logistic policy over s with theta (2, 3) (`logistic_act`). All are `numba.cfunc`s:
-the batch loop here (MuJoCo's step-by-step path) and the compiled kinematic loop
-(`rlsnac.training.kinematic_loop`) take them as first-class function arguments, so one compiled
-loop serves every learner and is cached on disk once (a loop specialised per
-learner function would not be cached by numba, and recompiling it would cost
-each process about a second).
+logistic policy over s with theta (2, 3) (`logistic_act`). All are `numba.cfunc`s,
+declared with `row_kernel`: each is compiled (or loaded from numba's on-disk cache) when
+a run first needs it, not when the registry imports every learner, so a run pays only
+for its own learner's kernels. The batch loop here (MuJoCo's step-by-step path) and the
+compiled kinematic loop (`rlsnac.training.kinematic_loop`) take them as first-class
+function arguments, so one compiled loop serves every learner and is cached on disk
+once (a loop specialised per learner function would not be cached by numba, and
+recompiling it would cost each process about a second).
 
 `Learner` is the Protocol the trainer relies on; `RowLearner` implements it for
 learners written this way. A learner that is not (say, a wrapper of another
@@ -27,10 +29,14 @@ library) implements the Protocol itself and simply runs step by step.
 
 from __future__ import annotations
 
+import functools
+import threading
+from collections.abc import Callable
 from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from numba import cfunc, njit, types
+from numba.core.ccallback import CFunc
 
 from rlsnac.core.robot import NUM_JOINTS, STATE_DIM
 from rlsnac.learners import logistic_policy
@@ -47,7 +53,49 @@ ACT_SIGNATURE = types.void(_ROW, _ROW, _ROW, _ROW, _ROW, _ROW)
 _TH = NUM_JOINTS * STATE_DIM
 
 
-@cfunc(ACT_SIGNATURE, cache=True, error_model="numpy")
+class RowKernel:
+    """A learner's row function as a `numba.cfunc` of a fixed signature, compiled (or
+    loaded from numba's on-disk cache) the first time a run asks for `cfunc`."""
+
+    def __init__(self, signature, py_func: Callable):
+        self.signature = signature
+        self.py_func = py_func
+        self.compiled_here = False
+        """Whether this process compiled it (a cache miss), for the warm-up's count."""
+        self._cfunc: CFunc | None = None
+        self._lock = threading.Lock()
+        functools.update_wrapper(self, py_func)
+
+    @property
+    def cfunc(self) -> CFunc:
+        """The compiled kernel (first-class function argument of the batch loops)."""
+        if self._cfunc is None:
+            with self._lock:
+                if self._cfunc is None:
+                    compiled = cfunc(self.signature, cache=True, error_model="numpy")(self.py_func)
+                    self.compiled_here = compiled.cache_hits == 0
+                    self._cfunc = compiled
+        return self._cfunc
+
+    def __call__(self, *args):
+        return self.py_func(*args)
+
+    def __repr__(self) -> str:
+        return f"<row kernel {self.__qualname__}>"
+
+
+def row_kernel(signature) -> Callable[[Callable], RowKernel]:
+    """Declares a row kernel of `signature` (`STEP_SIGNATURE`, `HEALTHY_SIGNATURE` or
+    `ACT_SIGNATURE`): `@row_kernel(STEP_SIGNATURE)` above the function."""
+    return lambda py_func: RowKernel(signature, py_func)
+
+
+def compiled_kernel(kernel) -> CFunc:
+    """The compiled cfunc of a learner's kernel: a `RowKernel`, or a `numba.cfunc` as it is."""
+    return kernel.cfunc if isinstance(kernel, RowKernel) else kernel
+
+
+@row_kernel(ACT_SIGNATURE)
 def logistic_act(state, cfg, s_t, u_t, a_t, prob_t):
     """The paper's logistic policy (`logistic_policy.act_row`) on the row's first 6 entries."""
     logistic_policy.act_row(state[:_TH].reshape((NUM_JOINTS, STATE_DIM)), s_t, u_t, a_t, prob_t)
@@ -218,7 +266,7 @@ class RowLearner(logistic_policy.LogisticActor):
         if u.shape != (n, NUM_JOINTS):
             raise ValueError(f"uniforms have shape {u.shape}; expected {(n, NUM_JOINTS)}")
         a, p = np.empty((n, NUM_JOINTS)), np.empty((n, NUM_JOINTS))
-        _call_batch(_batch_act, self.act_kernel, self.state, self.cfg, s, u, a, p)
+        _call_batch(_batch_act, compiled_kernel(self.act_kernel), self.state, self.cfg, s, u, a, p)
         return a, p
 
     def prob_plus(self, s_t: np.ndarray) -> np.ndarray:
@@ -241,15 +289,22 @@ class RowLearner(logistic_policy.LogisticActor):
         prob_t = self.prob_t(s_t)
         s_t, a_t, r_t, s_tp1, active = self._check_transition(s_t, a_t, r_t, s_tp1, active)
         _call_batch(
-            _batch_step, self.step_kernel, self.state, self.cfg, s_t, a_t, prob_t, r_t, s_tp1,
-            active, self.t == 0,
+            _batch_step, compiled_kernel(self.step_kernel), self.state, self.cfg, s_t, a_t,
+            prob_t, r_t, s_tp1, active, self.t == 0,
         )  # fmt: skip
         self.stepped(self.t + 1)
 
     def healthy(self, limit: float) -> np.ndarray:
         """(N,) bool: the trial's learner state is finite and <= limit where checked."""
         ok = np.empty(self.num_trials, dtype=bool)
-        _call_batch(_batch_healthy, self.healthy_kernel, self.state, self.cfg, float(limit), ok)
+        _call_batch(
+            _batch_healthy,
+            compiled_kernel(self.healthy_kernel),
+            self.state,
+            self.cfg,
+            float(limit),
+            ok,
+        )
         return ok
 
     def get_state(self) -> dict[str, np.ndarray]:

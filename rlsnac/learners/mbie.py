@@ -110,7 +110,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numba import cfunc, njit
+from numba import njit
 
 from rlsnac.core import robot, validation
 from rlsnac.core.errors import UsageError
@@ -120,6 +120,7 @@ from rlsnac.learners.base import (
     HEALTHY_SIGNATURE,
     STEP_SIGNATURE,
     RowLearner,
+    row_kernel,
     row_within,
 )
 
@@ -396,7 +397,7 @@ def plan_factored(n, rsum, n_next, q, v, m1, m2, n_c, rsum_c, sweeps, known, gam
             v[c] = best
 
 
-@cfunc(STEP_SIGNATURE, cache=True, error_model="numpy")
+@row_kernel(STEP_SIGNATURE)
 def mbie_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
     """One step for one trial, in place: each level's model and each joint's factor count
     the transition, then (every plan_every steps, counting t from 0) the planner sweeps
@@ -432,7 +433,7 @@ def mbie_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
              fb1, fb2, fw2, q_c, cb1, cb2)  # fmt: skip
 
 
-@cfunc(ACT_SIGNATURE, cache=True, error_model="numpy")
+@row_kernel(ACT_SIGNATURE)
 def mbie_act(state, cfg, s_t, u_t, a_t, prob_t):
     """a_t = argmax_a Q(fine cell of s_t, a), ties broken by u_t[0]; prob_t = the tied
     actions' share of raising each joint."""
@@ -461,7 +462,7 @@ def mbie_act(state, cfg, s_t, u_t, a_t, prob_t):
     prob_t[1] = up2 / ties
 
 
-@cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
+@row_kernel(HEALTHY_SIGNATURE)
 def mbie_healthy(state, cfg, limit):
     """The whole row finite, and every level's q, v within limit."""
     if not row_within(state, _HUGE):

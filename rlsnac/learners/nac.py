@@ -49,12 +49,18 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import cfunc, njit
+from numba import njit
 
 from rlsnac.core import validation
 from rlsnac.core.robot import NUM_JOINTS, STATE_DIM
 from rlsnac.learners import logistic_policy
-from rlsnac.learners.base import HEALTHY_SIGNATURE, STEP_SIGNATURE, RowLearner, row_within
+from rlsnac.learners.base import (
+    HEALTHY_SIGNATURE,
+    STEP_SIGNATURE,
+    RowLearner,
+    row_kernel,
+    row_within,
+)
 
 
 @dataclass(frozen=True)
@@ -216,7 +222,7 @@ _P0, _VW0, _Z0 = (
 _END = _Z0 + CRITIC_DIM
 
 
-@cfunc(STEP_SIGNATURE, cache=True, error_model="numpy")
+@row_kernel(STEP_SIGNATURE)
 def nac_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
     """`nac_row` on one trial's state row (the learner's fixed-signature step)."""
     nac_row(
@@ -229,7 +235,7 @@ def nac_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
     )  # fmt: skip
 
 
-@cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
+@row_kernel(HEALTHY_SIGNATURE)
 def nac_healthy(state, cfg, limit):
     """P and [v; w] are finite and <= limit: z is bounded by construction (|features|
     <= 1, so |z| <= 1 / (1 - gamma lambda)), and theta = clip(theta + alpha w) is

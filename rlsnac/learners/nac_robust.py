@@ -132,7 +132,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import cfunc, njit
+from numba import njit
 
 from rlsnac.core import validation
 from rlsnac.core.errors import UsageError
@@ -143,6 +143,7 @@ from rlsnac.learners.base import (
     HEALTHY_SIGNATURE,
     STEP_SIGNATURE,
     RowLearner,
+    row_kernel,
     row_within,
 )
 from rlsnac.learners.nac import check_paper_fields
@@ -346,7 +347,7 @@ def robust_row(
  POLICY_WIDTH, SOLVE_EVERY, ALPHA_TAU) = range(15)  # fmt: skip
 
 
-@cfunc(ACT_SIGNATURE, cache=True, error_model="numpy")
+@row_kernel(ACT_SIGNATURE)
 def robust_act(state, cfg, s_t, u_t, a_t, prob_t):
     """a_t ~ pi(. | s_t), the logistic policy over psi(s_t) with theta = the row's first
     2 F entries (policy_rbf = 0: the paper's `logistic_policy.act_row` over s_t itself)."""
@@ -361,7 +362,7 @@ def robust_act(state, cfg, s_t, u_t, a_t, prob_t):
         logistic_policy.act_row(theta, psi, u_t, a_t, prob_t)
 
 
-@cfunc(STEP_SIGNATURE, cache=True, error_model="numpy")
+@row_kernel(STEP_SIGNATURE)
 def robust_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
     """`robust_row` on one trial's row: theta (2 F), M (K, K), b (K), [v; w] (K), z (K)."""
     k = int(cfg[DIM])
@@ -389,7 +390,7 @@ def robust_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
     )  # fmt: skip
 
 
-@cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
+@row_kernel(HEALTHY_SIGNATURE)
 def robust_healthy(state, cfg, limit):
     """M, b and [v; w] finite and <= limit (z is bounded: |features| <= 1, so
     |z| <= 1 / (1 - gamma lambda); theta is clipped and non-finite only if w is)."""

@@ -24,12 +24,18 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import cfunc, njit
+from numba import njit
 
 from rlsnac.core import validation
 from rlsnac.core.robot import NUM_JOINTS, STATE_DIM
 from rlsnac.learners import logistic_policy
-from rlsnac.learners.base import HEALTHY_SIGNATURE, STEP_SIGNATURE, RowLearner, row_within
+from rlsnac.learners.base import (
+    HEALTHY_SIGNATURE,
+    STEP_SIGNATURE,
+    RowLearner,
+    row_kernel,
+    row_within,
+)
 
 
 @dataclass(frozen=True)
@@ -98,7 +104,7 @@ _D0 = logistic_policy.THETA_DIM
 _B0 = 2 * logistic_policy.THETA_DIM
 
 
-@cfunc(STEP_SIGNATURE, cache=True, error_model="numpy")
+@row_kernel(STEP_SIGNATURE)
 def sga_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
     """`sga_row` on one trial's state row (s_tp1 and first are not needed by SGA)."""
     sga_row(
@@ -110,7 +116,7 @@ def sga_step(state, cfg, s_t, a_t, prob_t, r_t, s_tp1, first):
     )  # fmt: skip
 
 
-@cfunc(HEALTHY_SIGNATURE, cache=True, error_model="numpy")
+@row_kernel(HEALTHY_SIGNATURE)
 def sga_healthy(state, cfg, limit):
     """theta and the baseline are finite and <= limit: the trace is bounded by
     construction (|e_t| <= |s| <= sqrt(3), so |D| <= sqrt(3) / (1 - gamma_e)), and a

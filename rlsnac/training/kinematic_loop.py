@@ -30,7 +30,7 @@ from numba import njit
 
 from rlsnac.core import robot
 from rlsnac.core.seeding import BlockUniform
-from rlsnac.learners.base import Learner, RowLearner, logistic_act
+from rlsnac.learners.base import Learner, RowKernel, RowLearner, compiled_kernel, logistic_act
 from rlsnac.learners.logistic_policy import act_row
 from rlsnac.sims.kinematic import Geometry, KinematicCrawler, displacement_row, move_row
 
@@ -126,8 +126,9 @@ def advance(
     body_x = np.ascontiguousarray(sim.body_x_cm, dtype=np.float64)
     _chunk(
         sim.geometry, sim.noise, t0, angles, body_x, u_env, u_pol,
-        learner.act_kernel is logistic_act, learner.act_kernel,
-        learner.step_kernel, learner.healthy_kernel, learner.state, learner.cfg, float(limit),
+        learner.act_kernel is logistic_act, compiled_kernel(learner.act_kernel),
+        compiled_kernel(learner.step_kernel), compiled_kernel(learner.healthy_kernel),
+        learner.state, learner.cfg, float(limit),
         active, rewards, broken_at,
     )  # fmt: skip
     sim.angles_deg, sim.body_x_cm = angles, body_x
@@ -156,8 +157,9 @@ def _dispatchers() -> list:
 
 
 def warm_up(make_learner: Callable[[int], Learner], kinematic: bool) -> dict:
-    """Compiles, or loads from numba's on-disk cache, every kernel a run calls, with the
-    argument types the run will use; returns {"seconds", "compiled"}.
+    """Compiles, or loads from numba's on-disk cache, every kernel a run calls (the
+    learner's row kernels included), with the argument types the run will use; returns
+    {"seconds", "compiled"}.
 
     `make_learner(n)` builds the run's learner for n trials; `kinematic` says whether
     the run goes through the compiled kinematic loop (`advance`) or step by step.
@@ -167,12 +169,12 @@ def warm_up(make_learner: Callable[[int], Learner], kinematic: bool) -> dict:
     compiling them twice at once. "compiled" counts the kernels that missed the cache.
     """
     t0 = time.perf_counter()
-    misses = sum(len(d.stats.cache_misses) for d in _dispatchers())
     # Two trials, and the rewards as a column slice of a (trials, steps) array, as in a
     # run: numba compiles by layout, and a one-row slice would be C-contiguous.
     n = 2
     seeds = [np.random.SeedSequence(0, spawn_key=(k,)) for k in range(n)]
     learner = make_learner(n)
+    misses = _misses(learner)
     uniforms = BlockUniform(seeds, (2,))
     if kinematic and supports(learner):
         rewards = np.full((n, 4), np.nan)
@@ -184,5 +186,15 @@ def warm_up(make_learner: Callable[[int], Learner], kinematic: bool) -> dict:
         learner.update(s, a, np.where(np.ones(n, bool), np.zeros(n), 0.0), s,
                        active=np.ones(n, bool))  # fmt: skip
         learner.healthy(1e100)
-    compiled = sum(len(d.stats.cache_misses) for d in _dispatchers()) - misses
-    return {"seconds": time.perf_counter() - t0, "compiled": compiled}
+    return {"seconds": time.perf_counter() - t0, "compiled": _misses(learner) - misses}
+
+
+def _misses(learner: Learner) -> int:
+    """Kernels compiled in this process so far (numba cache misses): the package's njit
+    kernels, and the learner's row kernels (compiled when first used)."""
+    kernels = {id(k): k for k in (getattr(learner, f"{name}_kernel", None)
+                                  for name in ("act", "step", "healthy"))
+               if isinstance(k, RowKernel)}  # fmt: skip
+    return sum(len(d.stats.cache_misses) for d in _dispatchers()) + sum(
+        k.compiled_here for k in kernels.values()
+    )

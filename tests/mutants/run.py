@@ -84,11 +84,18 @@ MUTANTS = [
     ),
     Mutant(
         "warm-up-does-nothing",
-        "fused.warm_up compiles nothing",
+        "kinematic_loop.warm_up compiles nothing",
         (("rlsnac/training/kinematic_loop.py",
-          "    t0 = time.perf_counter()\n    misses = sum(",
+          "    t0 = time.perf_counter()\n    # Two trials",
           '    return {"seconds": 0.0, "compiled": 0}\n    t0 = time.perf_counter()\n'
-          "    misses = sum("),),
+          "    # Two trials"),),
+        ("tests/test_fused.py::test_warm_up_from_a_cold_cache",),
+    ),
+    Mutant(
+        "row-kernels-compile-at-import",
+        "every learner's row kernels compile when the registry imports it, not when first used",
+        (("rlsnac/learners/base.py", "        functools.update_wrapper(self, py_func)\n",
+          "        functools.update_wrapper(self, py_func)\n        self.cfunc  # eager\n"),),
         ("tests/test_fused.py::test_warm_up_from_a_cold_cache",),
     ),
     # --- the other findings and README claims --------------------------------------------
