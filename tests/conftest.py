@@ -5,6 +5,7 @@ suite: it runs the suite itself on mutated copies of the repository.
 """
 
 import os
+import sys
 
 import pytest
 
@@ -16,6 +17,14 @@ collect_ignore = ["mutants"]
 # ~7x slower so on 2 busy cores). A value the user set is kept.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+
+# Bytecode caches on, in this process and the test's subprocesses, even where
+# PYTHONDONTWRITEBYTECODE is set (as in many container images): the suite starts over a
+# hundred Python processes, and without the caches each one compiled the package's sources
+# again, and every test process re-rewrote the tests' asserts. They go to the repository's
+# own (ignored) __pycache__ folders, beside numba's cache.
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+sys.dont_write_bytecode = False
 
 from _helpers import SIMS  # noqa: E402 - it imports numpy: after the thread settings
 

@@ -1,10 +1,14 @@
 """What the pool's fork server loads once, so that each MuJoCo worker forks ready.
 
 `rlsnac.training.backends` starts a fork server that imports this module; every pool worker
-is then a fork of it: the imports (numpy, numba, MuJoCo, dm_control, the package) and
-the step-by-step kernels of every registered learner (loaded from numba's cache, or
-compiled once) are already in memory, instead of ~1 s of imports and kernel loads per
-spawned worker. Nothing here creates a GL context or a thread, so forking is safe.
+is then a fork of it: the imports (numpy, numba, MuJoCo, dm_control, the package), numba's
+start-up and the step-by-step batch kernels (loaded from numba's cache, or compiled once)
+are already in memory, instead of ~2 s of imports and kernel loads per spawned worker.
+The batch kernels take any learner's row kernels as arguments, so warming them with the
+first registered learner serves all; a worker loads its own learner's row kernels from
+the cache (the parent's warm-up has just filled it) in milliseconds, and a cold cache
+compiles no learner the run does not use. Nothing here creates a GL context or a thread,
+so forking is safe.
 
 Layer: training.
 """
@@ -19,8 +23,8 @@ try:  # MuJoCo may not be importable here; the workers then report it themselves
 except ImportError:  # pragma: no cover - depends on the machine
     pass
 
-for _entry in registry.LEARNERS.values():
-    try:
-        kinematic_loop.warm_up(lambda n, e=_entry: e.learner(e.config(), n), kinematic=False)
-    except Exception:  # noqa: BLE001 - a worker that needs it loads it itself
-        pass
+_first = next(iter(registry.LEARNERS.values()))
+try:
+    kinematic_loop.warm_up(lambda n: _first.learner(_first.config(), n), kinematic=False)
+except Exception:  # noqa: BLE001 - a worker loads what it needs itself
+    pass
