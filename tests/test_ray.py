@@ -43,7 +43,11 @@ def cluster():
 
     c = Cluster(
         initialize_head=True,
-        head_node_args={"num_cpus": 1, "_system_config": dict(RAY_FAST_NODE_DEATH)},
+        head_node_args={
+            "num_cpus": 1,
+            "include_dashboard": False,
+            "_system_config": dict(RAY_FAST_NODE_DEATH),
+        },  # fmt: skip
     )
     try:
         c.add_node(num_cpus=1)
