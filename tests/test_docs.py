@@ -87,3 +87,21 @@ def test_every_page_states_its_data(page):
     text = path.read_text()
     if "<!-- n: " in text or "<!-- generated: " in text:
         assert "<!-- generated: data-line" in text, page
+
+
+def test_the_tables_columns_are_the_registrys_simulators_with_data(monkeypatch):
+    """A simulator in `SIMULATORS` with committed data gets its column, by its label; one
+    with data but no registry entry gets none: the tables know no simulator by name."""
+    import dataclasses
+
+    from rlsnac.experiments import doc_blocks
+    from rlsnac.sims import registry
+
+    d = load_data()
+    d["compare"] = {**d["compare"], "toy": d["compare"]["kinematic"], "gone": {}}
+    toy = dataclasses.replace(registry.SIMULATORS["kinematic"], label="Toy")
+    monkeypatch.setitem(registry.SIMULATORS, "toy", toy)
+    header = doc_blocks.block_cost_table(d).splitlines()[0]
+    assert header == "| learner | kinematic | MuJoCo | Toy | measured |", header
+    headline = doc_blocks.block_compare_headline(d)
+    assert ", kinematic / MuJoCo / Toy |" in headline and "gone" not in headline

@@ -13,7 +13,18 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from rlsnac.sims.registry import SIMULATORS
+
 NOT_MEASURED = "not yet measured"
+
+
+def _sims(d: dict, *parts: str) -> list[str]:
+    """The simulators of `SIMULATORS` with committed data in every `d[part]`, in order."""
+    return [s for s in SIMULATORS if all(s in d[part] for part in parts)]
+
+
+def _label(sim: str) -> str:
+    return SIMULATORS[sim].label or sim
 
 
 def _timing(x, _d) -> str:
@@ -29,30 +40,33 @@ def _ms(v: dict, digits: int = 3) -> str:
 
 def block_fig1_results(d: dict) -> str:
     """The paper's two learners at 20k steps, both simulators (the README's first table)."""
-    lim = {s: d["limits"][s]["limit"] for s in ("kinematic", "mujoco")}
     rows = [("RLS-NAC, paper's parameters (λ = 0.5)", "", "nac"),
             ("RLS-NAC, λ = 0.9 (otherwise the paper's)", "_lam0.9", "nac"),
             ("SGA, our tuned defaults", "", "sga")]  # fmt: skip
+    sims = [s for s in _sims(d, "limits") if all(f"{s}{t}" in d["fig1"] for _, t, _ in rows)]
+    lim = {s: d["limits"][s]["limit"] for s in sims}
     best = {s: max((d["fig1"][f"{s}{t}"]["final_velocity"][a]["mean"], (t, a))
-                   for _, t, a in rows)[1] for s in lim}  # fmt: skip
-    out = ["| learner | kinematic | % of limit | MuJoCo | % of limit |",
-           "| --- | --- | --- | --- | --- |"]  # fmt: skip
+                   for _, t, a in rows)[1] for s in sims}  # fmt: skip
+    out = ["| learner | " + " | ".join(f"{_label(s)} | % of limit" for s in sims) + " |",
+           "| --- |" + " --- | --- |" * len(sims)]  # fmt: skip
     for label, tag, algo in rows:
         cells = []
-        for s in ("kinematic", "mujoco"):
+        for s in sims:
             v = d["fig1"][f"{s}{tag}"]["final_velocity"][algo]
             text = _ms(v)
             cells += [f"**{text}**" if best[s] == (tag, algo) else text,
                       f"{100 * v['mean'] / lim[s]:.0f} %"]  # fmt: skip
         out.append(f"| {label} | " + " | ".join(cells) + " |")
-    out.append(f"| best achievable (limit) | {lim['kinematic']:.3f} | | {lim['mujoco']:.3f} | |")
+    out.append(
+        "| best achievable (limit) | " + "".join(f"{lim[s]:.3f} | | " for s in sims).rstrip()
+    )
     return "\n".join(out) + "\n"
 
 
 def block_compare_headline(d: dict) -> str:
     """The model-based learner, nac-robust and PPO at 5k / 20k / 100k steps, steps to 90 %
     and the regret over the first 20k steps, both simulators; the best of each in bold."""
-    sims = ("kinematic", "mujoco")
+    sims = _sims(d, "compare")
     labels = {"mbie": "mbie (model-based)", "nac-robust": "nac-robust", "ppo": "PPO (swept)"}
     keys = [k for k in labels if all(k in d["compare"][s]["learners"] for s in sims)]
     cols = ("5000", "20000", "100000", "reach", "regret")
@@ -80,7 +94,8 @@ def block_compare_headline(d: dict) -> str:
                 best = max(cell(o, s, c)[0] for o in keys)
                 texts.append(f"**{text}**" if score >= best else text)
             parts.append(" / ".join(texts))
-        out.append(f"| {labels[k]}, kinematic / MuJoCo | " + " | ".join(parts) + " |")
+        out.append(f"| {labels[k]}, {' / '.join(map(_label, sims))} | " + " | ".join(parts)
+                   + " |")  # fmt: skip
     return "\n".join(out) + "\n"
 
 
@@ -173,19 +188,21 @@ def block_limits_table(d: dict) -> str:
 def block_cost_table(d: dict) -> str:
     """Seconds per 100k trial-steps of each learner in the committed comparisons."""
     t = d["timings"]
-    keys = list(d["compare"]["kinematic"]["learners"])
-    out = ["| learner | kinematic | MuJoCo | measured |", "| --- | --- | --- | --- |"]
+    sims = _sims(d, "compare")
+    keys = list(d["compare"][sims[0]]["learners"])
+    out = ["| learner | " + " | ".join(map(_label, sims)) + " | measured |",
+           "| --- |" + " --- |" * (len(sims) + 1)]  # fmt: skip
     for k in keys:
         cells, when = [], set()
-        for s in ("kinematic", "mujoco"):
+        for s in sims:
             e = t.get(f"compare.{s}.{k}")
             cells.append(NOT_MEASURED if e is None or e["value"] is None else f"{e['value']:.3g}")
             if e is not None and e.get("date"):
                 when.add(e["date"])
-        label = d["compare"]["kinematic"]["learners"][k]["label"]
+        label = d["compare"][sims[0]]["learners"][k]["label"]
         out.append(f"| {label} | " + " | ".join(cells) + f" | {', '.join(sorted(when))} |")
     totals = []
-    for s in ("kinematic", "mujoco"):
+    for s in sims:
         c = d["compare"][s]
         seconds = [None if (e := t.get(f"compare.{s}.{k}")) is None or e["value"] is None
                    else e["value"] * v["trials"] * c["steps"] / 100_000
@@ -193,8 +210,8 @@ def block_cost_table(d: dict) -> str:
         known = sum(x for x in seconds if x is not None) / 60
         some = "" if None not in seconds else " (not all measured)"
         totals.append(f"{'≥ ' if some else ''}{known:.0f}{some}")
-    out.append(f"| **the whole comparison, minutes** (each learner's trials × steps) | "
-               f"**{totals[0]}** | **{totals[1]}** | |")  # fmt: skip
+    out.append("| **the whole comparison, minutes** (each learner's trials × steps) | "
+               + " | ".join(f"**{x}**" for x in totals) + " | |")  # fmt: skip
     return "\n".join(out) + "\n"
 
 

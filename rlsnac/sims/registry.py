@@ -65,6 +65,8 @@ class SimulatorEntry:
     check_installed: Callable[[], None] | None = None
     """check_installed() raises ImportError (one line) if its libraries cannot be imported
     here, so that `scripts/train.py` fails before it writes anything; None: nothing to check."""
+    label: str = ""
+    """Its name in the docs' tables ("MuJoCo"); empty: its key."""
 
     def failures(self) -> tuple[type[BaseException], ...]:
         f = self.physics_failure
@@ -155,6 +157,7 @@ SIMULATORS: dict[str, SimulatorEntry] = {
         _mujoco_env, _mujoco_env_options, MujocoBatch, "models/crawler.xml in dm_control",
         frames=_mujoco_frames, snapshot=_mujoco_snapshot, cameras=CAMERAS, needs_gl=True,
         physics_failure=_mujoco_failures, check_installed=_mujoco_check, pose=_mujoco_pose,
+        label="MuJoCo",
     ),
     # A new simulator's entry goes here, its module's import above (docs/design.md, "Adding a
     # simulator"; tests/test_recipes.py adds the example there).

@@ -448,6 +448,13 @@ MUTANTS = [
         ("tests/test_docs.py::test_the_docs_match_the_committed_data",),
     ),
     Mutant(
+        "doc-tables-name-the-simulators",
+        "the cost table lists the two simulators by name, not the registry's with data",
+        (("rlsnac/experiments/doc_blocks.py", '    sims = _sims(d, "compare")\n    keys = list(',
+          '    sims = ["kinematic", "mujoco"]\n    keys = list('),),
+        ("tests/test_docs.py::test_the_tables_columns_are_the_registrys_simulators_with_data",),
+    ),
+    Mutant(
         "limits-record-lowered",
         "limit.py --replay --update-limits overwrites a replay's record with a lower value",
         (("rlsnac/experiments/limit/replay.py",
