@@ -142,9 +142,13 @@ def machine_scaling(procs: int, steps: int) -> float:
 
 def learner_update_time(algo: str, steps: int = 5000, trials: int = 1) -> float:
     """Seconds per trial-step of act + update + health check, `trials` learners batched."""
+    from rlsnac.training import kinematic_loop
     from rlsnac.training.trainer import make_learner
 
-    learner = make_learner(TrainConfig(algo=algo, trials=trials, learner=_learner(algo)))
+    cfg = TrainConfig(algo=algo, trials=trials, learner=_learner(algo))
+    # Its kernels compiled or loaded first (a learner's are, when a run first uses them).
+    kinematic_loop.warm_up(lambda n: make_learner(cfg, n), kinematic=False)
+    learner = make_learner(cfg)
     rng = np.random.default_rng(0)
     n = trials
     s = np.concatenate([rng.uniform(-1, 1, (steps + 1, n, 2)), np.ones((steps + 1, n, 1))], -1)
