@@ -5,10 +5,10 @@ is then a fork of it: the imports (numpy, numba, MuJoCo, dm_control, the package
 start-up and the step-by-step batch kernels (loaded from numba's cache, or compiled once)
 are already in memory, instead of ~2 s of imports and kernel loads per spawned worker.
 The batch kernels take any learner's row kernels as arguments, so warming them with the
-first registered learner serves all; a worker loads its own learner's row kernels from
-the cache (the parent's warm-up has just filled it) in milliseconds, and a cold cache
-compiles no learner the run does not use. Nothing here creates a GL context or a thread,
-so forking is safe.
+first registered learner the trainer steps serves all; a worker loads its own learner's
+row kernels from the cache (the parent's warm-up has just filled it) in milliseconds, and
+a cold cache compiles no learner the run does not use. Nothing here creates a GL context
+or a thread, so forking is safe.
 
 Layer: training.
 """
@@ -23,7 +23,8 @@ try:  # MuJoCo may not be importable here; the workers then report it themselves
 except ImportError:  # pragma: no cover - depends on the machine
     pass
 
-_first = next(iter(registry.LEARNERS.values()))
+# The first learner the trainer steps (not one that owns its env loop, as SB3's do).
+_first = next(e for e in registry.LEARNERS.values() if e.trial_trainer is None)
 try:
     kinematic_loop.warm_up(lambda n: _first.learner(_first.config(), n), kinematic=False)
 except Exception:  # noqa: BLE001 - a worker loads what it needs itself
