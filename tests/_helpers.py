@@ -208,24 +208,52 @@ def pids_holding(needle: str) -> list[int]:
 RAY_FAST_NODE_DEATH = {"health_check_period_ms": 1000, "health_check_failure_threshold": 3}
 
 
+@dataclasses.dataclass(frozen=True)
+class RayTestCluster:
+    """A `ray start` cluster on this machine, unpacked as (address, temp folder)."""
+
+    address: str
+    temp: str
+    env: dict
+
+    def __iter__(self):
+        return iter((self.address, self.temp))
+
+    def worker_raylets(self) -> list[int]:
+        """The raylets of its nodes but the head (the one started with --head)."""
+        return [p.pid for p in processes() if p.argv and p.argv[0].endswith("/raylet")
+                and f"{self.temp}/" in p.cmdline and " --head" not in p.cmdline]  # fmt: skip
+
+    def raylets(self) -> list[int]:
+        """The raylets of all its nodes."""
+        return [p.pid for p in processes() if p.argv and p.argv[0].endswith("/raylet")
+                and f"{self.temp}/" in p.cmdline]  # fmt: skip
+
+    def add_node(self, cpus: int = 1) -> None:
+        """One more node (`ray start --address`), registered when this returns."""
+        subprocess.run([sys.executable, "-m", "ray.scripts.scripts", "start",
+                        f"--num-cpus={cpus}", f"--address={self.address}"],
+                       check=True, capture_output=True, env=self.env, timeout=120)  # fmt: skip
+
+
 @contextlib.contextmanager
 def ray_start_cluster(nodes: int = 2, cpus: int = 1, env: dict | None = None):
-    """(address, temp dir) of a head node and `nodes - 1` more, `cpus` CPUs each, started
-    with `ray start`; at exit every process of this cluster (and only those: they are
+    """A head node and `nodes - 1` more, `cpus` CPUs each, started with `ray start`
+    (`RayTestCluster`); at exit every process of this cluster (and only those: they are
     found by its temp folder: in their command lines or their open files) is killed."""
     temp = tempfile.mkdtemp(prefix="rr", dir="/tmp")  # short: Ray's socket paths are bounded
     port = free_port()
     env = {**(os.environ if env is None else env), "RAY_USAGE_STATS_ENABLED": "0",
            **{f"RAY_{k}": str(v) for k, v in RAY_FAST_NODE_DEATH.items()}}  # fmt: skip
-    ray = [sys.executable, "-m", "ray.scripts.scripts", "start", f"--num-cpus={cpus}"]
+    cluster = RayTestCluster(f"127.0.0.1:{port}", temp, env)
     try:
-        subprocess.run([*ray, "--head", f"--port={port}", f"--temp-dir={temp}",
+        subprocess.run([sys.executable, "-m", "ray.scripts.scripts", "start",
+                        f"--num-cpus={cpus}", "--head", f"--port={port}", f"--temp-dir={temp}",
                         "--include-dashboard=false"],
                        check=True, capture_output=True, env=env, timeout=120)  # fmt: skip
         for _ in range(nodes - 1):
-            subprocess.run([*ray, f"--address=127.0.0.1:{port}"], check=True,
-                           capture_output=True, env=env, timeout=120)  # fmt: skip
-        yield f"127.0.0.1:{port}", temp
+            cluster.add_node(cpus)
+        yield cluster
     finally:
 
         def ours() -> set[int]:

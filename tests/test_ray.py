@@ -1,8 +1,8 @@
 """--backend ray: the same results as the local backend on a 2-node Ray cluster on this
-machine (runs, sweeps, the MuJoCo limit search); a SIGKILLed Ray worker and a removed
-Ray node survived; restarts exhausted, then --resume on Ray; Ctrl-C. Every Ray process
-started here is stopped by the `cluster` fixture, or (Ctrl-C) by the run itself, which
-the test checks."""
+machine (runs, sweeps, the MuJoCo limit search); a SIGKILLed Ray worker survived;
+restarts exhausted, then --resume on Ray; Ctrl-C. (A lost node: test_ray_cluster.py.)
+Every Ray process started here is stopped by the session's `ray_cluster` fixture, or
+(Ctrl-C) by the run itself, which the test checks."""
 
 import json
 import os
@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _helpers import (
-    RAY_FAST_NODE_DEATH,
     ROOT,
     env_with,
     mujoco_or_skip,
@@ -27,8 +26,8 @@ from _helpers import (
 
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
 
-# Under xdist (-n), every test here runs on one worker, one after another: the module's
-# cluster and a test's own Ray instance never run at once.
+# Under xdist (-n), every test here runs on one worker, one after another (with
+# test_ray_cluster.py's): one test at a time uses the session's cluster.
 pytestmark = pytest.mark.xdist_group("ray")
 
 from rlsnac.cli import sweep_main, train_main  # noqa: E402
@@ -38,26 +37,14 @@ from rlsnac.training.trainer import train  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    from ray.cluster_utils import Cluster
-
-    c = Cluster(
-        initialize_head=True,
-        head_node_args={
-            "num_cpus": 1,
-            "include_dashboard": False,
-            "_system_config": dict(RAY_FAST_NODE_DEATH),
-        },  # fmt: skip
-    )
+def cluster(ray_cluster):
+    """This process, connected to the session's two-node `ray start` cluster."""
+    ray.init(address=ray_cluster.address, log_to_driver=False)
     try:
-        c.add_node(num_cpus=1)
-        c.wait_for_nodes()
-        ray.init(address=c.address, log_to_driver=False)
         assert len([n for n in ray.nodes() if n["Alive"]]) == 2
-        yield c
+        yield ray_cluster
     finally:
         ray.shutdown()
-        c.shutdown()
 
 
 SIDES = ("local", "ray")
@@ -101,8 +88,8 @@ def test_sb3_trials_run_as_ray_tasks_bit_identical_to_local(cluster, tmp_path):
 def _ray_unit_pids(cluster) -> list[int]:
     """The worker processes of `cluster` running a unit (Ray titles them `ray::_ray_unit`;
     a node's raylet starts its workers): not another Ray instance's on this machine."""
-    raylets = [n.all_processes["raylet"][0].process.pid for n in cluster.list_all_nodes()]
-    return [p.pid for r in raylets for p in processes(parent=r, cmdline_starts="ray::_ray_unit")]
+    return [p.pid for r in cluster.raylets()
+            for p in processes(parent=r, cmdline_starts="ray::_ray_unit")]  # fmt: skip
 
 
 def _sigkill_a_ray_unit_once_it_checkpointed(cluster, unit_dir: Path, thread, box) -> None:
@@ -148,55 +135,6 @@ def test_sweep_on_ray_equals_local(cluster, tmp_path):
     for ext in (".csv", ".md"):
         local = (tmp_path / "local" / f"s{ext}").read_bytes()
         assert local == (tmp_path / "ray" / f"s{ext}").read_bytes()
-
-
-def _node_of_a_unit(cluster):
-    """A worker node (not the head, which the driver is attached to) running a unit: the
-    node whose raylet is the parent of a `ray::_ray_unit` process; None if there is none."""
-    for node in cluster.worker_nodes:
-        raylet = node.all_processes["raylet"][0].process.pid
-        if processes(parent=raylet, cmdline_starts="ray::_ray_unit"):
-            return node
-    return None
-
-
-def test_killed_ray_node_restarts_its_unit_from_its_checkpoint(cluster, tmp_path):
-    """A whole worker node dies (raylet and its workers killed) mid-run: the run finishes by
-    itself, bit-identical, and summary.json records the restart. The cluster is given a
-    third node first, so that after the kill it has the fixture's two nodes again."""
-    mujoco_or_skip()
-    args = ["--sim", "mujoco", "--trials", "2", "--steps", "1500", "--seed", "9", "--quiet",
-            "--checkpoint-every", "100"]  # fmt: skip
-    ref, run = tmp_path / "ref", tmp_path / "run"
-    assert train_main([*args, "--workers", "1", "--out", str(ref)]) == 0
-    cluster.add_node(num_cpus=1)
-    cluster.wait_for_nodes()
-    box = {}
-
-    def go():
-        try:
-            box["code"] = train_main([*args, "--backend", "ray", "--workers", "2",
-                                      "--out", str(run)])  # fmt: skip
-        except BaseException as err:  # noqa: BLE001 - reported below
-            box["error"] = err
-
-    thread = threading.Thread(target=go)
-    thread.start()
-    ck = run / "checkpoints"
-    victim = wait_until(
-        lambda: generations(ck / "unit-000") and generations(ck / "unit-001")
-        and _node_of_a_unit(cluster),
-        "checkpoints and a unit on a worker node", 180, alive=thread.is_alive, why=lambda: box,
-    )  # fmt: skip
-    cluster.remove_node(victim, allow_graceful=False)
-    thread.join(timeout=300)
-    assert not thread.is_alive() and box == {"code": 0}, box
-    assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
-    summary = json.loads((run / "summary.json").read_text())
-    (restart,) = summary["worker_restarts"]
-    assert restart["restart"] == 1 and len(restart["units"]) == 1, restart
-    assert "died" in restart["died"], restart
-    assert len(cluster.worker_nodes) == 1  # the fixture's shape, for the tests after this
 
 
 def test_exhausted_restarts_on_ray_then_resume_on_ray(cluster, tmp_path, capsys):
@@ -247,7 +185,7 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path
     ref, run = tmp_path / "ref", tmp_path / "run"
     assert train_main([*args, "--workers", "1", "--out", str(ref)]) == 0
     tag = f"ctrl-c-{os.getpid()}"
-    # Its own Ray instance: not this module's cluster (RAY_ADDRESS, /tmp/ray's last cluster).
+    # Its own Ray instance: not the session's cluster (RAY_ADDRESS, /tmp/ray's last cluster).
     ray_tmp = tempfile.mkdtemp(prefix="rl-ray-", dir="/tmp")  # short: Ray's socket paths
     env = env_with(RLSNAC_TEST_TAG=tag, RAY_TMPDIR=ray_tmp)
     env.pop("RAY_ADDRESS", None)

@@ -1,23 +1,18 @@
 """A real two-node Ray cluster on this machine (`ray start --head`, then a second
-`ray start --address`): `--backend ray --address` survives the loss of the second node
-bit-identical to a local run, says in one line what it restarted and from which step,
-and prints none of Ray's own log lines. Every Ray process started here is stopped here
-(only those: they are found by the cluster's own temp folder)."""
+`ray start --address`: the session's `ray_cluster`): `--backend ray --address` survives
+the loss of the second node bit-identical to a local run, says in one line what it
+restarted and from which step, and prints none of Ray's own log lines. The cluster's
+processes are stopped by the fixture (only those: they are found by its own temp
+folder)."""
 
+import json
 import os
 import signal
 import subprocess
 
 import numpy as np
 import pytest
-from _helpers import (
-    mujoco_or_skip,
-    pids_holding,
-    processes,
-    ray_start_cluster,
-    script,
-    wait_until,
-)
+from _helpers import mujoco_or_skip, processes, script, wait_until
 
 from rlsnac.cli import train_main
 from rlsnac.training.run_dir import generations
@@ -30,43 +25,47 @@ ARGS = ["--sim", "mujoco", "--trials", "2", "--steps", "2000", "--checkpoint-eve
         "--seed", "11", "--quiet"]  # fmt: skip
 
 
-@pytest.fixture
-def two_nodes():
-    with ray_start_cluster(nodes=2, cpus=1) as cluster:
-        yield cluster
-
-
-def test_lost_ray_node_heals_bit_identical_with_one_line(two_nodes, tmp_path):
+def test_lost_ray_node_heals_bit_identical_with_one_line(ray_cluster, tmp_path):
+    """The second node (its raylet and every process it started) is killed while both
+    nodes run a unit: the run finishes by itself, bit-identical to a local run, says in one
+    line what it restarted, and summary.json records the restart. A node is then added
+    back, for the tests after this one."""
     mujoco_or_skip()
-    address, temp = two_nodes
     local = tmp_path / "local"
     assert train_main([*ARGS, "--workers", "1", "--out", str(local)]) == 0  # no start-up
     run = tmp_path / "ray"
     proc = subprocess.Popen(
-        [*TRAIN, *ARGS, "--backend", "ray", "--address", address, "--out", str(run)],
+        [*TRAIN, *ARGS, "--backend", "ray", "--address", ray_cluster.address, "--out", str(run)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    # Both units checkpointed: both nodes are busy, so the second node holds a unit.
-    wait_until(
-        lambda: all(generations(run / "checkpoints" / f"unit-{u:03d}") for u in (0, 1)),
-        "a checkpoint of both units", 300, proc=proc,
-    )  # fmt: skip
-    # The second node's raylet: the one whose sockets are not the head's (`raylet.1`).
-    ours = set(pids_holding(temp))
-    (raylet,) = [p.pid for p in processes() if p.pid in ours and p.argv[0].endswith("/raylet")
-                 and f"{temp}/" in p.cmdline and "sockets/raylet.1" in p.cmdline]  # fmt: skip
-    # The whole node: its raylet and every process it started (a unit's worker would
-    # otherwise run on for a moment, and might hand in its result before it died).
-    for pid in [p.pid for p in processes(parent=raylet)] + [raylet]:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    out, err = proc.communicate(timeout=600)
+    try:
+        # Both units checkpointed: both nodes are busy, so the second node holds a unit.
+        wait_until(
+            lambda: all(generations(run / "checkpoints" / f"unit-{u:03d}") for u in (0, 1)),
+            "a checkpoint of both units", 300, proc=proc,
+        )  # fmt: skip
+        (raylet,) = ray_cluster.worker_raylets()
+        # The whole node: its raylet and every process it started (a unit's worker would
+        # otherwise run on for a moment, and might hand in its result before it died).
+        for pid in [p.pid for p in processes(parent=raylet)] + [raylet]:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        out, err = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        ray_cluster.add_node()
     assert proc.returncode == 0, err
     assert np.load(run / "rewards.npy").tobytes() == np.load(local / "rewards.npy").tobytes()
     lines = err.strip().splitlines()
+    (restart,) = json.loads((run / "summary.json").read_text())["worker_restarts"]
+    assert restart["restart"] == 1 and len(restart["units"]) == 1, restart
+    assert "died" in restart["died"], restart
     assert len(lines) == 1 and lines[0].startswith("restart: the Ray node of unit"), err
+    assert lines[0].startswith(f"restart: {restart['died']}; unit "), (lines[0], restart)
     assert "continues from step" in lines[0]
     assert "(raylet)" not in out + err and "worker_pool.cc" not in out + err, out + err
     assert len(out.strip().splitlines()) == 1  # the run's own summary line

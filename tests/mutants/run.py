@@ -361,7 +361,7 @@ MUTANTS = [
         "a Ray node that dies (NodeDiedError) ends the run instead of restarting its unit",
         (("rlsnac/training/backends.py", '"WorkerCrashedError", "NodeDiedError", ',
           '"WorkerCrashedError", '),),
-        ("tests/test_ray.py::test_killed_ray_node_restarts_its_unit_from_its_checkpoint",),
+        ("tests/test_ray_cluster.py::test_lost_ray_node_heals_bit_identical_with_one_line",),
     ),
     Mutant(
         "ray-resume-from-zero",
