@@ -45,15 +45,3 @@ def sim(request):
     """Each simulator in turn (node ids `test[kinematic]`, `test[mujoco]`); a test that
     parametrizes `sim` itself overrides this."""
     return request.param
-
-
-@pytest.fixture(scope="session")
-def ray_cluster():
-    """A two-node `ray start` cluster, 1 CPU a node, for this process's Ray tests (under
-    xdist they all run on one worker: their xdist_group "ray"). A test that kills a node
-    adds one back."""
-    pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
-    from _helpers import ray_start_cluster
-
-    with ray_start_cluster(nodes=2, cpus=1) as cluster:
-        yield cluster

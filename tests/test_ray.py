@@ -1,8 +1,10 @@
-"""--backend ray: the same results as the local backend on a 2-node Ray cluster on this
-machine (runs, sweeps, the MuJoCo limit search); a SIGKILLed Ray worker survived;
-restarts exhausted, then --resume on Ray; Ctrl-C. (A lost node: test_ray_cluster.py.)
-Every Ray process started here is stopped by the session's `ray_cluster` fixture, or
-(Ctrl-C) by the run itself, which the test checks."""
+"""--backend ray on a real two-node Ray cluster on this machine (`ray start --head`, then
+a second `ray start --address`): the same results as the local backend (runs, sweeps,
+the MuJoCo limit search); a SIGKILLed Ray worker survived; restarts exhausted, then
+--resume on Ray; Ctrl-C; the loss of the second node survived bit-identical, said in one
+line, with none of Ray's own log lines. Every Ray process started here is stopped by the
+`cluster` fixture (only those: they are found by its temp folder), or (Ctrl-C) by the
+run itself, which the test checks."""
 
 import json
 import os
@@ -20,14 +22,15 @@ from _helpers import (
     env_with,
     mujoco_or_skip,
     processes,
+    ray_start_cluster,
     script,
     wait_until,
 )
 
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
 
-# Under xdist (-n), every test here runs on one worker, one after another (with
-# test_ray_cluster.py's): one test at a time uses the session's cluster.
+# Under xdist (-n), every test here runs on one worker, one after another: one test at a
+# time uses the module's cluster.
 pytestmark = pytest.mark.xdist_group("ray")
 
 from rlsnac.cli import sweep_main, train_main  # noqa: E402
@@ -37,14 +40,16 @@ from rlsnac.training.trainer import train  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def cluster(ray_cluster):
-    """This process, connected to the session's two-node `ray start` cluster."""
-    ray.init(address=ray_cluster.address, log_to_driver=False)
-    try:
-        assert len([n for n in ray.nodes() if n["Alive"]]) == 2
-        yield ray_cluster
-    finally:
-        ray.shutdown()
+def cluster():
+    """A two-node `ray start` cluster (1 CPU a node), this process connected to it; every
+    process of it is stopped at the module's end (`ray_start_cluster`)."""
+    with ray_start_cluster(nodes=2, cpus=1) as c:
+        ray.init(address=c.address, log_to_driver=False)
+        try:
+            assert len([n for n in ray.nodes() if n["Alive"]]) == 2
+            yield c
+        finally:
+            ray.shutdown()
 
 
 SIDES = ("local", "ray")
@@ -185,7 +190,7 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path
     ref, run = tmp_path / "ref", tmp_path / "run"
     assert train_main([*args, "--workers", "1", "--out", str(ref)]) == 0
     tag = f"ctrl-c-{os.getpid()}"
-    # Its own Ray instance: not the session's cluster (RAY_ADDRESS, /tmp/ray's last cluster).
+    # Its own Ray instance: not the module's cluster (RAY_ADDRESS, /tmp/ray's last cluster).
     ray_tmp = tempfile.mkdtemp(prefix="rl-ray-", dir="/tmp")  # short: Ray's socket paths
     env = env_with(RLSNAC_TEST_TAG=tag, RAY_TMPDIR=ray_tmp)
     env.pop("RAY_ADDRESS", None)
@@ -262,3 +267,99 @@ def test_mujoco_limit_search_on_ray_equals_local(cluster, monkeypatch):
         r.pop("wall_time_s")
         r["settings"].pop("backend")
     assert json.dumps(local, sort_keys=True) == json.dumps(remote, sort_keys=True)
+
+
+# --- a lost node, and Ray's own messages -------------------------------------------------
+# Last: the lost-node test kills the second node (and adds one back).
+
+LOST_NODE_ARGS = ["--sim", "mujoco", "--trials", "2", "--steps", "2000",
+                  "--checkpoint-every", "200", "--seed", "11", "--quiet"]  # fmt: skip
+
+
+def test_lost_ray_node_heals_bit_identical_with_one_line(cluster, tmp_path):
+    """The second node (its raylet and every process it started) is killed while both
+    nodes run a unit: the run finishes by itself, bit-identical to a local run, says in one
+    line what it restarted, and summary.json records the restart (the local reference ran
+    in this process: no start-up). A node is then added back."""
+    mujoco_or_skip()
+    local = tmp_path / "local"
+    assert train_main([*LOST_NODE_ARGS, "--workers", "1", "--out", str(local)]) == 0
+    run = tmp_path / "ray"
+    proc = subprocess.Popen(
+        [*script("train"), *LOST_NODE_ARGS, "--backend", "ray", "--address", cluster.address,
+         "--out", str(run)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        # Both units checkpointed: both nodes are busy, so the second node holds a unit.
+        wait_until(
+            lambda: all(generations(run / "checkpoints" / f"unit-{u:03d}") for u in (0, 1)),
+            "a checkpoint of both units", 300, proc=proc,
+        )  # fmt: skip
+        (raylet,) = cluster.worker_raylets()
+        # The whole node: its raylet and every process it started (a unit's worker would
+        # otherwise run on for a moment, and might hand in its result before it died).
+        for pid in [p.pid for p in processes(parent=raylet)] + [raylet]:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        out, err = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        cluster.add_node()
+    assert proc.returncode == 0, err
+    assert np.load(run / "rewards.npy").tobytes() == np.load(local / "rewards.npy").tobytes()
+    lines = err.strip().splitlines()
+    (restart,) = json.loads((run / "summary.json").read_text())["worker_restarts"]
+    assert restart["restart"] == 1 and len(restart["units"]) == 1, restart
+    assert "died" in restart["died"], restart
+    assert len(lines) == 1 and lines[0].startswith("restart: the Ray node of unit"), err
+    assert lines[0].startswith(f"restart: {restart['died']}; unit "), (lines[0], restart)
+    assert "continues from step" in lines[0]
+    assert "(raylet)" not in out + err and "worker_pool.cc" not in out + err, out + err
+    assert len(out.strip().splitlines()) == 1  # the run's own summary line
+
+
+def test_a_raylets_last_log_lines_stay_off_the_terminal(capsys):
+    """What Ray's driver prints when a raylet dies (its last log lines, "pid" raylet) is
+    dropped during a run; a worker's own lines still pass. (Whether a dying raylet's
+    lines reach the driver at all depends on Ray's timing: the test above sees them only
+    sometimes, so the filter is also tested on its own.)"""
+    from ray._private import worker
+
+    from rlsnac.training.backends import _quiet_ray_errors
+
+    def batch(pid, text: str) -> dict:
+        return {"pid": pid, "ip": "127.0.0.1", "is_err": True, "lines": [text],
+                "task_name": None, "actor_name": None, "job": "01000000"}  # fmt: skip
+
+    with _quiet_ray_errors():
+        worker.print_to_stdstream(batch("raylet", "worker_pool.cc:612: a raylet's line"), False)
+        worker.print_to_stdstream(batch(4242, "a worker's own line"), False)
+    err = capsys.readouterr().err
+    assert "worker_pool.cc" not in err and "a worker's own line" in err, err
+
+
+def test_a_raylet_line_printed_while_ray_shuts_down_stays_off_the_terminal(monkeypatch, capsys):
+    """Ray's error listener runs until `ray.shutdown()` joins it, and a lost node's message
+    often arrives after the run's last result: the filter holds through the shutdown."""
+    import ray
+    from ray._private import worker
+
+    from rlsnac.training import backends
+
+    def shutdown() -> None:  # what the listener thread does on its way out
+        worker.print_to_stdstream({"pid": "raylet", "is_err": False, "lines": [
+            "The node with node id: f0c5 has been marked dead"]}, ignore_prefix=False)  # fmt: skip
+
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(ray, "init", lambda **kwargs: None)
+    monkeypatch.setattr(ray, "shutdown", shutdown)
+    monkeypatch.delenv(backends.RAY_LOGS_ENV, raising=False)
+    with backends.ray_session():
+        pass
+    out, err = capsys.readouterr()
+    assert "marked dead" not in out + err, out + err

@@ -361,7 +361,7 @@ MUTANTS = [
         "a Ray node that dies (NodeDiedError) ends the run instead of restarting its unit",
         (("rlsnac/training/backends.py", '"WorkerCrashedError", "NodeDiedError", ',
           '"WorkerCrashedError", '),),
-        ("tests/test_ray_cluster.py::test_lost_ray_node_heals_bit_identical_with_one_line",),
+        ("tests/test_ray.py::test_lost_ray_node_heals_bit_identical_with_one_line",),
     ),
     Mutant(
         "ray-resume-from-zero",
@@ -549,15 +549,15 @@ MUTANTS = [
         (("rlsnac/training/trainer.py",
           '        _warn(f"restart: {dead}; unit {i} continues from step {_start_step(job):,}")\n',
           ""),),
-        ("tests/test_ray_cluster.py::test_lost_ray_node_heals_bit_identical_with_one_line",),
+        ("tests/test_ray.py::test_lost_ray_node_heals_bit_identical_with_one_line",),
     ),
     Mutant(
         "ray-logs-unfiltered",
         "Ray's raylet log lines reach the user's terminal",
         (("rlsnac/training/backends.py", '        if data.get("pid") == "raylet":\n            return\n',
           ""),),
-        ("tests/test_ray_cluster.py::test_lost_ray_node_heals_bit_identical_with_one_line",
-         "tests/test_ray_cluster.py::test_a_raylets_last_log_lines_stay_off_the_terminal"),
+        ("tests/test_ray.py::test_lost_ray_node_heals_bit_identical_with_one_line",
+         "tests/test_ray.py::test_a_raylets_last_log_lines_stay_off_the_terminal"),
     ),
     Mutant(
         "ray-logs-at-shutdown",
@@ -566,7 +566,7 @@ MUTANTS = [
           "    with quiet:  # around the shutdown too: Ray's error listener prints until it is joined\n"
           "        try:\n            yield\n        finally:\n            ray.shutdown()\n",
           "    try:\n        with quiet:\n            yield\n    finally:\n        ray.shutdown()\n"),),
-        ("tests/test_ray_cluster.py::test_a_raylet_line_printed_while_ray_shuts_down_stays_off_the_terminal",),
+        ("tests/test_ray.py::test_a_raylet_line_printed_while_ray_shuts_down_stays_off_the_terminal",),
     ),
     Mutant(
         "rename-before-write",
