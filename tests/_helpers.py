@@ -219,15 +219,11 @@ class RayTestCluster:
     def __iter__(self):
         return iter((self.address, self.temp))
 
-    def worker_raylets(self) -> list[int]:
-        """The raylets of its nodes but the head (the one started with --head)."""
-        return [p.pid for p in processes() if p.argv and p.argv[0].endswith("/raylet")
-                and f"{self.temp}/" in p.cmdline and " --head" not in p.cmdline]  # fmt: skip
-
-    def raylets(self) -> list[int]:
-        """The raylets of all its nodes."""
-        return [p.pid for p in processes() if p.argv and p.argv[0].endswith("/raylet")
+    def raylets(self, head: bool = True) -> list[int]:
+        """The raylets of its nodes; `head` False: all but the head's (started --head)."""
+        ours = [p for p in processes() if p.argv and p.argv[0].endswith("/raylet")
                 and f"{self.temp}/" in p.cmdline]  # fmt: skip
+        return [p.pid for p in ours if head or " --head" not in p.cmdline]
 
     def add_node(self, cpus: int = 1) -> None:
         """One more node (`ray start --address`), registered when this returns."""

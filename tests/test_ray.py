@@ -296,7 +296,7 @@ def test_lost_ray_node_heals_bit_identical_with_one_line(cluster, tmp_path):
             lambda: all(generations(run / "checkpoints" / f"unit-{u:03d}") for u in (0, 1)),
             "a checkpoint of both units", 300, proc=proc,
         )  # fmt: skip
-        (raylet,) = cluster.worker_raylets()
+        (raylet,) = cluster.raylets(head=False)
         # The whole node: its raylet and every process it started (a unit's worker would
         # otherwise run on for a moment, and might hand in its result before it died).
         for pid in [p.pid for p in processes(parent=raylet)] + [raylet]:
