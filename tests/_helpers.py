@@ -197,6 +197,15 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def sigkill(pids) -> None:
+    """SIGKILLs each of `pids` that is still there."""
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
 def pids_holding(needle: str) -> list[int]:
     """The processes whose command line holds `needle`."""
     return [p.pid for p in processes() if needle in p.cmdline]
@@ -258,9 +267,5 @@ def ray_start_cluster(nodes: int = 2, cpus: int = 1, env: dict | None = None):
             held = {p.pid for p in processes(open_under=temp)}
             return (set(pids_holding(temp)) | held) - {os.getpid()}
 
-        for pid in ours():
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        sigkill(ours())
         wait_until(lambda: not ours(), "the test cluster's processes to end", 30)

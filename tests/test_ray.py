@@ -24,6 +24,7 @@ from _helpers import (
     processes,
     ray_start_cluster,
     script,
+    sigkill,
     wait_until,
 )
 
@@ -299,11 +300,7 @@ def test_lost_ray_node_heals_bit_identical_with_one_line(cluster, tmp_path):
         (raylet,) = cluster.raylets(head=False)
         # The whole node: its raylet and every process it started (a unit's worker would
         # otherwise run on for a moment, and might hand in its result before it died).
-        for pid in [p.pid for p in processes(parent=raylet)] + [raylet]:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        sigkill([p.pid for p in processes(parent=raylet)] + [raylet])
         out, err = proc.communicate(timeout=600)
     finally:
         if proc.poll() is None:

@@ -90,9 +90,13 @@ def row_kernel(signature) -> Callable[[Callable], RowKernel]:
     return lambda py_func: RowKernel(signature, py_func)
 
 
-def compiled_kernel(kernel) -> CFunc:
+def _compiled(kernel) -> CFunc:
     """The compiled cfunc of a learner's kernel: a `RowKernel`, or a `numba.cfunc` as it is."""
     return kernel.cfunc if isinstance(kernel, RowKernel) else kernel
+
+
+#: Learner class -> its (act, step, healthy) kernels compiled, filled on first use.
+_COMPILED: dict[type, tuple[CFunc, CFunc, CFunc]] = {}
 
 
 @row_kernel(ACT_SIGNATURE)
@@ -251,6 +255,15 @@ class RowLearner(logistic_policy.LogisticActor):
             setattr(self, name, view)
             start += size
 
+    @classmethod
+    def compiled_kernels(cls) -> tuple[CFunc, CFunc, CFunc]:
+        """(act, step, healthy) as compiled cfuncs, compiled or loaded when first asked for."""
+        kernels = _COMPILED.get(cls)
+        if kernels is None:
+            kernels = tuple(map(_compiled, (cls.act_kernel, cls.step_kernel, cls.healthy_kernel)))
+            _COMPILED[cls] = kernels
+        return kernels
+
     def act(self, s_t: np.ndarray, u_t: np.ndarray) -> np.ndarray:
         """Actions (N, 2) for states (N, 3), from uniforms (N, 2), by the row kernel `act`
         (the one the compiled kinematic loop calls)."""
@@ -266,7 +279,8 @@ class RowLearner(logistic_policy.LogisticActor):
         if u.shape != (n, NUM_JOINTS):
             raise ValueError(f"uniforms have shape {u.shape}; expected {(n, NUM_JOINTS)}")
         a, p = np.empty((n, NUM_JOINTS)), np.empty((n, NUM_JOINTS))
-        _call_batch(_batch_act, compiled_kernel(self.act_kernel), self.state, self.cfg, s, u, a, p)
+        act = self.compiled_kernels()[0]
+        _call_batch(_batch_act, act, self.state, self.cfg, s, u, a, p)
         return a, p
 
     def prob_plus(self, s_t: np.ndarray) -> np.ndarray:
@@ -289,22 +303,16 @@ class RowLearner(logistic_policy.LogisticActor):
         prob_t = self.prob_t(s_t)
         s_t, a_t, r_t, s_tp1, active = self._check_transition(s_t, a_t, r_t, s_tp1, active)
         _call_batch(
-            _batch_step, compiled_kernel(self.step_kernel), self.state, self.cfg, s_t, a_t,
-            prob_t, r_t, s_tp1, active, self.t == 0,
+            _batch_step, self.compiled_kernels()[1], self.state, self.cfg, s_t, a_t, prob_t,
+            r_t, s_tp1, active, self.t == 0,
         )  # fmt: skip
         self.stepped(self.t + 1)
 
     def healthy(self, limit: float) -> np.ndarray:
         """(N,) bool: the trial's learner state is finite and <= limit where checked."""
         ok = np.empty(self.num_trials, dtype=bool)
-        _call_batch(
-            _batch_healthy,
-            compiled_kernel(self.healthy_kernel),
-            self.state,
-            self.cfg,
-            float(limit),
-            ok,
-        )
+        healthy = self.compiled_kernels()[2]
+        _call_batch(_batch_healthy, healthy, self.state, self.cfg, float(limit), ok)
         return ok
 
     def get_state(self) -> dict[str, np.ndarray]:

@@ -30,7 +30,7 @@ from numba import njit
 
 from rlsnac.core import robot
 from rlsnac.core.seeding import BlockUniform
-from rlsnac.learners.base import Learner, RowKernel, RowLearner, compiled_kernel, logistic_act
+from rlsnac.learners.base import Learner, RowKernel, RowLearner, logistic_act
 from rlsnac.learners.logistic_policy import act_row
 from rlsnac.sims.kinematic import Geometry, KinematicCrawler, displacement_row, move_row
 
@@ -126,9 +126,8 @@ def advance(
     body_x = np.ascontiguousarray(sim.body_x_cm, dtype=np.float64)
     _chunk(
         sim.geometry, sim.noise, t0, angles, body_x, u_env, u_pol,
-        learner.act_kernel is logistic_act, compiled_kernel(learner.act_kernel),
-        compiled_kernel(learner.step_kernel), compiled_kernel(learner.healthy_kernel),
-        learner.state, learner.cfg, float(limit),
+        learner.act_kernel is logistic_act, *learner.compiled_kernels(), learner.state,
+        learner.cfg, float(limit),
         active, rewards, broken_at,
     )  # fmt: skip
     sim.angles_deg, sim.body_x_cm = angles, body_x

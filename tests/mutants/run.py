@@ -168,8 +168,8 @@ MUTANTS = [
     Mutant(
         "compiled-loop-ignores-learner-config",
         "the compiled kinematic loop hands the learner's kernel zeros for its constants",
-        (("rlsnac/training/kinematic_loop.py", "learner.state, learner.cfg, float(limit)",
-          "learner.state, learner.cfg * 0.0, float(limit)"),),
+        (("rlsnac/training/kinematic_loop.py", "        learner.cfg, float(limit),",
+          "        learner.cfg * 0.0, float(limit),"),),
         ("tests/test_registry.py::test_toy_learner_runs_compiled_and_step_by_step_alike",),
     ),
     Mutant(
