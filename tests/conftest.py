@@ -5,6 +5,7 @@ suite: it runs the suite itself on mutated copies of the repository.
 """
 
 import os
+import secrets
 import sys
 
 import pytest
@@ -26,7 +27,13 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
 sys.dont_write_bytecode = False
 
-from _helpers import SIMS  # noqa: E402 - it imports numpy: after the thread settings
+# Ray (2.61) authenticates every connection to a cluster with a token, and makes one in
+# ~/.ray/auth_token on a bare `ray.init()`, logging a line the tests of one-line output
+# would see; `ray start` refuses to start without one. One token for this test process and
+# its subprocesses, in the environment: the tests neither read nor write the user's.
+os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(32))
+
+from _helpers import SIMS, ray_start_cluster, wait_until  # noqa: E402 - after the settings
 
 
 @pytest.fixture(scope="session")
@@ -45,3 +52,29 @@ def sim(request):
     """Each simulator in turn (node ids `test[kinematic]`, `test[mujoco]`); a test that
     parametrizes `sim` itself overrides this."""
     return request.param
+
+
+@pytest.fixture(scope="session")
+def _ray_cluster():
+    """The suite's one two-node `ray start` cluster (1 CPU a node), this process connected
+    to it; every process of it is stopped at the session's end (`ray_start_cluster`)."""
+    ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
+    with ray_start_cluster(nodes=2, cpus=1) as c:
+        ray.init(address=c.address, log_to_driver=False)
+        try:
+            yield c
+        finally:
+            ray.shutdown()
+
+
+@pytest.fixture
+def ray_cluster(_ray_cluster):
+    """The suite's Ray cluster with both its nodes alive: one a test killed is replaced
+    first. A test taking it is marked `xdist_group("ray")`: one such test at a time, all on
+    one xdist worker, which starts the cluster once."""
+    import ray
+
+    if len(_ray_cluster.raylets()) < 2:
+        _ray_cluster.add_node()
+    wait_until(lambda: len([n for n in ray.nodes() if n["Alive"]]) == 2, "two live Ray nodes", 60)
+    return _ray_cluster
