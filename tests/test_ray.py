@@ -3,8 +3,8 @@ a second `ray start --address`): the same results as the local backend (runs, sw
 the MuJoCo limit search); a SIGKILLed Ray worker survived; restarts exhausted, then
 --resume on Ray; Ctrl-C; the loss of the second node survived bit-identical, said in one
 line, with none of Ray's own log lines. Every Ray process started here is stopped by the
-`cluster` fixture (only those: they are found by its temp folder), or (Ctrl-C) by the
-run itself, which the test checks."""
+suite's `ray_cluster` fixture (tests/conftest.py; only those: they are found by its temp
+folder), or (Ctrl-C) by the run itself, which the test checks."""
 
 import json
 import os
@@ -22,7 +22,6 @@ from _helpers import (
     env_with,
     mujoco_or_skip,
     processes,
-    ray_start_cluster,
     script,
     sigkill,
     wait_until,
@@ -31,7 +30,7 @@ from _helpers import (
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
 
 # Under xdist (-n), every test here runs on one worker, one after another: one test at a
-# time uses the module's cluster.
+# time uses the suite's cluster.
 pytestmark = pytest.mark.xdist_group("ray")
 
 from rlsnac.cli import sweep_main, train_main  # noqa: E402
@@ -40,17 +39,25 @@ from rlsnac.training.run_dir import checkpoint_step, generations  # noqa: E402
 from rlsnac.training.trainer import train  # noqa: E402
 
 
+@pytest.fixture
+def cluster(ray_cluster):
+    """The suite's two-node `ray start` cluster (tests/conftest.py), this process connected."""
+    return ray_cluster
+
+
+#: The runs of the tests of a killed unit, node or driver below: long enough (about a
+#: second a unit) for a kill to land mid-run, and one local reference for them all.
+KILL_ARGS = ["--sim", "mujoco", "--trials", "2", "--steps", "1500", "--checkpoint-every", "100",
+             "--seed", "6", "--quiet"]  # fmt: skip
+
+
 @pytest.fixture(scope="module")
-def cluster():
-    """A two-node `ray start` cluster (1 CPU a node), this process connected to it; every
-    process of it is stopped at the module's end (`ray_start_cluster`)."""
-    with ray_start_cluster(nodes=2, cpus=1) as c:
-        ray.init(address=c.address, log_to_driver=False)
-        try:
-            assert len([n for n in ray.nodes() if n["Alive"]]) == 2
-            yield c
-        finally:
-            ray.shutdown()
+def reference(tmp_path_factory) -> Path:
+    """`KILL_ARGS` run locally with one worker, uninterrupted (in this process)."""
+    mujoco_or_skip()
+    ref = tmp_path_factory.mktemp("reference") / "run"
+    assert train_main([*KILL_ARGS, "--workers", "1", "--out", str(ref)]) == 0
+    return ref
 
 
 SIDES = ("local", "ray")
@@ -108,10 +115,8 @@ def _sigkill_a_ray_unit_once_it_checkpointed(cluster, unit_dir: Path, thread, bo
     os.kill(pids[0], signal.SIGKILL)
 
 
-def test_sigkilled_ray_worker_restarts_from_its_checkpoint(cluster, tmp_path):
-    mujoco_or_skip()
-    cfg = TrainConfig(sim="mujoco", trials=2, steps=1500, seed=8)
-    ref = train(cfg, workers=1)
+def test_sigkilled_ray_worker_restarts_from_its_checkpoint(cluster, reference, tmp_path):
+    cfg = TrainConfig(sim="mujoco", trials=2, steps=1500, seed=6)  # KILL_ARGS
     box = {}
 
     def run():
@@ -129,7 +134,7 @@ def test_sigkilled_ray_worker_restarts_from_its_checkpoint(cluster, tmp_path):
     thread.join(timeout=300)
     assert "error" not in box, box
     result = box["result"]
-    np.testing.assert_array_equal(result.rewards, ref.rewards)
+    np.testing.assert_array_equal(result.rewards, np.load(reference / "rewards.npy"))
     (restart,) = result.worker_restarts
     assert "died" in restart["died"] and len(restart["units"]) == 1
 
@@ -143,19 +148,15 @@ def test_sweep_on_ray_equals_local(cluster, tmp_path):
         assert local == (tmp_path / "ray" / f"s{ext}").read_bytes()
 
 
-def test_exhausted_restarts_on_ray_then_resume_on_ray(cluster, tmp_path, capsys):
+def test_exhausted_restarts_on_ray_then_resume_on_ray(cluster, reference, tmp_path, capsys):
     """A Ray worker SIGKILLed with --max-restarts 0: one line with the resume command, exit
     1; `--resume DIR --backend ray` then finishes it from its checkpoints, bit-identical."""
-    mujoco_or_skip()
-    args = ["--sim", "mujoco", "--trials", "2", "--steps", "1500", "--seed", "6", "--quiet",
-            "--checkpoint-every", "100"]  # fmt: skip
-    ref, run = tmp_path / "ref", tmp_path / "run"
-    assert train_main([*args, "--workers", "1", "--out", str(ref)]) == 0
+    run = tmp_path / "run"
     capsys.readouterr()
     box = {}
 
     def go():
-        box["code"] = train_main([*args, "--backend", "ray", "--max-restarts", "0",
+        box["code"] = train_main([*KILL_ARGS, "--backend", "ray", "--max-restarts", "0",
                                   "--out", str(run)])  # fmt: skip
 
     thread = threading.Thread(target=go)
@@ -170,7 +171,7 @@ def test_exhausted_restarts_on_ray_then_resume_on_ray(cluster, tmp_path, capsys)
     assert not (run / "summary.json").exists()
 
     assert train_main(["--resume", str(run), "--backend", "ray", "--quiet"]) == 0
-    assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
+    assert (reference / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
     summary = json.loads((run / "summary.json").read_text())
     assert max(summary["resumed_from_step"]) > 0 and summary["worker_restarts"] == []
 
@@ -181,22 +182,18 @@ def _tagged(tag: str) -> list[str]:
     return [p.argv[0] if p.argv else "" for p in processes(environ=f"RLSNAC_TEST_TAG={tag}")]
 
 
-def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path):
+def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(reference, tmp_path):
     """SIGINT to `train.py --backend ray` (its own local Ray instance): as on the local
     backend, exit 130, one line with the resume command, every unit checkpointed on the
     way out; and no process of its Ray instance outlives it."""
-    mujoco_or_skip()
-    args = ["--sim", "mujoco", "--trials", "2", "--steps", "2000", "--seed", "4", "--quiet",
-            "--checkpoint-every", "100"]  # fmt: skip
-    ref, run = tmp_path / "ref", tmp_path / "run"
-    assert train_main([*args, "--workers", "1", "--out", str(ref)]) == 0
+    run = tmp_path / "run"
     tag = f"ctrl-c-{os.getpid()}"
     # Its own Ray instance: not the module's cluster (RAY_ADDRESS, /tmp/ray's last cluster).
     ray_tmp = tempfile.mkdtemp(prefix="rl-ray-", dir="/tmp")  # short: Ray's socket paths
     env = env_with(RLSNAC_TEST_TAG=tag, RAY_TMPDIR=ray_tmp)
     env.pop("RAY_ADDRESS", None)
     proc = subprocess.Popen(
-        [*script("train"), *args, "--backend", "ray", "--out", str(run)],
+        [*script("train"), *KILL_ARGS, "--backend", "ray", "--out", str(run)],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
@@ -229,10 +226,10 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(tmp_path
     assert not (run / "summary.json").exists()
     # Every unit wrote a checkpoint on its way out, and the run resumes from them.
     steps = [checkpoint_step(ck / f"unit-{i:03d}") for i in (0, 1)]
-    assert all(0 < t < 2000 for t in steps), steps
-    assert f"interrupted at step {min(steps)} of 2000" in lines[0]
+    assert all(0 < t < 1500 for t in steps), steps
+    assert f"interrupted at step {min(steps)} of 1500" in lines[0]
     assert train_main(["--resume", str(run), "--quiet"]) == 0
-    assert (ref / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
+    assert (reference / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
     summary = json.loads((run / "summary.json").read_text())
     assert summary["resumed_from_step"] == steps
 
@@ -271,23 +268,17 @@ def test_mujoco_limit_search_on_ray_equals_local(cluster, monkeypatch):
 
 
 # --- a lost node, and Ray's own messages -------------------------------------------------
-# Last: the lost-node test kills the second node (and adds one back).
-
-LOST_NODE_ARGS = ["--sim", "mujoco", "--trials", "2", "--steps", "2000",
-                  "--checkpoint-every", "200", "--seed", "11", "--quiet"]  # fmt: skip
+# Last: the lost-node test kills the second node (the `ray_cluster` fixture replaces it for
+# a later test).
 
 
-def test_lost_ray_node_heals_bit_identical_with_one_line(cluster, tmp_path):
+def test_lost_ray_node_heals_bit_identical_with_one_line(cluster, reference, tmp_path):
     """The second node (its raylet and every process it started) is killed while both
     nodes run a unit: the run finishes by itself, bit-identical to a local run, says in one
-    line what it restarted, and summary.json records the restart (the local reference ran
-    in this process: no start-up). A node is then added back."""
-    mujoco_or_skip()
-    local = tmp_path / "local"
-    assert train_main([*LOST_NODE_ARGS, "--workers", "1", "--out", str(local)]) == 0
+    line what it restarted, and summary.json records the restart."""
     run = tmp_path / "ray"
     proc = subprocess.Popen(
-        [*script("train"), *LOST_NODE_ARGS, "--backend", "ray", "--address", cluster.address,
+        [*script("train"), *KILL_ARGS, "--backend", "ray", "--address", cluster.address,
          "--out", str(run)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -306,9 +297,8 @@ def test_lost_ray_node_heals_bit_identical_with_one_line(cluster, tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-        cluster.add_node()
     assert proc.returncode == 0, err
-    assert np.load(run / "rewards.npy").tobytes() == np.load(local / "rewards.npy").tobytes()
+    assert np.load(run / "rewards.npy").tobytes() == np.load(reference / "rewards.npy").tobytes()
     lines = err.strip().splitlines()
     (restart,) = json.loads((run / "summary.json").read_text())["worker_restarts"]
     assert restart["restart"] == 1 and len(restart["units"]) == 1, restart

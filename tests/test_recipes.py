@@ -125,7 +125,7 @@ def repo(tmp_path_factory):
     install(root, sim, "SIMULATORS")
     env = {**os.environ, "PYTHONPATH": str(root)}
     env.setdefault("MUJOCO_GL", "egl")
-    env.pop("RAY_ADDRESS", None)  # --backend ray starts its own Ray, with the copy's path
+    env.pop("RAY_ADDRESS", None)  # --backend ray joins the suite's cluster by --address
     runs: dict[tuple, Path] = {}
 
     def train(*args: str) -> Path:
@@ -224,11 +224,13 @@ def test_recipe_learner_trains_with_two_workers(repo, sim):
         assert _summary(run)["workers"] == 2
 
 
-def test_recipe_learner_on_ray_is_bit_identical_to_local(repo):
-    pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
-    args = _learner_args(repo, repo.sim)  # both new modules reach the Ray workers
+@pytest.mark.xdist_group("ray")  # the suite's Ray cluster: one test at a time
+def test_recipe_learner_on_ray_is_bit_identical_to_local(repo, ray_cluster):
+    """On the suite's two-node cluster: the driver's runtime environment puts the copy on
+    the Ray workers' path, so both new modules reach them."""
+    args = _learner_args(repo, repo.sim)
     local = repo.train(*args)
-    remote = repo.train(*args, "--backend", "ray")
+    remote = repo.train(*args, "--backend", "ray", "--address", ray_cluster.address)
     assert _rewards(remote) == _rewards(local)
     assert _summary(remote)["workers"] == 2
 
