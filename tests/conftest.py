@@ -4,6 +4,7 @@
 suite: it runs the suite itself on mutated copies of the repository.
 """
 
+import contextlib
 import os
 import secrets
 import sys
@@ -54,27 +55,58 @@ def sim(request):
     return request.param
 
 
-@pytest.fixture(scope="session")
-def _ray_cluster():
+class _SuiteRayCluster:
     """The suite's one two-node `ray start` cluster (1 CPU a node), this process connected
-    to it; every process of it is stopped at the session's end (`ray_start_cluster`)."""
-    ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
-    with ray_start_cluster(nodes=2, cpus=1) as c:
-        ray.init(address=c.address, log_to_driver=False)
-        try:
-            yield c
-        finally:
-            ray.shutdown()
+    to it: started for the first test that takes `ray_cluster`, stopped after the last of a
+    run of such tests (an idle cluster's monitors would go on using CPU until the session's
+    end), started again if a later test takes it."""
+
+    def __init__(self) -> None:
+        self._stack: contextlib.ExitStack | None = None
+        self.cluster = None
+
+    def get(self):
+        if self._stack is None:
+            ray = pytest.importorskip(
+                "ray", reason="ray is not installed (pip install -e '.[ray]')"
+            )
+            stack = contextlib.ExitStack()
+            self.cluster = stack.enter_context(ray_start_cluster(nodes=2, cpus=1))
+            stack.callback(ray.shutdown)
+            ray.init(address=self.cluster.address, log_to_driver=False)
+            self._stack = stack
+        return self.cluster
+
+    def stop(self) -> None:
+        if self._stack is not None:
+            stack, self._stack, self.cluster = self._stack, None, None
+            stack.close()  # every process of it is stopped (`ray_start_cluster`)
+
+
+_SUITE_RAY = _SuiteRayCluster()
+NO_RAY = "ray is not installed (pip install -e '.[ray]')"
 
 
 @pytest.fixture
-def ray_cluster(_ray_cluster):
+def ray_cluster():
     """The suite's Ray cluster with both its nodes alive: one a test killed is replaced
     first. A test taking it is marked `xdist_group("ray")`: one such test at a time, all on
-    one xdist worker, which starts the cluster once."""
+    one xdist worker, one after another."""
     import ray
 
-    if len(_ray_cluster.raylets()) < 2:
-        _ray_cluster.add_node()
+    cluster = _SUITE_RAY.get()
+    if len(cluster.raylets()) < 2:
+        cluster.add_node()
     wait_until(lambda: len([n for n in ray.nodes() if n["Alive"]]) == 2, "two live Ray nodes", 60)
-    return _ray_cluster
+    return cluster
+
+
+def pytest_runtest_teardown(item, nextitem):
+    if "ray_cluster" in item.fixturenames and (
+        nextitem is None or "ray_cluster" not in nextitem.fixturenames
+    ):
+        _SUITE_RAY.stop()
+
+
+def pytest_sessionfinish(session):
+    _SUITE_RAY.stop()
