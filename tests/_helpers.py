@@ -3,10 +3,14 @@ random learner stream, waiting for a condition, and the processes of this machin
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import dataclasses
 import io
+import json
 import os
+import select
+import selectors
 import signal
 import socket
 import subprocess
@@ -31,6 +35,167 @@ SIMS = list(SIMULATORS)
 def script(name: str) -> list[str]:
     """The command that runs `scripts/<name>.py` with this interpreter."""
     return [sys.executable, str(ROOT / "scripts" / f"{name}.py")]
+
+
+# --- script processes forked from a fork server (tests/_script_server.py) --------------
+
+
+class ScriptServer:
+    """tests/_script_server.py for the package at `root` (PYTHONPATH), started on first
+    use with the environment `env` (default: `env_with()`), stopped at exit."""
+
+    def __init__(self, root: Path = ROOT, env: dict[str, str] | None = None) -> None:
+        self.root = Path(root)
+        self.env = dict(env if env is not None else {**os.environ, "PYTHONPATH": str(root)})
+        self._proc: subprocess.Popen | None = None
+        self._path = ""
+
+    def _address(self) -> str:
+        if self._proc is None or self._proc.poll() is not None:
+            folder = tempfile.mkdtemp(prefix="rlsnac-ss-", dir="/tmp")  # short: socket paths
+            self._path = os.path.join(folder, "s")
+            self._proc = subprocess.Popen(
+                [sys.executable, str(ROOT / "tests" / "_script_server.py"), self._path],
+                cwd=self.root, env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                text=True,
+            )  # fmt: skip
+            line = self._proc.stdout.readline()
+            assert line == "ready\n", f"the script server did not start: {line!r}"
+            atexit.register(self.stop)
+        return self._path
+
+    def stop(self) -> None:
+        if self._proc is not None and self._proc.poll() is None:
+            self._proc.kill()
+            self._proc.wait()
+        self._proc = None
+
+    def start(self, argv: list[str], cwd, stdin, stdout, stderr,
+              new_session: bool = False) -> tuple[socket.socket, int]:  # fmt: skip
+        """Forks `argv` (the script's path, then its arguments) with these standard
+        streams (file descriptors); returns the connection that reports its exit, its pid."""
+        conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        conn.connect(self._address())
+        request = {"argv": [str(a) for a in argv], "cwd": str(cwd), "env": self.env,
+                   "new_session": new_session}  # fmt: skip
+        socket.send_fds(conn, [json.dumps(request).encode()], [stdin, stdout, stderr])
+        return conn, int(_read_line(conn))
+
+
+def _read_line(conn: socket.socket) -> str:
+    data = b""
+    while not data.endswith(b"\n"):
+        chunk = conn.recv(64)
+        if not chunk:
+            raise ConnectionError("the script server closed the connection")
+        data += chunk
+    return data.decode().strip()
+
+
+SCRIPT_SERVER = ScriptServer()
+
+
+class ScriptProcess:
+    """`python scripts/<name>.py ARGS` forked from a `ScriptServer` (a real process of its
+    own, not this one's child), with the part of `subprocess.Popen`'s interface the tests
+    use: pid, returncode, stdout/stderr (text, when PIPE), poll, wait, communicate,
+    send_signal, kill."""
+
+    def __init__(self, name: str, *args: str, cwd=None, stdout=None, stderr=None,
+                 start_new_session: bool = False, server: ScriptServer | None = None):  # fmt: skip
+        server = server or SCRIPT_SERVER
+        cwd = cwd or server.root
+        ends, ours = [], []
+        for want, std in ((stdout, 1), (stderr, 2)):
+            if want == subprocess.PIPE:
+                r, w = os.pipe()
+                ends.append(w)
+                ours.append(os.fdopen(r, "r"))
+            elif want == subprocess.DEVNULL:
+                ends.append(os.open(os.devnull, os.O_WRONLY))
+                ours.append(None)
+            else:
+                ends.append(os.dup(std))
+                ours.append(None)
+        stdin = os.open(os.devnull, os.O_RDONLY)
+        try:
+            self._conn, self.pid = server.start(
+                [server.root / "scripts" / f"{name}.py", *args],
+                cwd,
+                stdin,
+                *ends,
+                new_session=start_new_session,
+            )
+        finally:
+            for fd in (stdin, *ends):
+                os.close(fd)
+        self.args = [name, *args]
+        self.stdout, self.stderr = ours
+        self.returncode: int | None = None
+
+    def poll(self) -> int | None:
+        if self.returncode is None:
+            ready, _, _ = select.select([self._conn], [], [], 0)
+            if ready:
+                self._done()
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        if self.returncode is None:
+            ready, _, _ = select.select([self._conn], [], [], timeout)
+            if not ready:
+                raise subprocess.TimeoutExpired(self.args, timeout)
+            self._done()
+        return self.returncode
+
+    def _done(self) -> None:
+        self.returncode = int(_read_line(self._conn))
+        self._conn.close()
+
+    def communicate(self, timeout: float | None = None) -> tuple[str | None, str | None]:
+        """Reads stdout and stderr to their ends, then waits (as Popen.communicate)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        streams = [f for f in (self.stdout, self.stderr) if f is not None]
+        text = {id(f): [] for f in streams}
+        with selectors.DefaultSelector() as sel:
+            for f in streams:
+                sel.register(f, selectors.EVENT_READ)
+            while sel.get_map():
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0:
+                    raise subprocess.TimeoutExpired(self.args, timeout)
+                for key, _ in sel.select(left):
+                    chunk = os.read(key.fileobj.fileno(), 1 << 16)
+                    if chunk:
+                        text[id(key.fileobj)].append(chunk)
+                    else:
+                        sel.unregister(key.fileobj)
+        left = None if deadline is None else max(0.0, deadline - time.monotonic())
+        self.wait(left)
+        out = [b"".join(text[id(f)]).decode() if f is not None else None
+               for f in (self.stdout, self.stderr)]  # fmt: skip
+        for f in streams:
+            f.close()
+        return out[0], out[1]
+
+    def send_signal(self, sig: int) -> None:
+        if self.poll() is None:
+            os.kill(self.pid, sig)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+def run_script(name: str, *args: str, cwd=None, timeout: float = 300,
+               server: ScriptServer | None = None) -> subprocess.CompletedProcess:  # fmt: skip
+    """`ScriptProcess` run to its end, as `subprocess.run(..., capture_output=True)`."""
+    proc = ScriptProcess(name, *args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         server=server)  # fmt: skip
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    finally:
+        proc.kill()
+    return subprocess.CompletedProcess([name, *args], proc.returncode, out, err)
 
 
 def run_main(main: Callable[[list[str]], int], *argv: str) -> subprocess.CompletedProcess:

@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from _helpers import ROOT, script, wait_until
+from _helpers import ROOT, ScriptProcess, run_script, wait_until
 
 from rlsnac.core.limits_file import known_limit
 from rlsnac.experiments import comparison
@@ -43,10 +43,7 @@ def test_compare_writes_and_redraws(tmp_path):
     assert list(meta["learners"]) == ["nac", "sga", "qlearn"]
     md = (tmp_path / "compare_kinematic.md").read_text()
     (tmp_path / "compare_kinematic.md").unlink()
-    proc = subprocess.run(
-        [*script("compare"), "--from-data",
-         str(tmp_path / "compare_kinematic.npz")], capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    proc = run_script("compare", "--from-data", str(tmp_path / "compare_kinematic.npz"))
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "compare_kinematic.md").read_text() == md
     # the Fig. 1-style figure draws the learners it is given, from the same data
@@ -90,8 +87,7 @@ def test_ctrl_c_is_one_line_and_the_same_command_resumes_sb3_bit_for_bit(tmp_pat
     runs, out = tmp_path / "runs", tmp_path / "out"
     argv = ["--sim", "kinematic", "--learners", "ppo", "--trials", "1", "--steps", "8192",
             "--runs", str(runs), "--out", str(out), "--quiet"]  # fmt: skip
-    proc = subprocess.Popen([*script("compare"), *argv], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    proc = ScriptProcess("compare", *argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         wait_until(lambda: (runs / "ppo" / "config.json").is_file(), "the run", proc=proc)
         time.sleep(0.5)  # into train(), whose handler turns SIGINT into a stop
@@ -116,10 +112,7 @@ def test_ctrl_c_is_one_line_and_the_same_command_resumes_sb3_bit_for_bit(tmp_pat
 
 
 def test_bad_learner_name_is_one_line(tmp_path):
-    proc = subprocess.run(
-        [*script("compare"), "--learners", "trpo",
-         "--out", str(tmp_path)], capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    proc = run_script("compare", "--learners", "trpo", "--out", str(tmp_path))
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "trpo" in proc.stderr
 
 

@@ -9,11 +9,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from _helpers import ROOT, env_with, mujoco_or_skip, processes, script, wait_until
+from _helpers import ScriptProcess, env_with, mujoco_or_skip, processes, wait_until
 
 from rlsnac.cli import train_main
 
-TRAIN = script("train")
 ARGS = [
     "--sim", "mujoco", "--trials", "2", "--steps", "1500", "--checkpoint-every", "100",
     "--quiet", "--seed", "5",
@@ -31,12 +30,10 @@ def pool_workers(pid: int) -> list[int]:
     return sorted(direct + forked)
 
 
-def _kill_a_worker(run: Path, extra=()) -> subprocess.Popen:
+def _kill_a_worker(run: Path, extra=()) -> ScriptProcess:
     """Starts a 2-worker MuJoCo run, SIGKILLs one of its workers mid-run."""
-    proc = subprocess.Popen(
-        [*TRAIN, *ARGS, "--workers", "2", "--out", str(run), *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-    )  # fmt: skip
+    proc = ScriptProcess("train", *ARGS, "--workers", "2", "--out", str(run), *extra,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
     wait_until(lambda: any((run / "checkpoints" / "unit-001").glob("state-*.npz")), "checkpoint",
                proc=proc)  # fmt: skip
     workers = pool_workers(proc.pid)
@@ -84,11 +81,10 @@ def test_exhausted_restarts_is_one_line_and_the_run_resumes(reference, tmp_path)
 
 def test_concurrent_runs_never_share_a_directory(tmp_path):
     """4 runs started at once without --out (same second, same name): 4 directories."""
-    env = env_with()
-    argv = [*TRAIN, "--sim", "kinematic", "--steps", "200", "--trials", "2", "--quiet"]
+    argv = ["--sim", "kinematic", "--steps", "200", "--trials", "2", "--quiet"]
     procs = [
-        subprocess.Popen(argv, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+        ScriptProcess("train", *argv, cwd=tmp_path, stdout=subprocess.PIPE,
+                      stderr=subprocess.PIPE)
         for _ in range(4)
     ]  # fmt: skip
     outs = [p.communicate(timeout=300) for p in procs]

@@ -12,12 +12,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _helpers import mujoco_or_skip, run_main, script, wait_until
+from _helpers import ScriptProcess, mujoco_or_skip, run_main, wait_until
 
 from rlsnac.cli import train_main
 from rlsnac.training.run_dir import generations
 
-TRAIN = script("train")
 RUNS = {
     "kinematic": ["--sim", "kinematic", "--algo", "sga", "--trials", "2", "--steps", "400000",
                   "--checkpoint-every", "20000"],
@@ -68,10 +67,8 @@ def test_a_full_disk_stops_the_run_in_one_line_and_resume_is_bit_identical(
     ref = tmp_path / "ref"
     assert train_main([*args, "--out", str(ref)]) == 0
     run = small_disk / "run"
-    proc = subprocess.Popen(
-        [*TRAIN, *args, "--out", str(run)], stderr=subprocess.PIPE, text=True,
-        start_new_session=True,
-    )  # fmt: skip
+    proc = ScriptProcess("train", *args, "--out", str(run), stderr=subprocess.PIPE,
+                         start_new_session=True)  # fmt: skip
     unit = run / "checkpoints" / "unit-000"
     wait_until(lambda: generations(unit), "a first checkpoint", proc=proc, interval=0.01)
     os.killpg(proc.pid, signal.SIGSTOP)  # the whole run, workers included

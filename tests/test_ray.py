@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from _helpers import (
     ROOT,
+    ScriptProcess,
     env_with,
     mujoco_or_skip,
     processes,
@@ -277,11 +278,8 @@ def test_lost_ray_node_heals_bit_identical_with_one_line(cluster, reference, tmp
     nodes run a unit: the run finishes by itself, bit-identical to a local run, says in one
     line what it restarted, and summary.json records the restart."""
     run = tmp_path / "ray"
-    proc = subprocess.Popen(
-        [*script("train"), *KILL_ARGS, "--backend", "ray", "--address", cluster.address,
-         "--out", str(run)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+    args = [*KILL_ARGS, "--backend", "ray", "--address", cluster.address, "--out", str(run)]
+    proc = ScriptProcess("train", *args, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         # Both units checkpointed: both nodes are busy, so the second node holds a unit.
         wait_until(

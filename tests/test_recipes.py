@@ -24,7 +24,16 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from _helpers import ROOT, alive, mujoco_or_skip, processes, wait_until
+from _helpers import (
+    ROOT,
+    ScriptProcess,
+    ScriptServer,
+    alive,
+    mujoco_or_skip,
+    processes,
+    run_script,
+    wait_until,
+)
 from mutants.run import copy_repository
 
 from rlsnac.training.run_dir import generations
@@ -127,27 +136,24 @@ def repo(tmp_path_factory):
     env.setdefault("MUJOCO_GL", "egl")
     env.pop("RAY_ADDRESS", None)  # --backend ray joins the suite's cluster by --address
     runs: dict[tuple, Path] = {}
+    server = ScriptServer(root, env)  # the copy's scripts, forked with the copy imported
 
     def train(*args: str) -> Path:
         """`scripts/train.py ARGS --quiet --out <new dir>` in the copy (once per ARGS)."""
         if args not in runs:
             out = root.parent / f"run-{len(runs)}"
-            proc = subprocess.run(
-                [sys.executable, "scripts/train.py", *args, "--quiet", "--out", str(out)],
-                cwd=root, env=env, capture_output=True, text=True, timeout=300,
-            )  # fmt: skip
+            proc = run_script("train", *args, "--quiet", "--out", str(out), server=server)
             assert proc.returncode == 0, f"train.py {' '.join(args)}: {proc.stderr[-3000:]}"
             runs[args] = out
         return runs[args]
 
-    def start(*args: str) -> subprocess.Popen:
-        return subprocess.Popen(
-            [sys.executable, "scripts/train.py", *args],
-            cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+    def start(*args: str) -> ScriptProcess:
+        return ScriptProcess("train", *args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             server=server)  # fmt: skip
 
-    return SimpleNamespace(root=root, env=env, train=train, start=start,
-                           algo=learner.name, sim=sim.name)  # fmt: skip
+    yield SimpleNamespace(root=root, env=env, train=train, start=start, server=server,
+                          algo=learner.name, sim=sim.name)  # fmt: skip
+    server.stop()
 
 
 def _rewards(run: Path) -> bytes:
@@ -173,10 +179,7 @@ def kill_after_first_checkpoint(repo, args: list[str], out: Path) -> None:
 
 
 def resume(repo, out: Path, *more: str) -> None:
-    proc = subprocess.run(
-        [sys.executable, "scripts/train.py", "--resume", str(out), "--quiet", *more],
-        cwd=repo.root, env=repo.env, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+    proc = run_script("train", "--resume", str(out), "--quiet", *more, server=repo.server)
     assert proc.returncode == 0, proc.stderr[-3000:]
 
 

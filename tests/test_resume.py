@@ -8,15 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _helpers import ROOT, alive, processes, script, wait_until
+from _helpers import ScriptProcess, alive, processes, wait_until
 
 from rlsnac.cli import train_main
 from rlsnac.training.run_dir import checkpoint_step, generations
 
-TRAIN = script("train")
 
-
-def _wait_for_checkpoint(run: Path, proc: subprocess.Popen, unit: int = 0, timeout=120.0):
+def _wait_for_checkpoint(run: Path, proc: ScriptProcess, unit: int = 0, timeout=120.0):
     """Waits until unit `unit` of the run in `run` has written a checkpoint generation."""
     folder = run / "checkpoints" / f"unit-{unit:03d}"
     wait_until(lambda: generations(folder), f"checkpoint in {folder}", timeout, proc=proc)
@@ -34,9 +32,7 @@ def _checkpointed_steps(run: Path, trials: int) -> list[int]:
 
 
 def _start(args):
-    return subprocess.Popen(
-        TRAIN + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
-    )
+    return ScriptProcess("train", *args, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
 # The compiled kinematic loop runs ~700k trial-steps/s: the kinematic case must be long

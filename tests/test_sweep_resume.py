@@ -3,7 +3,7 @@
 import signal
 import subprocess
 
-from _helpers import ROOT, script, wait_until
+from _helpers import ScriptProcess, wait_until
 
 from rlsnac.cli import sweep_main
 from rlsnac.experiments import sweep as sweep_mod
@@ -20,10 +20,8 @@ def test_killed_sweep_recomputes_only_unfinished_cells(tmp_path, monkeypatch, ca
     ref, run = tmp_path / "ref", tmp_path / "run"
     assert sweep_main([*ARGV, "--out", str(ref)]) == 0
     cells = run / "s.cells"
-    proc = subprocess.Popen(
-        [*script("sweep"), *ARGV, "--out", str(run)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT,
-    )  # fmt: skip
+    proc = ScriptProcess("sweep", *ARGV, "--out", str(run), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)  # fmt: skip
     wait_until(lambda: len(list(cells.glob("cell-*.json"))) >= 2, "2 cells", proc=proc,
                interval=0.01)  # fmt: skip
     proc.send_signal(signal.SIGKILL)
