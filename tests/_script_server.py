@@ -21,6 +21,7 @@ the server answers "<pid>\\n" once forked and "<exit code>\\n" once the child is
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import runpy
@@ -63,6 +64,10 @@ def serve(path: str) -> None:
     signal.set_wakeup_fd(wake_w)
     signal.signal(signal.SIGCHLD, lambda *_: None)  # a handler, so the wakeup fd is written
     children: dict[int, socket.socket] = {}
+    # The preloaded objects out of the collector's reach: its passes would otherwise touch
+    # (and so copy) every page of them in each child.
+    gc.collect()
+    gc.freeze()
     sys.stdout.write("ready\n")
     sys.stdout.flush()
     with listener, selectors.DefaultSelector() as sel:

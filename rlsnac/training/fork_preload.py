@@ -15,6 +15,8 @@ Layer: training.
 
 from __future__ import annotations
 
+import gc
+
 from rlsnac.learners import registry
 from rlsnac.training import kinematic_loop, trainer  # noqa: F401 - imported to be inherited
 
@@ -29,3 +31,8 @@ try:
     kinematic_loop.warm_up(lambda n: _first.learner(_first.config(), n), kinematic=False)
 except Exception:  # noqa: BLE001 - a worker loads what it needs itself
     pass
+
+# What is loaded now lives as long as the server: out of the garbage collector's reach, its
+# passes in a worker do not touch (and so copy) these pages (gc.freeze).
+gc.collect()
+gc.freeze()
