@@ -37,6 +37,33 @@ os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(32))
 from _helpers import SIMS, ray_start_cluster, wait_until  # noqa: E402 - after the settings
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _numba_cache_filled():
+    """Under xdist, each worker first compiles (or loads) its share of the package's
+    kernels, round-robin: from a cold cache (a fresh clone) the workers would otherwise
+    compile the same kernels at once, each its own copy, while every test process started
+    meanwhile compiled them a third time. The first lock-step learner warms the compiled
+    kinematic loop, the others their row kernels. A warm cache makes this a load."""
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    if workers < 2 or not worker.startswith("gw"):
+        return
+    from rlsnac.learners.registry import LEARNERS, learner_config
+    from rlsnac.training import kinematic_loop
+    from rlsnac.training.run_config import TrainConfig
+    from rlsnac.training.trainer import make_learner
+
+    lock_step = [algo for algo, e in LEARNERS.items() if e.trial_trainer is None]
+    jobs = [(lock_step[0], True), *((a, False) for a in lock_step[1:]), (lock_step[0], False)]
+    for algo, kinematic in jobs[int(worker[2:]) :: workers]:
+        cfg = TrainConfig(sim="kinematic" if kinematic else "mujoco", algo=algo, trials=2,
+                          steps=1, learner=learner_config(algo))  # fmt: skip
+        try:
+            kinematic_loop.warm_up(lambda n, c=cfg: make_learner(c, n), kinematic=kinematic)
+        except Exception:  # noqa: BLE001 - only a cache filler: the tests report failures
+            pass
+
+
 @pytest.fixture(scope="session")
 def gl():
     """Skips a rendering test only when offscreen GL was tried here and failed."""
@@ -57,9 +84,9 @@ def sim(request):
 
 class _SuiteRayCluster:
     """The suite's one two-node `ray start` cluster (1 CPU a node), this process connected
-    to it: started for the first test that takes `ray_cluster`, stopped after the last of a
-    run of such tests (an idle cluster's monitors would go on using CPU until the session's
-    end), started again if a later test takes it."""
+    to it: started for the first test that takes `ray_cluster`, stopped after the last test
+    of a run of the xdist group "ray" (an idle cluster's monitors would go on using CPU until
+    the session's end), started again if a later test takes it."""
 
     def __init__(self) -> None:
         self._stack: contextlib.ExitStack | None = None
@@ -101,10 +128,14 @@ def ray_cluster():
     return cluster
 
 
+def _in_ray_group(item) -> bool:
+    marker = item.get_closest_marker("xdist_group") if item is not None else None
+    return marker is not None and "ray" in (*marker.args, *marker.kwargs.values())
+
+
 def pytest_runtest_teardown(item, nextitem):
-    if "ray_cluster" in item.fixturenames and (
-        nextitem is None or "ray_cluster" not in nextitem.fixturenames
-    ):
+    """The suite's Ray cluster stops after the last test of a run of the "ray" group."""
+    if _in_ray_group(item) and not _in_ray_group(nextitem):
         _SUITE_RAY.stop()
 
 
