@@ -13,11 +13,12 @@ import pytest
 
 collect_ignore = ["mutants"]
 
-# One BLAS/OpenMP thread a test process (set before numpy, torch or numba is imported; the
-# test's subprocesses inherit it): under `-n` the xdist workers already fill the cores, and
-# BLAS threads on top of them wait for each other (the limit's grid value iteration ran
-# ~7x slower so on 2 busy cores). A value the user set is kept.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+# One BLAS/OpenMP thread a test process, and one rasterizer thread for Mesa's llvmpipe (set
+# before numpy, torch, numba or GL is loaded; the test's subprocesses inherit it): under
+# `-n` the xdist workers already fill the cores, and threads on top of them wait for each
+# other (the limit's grid value iteration ran ~7x slower so on 2 busy cores; a render test
+# used ~5 % more CPU with llvmpipe's two threads). A value the user set is kept.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 # Bytecode caches on, in this process and the test's subprocesses, even where

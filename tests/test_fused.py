@@ -191,7 +191,7 @@ print(json.dumps(out))
 
 #: (sim-algo, a kernel its run calls), run in this order in one process.
 COLD_CASES = {
-    "kinematic-nac": "rlsnac.training.kinematic_loop._chunk",
+    "kinematic-sga": "rlsnac.training.kinematic_loop._chunk",
     "mujoco-sga": "rlsnac.learners.base._batch_step",
 }
 
@@ -238,7 +238,7 @@ def test_warm_up_from_a_cold_cache(tmp_path):
     assert summary["kernel_warmup_s"] > 0
     cold_runs = _probe(cache)
     warm_runs = _probe(cache)
-    assert cold_runs["kinematic-nac"]["jit"]["compiled"] > 0  # the compiled loop's kernels
+    assert cold_runs["kinematic-sga"]["jit"]["compiled"] > 0  # the compiled loop's kernels
     for case, kernel in COLD_CASES.items():
         cold, warm = cold_runs[case], warm_runs[case]
         assert cold["warm"][kernel], f"{kernel} has no compiled signature after warm_up"

@@ -210,6 +210,22 @@ MUTANTS = [
           "    flags: dict[str, list[str]] = {}\n    for algo, entry in list(LEARNERS.items())[:-1]:"),),
         ("tests/test_recipes.py::test_recipe_learner_trains_with_two_workers[kinematic]",),
     ),
+    # --- the tests' script server: it must not hide what a script process did ---------------
+    Mutant(
+        "forked-script-exit-status-lost",
+        "the script server reports every forked script as exiting 0",
+        (("tests/_script_server.py",
+          'conn.sendall(f"{os.waitstatus_to_exitcode(status)}\\n".encode())',
+          'conn.sendall(b"0\\n")'),),
+        ("tests/test_faults.py::test_exhausted_restarts_is_one_line_and_the_run_resumes",),
+    ),
+    Mutant(
+        "forked-script-not-main",
+        "the script server runs a script as a module, not as __main__: it does nothing",
+        (("tests/_script_server.py", 'runpy.run_path(script, run_name="__main__")',
+          'runpy.run_path(script, run_name="__script__")'),),
+        ("tests/test_compare.py::test_bad_learner_name_is_one_line",),
+    ),
     # --- the robust RLS-NAC ---------------------------------------------------------------
     Mutant(
         "robust-ridge-forgotten",
