@@ -11,6 +11,7 @@ import json
 import os
 import select
 import selectors
+import shutil
 import signal
 import socket
 import subprocess
@@ -69,6 +70,9 @@ class ScriptServer:
             self._proc.kill()
             self._proc.wait()
         self._proc = None
+        if self._path:
+            shutil.rmtree(os.path.dirname(self._path), ignore_errors=True)
+            self._path = ""
 
     def start(self, argv: list[str], cwd, stdin, stdout, stderr,
               new_session: bool = False) -> tuple[socket.socket, int]:  # fmt: skip
