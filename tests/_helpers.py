@@ -43,7 +43,10 @@ def script(name: str) -> list[str]:
 
 class ScriptServer:
     """tests/_script_server.py for the package at `root` (PYTHONPATH), started on first
-    use with the environment `env` (default: `env_with()`), stopped at exit."""
+    use, stopped at exit. Every script it forks runs in its environment `env` (default:
+    this process's when this module was imported, PYTHONPATH = `root`): a fork keeps what
+    the server read at import, so a test that needs another environment starts a real
+    process."""
 
     def __init__(self, root: Path = ROOT, env: dict[str, str] | None = None) -> None:
         self.root = Path(root)

@@ -11,8 +11,8 @@ signalled and killed, its exit status is reported as `subprocess.Popen` would re
 and its own children (a run's pool workers) are its own.
 
 What a fork cannot show is a process's start: anything read when a module is imported
-comes from the server's environment, so `tests/_helpers.py` forks only requests with the
-server's exact environment, and tests of start-up itself use real processes.
+comes from the server's environment, so every child runs in the server's own environment
+(`tests/_helpers.py` offers no other), and tests of start-up itself use real processes.
 
 Protocol (a Unix socket, one connection a child): the client sends a JSON request
 {"argv", "cwd", "env", "new_session"} with three file descriptors (stdin, stdout, stderr);

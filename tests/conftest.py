@@ -83,6 +83,9 @@ def sim(request):
     return request.param
 
 
+NO_RAY = "ray is not installed (pip install -e '.[ray]')"
+
+
 class _SuiteRayCluster:
     """The suite's one two-node `ray start` cluster (1 CPU a node), this process connected
     to it: started for the first test that takes `ray_cluster`, stopped after the last test
@@ -95,9 +98,7 @@ class _SuiteRayCluster:
 
     def get(self):
         if self._stack is None:
-            ray = pytest.importorskip(
-                "ray", reason="ray is not installed (pip install -e '.[ray]')"
-            )
+            ray = pytest.importorskip("ray", reason=NO_RAY)
             stack = contextlib.ExitStack()
             self.cluster = stack.enter_context(ray_start_cluster(nodes=2, cpus=1))
             stack.callback(ray.shutdown)
@@ -112,7 +113,6 @@ class _SuiteRayCluster:
 
 
 _SUITE_RAY = _SuiteRayCluster()
-NO_RAY = "ray is not installed (pip install -e '.[ray]')"
 
 
 @pytest.fixture
