@@ -48,8 +48,9 @@ def cluster(ray_cluster):
 
 #: The runs of the tests of a killed unit, node or driver below: long enough (about a
 #: second a unit) for a kill to land mid-run, and one local reference for them all.
-KILL_ARGS = ["--sim", "mujoco", "--trials", "2", "--steps", "1500", "--checkpoint-every", "100",
-             "--seed", "6", "--quiet"]  # fmt: skip
+KILL_STEPS, KILL_SEED = 1500, 6
+KILL_ARGS = ["--sim", "mujoco", "--trials", "2", "--steps", str(KILL_STEPS),
+             "--checkpoint-every", "100", "--seed", str(KILL_SEED), "--quiet"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +118,7 @@ def _sigkill_a_ray_unit_once_it_checkpointed(cluster, unit_dir: Path, thread, bo
 
 
 def test_sigkilled_ray_worker_restarts_from_its_checkpoint(cluster, reference, tmp_path):
-    cfg = TrainConfig(sim="mujoco", trials=2, steps=1500, seed=6)  # KILL_ARGS
+    cfg = TrainConfig(sim="mujoco", trials=2, steps=KILL_STEPS, seed=KILL_SEED)  # KILL_ARGS
     box = {}
 
     def run():
@@ -189,7 +190,7 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(referenc
     way out; and no process of its Ray instance outlives it."""
     run = tmp_path / "run"
     tag = f"ctrl-c-{os.getpid()}"
-    # Its own Ray instance: not the module's cluster (RAY_ADDRESS, /tmp/ray's last cluster).
+    # Its own Ray instance: not the suite's cluster (RAY_ADDRESS, /tmp/ray's last cluster).
     ray_tmp = tempfile.mkdtemp(prefix="rl-ray-", dir="/tmp")  # short: Ray's socket paths
     env = env_with(RLSNAC_TEST_TAG=tag, RAY_TMPDIR=ray_tmp)
     env.pop("RAY_ADDRESS", None)
@@ -227,8 +228,8 @@ def test_ctrl_c_on_ray_checkpoints_every_unit_and_leaves_no_ray_process(referenc
     assert not (run / "summary.json").exists()
     # Every unit wrote a checkpoint on its way out, and the run resumes from them.
     steps = [checkpoint_step(ck / f"unit-{i:03d}") for i in (0, 1)]
-    assert all(0 < t < 1500 for t in steps), steps
-    assert f"interrupted at step {min(steps)} of 1500" in lines[0]
+    assert all(0 < t < KILL_STEPS for t in steps), steps
+    assert f"interrupted at step {min(steps)} of {KILL_STEPS}" in lines[0]
     assert train_main(["--resume", str(run), "--quiet"]) == 0
     assert (reference / "rewards.npy").read_bytes() == (run / "rewards.npy").read_bytes()
     summary = json.loads((run / "summary.json").read_text())
