@@ -3,9 +3,10 @@ simulator" are each one new module plus one registry entry, and nothing else.
 
 The docs' code blocks are written into a copy of the repository (the module as the file
 its first line names; the registry block's imports after the registry's imports, its
-entry at the end of the registry's dict), and `scripts/train.py` runs there in
-subprocesses (PYTHONPATH = the copy): the example learner on every simulator with two
-workers, on Ray, and through SIGKILL + `--resume`; RLS-NAC on the example simulator with
+entry at the end of the registry's dict), and `scripts/train.py` runs there in processes
+of its own (forked from a script server that imported the copy, PYTHONPATH = the copy):
+the example learner on every simulator with two workers, on the suite's Ray cluster, and
+through SIGKILL + `--resume`; RLS-NAC on the example simulator with
 one and two workers and through SIGKILL + `--resume`. Then the copy's own
 tests/test_layers.py and tests/test_registry.py (parametrized over the registries, so
 they cover the new entries) must pass there.
