@@ -38,6 +38,16 @@ def script(name: str) -> list[str]:
     return [sys.executable, str(ROOT / "scripts" / f"{name}.py")]
 
 
+def warm_kernels(algo: str, kinematic: bool) -> dict:
+    """Compiles, or loads from numba's cache, the kernels of a run of `algo` (a registered
+    lock-step learner), through the compiled kinematic loop or step by step (`warm_up`)."""
+    from rlsnac.learners.registry import LEARNERS
+    from rlsnac.training import kinematic_loop
+
+    entry = LEARNERS[algo]
+    return kinematic_loop.warm_up(lambda n: entry.learner(entry.config(), n), kinematic=kinematic)
+
+
 # --- script processes forked from a fork server (tests/_script_server.py) --------------
 
 

@@ -42,15 +42,13 @@ class _Child(BaseException):
 def _preload() -> None:
     """What every script's process would load first: the command line and numba (its
     first kernel load starts its compiler target, ~0.5 s)."""
+    from _helpers import warm_kernels  # this file's folder is sys.path[0]
+
     import rlsnac.cli  # noqa: F401 - every command's main
     from rlsnac.cli.train import train_parser
-    from rlsnac.learners.registry import learner_config
-    from rlsnac.training import kinematic_loop
     from rlsnac.training.run_config import TrainConfig
-    from rlsnac.training.trainer import make_learner
 
-    cfg = TrainConfig(sim="kinematic", trials=2, steps=1, learner=learner_config("nac"))
-    kinematic_loop.warm_up(lambda n: make_learner(cfg, n), kinematic=True)
+    warm_kernels(TrainConfig.algo, kinematic=True)  # the default learner
     train_parser()  # its help texts are read from the learners' sources, once
 
 

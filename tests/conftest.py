@@ -35,7 +35,7 @@ sys.dont_write_bytecode = False
 # its subprocesses, in the environment: the tests neither read nor write the user's.
 os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(32))
 
-from _helpers import SIMS, ray_start_cluster, wait_until  # noqa: E402 - after the settings
+from _helpers import SIMS, ray_start_cluster, wait_until, warm_kernels  # noqa: E402
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -49,18 +49,13 @@ def _numba_cache_filled():
     worker = os.environ.get("PYTEST_XDIST_WORKER", "")
     if workers < 2 or not worker.startswith("gw"):
         return
-    from rlsnac.learners.registry import LEARNERS, learner_config
-    from rlsnac.training import kinematic_loop
-    from rlsnac.training.run_config import TrainConfig
-    from rlsnac.training.trainer import make_learner
+    from rlsnac.learners.registry import LEARNERS
 
     lock_step = [algo for algo, e in LEARNERS.items() if e.trial_trainer is None]
     jobs = [(lock_step[0], True), *((a, False) for a in lock_step[1:]), (lock_step[0], False)]
     for algo, kinematic in jobs[int(worker[2:]) :: workers]:
-        cfg = TrainConfig(sim="kinematic" if kinematic else "mujoco", algo=algo, trials=2,
-                          steps=1, learner=learner_config(algo))  # fmt: skip
         try:
-            kinematic_loop.warm_up(lambda n, c=cfg: make_learner(c, n), kinematic=kinematic)
+            warm_kernels(algo, kinematic)
         except Exception:  # noqa: BLE001 - only a cache filler: the tests report failures
             pass
 
