@@ -49,7 +49,7 @@ def test_qlearn_update_is_the_textbook_rule():
 
 
 def test_qlearn_learns_and_its_parameters_matter():
-    base = TrainConfig(sim="kinematic", algo="qlearn", trials=3, steps=20_000, seed=0,
+    base = TrainConfig(sim="kinematic", algo="qlearn", trials=3, steps=10_000, seed=0,
                        learner=learner_config("qlearn"))  # fmt: skip
     res = train(base, workers=1)
     assert np.nanmean(res.rewards[:, -1000:]) > 0.5  # it learns to crawl

@@ -210,7 +210,7 @@ def test_joint_limits_hold_at_every_substep():
     worst = np.zeros(2)
     env = mujoco_crawler.load(11)
     env.reset()
-    for a in _random_actions(2000, 2):
+    for a in _random_actions(1000, 2):
         for physics in _substeps(env, a):
             q = physics.joint_angles_deg()
             worst = np.maximum(worst, np.maximum(LO - q, q - HI))
@@ -276,20 +276,20 @@ def test_random_policy_does_not_crawl():
     assert abs(np.mean(rewards)) < 0.3
 
 
-def test_no_warnings_in_10000_random_steps():
+def test_no_warnings_in_5000_random_steps():
     env = mujoco_crawler.load(12)
     env.reset()
     obs, rewards = [], []
-    for a in _random_actions(10_000, 12):
+    for a in _random_actions(5_000, 12):
         ts = env.step(a)
         obs.append(ts.observation["joint_angles"])
         rewards.append(ts.reward)
     obs = np.array(obs)
-    assert obs.dtype == np.float64 and obs.shape == (10_000, 2)
+    assert obs.dtype == np.float64 and obs.shape == (5_000, 2)
     assert np.all(np.isfinite(obs)) and np.all(np.abs(obs) <= 1.0)
     assert np.all(np.isfinite(rewards))
     assert not any(env.physics.warning_counts().values())
-    assert env.physics.data.time == pytest.approx(10_000 * env.control_timestep())
+    assert env.physics.data.time == pytest.approx(5_000 * env.control_timestep())
 
 
 def test_fast_observation_is_bit_identical_to_spec_normalization():

@@ -116,7 +116,7 @@ def test_sb3_resume_is_bit_identical(tmp_path, algo, sim, n_envs):
         algo, steps=steps, sim=sim, n_envs=n_envs, **({"n_steps": 16} if algo == "ppo" else {})
     )
     plain = train(cfg, workers=1)
-    res = train(cfg, workers=1, run_dir=tmp_path, checkpoint_every=32)
+    res = train(cfg, workers=1, run_dir=tmp_path, checkpoint_every=steps // 3)
     np.testing.assert_array_equal(res.rewards, plain.rewards)
     for unit in sorted((tmp_path / "checkpoints").glob("unit-*")):
         newest = sorted(unit.glob("sb3-*.npz"))[-1]

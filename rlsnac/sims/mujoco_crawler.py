@@ -555,7 +555,7 @@ def load(
 
 def _load_physics(path: Path) -> Physics:
     try:
-        physics = Physics.from_xml_path(str(path))
+        physics = Physics.from_model(_compiled_model(path))
     except Exception as err:  # MuJoCo raises ValueError, the file system OSError.
         lines = str(err).strip().splitlines()
         first = lines[0] if lines else type(err).__name__
@@ -564,6 +564,32 @@ def _load_physics(path: Path) -> Physics:
     if problem:
         raise ValueError(f"model {path} is not a crawler model: {problem}")
     return physics
+
+
+#: (path, the file's bytes) -> the model MuJoCo compiled from them (a few models at most).
+_COMPILED: collections.OrderedDict[tuple[str, bytes], mujoco.wrapper.MjModel] = (
+    collections.OrderedDict()
+)
+
+
+def _compiled_model(path: Path) -> mujoco.wrapper.MjModel:
+    """A copy of the model compiled from the XML file at `path`.
+
+    Compiling the XML is most of an env's construction (~25 ms), and every pool worker,
+    vector env and test builds envs of the same file: the compiled model is kept, keyed
+    by the file's bytes (an edited file compiles again), and each env gets its own copy
+    (`mj_copyModel`: the same numbers, so the same simulation). A file that cannot be
+    read goes to MuJoCo, which reports it in its own words."""
+    try:
+        key = (str(path), path.read_bytes())
+    except OSError:
+        return mujoco.wrapper.MjModel.from_xml_path(str(path))
+    model = _COMPILED.get(key)
+    if model is None:
+        model = _COMPILED[key] = mujoco.wrapper.MjModel.from_xml_path(str(path))
+        while len(_COMPILED) > 4:
+            _COMPILED.popitem(last=False)
+    return model.copy()
 
 
 def _model_problem(physics: Physics) -> str | None:

@@ -139,20 +139,27 @@ def _dispatchers() -> list:
     """Every compiled kernel of the package's loaded modules (for the cache statistics).
 
     Read from `sys.modules`, so the learners in `LEARNERS` (imported by the registry) and
-    any module added later are counted without a list to keep.
+    any module added later are counted without a list to keep; the scan is redone only
+    when another module of the package has been imported since.
     """
-    from numba.core.registry import CPUDispatcher
-
     import rlsnac.learners.registry  # noqa: F401 - imports every registered learner
 
-    found = {
-        id(obj): obj
-        for name, mod in sorted(sys.modules.items())
+    modules = tuple(
+        mod for name, mod in list(sys.modules.items())
         if (name == "rlsnac" or name.startswith("rlsnac.")) and mod is not None
-        for obj in vars(mod).values()
-        if isinstance(obj, CPUDispatcher)
-    }  # a kernel imported by name into other modules is counted once
-    return list(found.values())
+    )  # fmt: skip
+    if _SCANNED.get("modules") != modules:
+        from numba.core.registry import CPUDispatcher
+
+        found = {id(obj): obj for mod in modules for obj in vars(mod).values()
+                 if isinstance(obj, CPUDispatcher)}  # fmt: skip
+        # (a kernel imported by name into other modules is counted once)
+        _SCANNED.update(modules=modules, found=list(found.values()))
+    return _SCANNED["found"]
+
+
+#: The modules `_dispatchers` last scanned, and what it found in them.
+_SCANNED: dict[str, tuple | list] = {}
 
 
 def warm_up(make_learner: Callable[[int], Learner], kinematic: bool) -> dict:
