@@ -82,13 +82,8 @@ except Exception as _err:  # AttributeError/ImportError/OSError from PyOpenGL or
         "or another backend that works on this machine"
     ) from _err
 
-#: The MJCF model. The one source is the repository's models/crawler.xml; the package
-#: holds a symlink to it (rlsnac/sims/models/crawler.xml), which a wheel turns into a copy,
-#: so a non-editable install finds the model too. Where symlinks are not checked out
-#: (Windows), the repository's file is used directly.
-MODEL_PATH = (Path(__file__).parent / "models" / "crawler.xml").resolve()
-if not (MODEL_PATH.is_file() and MODEL_PATH.stat().st_size > 100):  # the link as a text file
-    MODEL_PATH = Path(__file__).resolve().parents[2] / "models" / "crawler.xml"
+from rlsnac.sims import mujoco_model  # noqa: E402 - after the guarded MuJoCo import
+from rlsnac.sims.mujoco_model import MODEL_PATH  # noqa: E402 - the model's path, here too
 
 #: Seconds over which a control step moves the joint targets, then holds them.
 RAMP_TIME = robot.RAMP_TIME_S
@@ -106,11 +101,12 @@ SETTLE_TIME = 0.5
 CRAWL_GAIT: list[tuple[int, int]] = [(-1, -1)] * 5 + [(1, -1)] + [(1, 1)] * 2 + [(-1, 1)] * 3
 
 _JOINTS = list(robot.JOINT_NAMES)
-_ROOT_X = "root_x"
-_TORSO = "torso"
-_TIP = "tip"
-_FLOOR = "floor"
-_HOME = "home"
+_ROOT_X, _TIP, _FLOOR, _HOME = (
+    mujoco_model.ROOT_X,
+    mujoco_model.TIP,
+    mujoco_model.FLOOR,
+    mujoco_model.HOME,
+)
 _OBS_KEY = robot.OBS_KEY
 _TURN_BLOCK = 256
 _TimeStep, _MID, _LAST = dm_env.TimeStep, dm_env.StepType.MID, dm_env.StepType.LAST
@@ -555,68 +551,12 @@ def load(
 
 def _load_physics(path: Path) -> Physics:
     try:
-        physics = Physics.from_model(_compiled_model(path))
+        physics = Physics.from_model(mujoco_model.compiled_model(path))
     except Exception as err:  # MuJoCo raises ValueError, the file system OSError.
         lines = str(err).strip().splitlines()
         first = lines[0] if lines else type(err).__name__
         raise ValueError(f"cannot load MuJoCo model {path}: {first}") from err
-    problem = _model_problem(physics)
+    problem = mujoco_model.model_problem(physics.model)
     if problem:
         raise ValueError(f"model {path} is not a crawler model: {problem}")
     return physics
-
-
-#: (path, the file's bytes) -> the model MuJoCo compiled from them (a few models at most).
-_COMPILED: collections.OrderedDict[tuple[str, bytes], mujoco.wrapper.MjModel] = (
-    collections.OrderedDict()
-)
-
-
-def _compiled_model(path: Path) -> mujoco.wrapper.MjModel:
-    """A copy of the model compiled from the XML file at `path`.
-
-    Compiling the XML is most of an env's construction (~25 ms), and every pool worker,
-    vector env and test builds envs of the same file: the compiled model is kept, keyed
-    by the file's bytes (an edited file compiles again), and each env gets its own copy
-    (`mj_copyModel`: the same numbers, so the same simulation). A file that cannot be
-    read goes to MuJoCo, which reports it in its own words."""
-    try:
-        key = (str(path), path.read_bytes())
-    except OSError:
-        return mujoco.wrapper.MjModel.from_xml_path(str(path))
-    model = _COMPILED.get(key)
-    if model is None:
-        model = _COMPILED[key] = mujoco.wrapper.MjModel.from_xml_path(str(path))
-        while len(_COMPILED) > 4:
-            _COMPILED.popitem(last=False)
-    return model.copy()
-
-
-def _model_problem(physics: Physics) -> str | None:
-    """What makes the model unusable here, or None."""
-    model = physics.model
-    required = [("joint", n) for n in (*_JOINTS, _ROOT_X)] + [("actuator", n) for n in _JOINTS]
-    required += [("geom", _TIP), ("geom", _FLOOR), ("body", _TORSO), ("key", _HOME)]
-    for kind, name in required:
-        if model.name2id(name, kind) < 0:
-            return f"no {kind} named {name!r}"
-    if model.nu != robot.NUM_JOINTS:
-        return f"{model.nu} actuators, expected {robot.NUM_JOINTS}"
-    lo = np.deg2rad(robot.JOINT_LOWER_DEG)
-    hi = np.deg2rad(robot.JOINT_UPPER_DEG)
-    for i, name in enumerate(_JOINTS):
-        j = model.name2id(name, "joint")
-        a = model.name2id(name, "actuator")
-        if model.jnt_type[j] != mj.mjtJoint.mjJNT_HINGE:
-            return f"joint {name!r} is not a hinge"
-        if not np.allclose(model.jnt_range[j], [lo[i], hi[i]], rtol=0.0, atol=1e-9):
-            return f"joint {name!r} range {np.rad2deg(model.jnt_range[j])} deg is not the spec's"
-        if model.actuator_trnid[a, 0] != j:
-            return f"actuator {name!r} does not drive joint {name!r}"
-        if model.actuator_dyntype[a] != mj.mjtDyn.mjDYN_INTEGRATOR or model.actuator_actadr[a] < 0:
-            return f"actuator {name!r} is not an intvelocity servo"
-        if not model.actuator_actlimited[a] or not np.allclose(
-            model.actuator_actrange[a], model.jnt_range[j], rtol=0.0, atol=1e-9
-        ):
-            return f"actuator {name!r} target is not limited to the joint range"
-    return None
