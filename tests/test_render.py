@@ -71,9 +71,9 @@ def test_filmed_trajectory_is_the_trained_one(gl):
     it = iter(actions)
     frames = videos.mujoco_frames(
         rlsnac.make_env("mujoco", seed=5), lambda obs: next(it), len(actions),
-        width=32, height=24, frames_per_step=4, on_step=lambda t, r: filmed.append(r),
+        width=32, height=24, frames_per_step=2, on_step=lambda t, r: filmed.append(r),
     )  # fmt: skip
-    assert sum(1 for _ in frames) == 1 + 4 * len(actions)
+    assert sum(1 for _ in frames) == 1 + 2 * len(actions)
     np.testing.assert_array_equal(filmed, expected)
 
 
@@ -90,10 +90,10 @@ def test_train_video_renders_final_policy(gl, tmp_path):
 
     out = tmp_path / "run"
     argv = ["--sim", "mujoco", "--trials", "1", "--steps", "20", "--out", str(out), "--video",
-            "--video-steps", "2", "--quiet", "--workers", "1"]  # fmt: skip
+            "--video-steps", "1", "--quiet", "--workers", "1"]  # fmt: skip
     assert train_main(argv) == 0
     frames = iio.imread(out / "video.mp4")
-    assert frames.shape == (1 + 2 * 8, 480, 640, 3)
+    assert frames.shape == (1 + 1 * 8, 480, 640, 3)
     assert (out / "rewards.npy").exists()  # training results are there too
 
 

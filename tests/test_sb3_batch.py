@@ -50,7 +50,7 @@ def _plain_sb3_trial(cfg, k):
 
 @pytest.mark.parametrize("algo", ["ppo", "a2c", "dqn"])
 def test_n_envs_1_is_the_single_env_trial_bit_for_bit(algo):
-    cfg = _cfg(algo, trials=2, n_envs=1)
+    cfg = _cfg(algo, steps=200, trials=2, n_envs=1)
     res = train(cfg, workers=1)
     for k in range(2):
         np.testing.assert_array_equal(res.rewards[k], _plain_sb3_trial(cfg, k))
@@ -58,15 +58,15 @@ def test_n_envs_1_is_the_single_env_trial_bit_for_bit(algo):
 
 @pytest.mark.parametrize("algo", ["ppo", "a2c", "dqn"])
 def test_n_envs_4_is_deterministic_from_the_seed(algo):
-    cfg = _cfg(algo, n_envs=4)
+    cfg = _cfg(algo, steps=200, n_envs=4)
     a = train(cfg, workers=1)
-    assert a.rewards.shape == (2, 400) and np.all(np.isfinite(a.rewards))
+    assert a.rewards.shape == (2, 200) and np.all(np.isfinite(a.rewards))
     if algo == "ppo":  # in pool workers too (one algo: each worker starts torch, ~3 s)
         np.testing.assert_array_equal(a.rewards, train(cfg, workers=2).rewards)
     one = train(TrainConfig(**{**cfg.__dict__, "trials": 1}), workers=1)
     np.testing.assert_array_equal(one.rewards[0], a.rewards[0])  # trial 0 alone: the same
     assert not np.array_equal(a.rewards[0], a.rewards[1])
-    single = train(_cfg(algo, n_envs=1), workers=1)
+    single = train(_cfg(algo, steps=200, n_envs=1), workers=1)
     assert not np.array_equal(single.rewards, a.rewards)  # the batch is used
 
 

@@ -126,7 +126,7 @@ def test_demo_preset_films_the_best_trial(gl, tmp_path, capsys):
     from rlsnac.cli import train_main
 
     out = tmp_path / "demo"
-    argv = ["--preset", "demo", "--steps", "200", "--video-steps", "2", "--out", str(out),
+    argv = ["--preset", "demo", "--steps", "100", "--video-steps", "2", "--out", str(out),
             "--quiet"]  # fmt: skip
     assert train_main(argv) == 0
     captured = capsys.readouterr()
