@@ -39,25 +39,37 @@ from _helpers import SIMS, ray_start_cluster, wait_until, warm_kernels  # noqa: 
 
 
 @pytest.fixture(scope="session", autouse=True)
-def _numba_cache_filled():
-    """Under xdist, each worker first compiles (or loads) its share of the package's
-    kernels, round-robin: from a cold cache (a fresh clone) the workers would otherwise
-    compile the same kernels at once, each its own copy, while every test process started
-    meanwhile compiled them a third time. The first lock-step learner warms the compiled
-    kinematic loop, the others their row kernels. A warm cache makes this a load."""
+def _numba_cache_filled(tmp_path_factory):
+    """Under xdist, the workers first compile (or load) the package's kernels between
+    them, then start their tests: from a cold cache (a fresh clone) each worker would
+    otherwise compile the kernels its first tests need, the same ones at once, each its
+    own copy. Jobs: the first lock-step learner through the compiled kinematic loop, every
+    lock-step learner step by step. A worker claims the next unclaimed job (a file made
+    with O_EXCL in the run's temp folder, which the workers share), so the longest compile
+    does not decide the split; then it waits until every job is done. A warm cache makes
+    this a load."""
     workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
-    if workers < 2 or not worker.startswith("gw"):
+    if workers < 2 or not os.environ.get("PYTEST_XDIST_WORKER"):
         return
     from rlsnac.learners.registry import LEARNERS
 
     lock_step = [algo for algo, e in LEARNERS.items() if e.trial_trainer is None]
     jobs = [(lock_step[0], True), *((a, False) for a in lock_step[1:]), (lock_step[0], False)]
-    for algo, kinematic in jobs[int(worker[2:]) :: workers]:
+    folder = tmp_path_factory.getbasetemp().parent / "kernels"  # pytest-N/, beside popen-gw*
+    folder.mkdir(exist_ok=True)
+    for i, (algo, kinematic) in enumerate(jobs):
+        try:
+            os.close(os.open(folder / f"{i}.claimed", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            continue  # another worker's
         try:
             warm_kernels(algo, kinematic)
         except Exception:  # noqa: BLE001 - only a cache filler: the tests report failures
             pass
+        finally:
+            (folder / f"{i}.done").touch()
+    done = lambda: all((folder / f"{i}.done").exists() for i in range(len(jobs)))  # noqa: E731
+    wait_until(done, "the other workers' kernels", 120, interval=0.05, fail=False)
 
 
 @pytest.fixture(scope="session")

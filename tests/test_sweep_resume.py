@@ -41,11 +41,21 @@ def test_killed_sweep_recomputes_only_unfinished_cells(tmp_path, monkeypatch, ca
         assert (cells / name).stat().st_mtime_ns == mtime
     for ext in (".csv", ".md"):
         assert (ref / f"s{ext}").read_bytes() == (run / f"s{ext}").read_bytes()
-    # --fresh recomputes everything.
-    calls.clear()
-    assert sweep_main([*ARGV, "--out", str(run), "--fresh"]) == 0
-    assert len(calls) == 6
-    assert (ref / "s.csv").read_bytes() == (run / "s.csv").read_bytes()
+
+
+def test_fresh_recomputes_every_cell(tmp_path, monkeypatch):
+    argv = ["--grid", "alpha=0.0003,0.001", "lam=0.8,0.9", "--trials", "2", "--steps", "500",
+            "--workers", "1", "--name", "s", "--out", str(tmp_path)]  # fmt: skip
+    assert sweep_main(argv) == 0
+    first = (tmp_path / "s.csv").read_bytes()
+    calls = []
+    run_one = sweep_mod._run_one
+    monkeypatch.setattr(sweep_mod, "_run_one", lambda args: calls.append(args) or run_one(args))
+    assert sweep_main(argv) == 0
+    assert calls == []  # every cell was done
+    assert sweep_main([*argv, "--fresh"]) == 0
+    assert len(calls) == 4
+    assert (tmp_path / "s.csv").read_bytes() == first
 
 
 def test_a_cell_of_another_config_is_not_reused(tmp_path):

@@ -154,9 +154,13 @@ def nac_row(
         x_t[j] = s_t[j]
         d_t[j] = s_t[j] - gamma * s_tp1[j]
     logistic_policy.grad_row(s_t, a_t, prob_t, x_t[m:])
-    d_t[m:] = x_t[m:]
+    # Element loops, not `d_t[m:] = x_t[m:]`: an array copied into a slice makes numba
+    # compile a formatted shape-mismatch error (~3 s of a cold compile).
+    for j in range(m, z.shape[0]):
+        d_t[j] = x_t[j]
     if first:
-        z[:] = x_t
+        for j in range(z.shape[0]):
+            z[j] = x_t[j]
         b = 1.0
     else:
         for j in range(z.shape[0]):

@@ -310,9 +310,11 @@ def robust_row(
     for j in range(nv):
         d_t[j] = x_t[j] - gamma * phi1[j]
     compatible_row(s_t, a_t, prob_t, n_pol, pol_width, psi, x_t[nv:])
-    d_t[nv:] = x_t[nv:]
+    for j in range(nv, k):  # element loops: see `rlsnac.learners.nac.nac_row`
+        d_t[j] = x_t[j]
     if first:
-        z[:] = x_t
+        for j in range(k):
+            z[j] = x_t[j]
         b_f = 1.0
         ridge = 0.0  # M_{-1} = delta I is in the initial row
     else:

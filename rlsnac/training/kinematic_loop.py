@@ -84,7 +84,8 @@ def _chunk(g, noise, t0, angles, body_x, u_env, u_pol, paper, act, step, healthy
                 active[k] = False
                 broken_at[k] = t0 + j
                 break
-            s_t[:] = s_tp1
+            for i in range(s_t.shape[0]):  # not s_t[:] = s_tp1 (`nac.nac_row` says why)
+                s_t[i] = s_tp1[i]
 
 
 def supports(learner: object) -> bool:

@@ -355,6 +355,12 @@ MUTANTS = [
         ("tests/test_sweep_resume.py::test_killed_sweep_recomputes_only_unfinished_cells",),
     ),
     Mutant(
+        "sweep-fresh-reuses-cells",
+        "--fresh keeps the cells an earlier sweep finished",
+        (("rlsnac/cli/sweep.py", "resume=not args.fresh", "resume=True"),),
+        ("tests/test_sweep_resume.py::test_fresh_recomputes_every_cell",),
+    ),
+    Mutant(
         "ray-backend-ignores-the-seed",
         "--backend ray trains every unit with seed 0",
         (("rlsnac/training/backends.py",
