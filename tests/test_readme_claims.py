@@ -120,3 +120,21 @@ def test_import_rlsnac_sets_mujoco_gl_default(preset):
     )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == (preset or "egl")
+
+
+def test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it():
+    """`.ci/run` runs the README's test command, `scripts/time_readme.py` times that same
+    command, and the README's quoted times were taken of it."""
+    from rlsnac.cli.readme_commands import pytest_summary, readme_commands
+    from rlsnac.core.timings_file import read_timings
+
+    cmds = readme_commands((ROOT / "README.md").read_text())
+    assert cmds["demo"] == ("pip install -e .", "python scripts/train.py --preset demo")
+    install, run = cmds["test"]
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert run in ci and any(ln.endswith(f"-e {install.split(' -e ', 1)[1]}") for ln in ci)
+    t = read_timings()
+    assert t["commands.test_suite"]["command"] == f"{install} && {run}"
+    assert t["commands.test_suite.pytest"]["command"] == run
+    assert pytest_summary("603 passed, 2 warnings in 190.22s") == (603, 0)
+    assert pytest_summary("1 failed, 602 passed, 2 errors in 3.0s") == (602, 3)

@@ -113,7 +113,11 @@ def test_sb3_resume_is_bit_identical(tmp_path, algo, sim, n_envs):
     and the simulator's state."""
     steps = 400 if sim == "kinematic" else 96
     cfg = _cfg(
-        algo, steps=steps, sim=sim, n_envs=n_envs, **({"n_steps": 16} if algo == "ppo" else {})
+        algo,
+        steps=steps,
+        sim=sim,
+        n_envs=n_envs,
+        **({"n_steps": 16, "batch_size": 16} if algo == "ppo" else {}),
     )
     plain = train(cfg, workers=1)
     res = train(cfg, workers=1, run_dir=tmp_path, checkpoint_every=steps // 3)

@@ -1,0 +1,158 @@
+"""`scripts/time_readme.py`: the README's two set-up commands, timed as a newcomer runs them.
+
+Each run clones the checkout's last commit into a temporary folder, makes a new venv there
+and runs the command read from README.md, timing its install part and its run part
+separately (pip's download cache is whatever this machine has). `--write-timings` records
+the medians in renders/timings.json (`commands.first_command`, `commands.test_suite` and
+its pytest part, `commands.test_suite.pytest`), which the README quotes.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from rlsnac.cli._args import Parser, UsageError
+
+#: The checkout (README.md, renders/).
+ROOT = Path(__file__).resolve().parents[2]
+
+#: The two commands, by what they do: the README's first and second `pip install` lines.
+WHICH = ("demo", "test")
+_KEYS = {"demo": "commands.first_command", "test": "commands.test_suite"}
+_SETTING = "a clean clone and a new venv (pip's download cache warm)"
+
+
+def readme_commands(readme: str) -> dict[str, tuple[str, str]]:
+    """{"demo" | "test": (install part, run part)} from the README's fenced `pip install
+    -e ... && ...` lines, in the order they appear."""
+    lines = re.findall(r"^```bash\n(pip install -e [^\n]*&&[^\n]*)\n```", readme, re.M)
+    if len(lines) < 2:
+        raise UsageError(
+            f"README.md: {len(lines)} fenced `pip install -e ... && ...` lines; 2 needed"
+        )
+    pairs = zip(WHICH, lines[:2], strict=True)
+    return {w: tuple(s.strip() for s in line.split("&&", 1)) for w, line in pairs}
+
+
+def pytest_summary(output: str) -> tuple[int, int] | None:
+    """(passed, failed or errors) from pytest's last summary line, or None if it has none."""
+    lines = [ln for ln in output.splitlines() if re.search(r"\d+ passed|\d+ failed", ln)]
+    if not lines:
+        return None
+    count = {
+        k.rstrip("s"): int(n) for n, k in re.findall(r"(\d+) (passed|failed|errors?)", lines[-1])
+    }
+    return count.get("passed", 0), count.get("failed", 0) + count.get("error", 0)
+
+
+def _timed(cmd: str, cwd: Path, env: dict[str, str], log) -> tuple[int, float, str]:
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, shell=True, cwd=cwd, env=env, capture_output=True, text=True)
+    log.write(f"$ {cmd}\n{p.stdout}{p.stderr}")
+    return p.returncode, time.perf_counter() - t0, p.stdout + p.stderr
+
+
+def time_once(which: str, root: Path, log) -> dict:
+    """One clean clone + new venv + the command: {"install", "run", "total", "rc", ...}."""
+    install, run = readme_commands((root / "README.md").read_text())[which]
+    commit = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+                            capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    with tempfile.TemporaryDirectory(prefix="rlsnac-readme-") as tmp:
+        clone = Path(tmp) / "rlsnac"
+        subprocess.run(["git", "clone", "-q", "--no-hardlinks", str(root), str(clone)], check=True)
+        subprocess.run([sys.executable, "-m", "venv", str(clone / ".venv")], check=True)
+        env = {**os.environ, "VIRTUAL_ENV": str(clone / ".venv")}
+        env["PATH"] = f"{clone / '.venv' / 'bin'}{os.pathsep}{env['PATH']}"
+        env.pop("PYTHONPATH", None)
+        rc, t_install, _ = _timed(install, clone, env, log)
+        if rc != 0:
+            return {"rc": rc, "install": t_install, "run": None, "total": None, "commit": commit}
+        rc, t_run, out = _timed(run, clone, env, log)
+    result = {"rc": rc, "install": t_install, "run": t_run, "total": t_install + t_run}
+    result["commit"] = commit
+    if which == "test":
+        result["passed"], result["failed"] = pytest_summary(out) or (None, None)
+    return result
+
+
+def _entries(which: str, install: str, run: str, runs: list[dict]) -> dict[str, dict]:
+    med = {k: statistics.median(r[k] for r in runs) for k in ("install", "run", "total")}
+    span = {k: (min(r[k] for r in runs), max(r[k] for r in runs)) for k in med}
+    base = {"unit": "s", "n": len(runs), "command": f"{install} && {run}"}
+    base |= {"min": span["total"][0], "max": span["total"][1]}
+    of = f"median of {len(runs)}, commit {runs[-1]['commit']}"
+    if which == "demo":
+        what = (f"the README's first command in a clean clone with a new venv (install "
+                f"{med['install']:.0f} s, training and the video {med['run']:.0f} s; "
+                f"{of})")  # fmt: skip
+        return {_KEYS[which]: {**base, "value": round(med["total"]), "what": what}}
+    passed = runs[-1].get("passed")
+    what = (f"{install} && {run} in a clean clone with a new venv, the whole suite "
+            f"(install {med['install']:.0f} s, pytest {med['run']:.0f} s: {passed} passed; "
+            f"{of})")  # fmt: skip
+    pytest_what = (f"{run}, the README's test command after its install, in a clean clone "
+                   f"with a new venv ({passed} passed; {of}; runs "
+                   f"{span['run'][0]:.0f}-{span['run'][1]:.0f} s)")  # fmt: skip
+    return {
+        _KEYS[which]: {**base, "value": round(med["total"]), "what": what},
+        f"{_KEYS[which]}.pytest": {
+            **base,
+            "command": run,
+            "value": round(med["run"]),
+            "min": span["run"][0],
+            "max": span["run"][1],
+            "what": pytest_what,
+        },  # fmt: skip
+    }
+
+
+def readme_commands_main(argv: list[str] | None = None) -> int:
+    """`scripts/time_readme.py`; returns the exit status (1 if a command failed)."""
+    from rlsnac.core.timings_file import TIMINGS_FILE, machine_line, record_timings
+
+    p = Parser(prog="time_readme.py", description=__doc__.splitlines()[0].split(": ", 1)[1])
+    p.add_argument("which", nargs="+", choices=WHICH, help="which command(s) to time")
+    p.add_argument("--repeat", type=int, default=1, help="runs of each command (median)")
+    p.add_argument("--write-timings", action="store_true", help=f"record in {TIMINGS_FILE.name}")
+    p.add_argument("--log", type=Path, default=None, help="the commands' output (default: none)")
+    try:
+        args = p.parse_args(argv)
+        if args.repeat < 1:
+            raise UsageError(f"--repeat must be >= 1, got {args.repeat}")
+        commands = readme_commands((ROOT / "README.md").read_text())
+    except UsageError as err:
+        print(f"{p.prog}: error: {err}", file=sys.stderr)
+        return 2
+    status, entries = 0, {}
+    load = os.getloadavg()[0]
+    with open(args.log or os.devnull, "w") as log:
+        print(f"{'command':<6} {'run':>3} {'install s':>10} {'run s':>8} {'total s':>8}  result")
+        for which in args.which:
+            runs = []
+            for i in range(args.repeat):
+                r = time_once(which, ROOT, log)
+                result = f"rc {r['rc']}" + (f", {r['passed']} passed, {r['failed']} failed"
+                                            if "passed" in r else "")  # fmt: skip
+                cells = [
+                    f"{r[k]:.0f}" if r[k] is not None else "-" for k in ("install", "run", "total")
+                ]
+                print(f"{which:<6} {i + 1:>3} {cells[0]:>10} {cells[1]:>8} {cells[2]:>8}  {result}",
+                      flush=True)  # fmt: skip
+                if r["rc"] != 0 or r.get("failed"):
+                    status = 1
+                runs.append(r)
+            entries.update(_entries(which, *commands[which], runs) if status == 0 else {})
+    if args.write_timings and status:
+        print(f"{p.prog}: a command failed; {TIMINGS_FILE.name} not changed", file=sys.stderr)
+    elif args.write_timings:
+        record_timings(entries, machine=f"{machine_line()}, load average {load:.1f} at start, "
+                       f"{_SETTING}")  # fmt: skip
+        print(f"recorded {', '.join(entries)} in {TIMINGS_FILE}")
+    return status
