@@ -684,6 +684,20 @@ MUTANTS = [
           "configure(tensorboard, []) if tensorboard"),),
         ("tests/test_tensorboard.py::test_sb3_trials_log_sb3s_scalars_too_and_keep_their_rewards",),
     ),
+    Mutant(
+        "readme-timing-hides-failures",
+        "the README's test command is timed as good when some of its tests failed",
+        (("rlsnac/cli/readme_commands.py",
+          'return count.get("passed", 0), count.get("failed", 0) + count.get("error", 0)',
+          'return count.get("passed", 0), count.get("error", 0)'),),
+        ("tests/test_readme_claims.py::test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it",),
+    ),
+    Mutant(
+        "ci-runs-another-test-command",
+        "CI runs a test command other than the README's",
+        ((".ci/run", "\npython -m pytest -q -n logical\n", "\npython -m pytest -q -n 1\n"),),
+        ("tests/test_readme_claims.py::test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it",),
+    ),
 ]  # fmt: skip
 
 
