@@ -4,7 +4,7 @@
 
 import sys
 
-from rlsnac.cli.readme_commands import readme_commands_main
+from rlsnac.cli import time_readme_main
 
 if __name__ == "__main__":
-    sys.exit(readme_commands_main())
+    sys.exit(time_readme_main())

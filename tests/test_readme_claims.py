@@ -125,7 +125,7 @@ def test_import_rlsnac_sets_mujoco_gl_default(preset):
 def test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it():
     """`.ci/run` runs the README's test command, `scripts/time_readme.py` times that same
     command, and the README's quoted times were taken of it."""
-    from rlsnac.cli.readme_commands import pytest_summary, readme_commands
+    from rlsnac.cli.time_readme import pytest_summary, readme_commands
     from rlsnac.core.timings_file import read_timings
 
     cmds = readme_commands((ROOT / "README.md").read_text())

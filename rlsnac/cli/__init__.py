@@ -13,6 +13,7 @@ from rlsnac.cli.fig1 import fig1_main
 from rlsnac.cli.limit import limit_main
 from rlsnac.cli.render import render_main
 from rlsnac.cli.sweep import sweep_main
+from rlsnac.cli.time_readme import time_readme_main
 from rlsnac.cli.train import train_main
 from rlsnac.core.errors import UsageError
 
@@ -25,5 +26,6 @@ __all__ = [
     "limit_main",
     "render_main",
     "sweep_main",
+    "time_readme_main",
     "train_main",
 ]

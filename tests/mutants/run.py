@@ -47,8 +47,7 @@ MUTANTS = [
         "kinematic-figure-blank",
         "the kinematic stick figure draws no robot (the title still changes every frame)",
         (("rlsnac/sims/stick_figure.py",
-          'ax.add_patch(Rectangle((bx, 0), robot.BODY_LENGTH_CM, 20.0, color="#4a6fa5"))',
-          "pass"),
+          'color="#4a6fa5"))', 'color="#4a6fa5", visible=False))'),
          ("rlsnac/sims/stick_figure.py", 'color="#d08c2f", lw=4, ms=5)', 'color="#d08c2f", lw=0, ms=0)')),
         # .mp4: a GIF writer merges equal frames, which a frame count would notice instead
         ("tests/test_render.py::test_kinematic_stick_figure[.mp4]",),
@@ -687,7 +686,7 @@ MUTANTS = [
     Mutant(
         "readme-timing-hides-failures",
         "the README's test command is timed as good when some of its tests failed",
-        (("rlsnac/cli/readme_commands.py",
+        (("rlsnac/cli/time_readme.py",
           'return count.get("passed", 0), count.get("failed", 0) + count.get("error", 0)',
           'return count.get("passed", 0), count.get("error", 0)'),),
         ("tests/test_readme_claims.py::test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it",),

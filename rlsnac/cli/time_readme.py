@@ -113,11 +113,12 @@ def _entries(which: str, install: str, run: str, runs: list[dict]) -> dict[str, 
     }
 
 
-def readme_commands_main(argv: list[str] | None = None) -> int:
+def time_readme_main(argv: list[str] | None = None) -> int:
     """`scripts/time_readme.py`; returns the exit status (1 if a command failed)."""
     from rlsnac.core.timings_file import TIMINGS_FILE, machine_line, record_timings
 
-    p = Parser(prog="time_readme.py", description=__doc__.splitlines()[0].split(": ", 1)[1])
+    p = Parser(prog="time_readme.py", description="Time the README's two set-up commands, "
+               "each in a clean clone of the last commit with a new venv.")  # fmt: skip
     p.add_argument("which", nargs="+", choices=WHICH, help="which command(s) to time")
     p.add_argument("--repeat", type=int, default=1, help="runs of each command (median)")
     p.add_argument("--write-timings", action="store_true", help=f"record in {TIMINGS_FILE.name}")
