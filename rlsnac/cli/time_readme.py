@@ -99,7 +99,7 @@ def _entries(which: str, install: str, run: str, runs: list[dict]) -> dict[str, 
             f"{of})")  # fmt: skip
     pytest_what = (f"{run}, the README's test command after its install, in a clean clone "
                    f"with a new venv ({passed} passed; {of}; runs "
-                   f"{span['run'][0]:.0f}-{span['run'][1]:.0f} s)")  # fmt: skip
+                   f"{span['run'][0]:.0f}–{span['run'][1]:.0f} s)")  # fmt: skip
     return {
         _KEYS[which]: {**base, "value": round(med["total"]), "what": what},
         f"{_KEYS[which]}.pytest": {
