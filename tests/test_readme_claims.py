@@ -138,3 +138,15 @@ def test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it():
     assert t["commands.test_suite.pytest"]["command"] == run
     assert pytest_summary("603 passed, 2 warnings in 190.22s") == (603, 0)
     assert pytest_summary("1 failed, 602 passed, 2 errors in 3.0s") == (602, 3)
+
+
+def test_time_readme_records_the_medians_and_the_pytest_part_apart():
+    from rlsnac.cli.time_readme import _entries
+
+    runs = [{"install": i, "run": r, "total": i + r, "passed": 605, "commit": "abc1234"}
+            for i, r in ((90, 160), (80, 150), (85, 170))]  # fmt: skip
+    e = _entries("test", 'pip install -e ".[test]"', "python -m pytest -q -n logical", runs)
+    whole, part = e["commands.test_suite"], e["commands.test_suite.pytest"]
+    assert (whole["value"], whole["min"], whole["max"], whole["n"]) == (250, 230, 255, 3)
+    assert (part["value"], part["min"], part["max"]) == (160, 150, 170)
+    assert "install 85 s, pytest 160 s: 605 passed" in whole["what"] and "abc1234" in part["what"]
