@@ -115,7 +115,7 @@ def _entries(which: str, install: str, run: str, runs: list[dict]) -> dict[str, 
 
 def time_readme_main(argv: list[str] | None = None) -> int:
     """`scripts/time_readme.py`; returns the exit status (1 if a command failed)."""
-    from rlsnac.core.timings_file import TIMINGS_FILE, machine_line, record_timings
+    from rlsnac.core.timings_file import TIMINGS_FILE, machine_line, read_timings, record_timings
 
     p = Parser(prog="time_readme.py", description="Time the README's two set-up commands, "
                "each in a clean clone of the last commit with a new venv.")  # fmt: skip
@@ -133,6 +133,18 @@ def time_readme_main(argv: list[str] | None = None) -> int:
         return 2
     status, entries = 0, {}
     load = os.getloadavg()[0]
+    dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "-uno"],
+                           capture_output=True, text=True).stdout  # fmt: skip
+    if dirty:
+        print(f"{p.prog}: note: uncommitted changes are not timed (a clone has the last commit)",
+              file=sys.stderr)  # fmt: skip
+    known = read_timings()
+    for which in args.which:
+        last = (known.get(_KEYS[which]) or {}).get("value")
+        about = f", about {last:.0f} s each when last measured" if last else ""
+        print(
+            f"{which}: {args.repeat} run(s) of `{' && '.join(commands[which])}`{about}", flush=True
+        )
     with open(args.log or os.devnull, "w") as log:
         print(f"{'command':<6} {'run':>3} {'install s':>10} {'run s':>8} {'total s':>8}  result")
         for which in args.which:
