@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from _helpers import script as script_cmd
 
-from rlsnac.cli import fig1_main, render_main, sweep_main, train_main
+from rlsnac.cli import fig1_main, render_main, sweep_main, time_readme_main, train_main
 
 # (script, argv, text the message must contain); {run} is a finished run, {empty} an
 # empty folder.
@@ -66,6 +66,8 @@ CASES = [
     ("train", ["--algo", "nac-robust", "--reg", "2"], "reg=2.0"),
     ("train", ["--algo", "nac-robust", "--max-step", "-1"], "max_step=-1.0"),
     ("train", ["--algo", "nac", "--rbf", "3"], "--rbf"),
+    ("time_readme", ["lint"], "'lint'"),
+    ("time_readme", ["test", "--repeat", "0"], "--repeat must be >= 1, got 0"),
     ("train", ["--out", "{run}"], "{run}"),
     ("train", ["--resume", "{empty}"], "{empty}"),
     ("train", ["--resume", "{run}", "--steps", "99"], "--steps"),
@@ -112,7 +114,7 @@ def _in_process(script, argv, capsys) -> tuple[int, str]:
     """(exit status, stderr) of `scripts/<script>.py ARGV` called in this process: the
     script's main, with the warnings Python shows by default added to stderr."""
     main = {"train": train_main, "render": render_main, "reproduce_fig1": fig1_main,
-            "sweep": sweep_main}[script]  # fmt: skip
+            "sweep": sweep_main, "time_readme": time_readme_main}[script]  # fmt: skip
     capsys.readouterr()
     with warnings.catch_warnings(record=True) as caught:
         warnings.resetwarnings()
