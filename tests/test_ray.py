@@ -274,28 +274,48 @@ def test_mujoco_limit_search_on_ray_equals_local(cluster, monkeypatch):
 # a later test).
 
 
+def _both_units_mid_run(run: Path):
+    """Each unit's newest checkpoint step once both units have one and neither is in its
+    last third (a kill then lands mid-run); "too late" once one is past that before the
+    other's first; None until then."""
+    steps = [checkpoint_step(run / "checkpoints" / f"unit-{u:03d}") for u in (0, 1)]
+    if max(steps) > 2 * KILL_STEPS // 3:
+        return "too late"
+    return steps if min(steps) > 0 else None
+
+
 def test_lost_ray_node_heals_bit_identical_with_one_line(cluster, reference, tmp_path):
     """The second node (its raylet and every process it started) is killed while both
     nodes run a unit: the run finishes by itself, bit-identical to a local run, says in one
     line what it restarted, and summary.json records the restart."""
-    run = tmp_path / "ray"
-    args = [*KILL_ARGS, "--backend", "ray", "--address", cluster.address, "--out", str(run)]
-    proc = ScriptProcess("train", *args, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    try:
-        # Both units checkpointed: both nodes are busy, so the second node holds a unit.
-        wait_until(
-            lambda: all(generations(run / "checkpoints" / f"unit-{u:03d}") for u in (0, 1)),
-            "a checkpoint of both units", 300, proc=proc,
-        )  # fmt: skip
-        (raylet,) = cluster.raylets(head=False)
-        # The whole node: its raylet and every process it started (a unit's worker would
-        # otherwise run on for a moment, and might hand in its result before it died).
-        sigkill([p.pid for p in processes(parent=raylet)] + [raylet])
-        out, err = proc.communicate(timeout=600)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+    # The kill must land while both units run, so that the second node holds one. A unit
+    # whose worker started a second late can find the other unit finished before its own
+    # first checkpoint (a unit takes about a second): then that run ends unkilled and the
+    # next attempt starts afresh.
+    for attempt in range(3):
+        run = tmp_path / f"ray-{attempt}"
+        args = [*KILL_ARGS, "--backend", "ray", "--address", cluster.address, "--out", str(run)]
+        proc = ScriptProcess("train", *args, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        try:
+            steps = wait_until(lambda run=run: _both_units_mid_run(run),
+                               "a checkpoint of both units", 300, proc=proc)  # fmt: skip
+            if steps == "too late":
+                proc.communicate(timeout=600)
+                continue
+            (raylet,) = cluster.raylets(head=False)
+            # The whole node: its raylet and every process it started (a unit's worker would
+            # otherwise run on for a moment, and might hand in its result before it died).
+            sigkill([p.pid for p in processes(parent=raylet)] + [raylet])
+            out, err = proc.communicate(timeout=600)
+            break
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    else:
+        raise AssertionError(
+            "in 3 runs one unit always finished before the other's first checkpoint"
+        )
     assert proc.returncode == 0, err
     assert np.load(run / "rewards.npy").tobytes() == np.load(reference / "rewards.npy").tobytes()
     lines = err.strip().splitlines()
