@@ -274,14 +274,14 @@ def test_mujoco_limit_search_on_ray_equals_local(cluster, monkeypatch):
 # a later test).
 
 
-def _both_units_mid_run(run: Path):
-    """Each unit's newest checkpoint step once both units have one and neither is in its
-    last third (a kill then lands mid-run); "too late" once one is past that before the
-    other's first; None until then."""
+def _kill_window(run: Path) -> str | None:
+    """ "open" once both units have a checkpoint and neither is in its last third (a kill
+    then lands mid-run), "missed" once one is past that before the other's first, else
+    None."""
     steps = [checkpoint_step(run / "checkpoints" / f"unit-{u:03d}") for u in (0, 1)]
     if max(steps) > 2 * KILL_STEPS // 3:
-        return "too late"
-    return steps if min(steps) > 0 else None
+        return "missed"
+    return "open" if min(steps) > 0 else None
 
 
 def test_lost_ray_node_heals_bit_identical_with_one_line(cluster, reference, tmp_path):
@@ -297,9 +297,9 @@ def test_lost_ray_node_heals_bit_identical_with_one_line(cluster, reference, tmp
         args = [*KILL_ARGS, "--backend", "ray", "--address", cluster.address, "--out", str(run)]
         proc = ScriptProcess("train", *args, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         try:
-            steps = wait_until(lambda run=run: _both_units_mid_run(run),
-                               "a checkpoint of both units", 300, proc=proc)  # fmt: skip
-            if steps == "too late":
+            window = wait_until(lambda run=run: _kill_window(run), "a checkpoint of both units",
+                                300, proc=proc)  # fmt: skip
+            if window == "missed":
                 proc.communicate(timeout=600)
                 continue
             (raylet,) = cluster.raylets(head=False)

@@ -143,9 +143,10 @@ def test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it():
 def test_time_readme_records_the_medians_and_the_pytest_part_apart():
     from rlsnac.cli.time_readme import _entries
 
-    runs = [{"install": i, "run": r, "total": i + r, "passed": 605, "commit": "abc1234"}
+    runs = [{"install": i, "run": r, "total": i + r, "passed": 605}
             for i, r in ((90, 160), (80, 150), (85, 170))]  # fmt: skip
-    e = _entries("test", 'pip install -e ".[test]"', "python -m pytest -q -n logical", runs)
+    e = _entries("test", 'pip install -e ".[test]"', "python -m pytest -q -n logical", runs,
+                 "abc1234")  # fmt: skip
     whole, part = e["commands.test_suite"], e["commands.test_suite.pytest"]
     assert (whole["value"], whole["min"], whole["max"], whole["n"]) == (250, 230, 255, 3)
     assert (part["value"], part["min"], part["max"]) == (160, 150, 170)

@@ -59,11 +59,9 @@ def _timed(cmd: str, cwd: Path, env: dict[str, str], log) -> tuple[int, float, s
     return p.returncode, time.perf_counter() - t0, p.stdout + p.stderr
 
 
-def time_once(which: str, root: Path, log) -> dict:
-    """One clean clone + new venv + the command: {"install", "run", "total", "rc", ...}."""
-    install, run = readme_commands((root / "README.md").read_text())[which]
-    commit = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
-                            capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+def time_once(install: str, run: str, root: Path, log) -> dict:
+    """A clean clone of `root`'s last commit + a new venv + `install`, then `run`:
+    {"install", "run", "total" (s; None after a failed install), "rc", "passed", "failed"}."""
     with tempfile.TemporaryDirectory(prefix="rlsnac-readme-") as tmp:
         clone = Path(tmp) / "rlsnac"
         subprocess.run(["git", "clone", "-q", "--no-hardlinks", str(root), str(clone)], check=True)
@@ -73,21 +71,19 @@ def time_once(which: str, root: Path, log) -> dict:
         env.pop("PYTHONPATH", None)
         rc, t_install, _ = _timed(install, clone, env, log)
         if rc != 0:
-            return {"rc": rc, "install": t_install, "run": None, "total": None, "commit": commit}
+            return {"rc": rc, "install": t_install, "run": None, "total": None}
         rc, t_run, out = _timed(run, clone, env, log)
-    result = {"rc": rc, "install": t_install, "run": t_run, "total": t_install + t_run}
-    result["commit"] = commit
-    if which == "test":
-        result["passed"], result["failed"] = pytest_summary(out) or (None, None)
-    return result
+    passed, failed = pytest_summary(out) or (None, None)
+    return {"rc": rc, "install": t_install, "run": t_run, "total": t_install + t_run,
+            "passed": passed, "failed": failed}  # fmt: skip
 
 
-def _entries(which: str, install: str, run: str, runs: list[dict]) -> dict[str, dict]:
+def _entries(which: str, install: str, run: str, runs: list[dict], commit: str) -> dict[str, dict]:
     med = {k: statistics.median(r[k] for r in runs) for k in ("install", "run", "total")}
     span = {k: (min(r[k] for r in runs), max(r[k] for r in runs)) for k in med}
     base = {"unit": "s", "n": len(runs), "command": f"{install} && {run}"}
     base |= {"min": span["total"][0], "max": span["total"][1]}
-    of = f"median of {len(runs)}, commit {runs[-1]['commit']}"
+    of = f"median of {len(runs)}, commit {commit}"
     if which == "demo":
         what = (f"the README's first command in a clean clone with a new venv (install "
                 f"{med['install']:.0f} s, training and the video {med['run']:.0f} s; "
@@ -138,6 +134,8 @@ def time_readme_main(argv: list[str] | None = None) -> int:
     if dirty:
         print(f"{p.prog}: note: uncommitted changes are not timed (a clone has the last commit)",
               file=sys.stderr)  # fmt: skip
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+                            capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
     known = read_timings()
     for which in args.which:
         last = (known.get(_KEYS[which]) or {}).get("value")
@@ -150,9 +148,9 @@ def time_readme_main(argv: list[str] | None = None) -> int:
         for which in args.which:
             runs = []
             for i in range(args.repeat):
-                r = time_once(which, ROOT, log)
+                r = time_once(*commands[which], ROOT, log)
                 result = f"rc {r['rc']}" + (f", {r['passed']} passed, {r['failed']} failed"
-                                            if "passed" in r else "")  # fmt: skip
+                                            if r.get("passed") is not None else "")  # fmt: skip
                 cells = [
                     f"{r[k]:.0f}" if r[k] is not None else "-" for k in ("install", "run", "total")
                 ]
@@ -161,7 +159,7 @@ def time_readme_main(argv: list[str] | None = None) -> int:
                 if r["rc"] != 0 or r.get("failed"):
                     status = 1
                 runs.append(r)
-            entries.update(_entries(which, *commands[which], runs) if status == 0 else {})
+            entries.update(_entries(which, *commands[which], runs, commit) if status == 0 else {})
     if args.write_timings and status:
         print(f"{p.prog}: a command failed; {TIMINGS_FILE.name} not changed", file=sys.stderr)
     elif args.write_timings:

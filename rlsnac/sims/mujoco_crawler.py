@@ -82,8 +82,16 @@ except Exception as _err:  # AttributeError/ImportError/OSError from PyOpenGL or
         "or another backend that works on this machine"
     ) from _err
 
-from rlsnac.sims import mujoco_model  # noqa: E402 - after the guarded MuJoCo import
-from rlsnac.sims.mujoco_model import MODEL_PATH  # noqa: E402 - the model's path, here too
+# After the guarded MuJoCo import; MODEL_PATH is this module's too.
+from rlsnac.sims.mujoco_model import (  # noqa: E402
+    FLOOR,
+    HOME,
+    MODEL_PATH,
+    ROOT_X,
+    TIP,
+    compiled_model,
+    model_problem,
+)
 
 #: Seconds over which a control step moves the joint targets, then holds them.
 RAMP_TIME = robot.RAMP_TIME_S
@@ -101,12 +109,6 @@ SETTLE_TIME = 0.5
 CRAWL_GAIT: list[tuple[int, int]] = [(-1, -1)] * 5 + [(1, -1)] + [(1, 1)] * 2 + [(-1, 1)] * 3
 
 _JOINTS = list(robot.JOINT_NAMES)
-_ROOT_X, _TIP, _FLOOR, _HOME = (
-    mujoco_model.ROOT_X,
-    mujoco_model.TIP,
-    mujoco_model.FLOOR,
-    mujoco_model.HOME,
-)
 _OBS_KEY = robot.OBS_KEY
 _TURN_BLOCK = 256
 _TimeStep, _MID, _LAST = dm_env.TimeStep, dm_env.StepType.MID, dm_env.StepType.LAST
@@ -132,12 +134,12 @@ class Physics(mujoco.Physics):
         super()._reload_from_data(data)
         # Ids resolved once by name for the per-step hot path (no index hard-coded).
         model = self.model
-        self._tip_id = model.name2id(_TIP, "geom")
-        self._floor_id = model.name2id(_FLOOR, "geom")
+        self._tip_id = model.name2id(TIP, "geom")
+        self._floor_id = model.name2id(FLOOR, "geom")
         self._arm_qadr = np.array(
             [model.jnt_qposadr[model.name2id(n, "joint")] for n in _JOINTS], dtype=np.intp
         )
-        self._root_x_qadr = int(model.jnt_qposadr[model.name2id(_ROOT_X, "joint")])
+        self._root_x_qadr = int(model.jnt_qposadr[model.name2id(ROOT_X, "joint")])
         # (qpos address, lower limit deg, span deg) per arm joint, as robot.normalize_angles.
         span = robot.JOINT_UPPER_DEG - robot.JOINT_LOWER_DEG
         self._obs_terms = tuple(
@@ -186,7 +188,7 @@ class Physics(mujoco.Physics):
 
     def body_x(self) -> float:
         """x of the torso frame (the body's bottom-rear corner), metres."""
-        return self.named.data.qpos[_ROOT_X].item()
+        return self.named.data.qpos[ROOT_X].item()
 
     def body_pitch_deg(self) -> float:
         """Body pitch, degrees, positive = nose up."""
@@ -194,11 +196,11 @@ class Physics(mujoco.Physics):
 
     def tip_position(self) -> np.ndarray:
         """World position of the tip sphere's centre, metres, (3,)."""
-        return self.named.data.geom_xpos[_TIP].copy()
+        return self.named.data.geom_xpos[TIP].copy()
 
     def tip_radius(self) -> float:
         """Radius of the tip sphere, metres."""
-        return float(self.named.model.geom_size[_TIP, 0])
+        return float(self.named.model.geom_size[TIP, 0])
 
     def tip_in_contact(self) -> bool:
         """Whether the tip touches the floor (in the last computed contact list)."""
@@ -212,7 +214,7 @@ class Physics(mujoco.Physics):
 
         v_centre + omega x (-r z): zero while the tip grips the floor without slipping.
         """
-        linear, angular = self.data.object_velocity(_TIP, "geom", local_frame=False)
+        linear, angular = self.data.object_velocity(TIP, "geom", local_frame=False)
         point = linear + np.cross(angular, [0.0, 0.0, -self.tip_radius()])
         return point[:2].copy()
 
@@ -248,7 +250,7 @@ class Physics(mujoco.Physics):
         The clock is set back to 0 afterwards.
         """
         m, d = self.model.ptr, self.data.ptr
-        mj.mj_resetDataKeyframe(m, d, self.model.name2id(_HOME, "key"))
+        mj.mj_resetDataKeyframe(m, d, self.model.name2id(HOME, "key"))
         self._warnings_reported[:] = 0  # the reset zeroed MuJoCo's counters
         self._reported_bytes = self._warnings_reported.tobytes()
         d.ctrl[:] = 0.0
@@ -551,12 +553,12 @@ def load(
 
 def _load_physics(path: Path) -> Physics:
     try:
-        physics = Physics.from_model(mujoco_model.compiled_model(path))
+        physics = Physics.from_model(compiled_model(path))
     except Exception as err:  # MuJoCo raises ValueError, the file system OSError.
         lines = str(err).strip().splitlines()
         first = lines[0] if lines else type(err).__name__
         raise ValueError(f"cannot load MuJoCo model {path}: {first}") from err
-    problem = mujoco_model.model_problem(physics.model)
+    problem = model_problem(physics.model)
     if problem:
         raise ValueError(f"model {path} is not a crawler model: {problem}")
     return physics
