@@ -141,13 +141,19 @@ def test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it():
 
 
 def test_time_readme_records_the_medians_and_the_pytest_part_apart():
-    from rlsnac.cli.time_readme import _entries
+    """Medians and spans of the runs, the pytest part apart, and beside both the machine's
+    speed before the runs (the median of its probes; a failed probe is left out)."""
+    from rlsnac.cli.time_readme import _entries, machine_text
 
-    runs = [{"install": i, "run": r, "total": i + r, "passed": 605}
-            for i, r in ((90, 160), (80, 150), (85, 170))]  # fmt: skip
+    runs = [{"install": i, "run": r, "total": i + r, "passed": 605, "rate": rate}
+            for i, r, rate in ((90, 160, 1200.4), (80, 150, None), (85, 170, 1900.0))]  # fmt: skip
     e = _entries("test", 'pip install -e ".[test]"', "python -m pytest -q -n logical", runs,
                  "abc1234")  # fmt: skip
     whole, part = e["commands.test_suite"], e["commands.test_suite.pytest"]
     assert (whole["value"], whole["min"], whole["max"], whole["n"]) == (250, 230, 255, 3)
     assert (part["value"], part["min"], part["max"]) == (160, 150, 170)
     assert "install 85 s, pytest 160 s: 605 passed" in whole["what"] and "abc1234" in part["what"]
+    assert whole["machine_rate"] == part["machine_rate"] == 1550
+    text = machine_text(0.3, 1550.2)
+    assert "load average 0.3 at start, its bare MuJoCo loop at 1550 control steps/s" in text
+    assert "MuJoCo" not in machine_text(0.3, None)

@@ -4,7 +4,10 @@ Each run clones the checkout's last commit into a temporary folder, makes a new 
 and runs the command read from README.md, timing its install part and its run part
 separately (pip's download cache is whatever this machine has). `--write-timings` records
 the medians in renders/timings.json (`commands.first_command`, `commands.test_suite` and
-its pytest part, `commands.test_suite.pytest`), which the README quotes.
+its pytest part, `commands.test_suite.pytest`), which the README quotes, with the machine's
+speed measured before each run (the bare MuJoCo loop's control steps/s, the benchmark's
+"mujoco raw mj_step loop" row): the same suite on a VM half as fast takes about twice as
+long, so a time means little without it.
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ ROOT = Path(__file__).resolve().parents[2]
 WHICH = ("demo", "test")
 _KEYS = {"demo": "commands.first_command", "test": "commands.test_suite"}
 _SETTING = "a clean clone and a new venv (pip's download cache warm)"
+#: Control steps of the speed probe before each run (~3 s at 1,000 steps/s).
+_PROBE_STEPS = 1500
 
 
 def readme_commands(readme: str) -> dict[str, tuple[str, str]]:
@@ -78,11 +83,38 @@ def time_once(install: str, run: str, root: Path, log) -> dict:
             "passed": passed, "failed": failed}  # fmt: skip
 
 
+def machine_rate() -> float | None:
+    """This machine's speed just before a run: the bare MuJoCo loop's control steps/s (the
+    benchmark's row "mujoco raw mj_step loop"), or None where MuJoCo cannot load."""
+    from rlsnac.experiments.benchmark import raw_loop_rate
+
+    try:
+        return raw_loop_rate(_PROBE_STEPS)
+    except Exception:  # noqa: BLE001 - a missing GL or MuJoCo: the timing stands without it
+        return None
+
+
+def _median_rate(runs: list[dict]) -> float | None:
+    rates = [r["rate"] for r in runs if r.get("rate")]
+    return statistics.median(rates) if rates else None
+
+
+def machine_text(load: float, rate: float | None) -> str:
+    """The timings' machine line: CPU, cores, Python, load, speed, setting."""
+    from rlsnac.core.timings_file import machine_line
+
+    speed = f", its bare MuJoCo loop at {rate:.0f} control steps/s" if rate else ""
+    return f"{machine_line()}, load average {load:.1f} at start{speed}, {_SETTING}"
+
+
 def _entries(which: str, install: str, run: str, runs: list[dict], commit: str) -> dict[str, dict]:
     med = {k: statistics.median(r[k] for r in runs) for k in ("install", "run", "total")}
     span = {k: (min(r[k] for r in runs), max(r[k] for r in runs)) for k in med}
     base = {"unit": "s", "n": len(runs), "command": f"{install} && {run}"}
     base |= {"min": span["total"][0], "max": span["total"][1]}
+    rate = _median_rate(runs)
+    if rate:  # the machine's speed beside its time: a slower machine takes longer
+        base["machine_rate"] = round(rate)
     of = f"median of {len(runs)}, commit {commit}"
     if which == "demo":
         what = (f"the README's first command in a clean clone with a new venv (install "
@@ -111,7 +143,7 @@ def _entries(which: str, install: str, run: str, runs: list[dict], commit: str) 
 
 def time_readme_main(argv: list[str] | None = None) -> int:
     """`scripts/time_readme.py`; returns the exit status (1 if a command failed)."""
-    from rlsnac.core.timings_file import TIMINGS_FILE, machine_line, read_timings, record_timings
+    from rlsnac.core.timings_file import TIMINGS_FILE, read_timings, record_timings
 
     p = Parser(prog="time_readme.py", description="Time the README's two set-up commands, "
                "each in a clean clone of the last commit with a new venv.")  # fmt: skip
@@ -144,18 +176,21 @@ def time_readme_main(argv: list[str] | None = None) -> int:
             f"{which}: {args.repeat} run(s) of `{' && '.join(commands[which])}`{about}", flush=True
         )
     with open(args.log or os.devnull, "w") as log:
-        print(f"{'command':<6} {'run':>3} {'install s':>10} {'run s':>8} {'total s':>8}  result")
+        print(f"{'command':<6} {'run':>3} {'install s':>10} {'run s':>8} {'total s':>8} "
+              f"{'steps/s':>8}  result")  # fmt: skip
         for which in args.which:
             runs = []
             for i in range(args.repeat):
-                r = time_once(*commands[which], ROOT, log)
+                rate = machine_rate()
+                r = time_once(*commands[which], ROOT, log) | {"rate": rate}
                 result = f"rc {r['rc']}" + (f", {r['passed']} passed, {r['failed']} failed"
                                             if r.get("passed") is not None else "")  # fmt: skip
                 cells = [
                     f"{r[k]:.0f}" if r[k] is not None else "-" for k in ("install", "run", "total")
                 ]
-                print(f"{which:<6} {i + 1:>3} {cells[0]:>10} {cells[1]:>8} {cells[2]:>8}  {result}",
-                      flush=True)  # fmt: skip
+                speed = f"{rate:.0f}" if rate else "-"
+                print(f"{which:<6} {i + 1:>3} {cells[0]:>10} {cells[1]:>8} {cells[2]:>8} "
+                      f"{speed:>8}  {result}", flush=True)  # fmt: skip
                 if r["rc"] != 0 or r.get("failed"):
                     status = 1
                 runs.append(r)
@@ -163,7 +198,8 @@ def time_readme_main(argv: list[str] | None = None) -> int:
     if args.write_timings and status:
         print(f"{p.prog}: a command failed; {TIMINGS_FILE.name} not changed", file=sys.stderr)
     elif args.write_timings:
-        record_timings(entries, machine=f"{machine_line()}, load average {load:.1f} at start, "
-                       f"{_SETTING}")  # fmt: skip
+        rates = [e["machine_rate"] for e in entries.values() if "machine_rate" in e]
+        record_timings(entries, machine=machine_text(load, statistics.median(rates) if rates
+                                                     else None))  # fmt: skip
         print(f"recorded {', '.join(entries)} in {TIMINGS_FILE}")
     return status

@@ -121,7 +121,9 @@ def mujoco_rollout_rate(trials: int, steps: int, nthread: int, seed: int = 0) ->
     return trials * steps / (time.perf_counter() - t0)
 
 
-def _raw_loop_rate(steps: int) -> float:
+def raw_loop_rate(steps: int) -> float:
+    """Control steps/s of the bare mj_step loop (the row "mujoco raw mj_step loop"): this
+    machine's speed at this moment, whatever our code does."""
     # The raw half of the side-by-side measurement: its process is busy throughout
     # (env steps in between), so N of them load N cores as N bare loops would.
     return mujoco_env_vs_raw(steps)[1]
@@ -134,9 +136,9 @@ def machine_scaling(procs: int, steps: int) -> float:
 
     ctx = mp.get_context("spawn")
     with ctx.Pool(procs) as pool:
-        single = [pool.apply(_raw_loop_rate, (steps,))]  # one process busy, the rest idle
-        many = sum(pool.map(_raw_loop_rate, [steps] * procs, chunksize=1))
-        single.append(pool.apply(_raw_loop_rate, (steps,)))  # 1, N, 1: drift averages out
+        single = [pool.apply(raw_loop_rate, (steps,))]  # one process busy, the rest idle
+        many = sum(pool.map(raw_loop_rate, [steps] * procs, chunksize=1))
+        single.append(pool.apply(raw_loop_rate, (steps,)))  # 1, N, 1: drift averages out
     return many / statistics.fmean(single)
 
 

@@ -692,6 +692,13 @@ MUTANTS = [
         ("tests/test_readme_claims.py::test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it",),
     ),
     Mutant(
+        "readme-timing-machine-speed-one-probe",
+        "the machine's speed beside the README's times is one probe's, not the runs' median",
+        (("rlsnac/cli/time_readme.py", "return statistics.median(rates) if rates else None",
+          "return rates[0] if rates else None"),),
+        ("tests/test_readme_claims.py::test_time_readme_records_the_medians_and_the_pytest_part_apart",),
+    ),
+    Mutant(
         "ci-runs-another-test-command",
         "CI runs a test command other than the README's",
         ((".ci/run", "\npython -m pytest -q -n logical\n", "\npython -m pytest -q -n 1\n"),),
