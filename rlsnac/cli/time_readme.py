@@ -2,12 +2,12 @@
 
 Each run clones the checkout's last commit into a temporary folder, makes a new venv there
 and runs the command read from README.md, timing its install part and its run part
-separately (pip's download cache is whatever this machine has). `--write-timings` records
-the medians in renders/timings.json (`commands.first_command`, `commands.test_suite` and
-its pytest part, `commands.test_suite.pytest`), which the README quotes, with the machine's
-speed measured before each run (the bare MuJoCo loop's control steps/s, the benchmark's
-"mujoco raw mj_step loop" row): the same suite on a VM half as fast takes about twice as
-long, so a time means little without it.
+separately (pip's cache and package index are whatever this machine has).
+`--write-timings` records the medians in renders/timings.json (`commands.first_command`,
+`commands.test_suite` and its pytest part, `commands.test_suite.pytest`), which the README
+quotes, with the machine's speed measured before each run (the bare MuJoCo loop's control
+steps/s, the benchmark's "mujoco raw mj_step loop" row): the same suite on a VM half as
+fast takes about twice as long, so a time means little without it.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[2]
 #: The two commands, by what they do: the README's first and second `pip install` lines.
 WHICH = ("demo", "test")
 _KEYS = {"demo": "commands.first_command", "test": "commands.test_suite"}
-_SETTING = "a clean clone and a new venv (pip's download cache warm)"
+_SETTING = "a clean clone and a new venv"
 #: Control steps of the speed probe before each run (~3 s at 1,000 steps/s).
 _PROBE_STEPS = 1500
 
