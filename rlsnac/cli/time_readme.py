@@ -159,7 +159,7 @@ def time_readme_main(argv: list[str] | None = None) -> int:
     except UsageError as err:
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
-    status, entries = 0, {}
+    status, entries, every_run = 0, {}, []
     load = os.getloadavg()[0]
     dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "-uno"],
                            capture_output=True, text=True).stdout  # fmt: skip
@@ -194,12 +194,11 @@ def time_readme_main(argv: list[str] | None = None) -> int:
                 if r["rc"] != 0 or r.get("failed"):
                     status = 1
                 runs.append(r)
+            every_run += runs
             entries.update(_entries(which, *commands[which], runs, commit) if status == 0 else {})
     if args.write_timings and status:
         print(f"{p.prog}: a command failed; {TIMINGS_FILE.name} not changed", file=sys.stderr)
     elif args.write_timings:
-        rates = [e["machine_rate"] for e in entries.values() if "machine_rate" in e]
-        record_timings(entries, machine=machine_text(load, statistics.median(rates) if rates
-                                                     else None))  # fmt: skip
+        record_timings(entries, machine=machine_text(load, _median_rate(every_run)))
         print(f"recorded {', '.join(entries)} in {TIMINGS_FILE}")
     return status
