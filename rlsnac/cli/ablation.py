@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from rlsnac.cli._args import Parser, UsageError, positive_int
-from rlsnac.sims.registry import SIMULATORS
+from rlsnac.sims.registry import SIMULATORS, engine_field
 
 
 def ablation_main(argv: list[str] | None = None) -> int:
@@ -67,7 +67,8 @@ def ablation_main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     rows = ablation.ablation(columns, progress=lambda m: print(m, file=sys.stderr, flush=True))
     stem = args.out / args.name
-    meta = {"seed": 0, "window": 1000, "wall_time_s": time.perf_counter() - t0,
+    meta = {"seed": 0, "window": 1000, **engine_field(*(c[1] for c in columns)),
+            "wall_time_s": time.perf_counter() - t0,
             "command": "python scripts/ablation.py " + " ".join(argv or sys.argv[1:])}  # fmt: skip
     ablation.write_ablation(rows, stem, meta)
     print(Path(f"{stem}.md").read_text(), end="")

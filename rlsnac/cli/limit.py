@@ -19,7 +19,7 @@ from rlsnac.cli._args import (
     nonneg_int,
     positive_int,
 )
-from rlsnac.core.limits_file import LIMITS_FILE, RefusedUpdate
+from rlsnac.core.limits_file import LIMITS_FILE, RefusedUpdate, committed_entry
 from rlsnac.experiments.limit import SEARCHES
 from rlsnac.sims.registry import SIMULATORS
 
@@ -60,6 +60,12 @@ def limit_parser() -> argparse.ArgumentParser:
         help="--replay: play each policy's most likely action instead of sampling it",
     )  # fmt: skip
     p.add_argument(
+        "--remeasure", action="store_true",
+        help="instead of the searches: replay every record on file that keeps its policy, "
+        "over its own seeds, under the installed MuJoCo; print old and new values; with "
+        "--update-limits store them (after an engine upgrade)",
+    )  # fmt: skip
+    p.add_argument(
         "--update-limits",
         action="store_true",
         help=f"store the result's summary under the sim's key in {LIMITS_FILE.name} "
@@ -84,6 +90,17 @@ def _check_args(args: argparse.Namespace) -> None:
         raise UsageError(f"{bad} applies to --sim mujoco, not kinematic")
     if args.greedy and args.replay is None:
         raise UsageError("--greedy applies to --replay (the searches' policies are deterministic)")
+    if args.remeasure:
+        other = [f for f, on in (("--replay", args.replay is not None), ("--quick", args.quick),
+                                 ("--greedy", args.greedy), ("--json", args.json is not None),
+                                 ("--max-len", args.max_len is not None),
+                                 ("--kinematic-json", args.kinematic_json is not None),
+                                 ("--backend ray", args.backend != "local")) if on]  # fmt: skip
+        if other:
+            raise UsageError(f"--remeasure replays the records on file; drop {', '.join(other)}")
+        if not SIMULATORS[args.sim].engines:
+            raise UsageError(f"--remeasure: --sim {args.sim} has no engine release to change; "
+                             "its records are remade by its search")  # fmt: skip
     if args.replay is not None:
         bad = [str(r) for r in args.replay if not r.is_dir()]
         if bad:
@@ -179,6 +196,26 @@ def _replay(args: argparse.Namespace, prog: str) -> int:
     return 0
 
 
+def _remeasure(args: argparse.Namespace, prog: str) -> int:
+    """`--remeasure`: the records on file played again; a table of old and new values."""
+    from rlsnac.experiments.limit.replay import remeasure_records
+
+    try:
+        rows = remeasure_records(args.sim, write=args.update_limits)
+    except UsageError as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
+    print("| record | on file | now | made with |\n| --- | --- | --- | --- |")
+    for r in rows:
+        new = "dropped: no policy kept" if r["new"] is None else repr(r["new"])
+        print(f"| {r['key']} | {r['old']!r} | {new} | {r['engine_was'] or 'not recorded'} |")
+    if args.update_limits:
+        entry = committed_entry(args.sim) or {}
+        print(f"limits.json: {args.sim} limit {entry.get('limit')!r} "
+              f"({entry.get('limit_source')})")  # fmt: skip
+    return 0
+
+
 def limit_main(argv: list[str] | None = None) -> int:
     """`scripts/limit.py`; returns the exit status."""
     parser = limit_parser()
@@ -191,6 +228,8 @@ def limit_main(argv: list[str] | None = None) -> int:
     from rlsnac.core.atomic_files import write_json_atomic
     from rlsnac.core.limits_file import update_limits_file
 
+    if args.remeasure:
+        return _remeasure(args, parser.prog)
     if args.replay is not None:
         return _replay(args, parser.prog)
     try:

@@ -21,7 +21,7 @@ from pathlib import Path
 from rlsnac.core.errors import UsageError
 
 __all__ = ["LIMITS_FILE", "committed_entry", "known_limit", "limits_entry"]
-__all__ += ["RefusedUpdate", "refuse_if_lower", "stamp", "update_limits_file"]
+__all__ += ["RefusedUpdate", "best_on_file", "refuse_if_lower", "stamp", "update_limits_file"]
 
 #: The committed limits, keyed by simulator.
 LIMITS_FILE = Path(__file__).resolve().parent.parent / "data" / "limits.json"
@@ -73,6 +73,16 @@ def _best_key(values: dict[str, float]) -> str:
     return max(values, key=lambda k: -math.inf if math.isnan(values[k]) else values[k])
 
 
+def best_on_file(entry: dict) -> tuple[float, str]:
+    """(the best noisy value, its key) of a MuJoCo entry as stored: the searches' best cycle
+    and logistic theta, and every replay on record."""
+    noisy = {k: float(entry[k]) for k in ("best_cycle_noisy", "best_logistic") if k in entry}
+    noisy |= {k: r["noisy"] for k, r in entry.get("replays", {}).items()
+              if r.get("noisy") is not None}  # fmt: skip
+    key = _best_key(noisy)
+    return noisy[key], key
+
+
 def _mujoco_entry(result: dict) -> dict:
     lg = result["logistic"]
     policies = dict(result["replays"]) | {
@@ -112,6 +122,7 @@ def _mujoco_entry(result: dict) -> dict:
         "replays": replays,
         "seed": result["seed"],
         "settings": result["settings"],
+        **({"engine_versions": result["engine_versions"]} if "engine_versions" in result else {}),
     }
 
 

@@ -22,6 +22,7 @@ from rlsnac.core.atomic_files import write_bytes_atomic, write_npz_atomic
 from rlsnac.core.limits_file import known_limit
 from rlsnac.core.result_files import write_results
 from rlsnac.experiments.plots import plot_fig1
+from rlsnac.sims.registry import engine_field
 from rlsnac.training.run_config import NACConfig, RobustNACConfig, SGAConfig, TrainConfig
 from rlsnac.training.run_dir import resolved_config, velocity_stats
 from rlsnac.training.trainer import train
@@ -73,7 +74,7 @@ def run_cell(algo: str, learner, sim: str, trials: int, steps: int, overrides: d
     st = velocity_stats(res.rewards, config.window)
     ok = [v for v in st["per_trial"] if v is not None]
     return {
-        "mean": st["mean"], "std": st["std"], "min": min(ok) if ok else None,
+        "sim": sim, "mean": st["mean"], "std": st["std"], "min": min(ok) if ok else None,
         "trials_ok": st["trials_ok"], "trials": trials,
         "first_stop": min((e["step"] for e in res.events), default=None),
         "wall_s": time.perf_counter() - t0, "limit": known_limit(sim),
@@ -138,7 +139,8 @@ def fig1_robust(sim: str, out_dir: str | Path, *, trials: int = 10, steps: int =
     for algo, r in rewards.items():
         st = velocity_stats(r, 1000)
         final[algo] = {k: st[k] for k in ("per_trial", "mean", "std", "trials_ok")}
-    meta = {"sim": sim, "smooth": smooth, "limit": known_limit(sim), "wall_time_s": wall,
+    meta = {"sim": sim, **engine_field(sim), "smooth": smooth, "limit": known_limit(sim),
+            "wall_time_s": wall,
             "configs": {a: resolved_config(c) for a, c in configs.items()},
             "final_velocity": final}  # fmt: skip
     write_npz_atomic(Path(f"{stem}.npz"), **{f"rewards_{a}": r for a, r in rewards.items()})

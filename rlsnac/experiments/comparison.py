@@ -41,6 +41,7 @@ from rlsnac.core.limits_file import known_limit
 from rlsnac.core.result_files import read_results, write_results
 from rlsnac.experiments.plots import plot_panels, plot_smoothed, trailing_mean
 from rlsnac.learners.registry import LEARNERS, learner_entry
+from rlsnac.sims.registry import engine_field
 from rlsnac.training.run_config import TrainConfig, learner_config
 from rlsnac.training.run_dir import resolved_config, start_run, write_run
 from rlsnac.training.trainer import train
@@ -231,13 +232,17 @@ def compare(
         raise UsageError(f"learner(s) {', '.join(unknown)} not one of {', '.join(LEARNER_SET)}")
     stem = Path(out_dir) / f"compare_{sim}"
     curves: dict[str, np.ndarray] = {}
-    meta = {"sim": sim, "steps": steps, "seed": seed, "window": WINDOW,
+    meta = {"sim": sim, **engine_field(sim), "steps": steps, "seed": seed, "window": WINDOW,
             "curve_every": CURVE_EVERY, "limit": known_limit(sim), "learners": {}}  # fmt: skip
     if merge and Path(f"{stem}.json").is_file():
         old = read_results(Path(f"{stem}.json"))
         if old["steps"] != steps or old["seed"] != seed:
             raise UsageError(f"{stem}.json has steps={old['steps']}, seed={old['seed']}; "
                              f"cannot merge steps={steps}, seed={seed}")  # fmt: skip
+        if old.get("engine_versions") != meta.get("engine_versions"):
+            raise UsageError(f"{stem}.json was made with {old.get('engine_versions')}, this "
+                             f"run with {meta.get('engine_versions')}: --merge cannot mix "
+                             "them; rerun every learner without --merge")  # fmt: skip
         meta["learners"] = {k: v for k, v in old["learners"].items() if k not in keys}
         with np.load(f"{stem}.npz") as f:
             curves = {k: f[k] for k in meta["learners"]}

@@ -22,6 +22,7 @@ from rlsnac.core.limits_file import known_limit
 from rlsnac.core.result_files import read_results, write_results
 from rlsnac.experiments.plots import curve_stats, plot_fig1, plot_heatmap
 from rlsnac.experiments.sweep import sweep, write_table
+from rlsnac.sims.registry import engine_field
 from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig, learner_config
 from rlsnac.training.run_dir import resolved_config, velocity_stats
 from rlsnac.training.trainer import train
@@ -90,6 +91,7 @@ def reproduce_fig1(
     stem = out_dir / f"fig1_{sim}{tag}"
     meta = {
         "sim": sim,
+        **engine_field(sim),
         "smooth": smooth,
         "configs": {a: resolved_config(c) for a, c in configs.items()},
         "wall_time_s": wall,

@@ -67,6 +67,9 @@ class SimulatorEntry:
     here, so that `scripts/train.py` fails before it writes anything; None: nothing to check."""
     label: str = ""
     """Its name in the docs' tables ("MuJoCo"); empty: its key."""
+    engines: tuple[str, ...] = ()
+    """The distributions whose exact release its results depend on (pinned in
+    pyproject.toml); a committed result of it names their versions (`engine_versions`)."""
 
     def failures(self) -> tuple[type[BaseException], ...]:
         f = self.physics_failure
@@ -157,7 +160,7 @@ SIMULATORS: dict[str, SimulatorEntry] = {
         _mujoco_env, _mujoco_env_options, MujocoBatch, "models/crawler.xml in dm_control",
         frames=_mujoco_frames, snapshot=_mujoco_snapshot, cameras=CAMERAS, needs_gl=True,
         physics_failure=_mujoco_failures, check_installed=_mujoco_check, pose=_mujoco_pose,
-        label="MuJoCo",
+        label="MuJoCo", engines=("mujoco", "dm-control"),
     ),
     # A new simulator's entry goes here, its module's import above (docs/design.md, "Adding a
     # simulator"; tests/test_recipes.py adds the example there).
@@ -174,6 +177,23 @@ def lookup(table: dict, kind: str, name: str):
 def simulator_entry(sim: str) -> SimulatorEntry:
     """SIMULATORS[sim], or a one-line UsageError naming the allowed names."""
     return lookup(SIMULATORS, "sim", sim)
+
+
+def engine_versions(*sims: str) -> dict[str, str]:
+    """{distribution: installed version} of the engines of `sims` (empty for the kinematic
+    model): what a result of theirs was made with, kept in the result itself because a
+    patch release of MuJoCo moves rewards in their last digits."""
+    from importlib.metadata import version
+
+    names = dict.fromkeys(e for sim in sims for e in simulator_entry(sim).engines)
+    return {name: version(name) for name in names}
+
+
+def engine_field(*sims: str) -> dict[str, dict[str, str]]:
+    """{"engine_versions": ...} for a result of `sims`, or {} if they have no engine (so a
+    kinematic result's bytes do not change)."""
+    versions = engine_versions(*sims)
+    return {"engine_versions": versions} if versions else {}
 
 
 def make_env(sim: str, seed: int | np.random.SeedSequence = 0, **options) -> dm_env.Environment:

@@ -519,12 +519,18 @@ def mujoco_limits(
         "cem": cem_info,
     }
     out = _mujoco_result(cycles, noisy, settings, logistic, replays)
-    return out | {
-        "seed": seed,
-        "seeds": {name: list(ss.spawn_key) for name, ss in seeds.items()},
-        "settings": dataclasses.asdict(settings),
-        "wall_time_s": time.perf_counter() - t0,
-    }
+    from rlsnac.sims.registry import engine_field
+
+    return (
+        out
+        | engine_field("mujoco")
+        | {
+            "seed": seed,
+            "seeds": {name: list(ss.spawn_key) for name, ss in seeds.items()},
+            "settings": dataclasses.asdict(settings),
+            "wall_time_s": time.perf_counter() - t0,
+        }
+    )
 
 
 def _mujoco_result(

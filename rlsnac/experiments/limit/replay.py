@@ -37,6 +37,7 @@ from rlsnac.core.errors import UsageError
 from rlsnac.experiments.limit.common import child_seeds_of, int_seed, mean_se
 
 __all__ = ["ReplaySettings", "policy_folder", "replay_record", "replay_runs", "store_replay"]
+__all__ += ["remeasure_records"]
 
 
 @dataclass(frozen=True)
@@ -177,6 +178,7 @@ def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
     written; an equal one with its policy kept leaves the file as it is."""
     from rlsnac.core.atomic_files import write_json_atomic
     from rlsnac.core.limits_file import LIMITS_FILE, refuse_if_lower, stamp
+    from rlsnac.sims.registry import engine_versions
     from rlsnac.training.trial_export import export_trial
 
     path = LIMITS_FILE if path is None else Path(path)
@@ -189,7 +191,14 @@ def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
     greedy = result["settings"].get("greedy", False)
     key = f"learned_{best['algo']}" + ("_greedy" if greedy else "")
     old = entry.get("replays", {}).get(key)
-    if old is not None and old.get("noisy") is not None:
+    versions = engine_versions(result["sim"])
+    # A record made under another engine release is not a value of this physics: the new
+    # measurement replaces it (`remeasure_records` re-measures such records in place).
+    if (
+        old is not None
+        and old.get("noisy") is not None
+        and old.get("engine_versions", {}) == versions
+    ):
         se = old.get("noisy_se", float("nan"))
         where = old.get("policy") or f"{old.get('run')}, trial {old.get('trial')}"
         holds = f" ± {se:.4f} ({where})"
@@ -204,7 +213,7 @@ def store_replay(result: dict, path: str | os.PathLike | None = None) -> dict:
         "trial": 0, "trained": {"trial": best["trial"], "config": source},
         "seeds": len(best["per_seed"]), "per_seed": best["per_seed"], "seed": result["seed"],
         "steps": result["settings"]["steps"], "warmup": result["settings"]["warmup"],
-        "greedy": greedy,
+        "greedy": greedy, **({"engine_versions": versions} if versions else {}),
     }  # fmt: skip
     if best["mean"] > entry["limit"]:
         entry["limit"] = best["mean"]
@@ -224,3 +233,51 @@ def replay_record(sim: str, record: dict, seeds: Sequence[int] | None = None) ->
     steps, warmup = record["steps"], record.get("warmup", ReplaySettings.warmup)
     return [_measure((folder, record["trial"], final[i], steps, warmup, record["greedy"]))
             for i in picked]  # fmt: skip
+
+
+def remeasure_records(sim: str, path: str | os.PathLike | None = None,
+                      write: bool = False) -> list[dict]:  # fmt: skip
+    """Plays every replay record of `sim` that keeps its policy again, over the record's own
+    seeds, under the installed engine (`rlsnac.sims.registry.engine_versions`); returns a
+    row per record: {"key", "old", "new", "engine_was"}.
+
+    With `write`, a record made under another engine release takes its new values (lower
+    or not: the old value measured another physics) and that engine's versions, a record
+    that keeps no policy and was made under another release is dropped (it cannot be made
+    again), and the limit becomes the best value on file. A record already made under
+    these releases is only checked: if it no longer replays to its values the file is left
+    as it is and the call raises (`UsageError`: something other than the engine changed)."""
+    from rlsnac.core.atomic_files import write_json_atomic
+    from rlsnac.core.limits_file import LIMITS_FILE, best_on_file, stamp
+    from rlsnac.sims.registry import engine_versions
+
+    path = LIMITS_FILE if path is None else Path(path)
+    data = json.loads(Path(path).read_text())
+    entry = data.get(sim)
+    if not entry:
+        raise UsageError(f"{path} has no {sim} entry")
+    versions = engine_versions(sim)
+    rows, dropped = [], []
+    for key, rec in entry.get("replays", {}).items():
+        if not rec.get("policy") or "per_seed" not in rec:
+            if "noisy_se" in rec and rec.get("engine_versions") != versions:
+                dropped.append(key)
+                rows.append({"key": key, "old": rec["noisy"], "new": None,
+                             "engine_was": rec.get("engine_versions")})  # fmt: skip
+            continue
+        per_seed = replay_record(sim, rec)
+        st = mean_se(per_seed)
+        was = rec.get("engine_versions")
+        if was == versions and per_seed != rec["per_seed"]:
+            raise UsageError(f"{key} was made with {versions} but no longer replays to its "
+                             f"values ({st['mean']!r} against {rec['noisy']!r})")  # fmt: skip
+        rows.append({"key": key, "old": rec["noisy"], "new": st["mean"], "engine_was": was})
+        rec.update(noisy=st["mean"], noisy_se=st["se"], per_seed=per_seed,
+                   engine_versions=versions)  # fmt: skip
+    if write:
+        for key in dropped:
+            del entry["replays"][key]
+        entry["limit"], entry["limit_source"] = best_on_file(entry)
+        entry["data"] = stamp()
+        write_json_atomic(path, data)
+    return rows
