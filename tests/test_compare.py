@@ -33,6 +33,7 @@ def test_compare_writes_and_redraws(tmp_path):
     meta = comparison.compare("kinematic", tmp_path, trials=2, steps=1500,
                            learners=["sga", "qlearn"])  # fmt: skip
     assert list(meta["learners"]) == ["sga", "qlearn"]
+    assert "engine_versions" not in meta  # the kinematic model has no engine release
     for ext in ("png", "md", "npz", "json"):
         assert (tmp_path / f"compare_kinematic.{ext}").is_file()
     with np.load(tmp_path / "compare_kinematic.npz") as f:
@@ -218,3 +219,22 @@ def test_the_committed_comparisons_have_a_regret_column():
             g = v["regret_20k"]
             assert 0 < g["mean"] < meta["limit"] * 200  # metres lost over 20k steps
             assert f"| {g['mean']:.1f} ± {g['std']:.1f} |" in md
+
+
+def test_a_mujoco_comparison_names_its_engine_and_merges_only_with_the_same(tmp_path):
+    """A MuJoCo comparison records the MuJoCo and dm_control it ran on; `--merge` into a
+    file made with other releases is refused (one table would mix two physics)."""
+    from rlsnac.core.errors import UsageError
+    from rlsnac.sims.registry import engine_versions
+
+    kw = {"trials": 1, "steps": 200}
+    comparison.compare("mujoco", tmp_path, learners=["sga"], **kw)
+    path = tmp_path / "compare_mujoco.json"
+    data = json.loads(path.read_text())
+    assert data["engine_versions"] == engine_versions("mujoco") != {}
+    data["engine_versions"] = {"mujoco": "0.0.1", "dm-control": "0.0.1"}
+    path.write_text(json.dumps(data))
+    before = path.read_bytes()
+    with pytest.raises(UsageError, match="cannot mix"):
+        comparison.compare("mujoco", tmp_path, learners=["nac"], merge=True, **kw)
+    assert path.read_bytes() == before

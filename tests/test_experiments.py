@@ -37,12 +37,23 @@ def test_fig1_writes_png_and_data_and_redraws(tmp_path, capsys):
         nac = f["rewards_nac"]
     info = json.loads(meta.read_text())
     assert info["configs"]["nac"]["config"]["learner"]["lam"] == 0.5  # the paper's
+    assert "engine_versions" not in info  # the kinematic model has no engine release
     assert info["final_velocity"]["nac"]["mean"] == pytest.approx(nac[:, -600:].mean())
     out = capsys.readouterr().out
     assert f"{info['final_velocity']['sga']['mean']:.3f}" in out
     png.unlink()
     assert fig1_main(["--from-data", str(npz)]) == 0
     assert png.exists() and png.stat().st_size > 10_000
+
+
+def test_a_mujoco_fig1_names_the_engine_it_ran_on(tmp_path):
+    from rlsnac.sims.registry import engine_versions
+
+    argv = ["--sim", "mujoco", "--trials", "1", "--steps", "60", "--smooth", "10",
+            "--out", str(tmp_path), "--quiet"]  # fmt: skip
+    assert fig1_main(argv) == 0
+    info = json.loads((tmp_path / "fig1_mujoco.json").read_text())
+    assert info["engine_versions"] == engine_versions("mujoco") != {}
 
 
 def test_fig1_redraw_without_data_is_a_clear_error(tmp_path, capsys):

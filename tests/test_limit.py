@@ -338,8 +338,9 @@ def test_known_limit_reads_the_committed_file(monkeypatch, tmp_path, noise_free)
     committed = {
         ("kinematic", True): 1.7421198767694266,
         ("kinematic", False): 1.7549692137482005,
-        ("mujoco", True): 1.9110314765183354,  # PPO's best, greedy (limit.py --replay --greedy)
-        ("mujoco", False): 1.844294777223991,
+        ("mujoco", True): 1.911031476518335,  # PPO's best, greedy (limit.py --replay --greedy)
+        # None: the MuJoCo searches have not run under the pinned MuJoCo (docs/limits.md).
+        ("mujoco", False): None,
     }
     for (sim, noise), value in committed.items():
         assert known_limit(sim, noise=noise) == value, (sim, noise)
@@ -354,12 +355,8 @@ def test_known_limit_reads_the_committed_file(monkeypatch, tmp_path, noise_free)
     assert len(cycle) == 12 and all(set(map(abs, c["action"])) == {1} for c in cycle)
     # MuJoCo: the limit is the best of what was found, and it names its source.
     assert mj["limit"] == mj["replays"][mj["limit_source"]]["noisy"]
-    assert mj["limit_noise_free"] == mj["replays"][mj["limit_noise_free_source"]]["noise_free"]
-    noisy_found = [mj["best_cycle_noisy"], mj["best_logistic"]]
-    noisy_found += [r["noisy"] for r in mj["replays"].values()]
-    assert mj["limit"] == max(noisy_found)
-    assert mj["best_cycle_noisy"] <= mj["best_cycle"] <= mj["limit_noise_free"]
-    assert (np.abs(mj["best_logistic_theta"]) <= THETA_BOUND).all()
+    assert (mj["limit"], mj["limit_source"]) == limits_file.best_on_file(mj)
+    assert mj["limit"] == max(r["noisy"] for r in mj["replays"].values())
     assert (np.abs(kin["logistic_theta"]) <= THETA_BOUND).all()
     # The committed noise-free kinematic limit is the exact one recomputed here.
     assert known_limit("kinematic", noise=False) == pytest.approx(noise_free["value"], abs=1e-9)
@@ -380,6 +377,9 @@ def test_known_limit_reads_the_committed_file(monkeypatch, tmp_path, noise_free)
         (["--sim", "kinematic", "--quick", "--update-limits"], "--update-limits"),
         (["--sim", "kinematic", "--backend", "ray"], "--sim mujoco"),
         (["--sim", "mujoco", "--address", "localhost:6379"], "--backend ray"),
+        (["--sim", "kinematic", "--remeasure"], "--sim kinematic has no engine"),
+        (["--sim", "mujoco", "--remeasure", "--quick"], "drop --quick"),
+        (["--sim", "mujoco", "--remeasure", "--replay", "."], "drop --replay"),
         ([], "--sim"),
     ],
 )

@@ -8,14 +8,17 @@ import pytest
 
 from rlsnac.cli.limit import limit_main
 from rlsnac.cli.train import train_main
+from rlsnac.core.errors import UsageError
 from rlsnac.core.limits_file import LIMITS_FILE, RefusedUpdate, update_limits_file
 from rlsnac.experiments.limit.replay import (
     ReplaySettings,
     policy_folder,
+    remeasure_records,
     replay_record,
     replay_runs,
     store_replay,
 )
+from rlsnac.sims.registry import engine_versions
 
 SMALL = ReplaySettings(screen_seeds=2, final_seeds=3, steps=400, warmup=40, workers=1)
 
@@ -161,3 +164,64 @@ def test_a_lower_search_result_is_refused(tmp_path):
     result["limit_noisy"] = entry["limit"] + 0.01
     stored = update_limits_file(result, path)
     assert json.loads(path.read_text())["kinematic"]["limit"] == stored["limit"] > entry["limit"]
+
+
+OLD_ENGINE = {"mujoco": "0.0.1", "dm-control": "0.0.1"}
+
+
+def _short_mujoco_file(tmp_path, engine: dict, value: float = 9.9):
+    """A limits file whose MuJoCo entry holds one short record of a committed policy (one
+    seed, 30 steps), claiming `value` under `engine`, and one record that kept no policy."""
+    data = json.loads(LIMITS_FILE.read_text())
+    mj = data["mujoco"]
+    rec = dict(mj["replays"]["learned_mbie"], seeds=1, steps=30, warmup=5, per_seed=[value],
+               noisy=value, engine_versions=engine)  # fmt: skip
+    gone = {"noisy": value + 1, "noisy_se": 0.1, "policy": None, "engine_versions": engine}
+    mj["replays"] = {"learned_mbie": rec, "learned_gone": gone}
+    mj["limit"], mj["limit_source"] = value + 1, "learned_gone"
+    path = tmp_path / "limits.json"
+    path.write_text(json.dumps(data))
+    return path, rec
+
+
+def test_remeasure_after_an_engine_upgrade_takes_the_new_values_even_if_lower(tmp_path):
+    """A record made under another MuJoCo is replayed over its own seeds and takes the new
+    value and releases, although lower; a record that kept no policy cannot be remade and
+    goes; the limit is the best that remains."""
+    path, rec = _short_mujoco_file(tmp_path, OLD_ENGINE)
+    truth = replay_record("mujoco", rec)
+    rows = remeasure_records("mujoco", path, write=True)
+    assert {r["key"]: r["new"] for r in rows} == {"learned_mbie": truth[0], "learned_gone": None}
+    mj = json.loads(path.read_text())["mujoco"]
+    stored = mj["replays"]["learned_mbie"]
+    assert stored["per_seed"] == truth and stored["noisy"] == truth[0] < 9.9
+    assert stored["engine_versions"] == engine_versions("mujoco")
+    assert "learned_gone" not in mj["replays"]
+    assert (mj["limit"], mj["limit_source"]) == (truth[0], "learned_mbie")
+
+
+def test_remeasure_refuses_a_record_of_this_engine_that_no_longer_replays(tmp_path):
+    """Under the same releases a record must replay bit for bit: if not, something other
+    than the engine changed, and the file is left as it is."""
+    path, _ = _short_mujoco_file(tmp_path, engine_versions("mujoco"))
+    before = path.read_bytes()
+    with pytest.raises(UsageError, match="no longer replays to its values"):
+        remeasure_records("mujoco", path, write=True)
+    assert path.read_bytes() == before
+
+
+def test_a_replay_replaces_a_record_of_another_engine_even_if_lower(tmp_path):
+    """`store_replay`: the no-lowering rule holds within one engine release; a record made
+    under another MuJoCo measured another physics and is replaced, with the releases."""
+    path, _ = _short_mujoco_file(tmp_path, OLD_ENGINE)
+    folder = policy_folder(json.loads(LIMITS_FILE.read_text())["mujoco"]["replays"]
+                           ["learned_mbie"]["policy"])  # fmt: skip
+    result = {"sim": "mujoco", "seed": 0, "settings": {"greedy": False, "steps": 30, "warmup": 5},
+              "best": {"run": str(folder), "trial": 0, "algo": "mbie", "mean": 1.0, "se": 0.1,
+                       "per_seed": [1.0]}}  # fmt: skip
+    entry = store_replay(result, path)
+    rec = entry["replays"]["learned_mbie"]
+    assert rec["noisy"] == 1.0 and rec["engine_versions"] == engine_versions("mujoco")
+    result["best"] = dict(result["best"], mean=0.5, per_seed=[0.5])  # now the same engine
+    with pytest.raises(RefusedUpdate, match="learned_mbie = 1.0000"):
+        store_replay(result, path)

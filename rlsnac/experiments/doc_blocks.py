@@ -165,20 +165,38 @@ def block_limits_table(d: dict) -> str:
         + [f"{key.removeprefix('learned_').removesuffix('_greedy')} greedy {pm(rep[key])}"
            for key in greedy]
     )  # fmt: skip
+    # The MuJoCo searches' values are on file only when the search ran under the pinned
+    # MuJoCo (scripts/limit.py --sim mujoco --update-limits); the learned replays always are.
+    searched = "best_cycle" in m
+    engine = ", ".join(f"{n} {v}" for n, v in m["engine_versions"].items())
+    not_searched = f"not searched under {engine}"
     lines = [
         "| | kinematic | MuJoCo |",
         "| --- | --- | --- |",
         f"| noise-free, best cycle | {k['limit_noise_free']:.5f} (exact: Karp's max-mean "
-        f"cycle; a {len(k['noise_free_cycle'])}-step cycle) | {m['best_cycle']:.4f} (the best "
-        f"cycle found: every primitive one up to length {m['settings']['max_len']}, then a "
-        f"local search up to length {m['settings']['local_search_max_len']}) |",
+        f"cycle; a {len(k['noise_free_cycle'])}-step cycle) | "
+        + (
+            f"{m['best_cycle']:.4f} (the best cycle found: every primitive one up to length "
+            f"{m['settings']['max_len']}, then a local search up to length "
+            f"{m['settings']['local_search_max_len']})"
+            if searched
+            else not_searched
+        )
+        + " |",
         f"| with ε ~ U[−4°, 4°] | **{k['limit_noisy']:.4f}** (average-reward value iteration, "
         f"{min(k['settings']['resolutions_deg'])}° grid); its policy simulated: "
-        f"{k['limit_noisy_simulated']:.5f} | best cycle {m['best_cycle_noisy']:.4f}; best "
-        f"logistic θ {m['best_logistic']:.4f}; its threshold version "
-        f"{rep['best_threshold']['noisy']:.4f}; learned policies replayed: {replays} |",
+        f"{k['limit_noisy_simulated']:.5f} | "
+        + (
+            f"best cycle {m['best_cycle_noisy']:.4f}; best logistic θ {m['best_logistic']:.4f}; "
+            f"its threshold version {rep['best_threshold']['noisy']:.4f}; "
+            if searched
+            else ""
+        )
+        + f"learned policies replayed ({engine}): {replays} |",
         f"| best in the paper's policy class (logistic, \\|θ\\| ≤ 100) | "
-        f"{k['limit_logistic']:.4f} (cross-entropy search) | {m['best_logistic']:.4f} |",
+        f"{k['limit_logistic']:.4f} (cross-entropy search) | "
+        + (f"{m['best_logistic']:.4f}" if searched else not_searched)
+        + " |",
         f"| **the limit on file** | **{k['limit']:.4f}** | **{m['limit']:.4f}** "
         f"(`{m['limit_source']}`) |",
     ]

@@ -704,6 +704,39 @@ MUTANTS = [
         ((".ci/run", "\npython -m pytest -q -n logical\n", "\npython -m pytest -q -n 1\n"),),
         ("tests/test_readme_claims.py::test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it",),
     ),
+    # --- results name their engine: MuJoCo results are bit-identical under one release -------
+    Mutant(
+        "result-engine-unrecorded",
+        "a MuJoCo Fig. 1 no longer records the MuJoCo and dm_control releases it ran on",
+        (("rlsnac/experiments/fig1.py", "        **engine_field(sim),\n", ""),),
+        ("tests/test_experiments.py::test_a_mujoco_fig1_names_the_engine_it_ran_on",),
+    ),
+    Mutant(
+        "compare-merge-mixes-engines",
+        "compare --merge adds learners to a table made under another MuJoCo release",
+        (("rlsnac/experiments/comparison.py",
+          'if old.get("engine_versions") != meta.get("engine_versions"):', "if False:"),),
+        ("tests/test_compare.py::test_a_mujoco_comparison_names_its_engine_and_merges_only_with_the_same",),
+    ),
+    Mutant(
+        "remeasure-trusts-a-stale-record",
+        "limit.py --remeasure rewrites a record of the same MuJoCo that no longer replays",
+        (("rlsnac/experiments/limit/replay.py",
+          'if was == versions and per_seed != rec["per_seed"]:', "if False:"),),
+        ("tests/test_limit_replay.py::test_remeasure_refuses_a_record_of_this_engine_that_no_longer_replays",),
+    ),
+    Mutant(
+        "remeasure-keeps-unmade-records",
+        "limit.py --remeasure keeps a record of another MuJoCo that it could not make again",
+        (("rlsnac/experiments/limit/replay.py", 'del entry["replays"][key]', "pass"),),
+        ("tests/test_limit_replay.py::test_remeasure_after_an_engine_upgrade_takes_the_new_values_even_if_lower",),
+    ),
+    Mutant(
+        "replay-lowers-within-an-engine",
+        "store_replay lets a lower value replace a record made under the same MuJoCo",
+        (("rlsnac/experiments/limit/replay.py", '.get("engine_versions", {}) == versions', '.get("engine_versions", {}) == "never"'),),
+        ("tests/test_limit_replay.py::test_a_replay_replaces_a_record_of_another_engine_even_if_lower",),
+    ),
 ]  # fmt: skip
 
 
