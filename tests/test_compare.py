@@ -43,10 +43,16 @@ def test_compare_writes_and_redraws(tmp_path):
     meta = json.loads((tmp_path / "compare_kinematic.json").read_text())
     assert list(meta["learners"]) == ["nac", "sga", "qlearn"]
     md = (tmp_path / "compare_kinematic.md").read_text()
-    (tmp_path / "compare_kinematic.md").unlink()
-    proc = run_script("compare", "--from-data", str(tmp_path / "compare_kinematic.npz"))
+    # --from-data writes where --out says, and leaves the data's folder alone
+    proc = run_script("compare", "--from-data", str(tmp_path / "compare_kinematic.npz"),
+                      "--out", str(tmp_path / "redrawn"))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    assert (tmp_path / "compare_kinematic.md").read_text() == md
+    assert (tmp_path / "redrawn" / "compare_kinematic.md").read_text() == md
+    assert (tmp_path / "redrawn" / "compare_kinematic.png").is_file()
+    assert sorted(p.name for p in (tmp_path / "redrawn").iterdir()) == [
+        "compare_kinematic.md",
+        "compare_kinematic.png",
+    ]
     # the Fig. 1-style figure draws the learners it is given, from the same data
     npz = tmp_path / "compare_kinematic.npz"
     a = comparison.draw_fig1_learners([npz], tmp_path / "a.png").read_bytes()

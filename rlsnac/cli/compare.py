@@ -77,7 +77,7 @@ def compare_main(argv: list[str] | None = None) -> int:
             print(f"drew {draw_fig1_learners(args.fig1, args.out / 'fig1_learners.png')}")
             return 0
         if args.from_data is not None:
-            png, md = draw(args.from_data)
+            png, md = draw(args.from_data, args.out)
             print(f"redrew {png} and {md}")
             return 0
         unknown = [k for k in args.learners or [] if k not in LEARNER_SET]

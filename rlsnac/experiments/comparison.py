@@ -409,15 +409,18 @@ def table(meta: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def draw(data_path: str | Path) -> tuple[Path, Path]:
-    """Redraws the PNG and the Markdown table from the `.npz` and `.json` (no training)."""
+def draw(data_path: str | Path, out_dir: str | Path | None = None) -> tuple[Path, Path]:
+    """Redraws the PNG and the Markdown table from the `.npz` and `.json` (no training),
+    into `out_dir` (None: beside the data)."""
     data_path = Path(data_path)
     meta, curves = _load(data_path)
     every = int(meta["curve_every"])
-    png = data_path.with_suffix(".png")
+    stem = data_path if out_dir is None else Path(out_dir) / data_path.name
+    Path(stem).parent.mkdir(parents=True, exist_ok=True)
+    png = stem.with_suffix(".png")
     title = f"{meta['sim']} crawler: all learners, mean ± std over trials"
     ylabel = f"velocity, cm/step (trailing mean over {meta['window']} steps)"
     plot_smoothed(curves, every, png, title=title, limit=meta.get("limit"), ylabel=ylabel)
-    md = data_path.with_suffix(".md")
+    md = stem.with_suffix(".md")
     write_bytes_atomic(md, table(meta).encode())
     return png, md

@@ -737,6 +737,12 @@ MUTANTS = [
         (("rlsnac/experiments/limit/replay.py", '.get("engine_versions", {}) == versions', '.get("engine_versions", {}) == "never"'),),
         ("tests/test_limit_replay.py::test_a_replay_replaces_a_record_of_another_engine_even_if_lower",),
     ),
+    Mutant(
+        "from-data-ignores-out",
+        "compare.py --from-data redraws beside the data, whatever --out says (renders/ rewritten)",
+        (("rlsnac/cli/compare.py", "draw(args.from_data, args.out)", "draw(args.from_data)"),),
+        ("tests/test_compare.py::test_compare_writes_and_redraws",),
+    ),
 ]  # fmt: skip
 
 
