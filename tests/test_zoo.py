@@ -10,7 +10,7 @@ import pytest
 from _helpers import ROOT
 
 from rlsnac.learners import sb3
-from rlsnac.sims.gym_env import ENV_ID
+from rlsnac.sims.gym_env import ENV_ID, SIM_ENV_IDS
 from rlsnac.sims.registry import SIMULATORS
 from rlsnac.training import zoo
 from rlsnac.training.run_config import TrainConfig
@@ -42,6 +42,12 @@ def test_zoo_files_equal_the_cli_defaults(algo, sim):
     expected = {f.name for f in dataclasses.fields(config)} - set(RENAMED)
     expected |= {k for k, _ in RENAMED.values()} | {"n_timesteps", "env_kwargs", "policy"}
     assert set(hp) == expected  # nothing else
+    # The simulator's own id: the same hyperparameters, the simulator named by the id.
+    own = yaml.safe_load(text)[SIM_ENV_IDS[sim]]
+    assert own["env_kwargs"] == {"noise": defaults.noise}
+    assert {k: v for k, v in own.items() if k != "env_kwargs"} == {
+        k: v for k, v in hp.items() if k != "env_kwargs"
+    }
     assert text == zoo.zoo_yaml(algo, sim), (
         f"{path} is stale; regenerate it with: python -m rlsnac.training.zoo"
     )

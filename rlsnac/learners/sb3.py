@@ -272,29 +272,40 @@ def _algo_name(config) -> str:
 
 
 def sb3_kwargs(config) -> dict:
-    """The SB3 constructor arguments of a config (everything but `hidden` and `n_envs`)."""
+    """The SB3 constructor arguments of a config (everything but `hidden` and `n_envs`;
+    PPO's batch_size at most its rollout, n_steps * n_envs: the same batches)."""
     kw = asdict(config)
     hidden = kw.pop("hidden")
-    kw.pop("n_envs")
+    n_envs = kw.pop("n_envs")
     kw["policy_kwargs"] = {"net_arch": [hidden, hidden]}
+    if isinstance(config, PPOConfig):
+        # A minibatch larger than the rollout (n_steps * n_envs, e.g. 32 x 4 = 128 < 256) is
+        # the whole rollout: SB3 takes one permutation of it and yields one batch either way,
+        # so clamping changes no number, and keeps SB3's truncated-minibatch UserWarning
+        # (meant for a batch that does not divide the rollout) from firing on every trial.
+        kw["batch_size"] = min(kw["batch_size"], kw["n_steps"] * n_envs)
     return kw
 
 
 ZOO_ENV_ID = "rlsnac/Crawler-v0"  # rlsnac.sims.gym_env.ENV_ID (a test checks they agree)
 
 
-def zoo_hyperparams(config, sim: str, steps: int, noise: bool = True) -> dict:
+def zoo_hyperparams(
+    config, sim: str, steps: int, noise: bool = True, sim_kwarg: bool = True
+) -> dict:
     """RL Zoo 3's hyperparameters of one run of `config` (the translation of our fields to
     Zoo's names, in one place): SB3's constructor arguments (`sb3_kwargs`), `policy`,
     `policy_kwargs` as the string Zoo evaluates, `n_envs`, `n_timesteps` (= steps, env
-    steps over all envs, as ours) and `env_kwargs` (the simulator and the motor noise)."""
+    steps over all envs, as ours) and `env_kwargs` (the motor noise, and the simulator
+    unless `sim_kwarg` is False: the per-simulator ids name it themselves)."""
     kw = sb3_kwargs(config)
     net = kw.pop("policy_kwargs")["net_arch"]
+    env_kwargs = {"sim": sim, "noise": bool(noise)} if sim_kwarg else {"noise": bool(noise)}
     return {
         "policy": "MlpPolicy",
         "n_timesteps": int(steps),
         "n_envs": int(config.n_envs),
-        "env_kwargs": {"sim": sim, "noise": bool(noise)},
+        "env_kwargs": env_kwargs,
         "policy_kwargs": f"dict(net_arch={list(net)!r})",
         **kw,
     }

@@ -4,15 +4,23 @@
     import rlsnac
 
     gymnasium.register_envs(rlsnac)  # `import rlsnac` registers; this keeps the import used
-    env = gymnasium.make("rlsnac/Crawler-v0", sim="kinematic", render_mode="rgb_array")
+    env = gymnasium.make("rlsnac/CrawlerMujoco-v0", render_mode="rgb_array")
     obs, info = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     info["x_position"], info["x_velocity"], info["turn_deg"], info["reward_forward"]
 
-    envs = gymnasium.make_vec("rlsnac/Crawler-v0", num_envs=8, sim="mujoco",
-                              vectorization_mode="vector_entry_point")
+    envs = gymnasium.make_vec("rlsnac/CrawlerKinematic-v0", num_envs=8)
 
-`import rlsnac` registers the id (`register`, by name only: no MuJoCo or torch import);
+The ids (`register`; `import rlsnac` calls it, by name only: no MuJoCo or torch import):
+
+* ``rlsnac/CrawlerKinematic-v0``, ``rlsnac/CrawlerMujoco-v0``: one id per simulator, with
+  episodes of `MAX_EPISODE_STEPS` (1,000) control steps (TimeLimit truncation), as
+  Gymnasium's MuJoCo envs; what evaluation, recording and logging tools expect.
+* ``rlsnac/Crawler-v0``: the continuing task as first registered, unchanged: the simulator
+  a kwarg (``sim``, default "kinematic"), no time limit (pass ``max_episode_steps=N``).
+
+Without ``import rlsnac`` (a tool that takes only an id): Gymnasium's module prefix,
+``gymnasium.make("rlsnac:rlsnac/CrawlerMujoco-v0")``, imports the package first.
 `gymnasium.register_envs(rlsnac)` is Gymnasium's no-op that marks the import as used, so
 linters and IDEs do not remove it. The vector env (`rlsnac.sims.gym_vector_env`) steps N
 crawlers per call on the batch simulators; see there.
@@ -28,13 +36,18 @@ DQN) takes it, and it is exactly the paper's action set. `actions="box"`:
 Box(-1, 1, (2,), float64), the dm_env spec, whose sign is the direction.
 
 Episodes. The paper's task is continuing: the env never terminates
-(`terminated` is always False), and it is registered without a time limit, so
-an episode lasts as long as the caller steps it; this is how the trainer runs
-it (`rlsnac.learners.sb3`: one episode per trial, never reset, so online rewards
-are those of one uninterrupted walk, as for RLS-NAC and SGA). A caller who
-wants finite episodes passes `max_episode_steps=N` to `gymnasium.make`
-(TimeLimit: `truncated` True, never `terminated`). Reset returns the robot to
-its mid-range start and yields no reward, so truncation cannot add distance.
+(`terminated` is always False). The per-simulator ids end each episode after
+`MAX_EPISODE_STEPS` = 1,000 control steps by truncation (`truncated` True, never
+`terminated`, so learners bootstrap past it): 1,000 is Gymnasium's MuJoCo
+episode length, and the window the package's summaries average the velocity over
+(the last 1,000 steps), so an episode's return / 1,000 is that velocity, in
+cm/step, comparable with every table in docs/; it is 400 s of robot time, long
+enough for the learned gaits to reach their steady pace from the start pose. The
+trainer never resets (`rlsnac.learners.sb3`: one continuing episode per trial,
+the class without a TimeLimit, so online rewards are those of one uninterrupted
+walk, as for RLS-NAC and SGA); `rlsnac/Crawler-v0` keeps that continuing form.
+Reset returns the robot to its mid-range start and yields no reward, so
+truncation cannot add distance.
 
 Seeding. `reset(seed=s)` re-seeds the motor noise from `s` (the same stream as
 `rlsnac.make_env(sim, seed=s)`); `reset()` without a seed continues the noise
@@ -47,6 +60,8 @@ dm_control (MUJOCO_GL, EGL by default; the "tracking" camera unless `camera_name
 or `camera_id` says otherwise), the kinematic sim draws its stick figure
 (`rlsnac.sims.stick_figure`). MuJoCo is imported only when a MuJoCo env is built.
 `metadata["render_fps"]` is the control rate (2.5: one 0.4 s control step a frame).
+`render_mode="human"` is refused in one line (no window here and no pygame dependency):
+`render_mode="rgb_array"` with Gymnasium's `RecordVideo` films an episode instead.
 
 Options, info and the version history: see `CrawlerGymEnv`'s docstring.
 
@@ -62,8 +77,31 @@ from gymnasium import spaces
 from rlsnac.core import robot
 from rlsnac.sims.registry import SIMULATORS, make_env
 
+#: The continuing id (the simulator a kwarg, no time limit), as first registered.
 ENV_ID = "rlsnac/Crawler-v0"
+#: One id per simulator, with a time limit: what tools that take only an id need.
+SIM_ENV_IDS = {"kinematic": "rlsnac/CrawlerKinematic-v0", "mujoco": "rlsnac/CrawlerMujoco-v0"}
+#: The per-simulator ids' episode length in control steps (module docstring, "Episodes").
+MAX_EPISODE_STEPS = 1000
 ACTIONS = ("discrete", "box")
+#: Gymnasium MuJoCo env options that have no meaning here -> why (refused by name).
+NOT_APPLICABLE = {
+    "frame_skip": "a control step is one servo move (a 0.3 s ramp of the target and a 0.1 s "
+    "hold), not a repeated action; its duration is fixed",
+    "reset_noise_scale": "the start is always the mid-range pose (the noise here is the motor "
+    "noise: noise=True/False)",
+    "forward_reward_weight": "the reward is the forward displacement alone, unweighted",
+    "ctrl_cost_weight": "the reward has no control cost",
+    "exclude_current_positions_from_observation": "the observation is the two joint angles; "
+    "the body's position is never in it (info['x_position'] has it)",
+    "default_camera_config": "the cameras are the model's (camera_name: tracking or fixed)",
+    "visual_options": "the MuJoCo frames are dm_control's renders",
+    "max_geom": "the MuJoCo frames are dm_control's renders",
+}
+HUMAN_REFUSED = (
+    "render_mode='human' is not offered (no window here, no pygame dependency); use "
+    "render_mode='rgb_array': render() returns frames, gymnasium.wrappers.RecordVideo films them"
+)
 #: Discrete action k -> turn directions (bit i of k set = joint i raises).
 DISCRETE_DIRECTIONS = np.array(
     [[1.0 if (k >> i) & 1 else -1.0 for i in range(robot.NUM_JOINTS)] for k in range(4)]
@@ -82,23 +120,34 @@ def discrete_of(directions: np.ndarray) -> int:
 
 
 class CrawlerGymEnv(gym.Env):
-    """rlsnac/Crawler-v0: the crawling two-link arm (see the module docstring).
+    """rlsnac/CrawlerKinematic-v0, rlsnac/CrawlerMujoco-v0 and rlsnac/Crawler-v0: the
+    crawling two-link arm (see the module docstring).
+
+    ## Episodes
+    Never terminated (a continuing task). The per-simulator ids truncate after
+    ``MAX_EPISODE_STEPS`` = 1,000 control steps (400 s of robot time; the window of the
+    package's velocity summaries, so return / 1,000 = velocity in cm/step);
+    ``rlsnac/Crawler-v0`` has no time limit.
 
     ## Options (keyword arguments of ``gymnasium.make``)
     Named as Gymnasium's MuJoCo envs name them where the meaning is the same:
 
-    * ``render_mode``: None or "rgb_array" (as Gymnasium's).
-    * ``width``, ``height``: the rendered frame's size in pixels (as Gymnasium's; 320 x 240).
+    * ``render_mode``: None or "rgb_array" (as Gymnasium's); "human" is refused in one line
+      naming "rgb_array" and ``RecordVideo`` (no window, no pygame).
+    * ``width``, ``height``: the rendered frame's size in pixels (as Gymnasium's; 320 x 240),
+      positive integers.
     * ``camera_name`` / ``camera_id``: the MuJoCo camera to render from, by name (one of
       ``rlsnac.sims.mujoco_camera.CAMERAS``, "tracking" by default) or by index, not both
       (as Gymnasium's). The kinematic sim has one view and refuses them.
     * ``xml_file``: another MJCF crawler model for the MuJoCo sim (as Gymnasium's v5;
       checked like ``rlsnac.sims.mujoco_crawler.load``'s ``model_path``).
-    * ``noise``: the *motor* noise eps ~ U[-4, 4] deg on every turn (False: eps = 0). Not
+    * ``noise``: the *motor* noise eps ~ U[-4, 4] deg on every turn (False: eps = 0); a bool
+      (a string such as "false" is refused, not read as true). Not
       Gymnasium's ``reset_noise_scale``, which perturbs the start state: the start here is
       always the mid-range pose, so that option does not apply.
     * ``frame_skip`` does not apply: a control step is one servo move (a 0.3 s ramp of the
-      target and a 0.1 s hold), not a repeated action; its duration is fixed.
+      target and a 0.1 s hold), not a repeated action; its duration is fixed. These and
+      Gymnasium's other MuJoCo options (``NOT_APPLICABLE``) are refused by name, with why.
     * ``sim`` ("kinematic" or "mujoco"), ``actions`` ("discrete" or "box") and ``dm_seed``
       are this env's own.
 
@@ -124,6 +173,8 @@ class CrawlerGymEnv(gym.Env):
       in cm per control step, continuing (never terminated), no registered time limit;
       the info keys above; ``render_fps`` = 2.5; a batched vector env by
       ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``.
+    * CrawlerKinematic-v0, CrawlerMujoco-v0: v0 on one simulator each, with a time limit of
+      1,000 steps; the vector entry point by default in ``make_vec``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1.0 / robot.CONTROL_STEP_S}
@@ -141,8 +192,11 @@ class CrawlerGymEnv(gym.Env):
         camera_id: int | None = None,
         xml_file: str | None = None,
         dm_seed: int | np.random.SeedSequence | None = None,
+        **unknown,
     ):
+        check_kwargs(unknown, _OPTIONS)
         self.render_mode = check_render_mode(render_mode, self.metadata)
+        check_values(noise=noise, width=width, height=height)
         self.sim, self.noise, self.actions = sim, bool(noise), actions
         self.camera = check_options(sim, actions, camera_name, camera_id, xml_file)
         self._sim_options = {} if xml_file is None else {"model_path": str(xml_file)}
@@ -221,6 +275,25 @@ class CrawlerGymEnv(gym.Env):
         self._env = None
         self._figure = None
 
+    # Pickling (spawned vector envs, copy.deepcopy): a dm env with `get_state` (MuJoCo's,
+    # whose physics does not pickle its state) is stored as that state and rebuilt from
+    # the same options, so the copy continues bit for bit; others pickle as they are.
+    def __getstate__(self) -> dict:
+        state = {**self.__dict__, "_entry": None, "_figure": None}
+        env = state["_env"]
+        if env is not None and hasattr(env, "get_state"):
+            state["_env"], state["_dm_state"] = None, env.get_state()
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        dm_state = state.pop("_dm_state", None)
+        self.__dict__.update(state)
+        self._entry = SIMULATORS[self.sim]
+        if dm_state is not None:
+            self._env = self._make(0)  # any seed: the state replaces the noise stream
+            self._env.reset()
+            self._env.set_state(dm_state)
+
 
 def step_info(x_position: float, reward: float, turn_deg: np.ndarray) -> dict:
     """The info dict of `CrawlerGymEnv` (see its docstring)."""
@@ -233,9 +306,32 @@ def step_info(x_position: float, reward: float, turn_deg: np.ndarray) -> dict:
 
 
 def check_render_mode(render_mode: str | None, metadata: dict) -> str | None:
+    if render_mode == "human":
+        raise ValueError(HUMAN_REFUSED)
     if render_mode is not None and render_mode not in metadata["render_modes"]:
         raise ValueError(f"render_mode={render_mode!r} is not None or 'rgb_array'")
     return render_mode
+
+
+def check_values(**values) -> None:
+    """A one-line ValueError naming the value unless `noise` is a bool and the sizes
+    (`width`, `height`) are positive integers."""
+    for name, value in values.items():
+        if name == "noise":
+            if not isinstance(value, (bool, np.bool_)):
+                why = " (a string is not read as a bool)" if isinstance(value, str) else ""
+                raise ValueError(f"noise={value!r} is not True or False{why}")
+        elif isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name}={value!r}; expected a positive integer (pixels)")
+
+
+def check_kwargs(unknown: dict, allowed: tuple[str, ...]) -> None:
+    """A one-line ValueError for the first option not in `allowed`: Gymnasium MuJoCo
+    options that do not apply here (`NOT_APPLICABLE`) with why, others with the list."""
+    for name in unknown:
+        if name in NOT_APPLICABLE:
+            raise ValueError(f"{name}={unknown[name]!r} does not apply: {NOT_APPLICABLE[name]}")
+        raise ValueError(f"unknown option {name}={unknown[name]!r}; allowed: {', '.join(allowed)}")
 
 
 def check_options(
@@ -262,12 +358,38 @@ def check_options(
     return camera_name if camera_name is not None else camera_id
 
 
+def make_crawler(**kwargs) -> CrawlerGymEnv:
+    """The ids' entry point: `CrawlerGymEnv(**kwargs)`.
+
+    A function, not the class, so that `gymnasium.make` finds no `render_modes` to
+    compare with and hands `render_mode="human"` to the env, which refuses it in one line
+    (`HUMAN_REFUSED`); with the class, `make` would wrap `HumanRendering`, which needs
+    pygame and fails only at the first reset. `"rgb_array_list"` keeps Gymnasium's meaning.
+    """
+    if kwargs.get("render_mode") == "rgb_array_list":
+        from gymnasium.wrappers import RenderCollection
+
+        return RenderCollection(CrawlerGymEnv(**{**kwargs, "render_mode": "rgb_array"}))
+    return CrawlerGymEnv(**kwargs)
+
+
 def register() -> None:
-    """Registers ENV_ID and its batched vector env (`rlsnac.sims.gym_vector_env`) by name
-    (idempotent); `import rlsnac` calls it. Imports nothing heavy."""
-    if ENV_ID not in gym.registry:
-        gym.register(
-            id=ENV_ID,
-            entry_point="rlsnac.sims.gym_env:CrawlerGymEnv",
-            vector_entry_point="rlsnac.sims.gym_vector_env:CrawlerVectorEnv",
-        )
+    """Registers the ids (`ENV_ID`, `SIM_ENV_IDS`) and their batched vector env
+    (`rlsnac.sims.gym_vector_env`) by name (idempotent); `import rlsnac` calls it.
+    Imports nothing heavy."""
+    ids = {ENV_ID: ({}, None)}
+    ids |= {env_id: ({"sim": sim}, MAX_EPISODE_STEPS) for sim, env_id in SIM_ENV_IDS.items()}
+    for env_id, (kwargs, limit) in ids.items():
+        if env_id not in gym.registry:
+            gym.register(
+                id=env_id,
+                entry_point="rlsnac.sims.gym_env:make_crawler",
+                vector_entry_point="rlsnac.sims.gym_vector_env:CrawlerVectorEnv",
+                max_episode_steps=limit,
+                kwargs=kwargs,
+            )
+
+
+#: The constructor's options, for the message on an unknown one.
+_OPTIONS = ("sim", "render_mode", "noise", "actions", "width", "height", "camera_name",
+            "camera_id", "xml_file", "dm_seed", "max_episode_steps (gymnasium.make)")  # fmt: skip

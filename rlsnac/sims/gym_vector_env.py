@@ -47,12 +47,18 @@ from rlsnac.core import robot
 from rlsnac.core.seeding import trial_seeds
 from rlsnac.sims.gym_env import (
     DISCRETE_DIRECTIONS,
+    check_kwargs,
     check_options,
     check_render_mode,
+    check_values,
 )
 from rlsnac.sims.registry import SIMULATORS
 
 _INFO_KEYS = ("x_position", "x_velocity", "turn_deg", "reward_forward")
+#: The constructor's options, for the message on an unknown one.
+_OPTIONS = ("num_envs", "sim", "render_mode", "noise", "actions", "width", "height",
+            "camera_name", "camera_id", "xml_file", "max_episode_steps", "num_threads",
+            "dm_seed")  # fmt: skip
 
 
 class CrawlerVectorEnv(VectorEnv):
@@ -80,7 +86,10 @@ class CrawlerVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         num_threads: int | None = None,
         dm_seed: int | np.random.SeedSequence | None = None,
+        **unknown,
     ):
+        check_kwargs(unknown, _OPTIONS)
+        check_values(noise=noise, width=width, height=height)
         _check_count("num_envs", num_envs, none_ok=False)
         _check_count("max_episode_steps", max_episode_steps)
         _check_count("num_threads", num_threads)
@@ -97,6 +106,9 @@ class CrawlerVectorEnv(VectorEnv):
         self._pool = None
         self.render_mode = check_render_mode(render_mode, self.metadata)
         self.camera = check_options(sim, actions, camera_name, camera_id, xml_file)
+        # As Gymnasium's own vector envs (SyncVectorEnv, AsyncVectorEnv) have it: clients
+        # (TorchRL's GymWrapper) read the attribute, not the metadata key.
+        self.autoreset_mode = self.metadata["autoreset_mode"]
         self.num_envs = int(num_envs)
         self.sim, self.noise, self.actions = sim, bool(noise), actions
         self.width, self.height = int(width), int(height)

@@ -555,9 +555,11 @@ def _load_physics(path: Path) -> Physics:
     try:
         physics = Physics.from_model(compiled_model(path))
     except Exception as err:  # MuJoCo raises ValueError, the file system OSError.
-        lines = str(err).strip().splitlines()
-        first = lines[0] if lines else type(err).__name__
-        raise ValueError(f"cannot load MuJoCo model {path}: {first}") from err
+        # MuJoCo's message spans lines (the parser's "XML parse error 14:", then its
+        # reason and line number): kept whole, on one line.
+        lines = [line.strip() for line in str(err).strip().splitlines() if line.strip()]
+        reason = " ".join(lines) if lines else type(err).__name__
+        raise ValueError(f"cannot load MuJoCo model {path}: {reason}") from err
     problem = model_problem(physics.model)
     if problem:
         raise ValueError(f"model {path} is not a crawler model: {problem}")

@@ -94,6 +94,12 @@ def _mujoco_env_options() -> list[str]:
     return _keyword_only(mujoco_crawler.load)
 
 
+# Module-level functions, not lambdas: an env holds its entry, and pickle (spawned vector
+# envs, copy.deepcopy) stores functions by name.
+def _kinematic_env_options() -> list[str]:
+    return _keyword_only(KinematicEnv)
+
+
 def _mujoco_frames(act, steps, **kwargs) -> Iterator[np.ndarray]:
     from rlsnac.sims import mujoco_camera
 
@@ -148,7 +154,7 @@ def _mujoco_failures() -> tuple:
 
 SIMULATORS: dict[str, SimulatorEntry] = {
     "kinematic": SimulatorEntry(
-        KinematicEnv, lambda: _keyword_only(KinematicEnv), KinematicBatch,
+        KinematicEnv, _kinematic_env_options, KinematicBatch,
         "the paper's rule, compiled (the body slides, never lifts)",
         compiled_loop=True, frames=_kinematic_frames, snapshot=_kinematic_snapshot,
         pose=_kinematic_pose,
