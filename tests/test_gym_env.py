@@ -181,7 +181,7 @@ def test_gymnasium_named_options_and_the_ones_that_do_not_apply():
         gym_env.CrawlerGymEnv(sim="mujoco", camera_id=-1)
     with pytest.raises(ValueError, match="xml_file"):
         gym_env.CrawlerGymEnv(sim="kinematic", xml_file="crawler.xml")
-    with pytest.raises(ValueError, match="frame_skip=5 does not apply: a control step is one"):
+    with pytest.raises(TypeError, match="'frame_skip' .=5.: it does not apply here: a control"):
         gymnasium.make(gym_env.ENV_ID, sim="mujoco", frame_skip=5)
     actions = [1, 2, 3, 0, 1]
     _, r1 = _walk(gymnasium.make(gym_env.ENV_ID, sim="mujoco"), actions, seed=5)

@@ -78,23 +78,30 @@ BAD = [
     ({"width": 0}, "width=0; expected a positive integer (pixels)"),
     ({"height": -5}, "height=-5; expected a positive integer (pixels)"),
     ({"width": 32.5}, "width=32.5; expected a positive integer"),
-    ({"frame_skip": 5}, "frame_skip=5 does not apply: a control step is one servo move"),
-    ({"reset_noise_scale": 0.1}, "reset_noise_scale=0.1 does not apply: the start is always"),
-    ({"ctrl_cost_weight": 0.1}, "ctrl_cost_weight=0.1 does not apply: the reward has no"),
-    ({"colour": "red"}, "unknown option colour='red'; allowed: sim, render_mode, noise"),
     ({"render_mode": "human"}, "render_mode='human' is not offered"),
+]
+#: Unknown keywords: TypeErrors as Python's own (clients probe options by that error).
+UNKNOWN = [
+    ({"frame_skip": 5}, "'frame_skip' (=5): it does not apply here: a control step is one"),
+    ({"reset_noise_scale": 0.1}, "'reset_noise_scale' (=0.1): it does not apply here: the st"),
+    ({"ctrl_cost_weight": 0.1}, "'ctrl_cost_weight' (=0.1): it does not apply here: the rewa"),
+    ({"colour": "red"}, "'colour' (='red'); allowed: "),
 ]
 
 
-@pytest.mark.parametrize(("kwargs", "message"), BAD, ids=[next(iter(k)) for k, _ in BAD])
-def test_bad_options_are_refused_in_one_line(kwargs, message):
+@pytest.mark.parametrize(
+    ("kwargs", "message", "error"),
+    [(*b, ValueError) for b in BAD] + [(*u, TypeError) for u in UNKNOWN],
+    ids=[next(iter(k)) for k, _ in BAD + UNKNOWN],
+)
+def test_bad_options_are_refused_in_one_line(kwargs, message, error):
     for make in (gymnasium.make, lambda i, **kw: gymnasium.make_vec(i, num_envs=2, **kw)):
-        with pytest.raises(ValueError) as err:
+        with pytest.raises(error) as err:
             make(IDS["kinematic"], **kwargs)
         text = str(err.value)
-        assert "\n" not in text and text.startswith(message.split("; allowed")[0]), text
-        if "allowed" in message and make is gymnasium.make:
-            assert text.startswith(message)
+        assert "\n" not in text and message in text, text
+        if error is TypeError:
+            assert "got an unexpected keyword argument" in text
 
 
 def test_human_rendering_names_what_to_use_instead():

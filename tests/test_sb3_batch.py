@@ -135,3 +135,39 @@ def test_sb3_resume_is_bit_identical(tmp_path, algo, sim, n_envs):
     done = train(cfg, workers=1, run_dir=tmp_path, resume=True)
     np.testing.assert_array_equal(done.rewards, plain.rewards)
     assert done.resumed_from_step == [steps] * 2
+
+
+def test_ppo_minibatch_larger_than_the_rollout_warns_not_and_changes_nothing():
+    """--n-envs 4 with PPO's defaults: a rollout of 32 x 4 = 128 samples, minibatch 256.
+    sb3_kwargs clamps it to the rollout (SB3 yields one batch of the whole rollout either
+    way), so SB3's truncated-minibatch UserWarning does not fire, and the trial's rewards
+    equal SB3's with the unclamped 256, bit for bit."""
+    import warnings
+
+    cfg = TrainConfig(sim="kinematic", algo="ppo", trials=1, steps=384, seed=2,
+                      learner=learner_config("ppo", n_envs=4))  # fmt: skip
+    assert sb3.sb3_kwargs(cfg.learner)["batch_size"] == 128
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any warning, SB3's included, fails the test
+        res = train(cfg, workers=1)
+    torch, sb = sb3.import_torch()
+    from rlsnac.learners.sb3_vec import CrawlerSB3VecEnv
+    from rlsnac.sims.gym_vector_env import CrawlerVectorEnv
+
+    env_seed, learner_seed = trial_seeds(cfg.seed, 1)[0]
+    venv = CrawlerSB3VecEnv(CrawlerVectorEnv(4, "kinematic", num_threads=1, dm_seed=env_seed))
+    rewards = []
+    step_wait = venv.step_wait
+
+    def recording():
+        out = step_wait()
+        rewards.extend(venv.last_rewards)
+        return out
+
+    venv.step_wait = recording
+    kw = {**sb3.sb3_kwargs(cfg.learner), "batch_size": 256}  # SB3 as given, unclamped
+    with pytest.warns(UserWarning, match="mini-batch size of 256"):
+        model = sb.PPO("MlpPolicy", venv, seed=int(learner_seed.generate_state(1, np.uint32)[0]),
+                       device="cpu", verbose=0, **kw)  # fmt: skip
+    model.learn(total_timesteps=cfg.steps + 1)
+    np.testing.assert_array_equal(res.rewards[0], np.array(rewards[: cfg.steps]))

@@ -6,6 +6,8 @@ import os
 import sys
 from pathlib import Path
 
+import gymnasium
+import numpy as np
 import pytest
 from _helpers import ROOT
 
@@ -59,27 +61,69 @@ def test_zoo_files_are_package_data():
     assert sorted(os.listdir(zoo.ZOO_DIR)) == sorted(f"{a}_{s}.yml" for a, s in CASES)
 
 
-def test_rl_zoo_trains_and_enjoys_ppo(tmp_path, monkeypatch, capsys):
-    """The commands of docs/baselines.md, shortened (-n 2000 training steps, 50 enjoyed),
-    through RL Zoo's own entry points in this process (`python -m rl_zoo3.train ARGS` is
-    `rl_zoo3.train.train()` with those ARGS), so its imports are paid once."""
+def test_rl_zoo_trains_with_evaluation_and_enjoys_with_returns(tmp_path, monkeypatch, capsys):
+    """The commands of docs/clients.md on the kinematic id, shortened (-n 2000 training
+    steps, an evaluation of one whole episode every 1,024, 1,001 enjoyed steps: one
+    episode's return printed), through RL Zoo's own entry points in this process
+    (`python -m rl_zoo3.train ARGS` is `rl_zoo3.train.train()` with those ARGS)."""
     pytest.importorskip("rl_zoo3")
     from rl_zoo3.enjoy import enjoy
     from rl_zoo3.train import train
 
+    env_id = SIM_ENV_IDS["kinematic"]
     monkeypatch.chdir(tmp_path)
-    common = ["--algo", "ppo", "--env", ENV_ID, "--gym-packages", "rlsnac", "-f", "logs",
+    common = ["--algo", "ppo", "--env", env_id, "--gym-packages", "rlsnac", "-f", "logs",
               "--num-threads", "1"]  # fmt: skip
     monkeypatch.setattr(sys, "argv", [
         "train.py", *common, "--conf-file", zoo.zoo_path("ppo", "kinematic"), "-n", "2000",
-        "--seed", "0", "--eval-freq", "-1",
+        "--seed", "0", "--eval-freq", "1024", "--eval-episodes", "1", "--n-eval-envs", "1",
     ])  # fmt: skip
     train()
     out = capsys.readouterr().out
-    model = tmp_path / "logs" / "ppo" / "rlsnac-Crawler-v0_1" / "rlsnac-Crawler-v0.zip"
-    assert model.is_file(), out[-2000:]
+    run = tmp_path / "logs" / "ppo" / "rlsnac-CrawlerKinematic-v0_1"
+    assert (run / "rlsnac-CrawlerKinematic-v0.zip").is_file(), out[-2000:]
     assert "total_timesteps      | 2048" in out  # PPO stops at its rollout's end
-    monkeypatch.setattr(sys, "argv", ["enjoy.py", *common, "--exp-id", "1", "-n", "50",
+    assert "Eval num_timesteps=1024, episode_reward=" in out, out[-2000:]
+    with np.load(run / "evaluations.npz") as f:
+        assert f["ep_lengths"].tolist() == [[1000], [1000]]  # two evaluations, whole episodes
+    monkeypatch.setattr(sys, "argv", ["enjoy.py", *common, "--exp-id", "1", "-n", "1001",
                                       "--no-render"])  # fmt: skip
     enjoy()
-    assert "Loading logs/ppo/rlsnac-Crawler-v0_1/rlsnac-Crawler-v0.zip" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "Loading logs/ppo/rlsnac-CrawlerKinematic-v0_1/rlsnac-CrawlerKinematic-v0.zip" in out
+    assert "Episode Reward:" in out and "Episode Length 1000" in out, out[-2000:]
+
+
+def test_rl_zoo_records_the_simulator_it_trained_on(tmp_path, monkeypatch, capsys, gl):
+    """record_video has no --gym-packages: the documented route imports rlsnac first
+    (docs/clients.md). Its first frame is the MuJoCo crawler's, not the stick figure."""
+    pytest.importorskip("rl_zoo3")
+    import subprocess
+
+    import imageio.v3 as iio
+    from rl_zoo3.train import train
+
+    env_id = SIM_ENV_IDS["mujoco"]
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [
+        "train.py", "--algo", "ppo", "--env", env_id, "--gym-packages", "rlsnac", "-f", "logs",
+        "--num-threads", "1", "--conf-file", zoo.zoo_path("ppo", "mujoco"), "-n", "512",
+        "--seed", "0", "--eval-freq", "-1",
+    ])  # fmt: skip
+    train()
+    capsys.readouterr()
+    route = "import rlsnac, runpy; runpy.run_module('rl_zoo3.record_video', run_name='__main__')"
+    out = subprocess.run(
+        [sys.executable, "-c", route, "--algo", "ppo", "--env", env_id, "-f", "logs",
+         "-o", "videos", "-n", "4", "--exp-id", "1"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    (video,) = (tmp_path / "videos").glob("*.mp4")
+    first = iio.imread(video, index=0).astype(float)
+    frames = {}
+    for sim, other in SIM_ENV_IDS.items():
+        env = gymnasium.make(other, render_mode="rgb_array")
+        env.reset(seed=0)
+        frames[sim] = np.abs(env.render().astype(float) - first).mean()
+    assert frames["mujoco"] < 10 < frames["kinematic"], frames

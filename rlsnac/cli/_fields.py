@@ -20,7 +20,7 @@ from rlsnac.learners.registry import LEARNERS
 
 @functools.cache
 def field_docs(cls: type) -> dict[str, str]:
-    """{field name: the first line of the docstring under it} of a dataclass, inherited
+    """{field name: the first paragraph of the docstring under it} of a dataclass, inherited
     fields included (a subclass's docstring for a field wins)."""
     docs = {}
     for c in reversed(cls.__mro__):
@@ -45,8 +45,14 @@ def _own_field_docs(cls: type) -> dict[str, str]:
             and isinstance(nxt.value, ast.Constant)
             and isinstance(nxt.value.value, str)
         ):
-            docs[node.target.id] = nxt.value.value.strip().splitlines()[0]
+            docs[node.target.id] = first_paragraph(nxt.value.value)
     return docs
+
+
+def first_paragraph(doc: str) -> str:
+    """The docstring's first paragraph, whole, on one line (its lines joined): the help of
+    the field's flag (its first line alone cut many mid-sentence)."""
+    return " ".join(textwrap.dedent(doc).strip().split("\n\n")[0].split())
 
 
 def hyper_flags() -> dict[str, list[str]]:

@@ -16,10 +16,13 @@ SB3's conventions, where they differ from the Gymnasium vector env's:
   run with that seed, `rlsnac.sims.gym_vector_env`). SB3's `seed(s)` (called by the
   model's constructor with its own seed) is recorded in `_seeds` as the base class does
   but does not re-seed the crawlers: the trial's env seed alone decides them.
-* Episodes never end: the adapter refuses a vector env with `max_episode_steps`, so
-  `dones` is always False and there is no autoreset to translate (Gymnasium's next-step
-  autoreset against SB3's same-step one). A MuJoCo physics failure in env k raises
-  `BatchFailure` from `step_wait` (the trainer ends the trial there, as for one env).
+* Episodes: the trainer's trials never end (no `max_episode_steps`: `dones` always False).
+  A vector env with a time limit must have `autoreset_mode=AutoresetMode.DISABLED`: the
+  adapter then resets the envs that ended in the same step, as SB3 expects, with SB3's
+  infos, `terminal_observation` and `TimeLimit.truncated` (a truncation, so SB3
+  bootstraps from the last observation's value instead of treating it as terminal). A
+  MuJoCo physics failure in env k raises `BatchFailure` from `step_wait` (the trainer
+  ends the trial there, as for one env).
 * `get_attr` / `set_attr` / `env_method` act on the one vector env: `get_attr(name)` is
   its attribute, repeated for each index asked; `env_method(name)` calls its method once
   and repeats the result. `env_is_wrapped` is False (no Gymnasium wrappers inside).
@@ -33,6 +36,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from rlsnac.sims.gym_vector_env import CrawlerVectorEnv
@@ -52,10 +56,11 @@ class CrawlerSB3VecEnv(VecEnv):
     """SB3's VecEnv API over one `CrawlerVectorEnv` (module docstring)."""
 
     def __init__(self, venv: CrawlerVectorEnv):
-        if venv.max_episode_steps is not None:
+        if venv.max_episode_steps is not None and venv.autoreset_mode != AutoresetMode.DISABLED:
             raise ValueError(
-                "CrawlerSB3VecEnv needs a vector env without max_episode_steps "
-                "(SB3 trials are one continuing episode)"
+                "CrawlerSB3VecEnv: a vector env with max_episode_steps needs "
+                "autoreset_mode=AutoresetMode.DISABLED (the adapter resets ended envs in the "
+                "same step, as SB3 expects)"
             )
         self.venv = venv
         self._actions: np.ndarray | None = None
@@ -81,8 +86,15 @@ class CrawlerSB3VecEnv(VecEnv):
             k = int(np.flatnonzero(info["_physics_failure"])[0])
             raise BatchFailure(k, str(info["physics_failure"][k]))
         self.last_rewards = rewards  # float64, as the simulators return them
-        dones = terminated | truncated  # always False (see the module docstring)
-        return obs, rewards.astype(np.float32), dones, _split(info, self.num_envs)
+        dones = terminated | truncated  # always False without a time limit
+        infos = _split(info, self.num_envs)
+        if dones.any():  # SB3's same-step reset, its infos (module docstring)
+            ended = obs[dones].copy()
+            obs, _ = self.venv.reset(options={"reset_mask": dones})
+            for k, last in zip(np.flatnonzero(dones), ended, strict=True):
+                infos[k]["terminal_observation"] = last
+                infos[k]["TimeLimit.truncated"] = bool(truncated[k] and not terminated[k])
+        return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
         self.venv.close()

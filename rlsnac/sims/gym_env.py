@@ -326,12 +326,17 @@ def check_values(**values) -> None:
 
 
 def check_kwargs(unknown: dict, allowed: tuple[str, ...]) -> None:
-    """A one-line ValueError for the first option not in `allowed`: Gymnasium MuJoCo
-    options that do not apply here (`NOT_APPLICABLE`) with why, others with the list."""
-    for name in unknown:
+    """A one-line TypeError for the first option not in `allowed`: Gymnasium MuJoCo
+    options that do not apply here (`NOT_APPLICABLE`) with why, others with the list.
+
+    A TypeError worded as Python's own ("got an unexpected keyword argument 'x'"), as for
+    any unknown keyword: clients probe options so (TorchRL's GymEnv passes `frameskip`
+    and drops it on that error)."""
+    for name, value in unknown.items():
+        head = f"got an unexpected keyword argument {name!r} (={value!r})"
         if name in NOT_APPLICABLE:
-            raise ValueError(f"{name}={unknown[name]!r} does not apply: {NOT_APPLICABLE[name]}")
-        raise ValueError(f"unknown option {name}={unknown[name]!r}; allowed: {', '.join(allowed)}")
+            raise TypeError(f"{head}: it does not apply here: {NOT_APPLICABLE[name]}")
+        raise TypeError(f"{head}; allowed: {', '.join(allowed)}")
 
 
 def check_options(

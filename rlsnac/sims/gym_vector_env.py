@@ -25,7 +25,12 @@ stepping it: its action is ignored, its reward is 0, both flags False, and its o
 and info are the reset's. The task never terminates; `max_episode_steps=T` truncates each
 episode after T steps (the vector env's own TimeLimit). A MuJoCo `PhysicsFailure` in env k
 truncates its episode (reward 0, the last observation kept, `info["physics_failure"]` the
-message), so the next step resets it, as the single env does. All kinematic envs are
+message), so the next step resets it, as the single env does.
+`autoreset_mode=AutoresetMode.DISABLED` (what TorchRL's GymWrapper needs): nothing resets
+by itself; the caller resets the ended
+envs with `reset(options={"reset_mask": mask})` (their noise streams continue), and a step
+of an ended env is refused. `self.autoreset_mode` is the mode, as on Gymnasium's own vector
+envs. Under next-step autoreset, all kinematic envs are
 always in lock-step (same start, same limit, no failures), so an autoreset step resets all
 of them together and draws no noise, as the single env's reset does.
 
@@ -86,6 +91,7 @@ class CrawlerVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         num_threads: int | None = None,
         dm_seed: int | np.random.SeedSequence | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **unknown,
     ):
         check_kwargs(unknown, _OPTIONS)
@@ -106,15 +112,16 @@ class CrawlerVectorEnv(VectorEnv):
         self._pool = None
         self.render_mode = check_render_mode(render_mode, self.metadata)
         self.camera = check_options(sim, actions, camera_name, camera_id, xml_file)
-        # As Gymnasium's own vector envs (SyncVectorEnv, AsyncVectorEnv) have it: clients
-        # (TorchRL's GymWrapper) read the attribute, not the metadata key.
-        self.autoreset_mode = self.metadata["autoreset_mode"]
+        # As Gymnasium's own vector envs (SyncVectorEnv, AsyncVectorEnv) have it, attribute
+        # and metadata key: clients read the attribute (TorchRL's GymWrapper wants DISABLED).
+        self.autoreset_mode = _check_autoreset(autoreset_mode)
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         self.num_envs = int(num_envs)
         self.sim, self.noise, self.actions = sim, bool(noise), actions
         self.width, self.height = int(width), int(height)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self._entry = SIMULATORS[sim]
-        self.metadata = {**self.metadata, "render_fps": 1.0 / self._entry.control_timestep}
+        self.metadata["render_fps"] = 1.0 / self._entry.control_timestep
         self._options = {} if xml_file is None else {"model_path": str(xml_file)}
         self.single_observation_space = spaces.Box(-1.0, 1.0, (robot.NUM_JOINTS,), np.float64)
         self.single_action_space = (
@@ -155,8 +162,14 @@ class CrawlerVectorEnv(VectorEnv):
 
     # --- the Gymnasium API --------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        mask = None if not options or options.get("reset_mask") is None else options["reset_mask"]
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+                raise ValueError(f"reset_mask {mask!r} is not ({self.num_envs},) booleans")
+            if not mask.all():
+                return self._reset_some(mask, seed)
         super().reset(seed=seed)
-        del options
         built = seed is not None or self._batch is None
         if built:
             first = seed if seed is not None else int(self.np_random.integers(2**63))
@@ -168,11 +181,28 @@ class CrawlerVectorEnv(VectorEnv):
         zero = np.zeros(self.num_envs)
         return self._observe(), self._info(zero, np.zeros((self.num_envs, robot.NUM_JOINTS)))
 
+    def _reset_some(self, mask: np.ndarray, seed: int | None):
+        """reset(options={"reset_mask": mask}): the envs in `mask` back to the start, their
+        noise streams continuing (Gymnasium's partial reset, for autoreset DISABLED)."""
+        if seed is not None:
+            raise ValueError("reset(seed=...) re-seeds every env: not with a partial reset_mask")
+        if self._batch is None:
+            raise RuntimeError("call reset() without a reset_mask first")
+        self._reset_envs(mask)
+        self._steps[mask], self._done[mask], self._travelled[mask] = 0, False, 0.0
+        zero = np.zeros(self.num_envs)
+        return self._observe(), self._info(zero, np.zeros((self.num_envs, robot.NUM_JOINTS)))
+
     def step(self, actions):
         if self._batch is None:
             raise RuntimeError("call reset() before step()")
         directions = self._directions(actions)
         n = self.num_envs
+        if self.autoreset_mode is AutoresetMode.DISABLED and self._done.any():
+            raise RuntimeError(
+                f"envs {np.flatnonzero(self._done).tolist()} ended at the last step; with "
+                "autoreset_mode DISABLED, reset them first: reset(options={'reset_mask': mask})"
+            )
         resetting = self._done.copy()
         truncated = np.zeros(n, dtype=bool)
         if self.sim == "kinematic":
@@ -330,6 +360,20 @@ class CrawlerVectorEnv(VectorEnv):
         if bad.any():
             raise ValueError(f"actions have entries {a[bad].tolist()} outside [-1, 1]")
         return np.where(a >= 0.0, 1.0, -1.0)
+
+
+def _check_autoreset(mode) -> AutoresetMode:
+    """NEXT_STEP (Gymnasium's default) or DISABLED (the caller resets with a reset_mask)."""
+    allowed = (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED)
+    try:
+        checked = AutoresetMode(mode)
+    except ValueError:
+        checked = None
+    if checked not in allowed:
+        raise ValueError(
+            f"autoreset_mode={mode!r} is not one of {', '.join(str(m) for m in allowed)}"
+        )
+    return checked
 
 
 def _check_count(name: str, value, none_ok: bool = True) -> None:
