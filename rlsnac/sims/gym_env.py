@@ -41,8 +41,7 @@ Episodes. The paper's task is continuing: the env never terminates
 `terminated`, so learners bootstrap past it): 1,000 is Gymnasium's MuJoCo
 episode length, and the window the package's summaries average the velocity over
 (the last 1,000 steps), so an episode's return / 1,000 is that velocity, in
-cm/step, comparable with every table in docs/; it is 400 s of robot time, long
-enough for the learned gaits to reach their steady pace from the start pose. The
+cm/step, comparable with every table in docs/ (400 s of robot time). The
 trainer never resets (`rlsnac.learners.sb3`: one continuing episode per trial,
 the class without a TimeLimit, so online rewards are those of one uninterrupted
 walk, as for RLS-NAC and SGA); `rlsnac/Crawler-v0` keeps that continuing form.
