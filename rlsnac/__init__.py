@@ -24,8 +24,9 @@ LAYERS = ("core", "sims", "learners", "training", "experiments", "cli")
 from rlsnac.sims.gym_env import register as _register_gym  # noqa: E402
 from rlsnac.sims.registry import make_env  # noqa: E402
 
-# gymnasium.make("rlsnac/Crawler-v0", sim=...): registered by name only (the entry point is
-# a string), so this imports neither MuJoCo nor torch.
+# gymnasium.make("rlsnac/CrawlerMujoco-v0"), "rlsnac/CrawlerKinematic-v0", "rlsnac/Crawler-v0":
+# registered by name only (the entry points are strings), so this imports neither MuJoCo nor
+# torch.
 _register_gym()
 
 __all__ = ["make_env"]

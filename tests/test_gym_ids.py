@@ -3,6 +3,7 @@ was, the `rlsnac:` module prefix, bad options refused in one line, pickling, and
 `make_vec` in every vectorization mode."""
 
 import pickle
+import re
 import subprocess
 import sys
 
@@ -41,6 +42,17 @@ def test_an_id_per_simulator_with_a_time_limit(sim):
     cont.reset(seed=3)
     ref = [cont.step(k % 4)[1] for k in range(1000)]
     np.testing.assert_array_equal(rewards, ref)
+
+
+def test_a_per_simulator_id_refuses_another_sim():
+    for make in (gymnasium.make, lambda i, **kw: gymnasium.make_vec(i, num_envs=2, **kw)):
+        with pytest.raises(ValueError) as err:
+            make(IDS["mujoco"], sim="kinematic")
+        assert str(err.value) == (
+            "sim='kinematic': rlsnac/CrawlerMujoco-v0 is the mujoco crawler; use "
+            "rlsnac/CrawlerKinematic-v0"
+        )
+        assert make(IDS["kinematic"], sim="kinematic").unwrapped.sim == "kinematic"  # the same
 
 
 def test_the_continuing_id_keeps_its_documented_form():
@@ -92,7 +104,18 @@ UNKNOWN = [
 @pytest.mark.parametrize(
     ("kwargs", "message", "error"),
     [(*b, ValueError) for b in BAD] + [(*u, TypeError) for u in UNKNOWN],
-    ids=[next(iter(k)) for k, _ in BAD + UNKNOWN],
+    ids=[
+        "noise-str",
+        "noise-int",
+        "width-0",
+        "height-neg",
+        "width-float",
+        "human",
+        "frame_skip",
+        "reset_noise_scale",
+        "ctrl_cost_weight",
+        "unknown",
+    ],
 )
 def test_bad_options_are_refused_in_one_line(kwargs, message, error):
     for make in (gymnasium.make, lambda i, **kw: gymnasium.make_vec(i, num_envs=2, **kw)):
@@ -196,3 +219,59 @@ def test_sb3_sees_the_limit_as_a_truncation():
     assert dones[0] and infos[0]["TimeLimit.truncated"] is True
     assert infos[0]["episode"]["l"] == 1000  # SB3's Monitor logged the episode
     assert "terminal_observation" in infos[0]
+
+
+def test_autoreset_disabled_resets_only_the_masked_envs(sim):
+    envs = gymnasium.make_vec(IDS[sim], num_envs=3, autoreset_mode=AutoresetMode.DISABLED,
+                              max_episode_steps=4)  # fmt: skip
+    assert envs.autoreset_mode is AutoresetMode.DISABLED == envs.metadata["autoreset_mode"]
+    obs0, _ = envs.reset(seed=1)
+    for _ in range(4):
+        obs, _, _, truncated, _ = envs.step(np.array([3, 3, 3]))
+    assert truncated.all()
+    with pytest.raises(RuntimeError, match=r"envs \[0, 1, 2\] ended .*reset_mask"):
+        envs.step(np.array([0, 0, 0]))
+    mask = np.array([True, False, True])
+    with pytest.raises(ValueError, match="not with a partial reset_mask"):
+        envs.reset(seed=2, options={"reset_mask": mask})
+    after, _ = envs.reset(options={"reset_mask": mask})
+    np.testing.assert_array_equal(after[mask], obs0[mask])  # back at the start
+    np.testing.assert_array_equal(after[~mask], obs[~mask])  # untouched
+    with pytest.raises(RuntimeError, match=r"envs \[1\] ended"):
+        envs.step(np.array([0, 0, 0]))
+    envs.reset(options={"reset_mask": ~mask})
+    _, rewards, _, truncated, _ = envs.step(np.array([1, 2, 1]))
+    assert not truncated.any()
+    # Each env's noise stream went on across its reset: env 0 now equals a single env of
+    # its seed that walked 4 steps, reset without a seed, and took this step.
+    from rlsnac.core.seeding import trial_seeds
+
+    single = gym_env.CrawlerGymEnv(sim, dm_seed=trial_seeds(1, 3)[0][0])
+    single.reset()
+    for _ in range(4):
+        single.step(3)
+    single.reset()
+    assert single.step(1)[1] == rewards[0]
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, "same-step", 3, None])
+def test_autoreset_modes_other_than_next_step_and_disabled_are_refused(mode):
+    with pytest.raises(ValueError, match=re.escape(f"autoreset_mode={mode!r} is not one of")):
+        gymnasium.make_vec(IDS["kinematic"], num_envs=2, autoreset_mode=mode)
+
+
+def test_the_simulator_entries_and_the_kinematic_vector_env_pickle(sim):
+    """What holds a simulator's registry entry (the vector env) pickles: the entries hold
+    module-level functions, no lambdas."""
+    from rlsnac.sims.gym_vector_env import CrawlerVectorEnv
+    from rlsnac.sims.registry import SIMULATORS
+
+    entry = pickle.loads(pickle.dumps(SIMULATORS[sim]))
+    assert entry.env_options() == SIMULATORS[sim].env_options()
+    if sim == "kinematic":
+        envs = CrawlerVectorEnv(2, sim, dm_seed=3)
+        envs.reset()
+        copy = pickle.loads(pickle.dumps(envs))
+        a = [envs.step(np.array([1, 2]))[1] for _ in range(5)]
+        b = [copy.step(np.array([1, 2]))[1] for _ in range(5)]
+        np.testing.assert_array_equal(a, b)

@@ -362,14 +362,31 @@ def check_options(
     return camera_name if camera_name is not None else camera_id
 
 
+def id_kwargs(kwargs: dict) -> dict:
+    """The constructor's kwargs of a per-simulator id: `id_sim` (its registration's kwarg,
+    the simulator the id names) becomes `sim`; a different `sim` from the caller is refused
+    in one line naming the id that has it (the id would otherwise build the wrong physics)."""
+    kwargs = dict(kwargs)
+    id_sim = kwargs.pop("id_sim", None)
+    if id_sim is not None:
+        sim = kwargs.setdefault("sim", id_sim)
+        if sim != id_sim:
+            other = SIM_ENV_IDS.get(sim, f"{ENV_ID} with sim={sim!r}")
+            raise ValueError(f"sim={sim!r}: {SIM_ENV_IDS[id_sim]} is the {id_sim} crawler; use "
+                             f"{other}")  # fmt: skip
+    return kwargs
+
+
 def make_crawler(**kwargs) -> CrawlerGymEnv:
-    """The ids' entry point: `CrawlerGymEnv(**kwargs)`.
+    """The ids' entry point: `CrawlerGymEnv(**kwargs)` (a per-simulator id's `id_sim` as
+    its `sim`, `id_kwargs`).
 
     A function, not the class, so that `gymnasium.make` finds no `render_modes` to
     compare with and hands `render_mode="human"` to the env, which refuses it in one line
     (`HUMAN_REFUSED`); with the class, `make` would wrap `HumanRendering`, which needs
     pygame and fails only at the first reset. `"rgb_array_list"` keeps Gymnasium's meaning.
     """
+    kwargs = id_kwargs(kwargs)
     if kwargs.get("render_mode") == "rgb_array_list":
         from gymnasium.wrappers import RenderCollection
 
@@ -382,13 +399,13 @@ def register() -> None:
     (`rlsnac.sims.gym_vector_env`) by name (idempotent); `import rlsnac` calls it.
     Imports nothing heavy."""
     ids = {ENV_ID: ({}, None)}
-    ids |= {env_id: ({"sim": sim}, MAX_EPISODE_STEPS) for sim, env_id in SIM_ENV_IDS.items()}
+    ids |= {env_id: ({"id_sim": sim}, MAX_EPISODE_STEPS) for sim, env_id in SIM_ENV_IDS.items()}
     for env_id, (kwargs, limit) in ids.items():
         if env_id not in gym.registry:
             gym.register(
                 id=env_id,
                 entry_point="rlsnac.sims.gym_env:make_crawler",
-                vector_entry_point="rlsnac.sims.gym_vector_env:CrawlerVectorEnv",
+                vector_entry_point="rlsnac.sims.gym_vector_env:make_vector",
                 max_episode_steps=limit,
                 kwargs=kwargs,
             )

@@ -56,6 +56,7 @@ from rlsnac.sims.gym_env import (
     check_options,
     check_render_mode,
     check_values,
+    id_kwargs,
 )
 from rlsnac.sims.registry import SIMULATORS
 
@@ -360,6 +361,12 @@ class CrawlerVectorEnv(VectorEnv):
         if bad.any():
             raise ValueError(f"actions have entries {a[bad].tolist()} outside [-1, 1]")
         return np.where(a >= 0.0, 1.0, -1.0)
+
+
+def make_vector(**kwargs) -> CrawlerVectorEnv:
+    """The ids' vector entry point: `CrawlerVectorEnv(**kwargs)`, a per-simulator id's
+    `id_sim` as its `sim` (`rlsnac.sims.gym_env.id_kwargs`)."""
+    return CrawlerVectorEnv(**id_kwargs(kwargs))
 
 
 def _check_autoreset(mode) -> AutoresetMode:
