@@ -172,8 +172,9 @@ class CrawlerGymEnv(gym.Env):
       in cm per control step, continuing (never terminated), no registered time limit;
       the info keys above; ``render_fps`` = 2.5; a batched vector env by
       ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``.
-    * CrawlerKinematic-v0, CrawlerMujoco-v0: v0 on one simulator each, with a time limit of
-      1,000 steps; the vector entry point by default in ``make_vec``.
+    * CrawlerKinematic-v0, CrawlerMujoco-v0: v0 on one simulator each (the id names it; a
+      different ``sim`` is refused), with a time limit of 1,000 steps; the vector entry
+      point by default in ``make_vec``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1.0 / robot.CONTROL_STEP_S}
