@@ -1,6 +1,8 @@
 """SB3 on the batch simulators (`--n-envs N`): one model learning from N crawlers stepped as
 one SB3 VecEnv (`rlsnac.learners.sb3_vec`); n_envs 1 is the single-env trial unchanged."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -171,3 +173,25 @@ def test_ppo_minibatch_larger_than_the_rollout_warns_not_and_changes_nothing():
                        device="cpu", verbose=0, **kw)  # fmt: skip
     model.learn(total_timesteps=cfg.steps + 1)
     np.testing.assert_array_equal(res.rewards[0], np.array(rewards[: cfg.steps]))
+
+
+def test_the_committed_ppo_comparison_reruns_bit_for_bit():
+    """Trial 0 of the committed kinematic comparison's PPO (renders/compare_kinematic.json:
+    its config, seed 0, 16 crawlers of one batch), rerun for its first 5,000 steps, gives
+    its committed velocity at 5,000 exactly: the trainer's SB3 trials are still the one
+    continuing episode they were (no time limit, no reset)."""
+    import json
+
+    from _helpers import ROOT
+
+    from rlsnac.experiments.comparison import WINDOW, trailing_mean
+
+    meta = json.loads((ROOT / "renders" / "compare_kinematic.json").read_text())["learners"]
+    committed = meta["ppo"]
+    learner = committed["config"]["config"]["learner"]
+    assert learner == dataclasses.asdict(learner_config("ppo"))  # still the CLI's defaults
+    cfg = TrainConfig(sim="kinematic", algo="ppo", trials=1, steps=5008, seed=0,
+                      learner=learner_config("ppo"))  # fmt: skip
+    rewards = train(cfg, workers=1).rewards[:, :5000]
+    velocity = trailing_mean(rewards, WINDOW)[0, -1]
+    assert velocity == committed["at"]["5000"]["per_trial"][0]

@@ -784,6 +784,15 @@ MUTANTS = [
         ("tests/test_clients.py::test_sb3_bootstraps_at_the_time_limit_on_the_batched_vec_env",),
     ),
     Mutant(
+        "trainer-sb3-episodes-end",
+        "the trainer's SB3 trials end episodes (a time limit of 200 steps per crawler: 3,200 of 16)",
+        (("rlsnac/learners/sb3.py",
+          "n_envs, train_config.sim, noise=train_config.noise, num_threads=1, dm_seed=env_seed",
+          "n_envs, train_config.sim, noise=train_config.noise, num_threads=1, dm_seed=env_seed, "
+          "max_episode_steps=200, autoreset_mode='Disabled'"),),
+        ("tests/test_sb3_batch.py::test_the_committed_ppo_comparison_reruns_bit_for_bit",),
+    ),
+    Mutant(
         "ppo-minibatch-unclamped",
         "PPO's minibatch is passed larger than its rollout (SB3 warns on every trial)",
         (("rlsnac/learners/sb3.py", 'kw["batch_size"] = min(kw["batch_size"], kw["n_steps"] * n_envs)',
