@@ -1,6 +1,8 @@
 """SB3 on the batch simulators (`--n-envs N`): one model learning from N crawlers stepped as
 one SB3 VecEnv (`rlsnac.learners.sb3_vec`); n_envs 1 is the single-env trial unchanged."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -135,3 +137,61 @@ def test_sb3_resume_is_bit_identical(tmp_path, algo, sim, n_envs):
     done = train(cfg, workers=1, run_dir=tmp_path, resume=True)
     np.testing.assert_array_equal(done.rewards, plain.rewards)
     assert done.resumed_from_step == [steps] * 2
+
+
+def test_ppo_minibatch_larger_than_the_rollout_warns_not_and_changes_nothing():
+    """--n-envs 4 with PPO's defaults: a rollout of 32 x 4 = 128 samples, minibatch 256.
+    sb3_kwargs clamps it to the rollout (SB3 yields one batch of the whole rollout either
+    way), so SB3's truncated-minibatch UserWarning does not fire, and the trial's rewards
+    equal SB3's with the unclamped 256, bit for bit."""
+    import warnings
+
+    cfg = TrainConfig(sim="kinematic", algo="ppo", trials=1, steps=384, seed=2,
+                      learner=learner_config("ppo", n_envs=4))  # fmt: skip
+    assert sb3.sb3_kwargs(cfg.learner)["batch_size"] == 128
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any warning, SB3's included, fails the test
+        res = train(cfg, workers=1)
+    torch, sb = sb3.import_torch()
+    from rlsnac.learners.sb3_vec import CrawlerSB3VecEnv
+    from rlsnac.sims.gym_vector_env import CrawlerVectorEnv
+
+    env_seed, learner_seed = trial_seeds(cfg.seed, 1)[0]
+    venv = CrawlerSB3VecEnv(CrawlerVectorEnv(4, "kinematic", num_threads=1, dm_seed=env_seed))
+    rewards = []
+    step_wait = venv.step_wait
+
+    def recording():
+        out = step_wait()
+        rewards.extend(venv.last_rewards)
+        return out
+
+    venv.step_wait = recording
+    kw = {**sb3.sb3_kwargs(cfg.learner), "batch_size": 256}  # SB3 as given, unclamped
+    with pytest.warns(UserWarning, match="mini-batch size of 256"):
+        model = sb.PPO("MlpPolicy", venv, seed=int(learner_seed.generate_state(1, np.uint32)[0]),
+                       device="cpu", verbose=0, **kw)  # fmt: skip
+    model.learn(total_timesteps=cfg.steps + 1)
+    np.testing.assert_array_equal(res.rewards[0], np.array(rewards[: cfg.steps]))
+
+
+def test_the_committed_ppo_comparison_reruns_bit_for_bit():
+    """Trial 0 of the committed kinematic comparison's PPO (renders/compare_kinematic.json:
+    its config, seed 0, 16 crawlers of one batch), rerun for its first 5,000 steps, gives
+    its committed velocity at 5,000 exactly: the trainer's SB3 trials are still the one
+    continuing episode they were (no time limit, no reset)."""
+    import json
+
+    from _helpers import ROOT
+
+    from rlsnac.experiments.comparison import WINDOW, trailing_mean
+
+    meta = json.loads((ROOT / "renders" / "compare_kinematic.json").read_text())["learners"]
+    committed = meta["ppo"]
+    learner = committed["config"]["config"]["learner"]
+    assert learner == dataclasses.asdict(learner_config("ppo"))  # still the CLI's defaults
+    cfg = TrainConfig(sim="kinematic", algo="ppo", trials=1, steps=5008, seed=0,
+                      learner=learner_config("ppo"))  # fmt: skip
+    rewards = train(cfg, workers=1).rewards[:, :5000]
+    velocity = trailing_mean(rewards, WINDOW)[0, -1]
+    assert velocity == committed["at"]["5000"]["per_trial"][0]

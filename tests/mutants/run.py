@@ -743,6 +743,108 @@ MUTANTS = [
         (("rlsnac/cli/compare.py", "draw(args.from_data, args.out)", "draw(args.from_data)"),),
         ("tests/test_compare.py::test_compare_writes_and_redraws",),
     ),
+    # --- the registered ids and their clients ------------------------------------------------
+    Mutant(
+        "sim-ids-without-time-limit",
+        "the per-simulator ids are registered without their 1,000-step time limit",
+        (("rlsnac/sims/gym_env.py", '({"id_sim": sim}, MAX_EPISODE_STEPS)', '({"id_sim": sim}, None)'),),
+        ("tests/test_gym_ids.py::test_an_id_per_simulator_with_a_time_limit[kinematic]",),
+    ),
+    Mutant(
+        "sim-ids-one-simulator",
+        "both per-simulator ids build the kinematic crawler",
+        (("rlsnac/sims/gym_env.py", '({"id_sim": sim}, MAX_EPISODE_STEPS)',
+          '({"id_sim": "kinematic"}, MAX_EPISODE_STEPS)'),),
+        ("tests/test_gym_ids.py::test_an_id_per_simulator_with_a_time_limit[mujoco]",),
+    ),
+    Mutant(
+        "sim-id-overridden-by-sim",
+        "gymnasium.make('rlsnac/CrawlerMujoco-v0', sim='kinematic') builds the kinematic crawler",
+        (("rlsnac/sims/gym_env.py", "        if sim != id_sim:\n", "        if False:\n"),),
+        ("tests/test_gym_ids.py::test_a_per_simulator_id_refuses_another_sim",),
+    ),
+    Mutant(
+        "noise-string-read-as-true",
+        'noise="false" is accepted (and, being a non-empty string, turns the noise on)',
+        (("rlsnac/sims/gym_env.py", "if not isinstance(value, (bool, np.bool_)):", "if False:"),),
+        ("tests/test_gym_ids.py::test_bad_options_are_refused_in_one_line[noise-str]",),
+    ),
+    Mutant(
+        "frame-size-zero-accepted",
+        "width=0 is accepted (a frame with no columns)",
+        (("rlsnac/sims/gym_env.py", "or not isinstance(value, (int, np.integer)) or value < 1:",
+          "or not isinstance(value, (int, np.integer)) or value < 0:"),),
+        ("tests/test_gym_ids.py::test_bad_options_are_refused_in_one_line[width-0]",),
+    ),
+    Mutant(
+        "human-render-through-pygame",
+        "the ids' entry point is the class again: render_mode='human' gets Gymnasium's pygame wrapper",
+        (("rlsnac/sims/gym_env.py", 'entry_point="rlsnac.sims.gym_env:make_crawler"',
+          'entry_point="rlsnac.sims.gym_env:CrawlerGymEnv"'),),
+        ("tests/test_gym_ids.py::test_bad_options_are_refused_in_one_line[human]",),
+    ),
+    Mutant(
+        "unknown-option-not-a-typeerror",
+        "an unknown keyword raises ValueError, so TorchRL's GymEnv cannot drop its frameskip probe",
+        (("rlsnac/sims/gym_env.py", 'raise TypeError(f"{head}; allowed:', 'raise ValueError(f"{head}; allowed:'),),
+        ("tests/test_clients.py::test_torchrl_gym_env_on_each_id[kinematic]",),
+    ),
+    Mutant(
+        "xml-error-first-line-only",
+        "a model file that does not parse reports only MuJoCo's first line (no reason, no line number)",
+        (("rlsnac/sims/mujoco_crawler.py", 'reason = " ".join(lines) if lines else type(err).__name__',
+          "reason = lines[0] if lines else type(err).__name__"),),
+        ("tests/test_gym_ids.py::test_an_xml_error_keeps_mujocos_reason_and_line",),
+    ),
+    Mutant(
+        "mujoco-pickle-drops-state",
+        "an unpickled MuJoCo env starts from a fresh reset instead of where the original was",
+        (("rlsnac/sims/gym_env.py", "            self._env.set_state(dm_state)\n", "            pass\n"),),
+        ("tests/test_gym_ids.py::test_envs_pickle_and_continue_bit_for_bit[mujoco]",),
+    ),
+    Mutant(
+        "kinematic-entry-lambda",
+        "the kinematic simulator's entry holds a lambda again, so its env cannot be pickled",
+        (("rlsnac/sims/registry.py", "KinematicEnv, _kinematic_env_options, KinematicBatch,",
+          "KinematicEnv, lambda: _keyword_only(KinematicEnv), KinematicBatch,"),),
+        ("tests/test_gym_ids.py::test_the_simulator_entries_and_the_kinematic_vector_env_pickle[kinematic]",),
+    ),
+    Mutant(
+        "vector-reset-mask-ignored",
+        "reset(options={'reset_mask': ...}) resets every env, not only the masked ones",
+        (("rlsnac/sims/gym_vector_env.py", "            if not mask.all():\n", "            if False:\n"),),
+        ("tests/test_gym_ids.py::test_autoreset_disabled_resets_only_the_masked_envs[kinematic]",),
+    ),
+    Mutant(
+        "sb3-vec-truncation-as-terminal",
+        "the SB3 VecEnv reports a time-limit truncation as a terminal state (no bootstrap)",
+        (("rlsnac/learners/sb3_vec.py", 'infos[k]["TimeLimit.truncated"] = bool(truncated[k] and not terminated[k])',
+          'infos[k]["TimeLimit.truncated"] = False'),),
+        ("tests/test_clients.py::test_sb3_bootstraps_at_the_time_limit_on_the_batched_vec_env",),
+    ),
+    Mutant(
+        "trainer-sb3-episodes-end",
+        "the trainer's SB3 trials end episodes (a time limit of 200 steps per crawler: 3,200 of 16)",
+        (("rlsnac/learners/sb3.py",
+          "n_envs, train_config.sim, noise=train_config.noise, num_threads=1, dm_seed=env_seed",
+          "n_envs, train_config.sim, noise=train_config.noise, num_threads=1, dm_seed=env_seed, "
+          "max_episode_steps=200, autoreset_mode='Disabled'"),),
+        ("tests/test_sb3_batch.py::test_the_committed_ppo_comparison_reruns_bit_for_bit",),
+    ),
+    Mutant(
+        "ppo-minibatch-unclamped",
+        "PPO's minibatch is passed larger than its rollout (SB3 warns on every trial)",
+        (("rlsnac/learners/sb3.py", 'kw["batch_size"] = min(kw["batch_size"], kw["n_steps"] * n_envs)',
+          'kw["batch_size"] = kw["batch_size"]'),),
+        ("tests/test_sb3_batch.py::test_ppo_minibatch_larger_than_the_rollout_warns_not_and_changes_nothing",),
+    ),
+    Mutant(
+        "help-first-line-only",
+        "a learner flag's --help is its docstring's first line (cut mid-sentence)",
+        (("rlsnac/cli/_fields.py", "docs[node.target.id] = first_paragraph(nxt.value.value)",
+          "docs[node.target.id] = nxt.value.value.strip().splitlines()[0]"),),
+        ("tests/test_help.py::test_no_help_text_is_cut_mid_sentence[train_main]",),
+    ),
 ]  # fmt: skip
 
 
