@@ -28,6 +28,7 @@ from rlsnac.cli._args import (
     positive_int,
 )
 from rlsnac.cli._fields import add_learner_flags, hyper_flags
+from rlsnac.cli._watch import add_watch_flags, check_watch_args, start_watcher
 from rlsnac.learners.registry import LEARNERS, learner_config
 from rlsnac.sims.registry import SIMULATORS
 from rlsnac.training.run_config import TrainConfig
@@ -131,6 +132,7 @@ def train_parser() -> Parser:
         default=None,
         help="which trial to film: a number, or 'best' (highest final velocity); default 0",
     )
+    add_watch_flags(p, trial=True, delay=0.0)
     add_learner_flags(p)
     return p
 
@@ -243,6 +245,7 @@ def _parse(parser: Parser, argv: list[str] | None):
                 "or choose another directory"
             )
     args.video_trial = _video_trial(args.video_trial, config.trials)
+    check_watch_args(args, config.trials, delay=0.0)
     _resolve_checkpoint_flags(args, config)
     from rlsnac.training.resources import check_fits
 
@@ -352,6 +355,9 @@ def train_main(argv: list[str] | None = None) -> int:
         print(f"preset {args.preset}: {PRESETS[args.preset][1]}", file=sys.stderr)
     _workers_note(args, config)
     progress = not args.quiet and sys.stderr.isatty()
+    watcher, code = _start_watch(parser.prog, args, config)  # before anything is written
+    if code:
+        return code
     try:
         if args.resume is None:
             if args.out is None:  # runs/<time>-<name>, or -2, -3, ... if another run has it
@@ -359,7 +365,11 @@ def train_main(argv: list[str] | None = None) -> int:
             elif args.overwrite and out.is_dir():
                 _clear_run(out)
             start_run(config, out)
-        return _train_and_report(parser.prog, args, config, out, progress)
+        try:
+            return _train_and_report(parser.prog, args, config, out, progress, watcher)
+        finally:
+            if watcher is not None:
+                watcher.close()
     except OSError as err:  # a full disk, an I/O error, a read-only directory
         resumable = LEARNERS[config.algo].resumable and (out / "checkpoints").is_dir()
         then = (
@@ -375,7 +385,21 @@ def train_main(argv: list[str] | None = None) -> int:
         return 1
 
 
-def _train_and_report(prog: str, args, config: TrainConfig, out: Path, progress: bool) -> int:
+def _start_watch(prog: str, args, config: TrainConfig):
+    """--watch: (the started `rlsnac.training.watch.Watcher`, 0), (None, 0) without it, or
+    (None, 1) after a one-line error."""
+    if args.watch is None:
+        return None, 0
+    from rlsnac.training.watch import Watcher
+
+    return start_watcher(prog, Watcher(
+        config.sim, config.algo, config.trials, config.steps, trial=args.watch_trial,
+        delay=args.watch_delay, host=args.watch_host, port=args.watch, noise=config.noise,
+    ))  # fmt: skip
+
+
+def _train_and_report(prog: str, args, config: TrainConfig, out: Path, progress: bool,
+                      watcher=None) -> int:  # fmt: skip
     """train() and the run's files; OSError when a write fails."""
     from rlsnac.training.run_dir import CheckpointError
     from rlsnac.training.trainer import Interrupted, WorkerFailed, train
@@ -393,6 +417,7 @@ def _train_and_report(prog: str, args, config: TrainConfig, out: Path, progress:
             backend=args.backend,
             address=args.address,
             tensorboard=args.tensorboard,
+            watch=None if watcher is None else watcher.spec,
         )
     except KeyboardInterrupt:  # --backend ray: the tasks were cancelled, checkpoints kept
         print(

@@ -319,6 +319,7 @@ def train_trial(
     checkpoint_seconds: float = 0.0,
     resume: bool = False,
     tensorboard: str | None = None,
+    on_step: Callable[[int, float, object], None] | None = None,
 ) -> dict:
     """One trial: SB3 learns on one continuing episode of exactly `steps` env steps, from
     one env (n_envs 1) or from n_envs envs stepped as one batch (`steps` / n_envs steps of
@@ -330,6 +331,9 @@ def train_trial(
     one there, bit for bit (module docstring, "Checkpoints and resume").
     `tensorboard`: a folder for SB3's own TensorBoard log of the trial (its logger's
     scalars, live; the rewards are the same with or without it).
+    `on_step(t, reward, sim)`: called after each env step (each vector step) with the env
+    steps done, the reward of env 0 and its simulator (a dm_env or a batch simulator), for
+    a live view; it must only read them.
 
     Returns {"rewards" (steps,) with NaN after a failure, "policy" {name: uint8 array},
     "events", "t" (env steps done), "interrupted", "resumed_from" (env step)}.
@@ -361,6 +365,8 @@ def train_trial(
             if t < steps:
                 rewards[t] = out[1]
             state["t"] = t + 1
+            if on_step is not None:
+                on_step(t + 1, float(out[1]), env.dm_env)
             return out
 
         env.step = recording_step
@@ -387,6 +393,8 @@ def train_trial(
             # Env-step order: vector step u's N rewards are entries u*N .. u*N + N-1.
             rewards[t : t + n_envs] = env.last_rewards[: max(0, min(n_envs, steps - t))]
             state["t"] = t + n_envs
+            if on_step is not None:
+                on_step(t + n_envs, float(env.last_rewards[0]), env.venv.batch)
             return out
 
         env.step_wait = recording_step_wait

@@ -61,8 +61,9 @@ from rlsnac.core.errors import UsageError
 from rlsnac.core.seeding import BlockUniform, trial_seeds
 from rlsnac.learners.base import Learner, policy_arrays
 from rlsnac.learners.registry import learner_entry
+from rlsnac.sims.live_view import pose_of
 from rlsnac.sims.registry import make_batch, simulator_entry
-from rlsnac.training import backends, kinematic_loop
+from rlsnac.training import backends, kinematic_loop, watch
 from rlsnac.training.backends import WorkerFailed
 from rlsnac.training.run_config import NACConfig, TrainConfig
 from rlsnac.training.run_dir import (
@@ -86,6 +87,7 @@ from rlsnac.training.run_dir import (
     velocity_stats,
     write_run,
 )
+from rlsnac.training.watch import WatchSpec
 
 #: How often (steps) a unit looks at the stop flag and reports progress.
 _POLL = 64
@@ -149,6 +151,8 @@ class _Job:
     """With a checkpoint folder: the most steps of rewards the unit holds in memory (a full
     buffer forces a checkpoint; 0 = all steps). Where the checkpoints fall never changes
     the rewards."""
+    watch: WatchSpec | None = None
+    """The live view's spec (`rlsnac.training.watch`): the unit holding its trial feeds it."""
 
 
 class _Unit:
@@ -181,6 +185,10 @@ class _Unit:
             and simulator_entry(config.sim).compiled_loop
             and kinematic_loop.supports(self.learner)
         )
+        self.feed = watch.feed_for(job.watch, self.ids)
+
+    def _pose(self):
+        return pose_of(self.sim, self.feed.index)
 
     def state_at(self, t: int) -> dict:
         return {
@@ -241,6 +249,9 @@ class _Unit:
                 self.rewards[:, t_a - off : t_b - off],
             )  # fmt: skip
             self.stop_trials(broken)
+            if self.feed is not None:  # reads the state only: the rewards do not change
+                self.feed.chunk(t_b, self.rewards[self.feed.index, t_a - off : t_b - off],
+                                self._pose)  # fmt: skip
             return
         sim, learner, active = self.sim, self.learner, self.active
         s_t = robot.features(sim.observe())
@@ -258,6 +269,8 @@ class _Unit:
             active &= ~broken
             sim.alive &= active
             s_t = s_tp1
+            if self.feed is not None:
+                self.feed.step(t + 1, self.rewards[self.feed.index, t - off], self._pose)
 
 
 def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> dict:
@@ -306,6 +319,8 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
         t_next = min(steps, (t // _POLL + 1) * _POLL, unit.offset + width)
         if every:
             t_next = min(t_next, (t // every + 1) * every)
+        if unit.feed is not None and unit.feed.delay:  # a slowed view: one step a call
+            t_next = t + 1
         unit.advance(t, t_next)
         t = t_next
     report(t)
@@ -367,6 +382,7 @@ def train(
     backend: str = "local",
     address: str | None = None,
     tensorboard: str | Path | None = None,
+    watch: WatchSpec | None = None,
 ) -> TrainResult:
     """Runs the experiment `config` and returns its rewards and final state.
 
@@ -385,6 +401,8 @@ def train(
       backend: "local" (this process or a process pool) or "ray" (each unit a Ray task;
         joins `address` / $RAY_ADDRESS, else starts a local Ray for the run). Workers
         default to the cluster's CPUs. Same results either way.
+      watch: feed trial `watch.trial`'s state to a live view (`rlsnac.training.watch`;
+        backend "local"); the rewards do not change.
 
     Raises:
       Interrupted: on SIGINT, after every unit wrote a checkpoint (needs `run_dir`
@@ -398,6 +416,8 @@ def train(
     _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restarts)
     if backend not in ("local", "ray"):
         raise ValueError(f"backend={backend!r}; expected 'local' or 'ray'")
+    if watch is not None and (backend != "local" or not 0 <= watch.trial < config.trials):
+        raise ValueError(f"watch: trial {watch.trial} of 0..{config.trials - 1}, local only")
     if tensorboard is not None:
         from rlsnac.training.tensorboard_logs import check_log_dir
 
@@ -412,7 +432,7 @@ def train(
             result, stopped_at = whole_trials.train(
                 config, progress, workers, resume, trainer, backend=backend, run_dir=run_dir,
                 checkpoint_every=checkpoint_every, checkpoint_seconds=checkpoint_seconds,
-                tensorboard=tensorboard,
+                tensorboard=tensorboard, watch=watch,
             )  # fmt: skip
         if result is None:
             raise Interrupted(stopped_at)
@@ -423,7 +443,7 @@ def train(
                             max_restarts, backend)  # fmt: skip
     else:
         result = _train(config, progress, workers, run_dir, checkpoint_every, resume, compiled,
-                        checkpoint_seconds, max_restarts, backend)  # fmt: skip
+                        checkpoint_seconds, max_restarts, backend, watch)  # fmt: skip
     if tensorboard is not None:
         from rlsnac.training.tensorboard_logs import write_scalars
 
@@ -432,7 +452,7 @@ def train(
 
 
 def _train(config, progress, workers, run_dir, checkpoint_every, resume, compiled,
-           checkpoint_seconds, max_restarts, backend) -> TrainResult:  # fmt: skip
+           checkpoint_seconds, max_restarts, backend, watch=None) -> TrainResult:  # fmt: skip
     workers = int(workers or os.cpu_count() or 1)
     run_dir = Path(run_dir) if run_dir is not None else None
     if resume and run_dir is not None:
@@ -449,7 +469,7 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
         jobs.append(
             _Job(config, ids, folder, int(checkpoint_every),
                  select_checkpoint(folder, _warn) if resume else None, compiled,
-                 float(checkpoint_seconds), chunk_steps(len(ids)) if folder else 0)
+                 float(checkpoint_seconds), chunk_steps(len(ids)) if folder else 0, watch=watch)
         )  # fmt: skip
 
     def retry(i: int, job: _Job, dead: str) -> _Job:

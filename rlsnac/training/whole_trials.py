@@ -24,7 +24,7 @@ import numpy as np
 
 from rlsnac.core.errors import UsageError
 from rlsnac.core.seeding import trial_seeds
-from rlsnac.training import backends
+from rlsnac.training import backends, watch
 from rlsnac.training.run_dir import SB3_ZIP_KEY, TrainResult, unit_dir
 from rlsnac.training.tensorboard_logs import trial_log_dir
 
@@ -44,6 +44,8 @@ class TrialJob:
     resume: bool = False
     tensorboard: str | None = None
     """The trial's TensorBoard folder, `<DIR>/trial-<k>/` (None: no live log)."""
+    watch: object = None
+    """The live view's `rlsnac.training.watch.WatchSpec`, on the watched trial's job only."""
 
 
 def _run_trial(job: TrialJob, unit_index: int = 0, stop=None, on_progress=None) -> dict:
@@ -51,13 +53,23 @@ def _run_trial(job: TrialJob, unit_index: int = 0, stop=None, on_progress=None) 
     stop = stop if stop is not None else backends.pool_stop()
     env_seed, learner_seed = trial_seeds(job.config.seed, job.config.trials)[k]
     report = backends.progress_reporter(unit_index, on_progress)
+    feed = watch.feed_for(job.watch, [k])
+    kw = {} if feed is None else {"on_step": _on_step(feed)}
 
     out = job.trainer(job.config, env_seed, learner_seed, stop=stop, report=report,
                       checkpoint=job.checkpoint, checkpoint_every=job.checkpoint_every,
                       checkpoint_seconds=job.checkpoint_seconds, resume=job.resume,
-                      tensorboard=job.tensorboard)  # fmt: skip
+                      tensorboard=job.tensorboard, **kw)  # fmt: skip
     events = [{**ev, "trial": k} for ev in out["events"]]
     return {**out, "trial_ids": [k], "events": events}
+
+
+def _on_step(feed):
+    """The trial's per-step hook for the live view: `on_step(t, reward, sim)` after each
+    step (`t` env steps done, `reward` and the pose those of env 0 of `sim`)."""
+    from rlsnac.sims.live_view import pose_of
+
+    return lambda t, reward, sim: feed.step(t, reward, lambda: pose_of(sim, 0))
 
 
 def train(
@@ -71,6 +83,7 @@ def train(
     checkpoint_every: int = 0,
     checkpoint_seconds: float = 0.0,
     tensorboard=None,
+    watch=None,
 ):
     """(TrainResult, None) or (None, step) when stopped on request at `step`.
 
@@ -85,7 +98,7 @@ def train(
     jobs = [
         TrialJob(config, [k], trainer, unit_dir(run_dir, k), int(checkpoint_every),
                  float(checkpoint_seconds), bool(resume),
-                 None if tensorboard is None else str(trial_log_dir(tensorboard, k)))
+                 None if tensorboard is None else str(trial_log_dir(tensorboard, k)), watch)
         for k in range(config.trials)
     ]  # fmt: skip
     bar = None
