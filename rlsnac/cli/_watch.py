@@ -100,7 +100,7 @@ def start_watcher(prog: str, watcher) -> tuple[object | None, int]:
         print(
             f"{prog}: warning: --watch-host {watcher.host}: the viewer listens on every "
             "interface, with no authentication: anyone who can reach port "
-            f"{watcher.view.port} sees the run",
+            f"{watcher.port} sees the run",
             file=sys.stderr,
         )
     where = "this machine only" if watcher.host == LOOPBACK else "every interface"

@@ -11,10 +11,12 @@ steps the watched trial: this one, a pool worker or an SB3 trial's process):
   without watching (tested per learner family). With `delay` it sleeps that long after
   each control step of its unit, and the compiled kinematic loop runs one step per call
   (where the steps are cut into calls never changes the rewards).
-* `Watcher`, in the training process: MuJoCo's web viewer (`rlsnac.sims.live_view`) and a
-  daemon thread that reads the file `fps` times a second and shows the pose, with the
-  trial, the step, the velocity over the last 100 steps and its share of the limit on
-  file (`rlsnac.core.limits_file.known_limit`), as Berkeley CS188's crawler does.
+* `Watcher`, in the training process, starts `serve` in a process of its own: MuJoCo's
+  web viewer (`rlsnac.sims.live_view`), which reads the file `fps` times a second and
+  shows the pose with the trial, the step, the velocity over the last 100 steps and its
+  share of the limit on file (`rlsnac.core.limits_file.known_limit`), as Berkeley CS188's
+  crawler does. Its own process: the training process gets no thread (its worker pool
+  still forks; the compiled loop shares no interpreter lock with the viewer).
 
 A browser that connects, disconnects or never comes has no effect on the run: the viewer
 streams the latest state and drops what nobody reads.
@@ -138,7 +140,10 @@ class Shown:
 class Watcher:
     """The view of trial `trial` of a run of `trials` x `steps` on `sim` (`start` first).
 
-    `shown` keeps the last updates drawn (for tests and the curious)."""
+    The viewer runs in a process of its own (`serve`, started by `start`): the training
+    process keeps no extra thread (so its worker pool still forks, and the compiled loop
+    shares no interpreter lock with the viewer). That process ignores Ctrl-C and ends when
+    this one closes it (or dies). `shown` lists the updates it drew (for tests)."""
 
     def __init__(self, sim: str, algo: str, trials: int, steps: int, trial: int = 0,
                  delay: float = 0.0, host: str = "127.0.0.1", port: int = 0,
@@ -148,79 +153,67 @@ class Watcher:
         self.trial, self.delay, self.host, self.port, self.fps = trial, delay, host, port, fps
         self.limit = known_limit(sim, noise)
         self.label = label or f"{algo} on {sim}, trial {trial} of 0..{trials - 1}"
-        self.shown: list[Shown] = []
-        self.view = None
         self._dir = tempfile.mkdtemp(prefix="rlsnac-watch-", dir=_shm_dir())
         self.path = str(Path(self._dir) / "state.f64")
         _open(self.path, "w+").flush()
         self.spec = WatchSpec(trial, self.path, float(delay), float(fps), int(steps))
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._seen = 0.0
+        self._proc = None
+        self._shown: list[Shown] | None = None
+        self.url = ""
 
     def start(self) -> str:
-        """Starts the viewer and the thread that updates it; returns the URL."""
-        from rlsnac.sims.live_view import LiveView
+        """Starts the viewer's process; returns the URL once it listens.
 
-        self.view = LiveView.start(self.host, self.port, title=f"rlsnac {self.algo}/{self.sim}")
-        self.view.show(None, self.text(0, np.nan, 0))
-        self._thread = threading.Thread(target=self._run, name="rlsnac-watch", daemon=True)
-        self._thread.start()
-        return self.view.url
+        Raises `rlsnac.sims.live_view.ViewUnavailable` (one line) if it cannot."""
+        import json
+        import subprocess
+        import sys
 
-    def text(self, t: int, velocity: float, held: int) -> str:
-        """What CS188's crawler shows beside the robot."""
-        lines = [self.label, f"step {t:,} of {self.steps:,}"]
-        if held == 0:
-            lines.append("velocity: no step yet")
-        elif not np.isfinite(velocity):
-            lines.append("velocity: the trial stopped (see summary.json)")
-        else:
-            lines.append(f"velocity, last {held} steps: {velocity:.3f} cm/step")
-            if self.limit:
-                lines.append(
-                    f"share of the limit ({self.limit:.3f}): {100 * velocity / self.limit:.0f} %"
-                )
-        if self.delay:
-            lines.append(f"slowed: {self.delay:g} s a step")
-        return "\n".join(lines)
+        from rlsnac.sims.live_view import ViewUnavailable, check_available, check_host
 
-    def _read(self, m: np.ndarray) -> tuple | None:
-        for _ in range(100):
-            seq = m[0]
-            if seq % 2:
-                continue
-            t, velocity, held, nq = m[1:_HEADER]
-            qpos = np.array(m[_HEADER : _HEADER + int(nq)])
-            if m[0] == seq:
-                return seq, int(t), float(velocity), int(held), qpos
-        return None
+        check_available()  # here, so that its one line needs no second process
+        check_host(self.host)
+        setup = {"path": self.path, "host": self.host, "port": int(self.port), "fps": self.fps,
+                 "label": self.label, "steps": self.steps, "limit": self.limit,
+                 "delay": self.delay, "title": f"rlsnac {self.algo}/{self.sim}",
+                 "log": str(Path(self._dir) / "shown.jsonl")}  # fmt: skip
+        with open(Path(self._dir) / "viewer.log", "w") as err:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "rlsnac.training.watch", json.dumps(setup)],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, text=True,
+            )  # fmt: skip
+        line = self._proc.stdout.readline().split(maxsplit=1)
+        if line[:1] != ["ready"]:
+            self._proc.wait()
+            self._proc = None
+            problem = line[1].strip() if len(line) > 1 else self._log_tail()
+            raise ViewUnavailable(problem or "MuJoCo's web viewer did not start")
+        self.url = line[1].strip()
+        self.port = int(self.url.rstrip("/").rsplit(":", 1)[1])
+        return self.url
 
-    def _update(self, m: np.ndarray) -> None:
-        """Shows the feed's newest state, if it is new."""
-        got = self._read(m)
-        if got is None or got[0] == self._seen or got[4].size == 0:
-            return
-        self._seen, t, velocity, held, qpos = got
-        text = self.text(t, velocity, held)
-        self.view.show(qpos, text)
-        self.shown.append(Shown(t, velocity, qpos, text))
-        del self.shown[:-1000]
+    def _log_tail(self) -> str:
+        lines = (Path(self._dir) / "viewer.log").read_text(errors="replace").splitlines()
+        return lines[-1] if lines else ""
 
-    def _run(self) -> None:
-        m = _open(self.path, "r")
-        while not self._stop.wait(1.0 / self.fps):
-            self._update(m)
-        self._update(m)  # the last state fed (the end of the run)
+    @property
+    def shown(self) -> list[Shown]:
+        """The updates the viewer drew so far (all of them once closed)."""
+        return self._shown if self._shown is not None else _read_shown(self._dir)
 
     def close(self) -> None:
-        """Stops the thread and the server; removes the shared file (idempotent)."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(5.0)
-            self._thread = None
-        if self.view is not None:
-            self.view.close()
+        """Stops the viewer's process (after it has shown the last state fed) and removes
+        the shared files (idempotent)."""
+        if self._proc is not None:
+            self._proc.stdin.close()  # the viewer shows the last state, then exits
+            try:
+                self._proc.wait(15.0)
+            except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired: it must not linger
+                self._proc.kill()
+                self._proc.wait()
+            self._proc = None
+        if self._shown is None:
+            self._shown = _read_shown(self._dir)
         for f in Path(self._dir).glob("*"):
             f.unlink(missing_ok=True)
         with contextlib.suppress(OSError):
@@ -234,4 +227,96 @@ class Watcher:
 
 
 def _shm_dir() -> str | None:
+    """Memory, not disk, for the shared file where there is /dev/shm."""
     return "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
+
+
+def _read_shown(folder: str) -> list[Shown]:
+    import json
+
+    path = Path(folder) / "shown.jsonl"
+    if not path.is_file():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        d = json.loads(line)
+        out.append(Shown(d["t"], d["velocity"], np.array(d["qpos"]), d["text"]))
+    return out
+
+
+def text(setup: dict, t: int, velocity: float, held: int) -> str:
+    """What CS188's crawler shows beside the robot: the trial, the step, the velocity over
+    the last 100 steps and its share of the limit on file."""
+    lines = [setup["label"], f"step {t:,} of {setup['steps']:,}"]
+    limit = setup["limit"]
+    if held == 0:
+        lines.append("velocity: no step yet")
+    elif not np.isfinite(velocity):
+        lines.append("velocity: the trial stopped (see summary.json)")
+    else:
+        lines.append(f"velocity, last {held} steps: {velocity:.3f} cm/step")
+        if limit:
+            lines.append(f"share of the limit ({limit:.3f}): {100 * velocity / limit:.0f} %")
+    if setup["delay"]:
+        lines.append(f"slowed: {setup['delay']:g} s a step")
+    return "\n".join(lines)
+
+
+def _read(m: np.ndarray) -> tuple | None:
+    """(seq, t, velocity, held, qpos) of the feed's newest state, or None (mid-write)."""
+    for _ in range(100):
+        seq = m[0]
+        if seq % 2:
+            continue
+        t, velocity, held, nq = m[1:_HEADER]
+        qpos = np.array(m[_HEADER : _HEADER + int(nq)])
+        if m[0] == seq:
+            return seq, int(t), float(velocity), int(held), qpos
+    return None
+
+
+def serve(setup: dict) -> int:
+    """The viewer's process: starts the view, prints "ready URL" (or "error WHY"), then
+    shows the feed's newest state `fps` times a second until its stdin closes."""
+    import json
+    import logging
+    import signal
+    import sys
+
+    from rlsnac.sims.live_view import LiveView, ViewUnavailable
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run stops on Ctrl-C, then closes us
+    logging.getLogger("WebServer").setLevel(logging.WARNING)
+    try:
+        view = LiveView.start(setup["host"], setup["port"], title=setup["title"])
+    except ViewUnavailable as err:
+        print(f"error {err}", flush=True)
+        return 1
+    print(f"ready {view.url}", flush=True)
+    closed = threading.Event()
+    threading.Thread(target=lambda: (sys.stdin.read(), closed.set()), daemon=True).start()
+    m = _open(setup["path"], "r")
+    seen = 0.0
+    view.show(None, text(setup, 0, np.nan, 0))
+    with open(setup["log"], "a") as log:
+        while True:
+            done = closed.wait(1.0 / setup["fps"])
+            got = _read(m)
+            if got is not None and got[0] != seen and got[4].size:
+                seen, t, velocity, held, qpos = got
+                line = text(setup, t, velocity, held)
+                view.show(qpos, line)
+                log.write(json.dumps({"t": t, "velocity": velocity, "qpos": qpos.tolist(),
+                                      "text": line}) + "\n")  # fmt: skip
+                log.flush()
+            if done:
+                break
+    view.close()
+    return 0
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+
+    sys.exit(serve(json.loads(sys.argv[1])))

@@ -704,6 +704,32 @@ MUTANTS = [
         ((".ci/run", "\npython -m pytest -q -n logical\n", "\npython -m pytest -q -n 1\n"),),
         ("tests/test_readme_claims.py::test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it",),
     ),
+    Mutant(
+        "watch-shows-another-trial",
+        "the live view is fed the first trial of the watched trial's unit, not the watched one",
+        (("rlsnac/training/watch.py", "return Feed(spec, trial_ids.index(spec.trial))",
+          "return Feed(spec, 0)"),),
+        ("tests/test_watch.py::test_the_view_follows_the_watched_trial[kinematic-400]",),
+    ),
+    Mutant(
+        "watch-frozen",
+        "the live view is fed once, then never again (a frozen picture)",
+        (("rlsnac/training/watch.py", "self._next = now + self._period",
+          'self._next = float("inf")'),),
+        ("tests/test_watch.py::test_the_view_follows_the_watched_trial[kinematic-400]",),
+    ),
+    Mutant(
+        "watch-binds-every-interface",
+        "the live view listens on every interface by default",
+        (("rlsnac/sims/live_view.py", "private=host == LOOPBACK", "private=False"),),
+        ("tests/test_watch.py::test_the_view_listens_on_loopback_only_by_default",),
+    ),
+    Mutant(
+        "watch-delay-ignored",
+        "--watch-delay is accepted but the watched trial is not slowed",
+        (("rlsnac/training/watch.py", "self.delay = float(spec.delay)", "self.delay = 0.0"),),
+        ("tests/test_watch.py::test_a_slowed_view_changes_no_reward",),
+    ),
 ]  # fmt: skip
 
 
