@@ -45,6 +45,6 @@ class Panel(plugin.ViewerPlugin):
             cam.distance, cam.azimuth, cam.elevation = 1.6, 90.0, -12.0
             self._aimed = True
         imgui.SetNextWindowPos(imgui.Vec2(10, 10), imgui.Cond.Always)
-        imgui.Begin("rlsnac crawler")
+        imgui.Begin("rlsnac crawler", None, imgui.WindowFlags.AlwaysAutoResize)
         imgui.TextUnformatted(self.text)
         imgui.End()
