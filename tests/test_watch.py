@@ -111,6 +111,22 @@ def test_the_view_follows_the_watched_trial(sim, steps):
         assert f"{window.mean():.3f} cm/step" in s.text
 
 
+def test_at_full_speed_the_view_is_throttled_but_moves():
+    """Without a delay the view gets at most `fps` updates a second, not one per step or
+    per compiled chunk, yet it follows the run to its last step."""
+    steps = 1_000_000
+    config = TrainConfig(sim="kinematic", algo="sga", trials=2, steps=steps,
+                         learner=learner_config("sga"))  # fmt: skip
+    with Watcher("kinematic", "sga", 2, steps, trial=0, fps=20.0) as w:
+        w.start()
+        t0 = time.monotonic()
+        train(config, workers=1, watch=w.spec)
+        seconds = time.monotonic() - t0
+    ts = [s.t for s in w.shown]
+    assert len(ts) >= 3 and ts == sorted(set(ts)) and ts[-1] == steps, ts
+    assert len(ts) <= 20.0 * seconds + 3, f"{len(ts)} updates in {seconds:.1f} s"
+
+
 def test_kinematic_pose_is_set_on_the_mjcf():
     """The kinematic model drawn through the MJCF: body x in m, joint angles in rad, flat."""
     from rlsnac.sims.live_view import _Pose

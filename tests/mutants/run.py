@@ -716,7 +716,7 @@ MUTANTS = [
         "the live view is fed once, then never again (a frozen picture)",
         (("rlsnac/training/watch.py", "self._next = now + self._period",
           'self._next = float("inf")'),),
-        ("tests/test_watch.py::test_the_view_follows_the_watched_trial[kinematic-400]",),
+        ("tests/test_watch.py::test_at_full_speed_the_view_is_throttled_but_moves",),
     ),
     Mutant(
         "watch-binds-every-interface",
