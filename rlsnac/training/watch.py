@@ -182,7 +182,11 @@ class Watcher:
                 [sys.executable, "-m", "rlsnac.training.watch", json.dumps(setup)],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, text=True,
             )  # fmt: skip
-        line = self._proc.stdout.readline().split(maxsplit=1)
+        while True:  # its first "ready" or "error" line (skipping any stray line it prints)
+            raw = self._proc.stdout.readline()
+            line = raw.split(maxsplit=1)
+            if not raw or line[:1] in (["ready"], ["error"]):
+                break
         if line[:1] != ["ready"]:
             self._proc.wait()
             self._proc = None
@@ -293,6 +297,7 @@ def serve(setup: dict) -> int:
         print(f"error {err}", flush=True)
         return 1
     print(f"ready {view.url}", flush=True)
+    sys.stdout = sys.stderr  # anything the viewer prints later goes to its log
     closed = threading.Event()
     threading.Thread(target=lambda: (sys.stdin.read(), closed.set()), daemon=True).start()
     m = _open(setup["path"], "r")
