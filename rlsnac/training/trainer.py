@@ -417,7 +417,8 @@ def train(
     if backend not in ("local", "ray"):
         raise ValueError(f"backend={backend!r}; expected 'local' or 'ray'")
     if watch is not None and (backend != "local" or not 0 <= watch.trial < config.trials):
-        raise ValueError(f"watch: trial {watch.trial} of 0..{config.trials - 1}, local only")
+        raise ValueError(f"watch.trial={watch.trial} must be in 0..{config.trials - 1}, "
+                         f"with backend 'local' (got {backend!r})")  # fmt: skip
     if tensorboard is not None:
         from rlsnac.training.tensorboard_logs import check_log_dir
 
