@@ -89,7 +89,7 @@ def test_the_view_follows_the_watched_trial(sim, steps):
                          learner=learner_config("nac"))  # fmt: skip
     watched = 1
     delay = 0.01 if sim == "kinematic" else 0.05
-    with Watcher(sim, "nac", 3, steps, trial=watched, delay=delay) as w:
+    with Watcher(sim, "nac", 3, steps, trial=watched, delay=delay, keep_shown=True) as w:
         w.start()
         result = train(config, workers=1, watch=w.spec)
     shown = list(w.shown)
@@ -117,7 +117,7 @@ def test_at_full_speed_the_view_is_throttled_but_moves():
     steps = 1_000_000
     config = TrainConfig(sim="kinematic", algo="sga", trials=2, steps=steps,
                          learner=learner_config("sga"))  # fmt: skip
-    with Watcher("kinematic", "sga", 2, steps, trial=0, fps=20.0) as w:
+    with Watcher("kinematic", "sga", 2, steps, trial=0, fps=20.0, keep_shown=True) as w:
         w.start()
         t0 = time.monotonic()
         train(config, workers=1, watch=w.spec)

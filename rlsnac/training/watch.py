@@ -143,12 +143,13 @@ class Watcher:
     The viewer runs in a process of its own (`serve`, started by `start`): the training
     process keeps no extra thread (so its worker pool still forks, and the compiled loop
     shares no interpreter lock with the viewer). That process ignores Ctrl-C and ends when
-    this one closes it (or dies). `shown` lists the updates it drew (for tests)."""
+    this one closes it (or dies). With `keep_shown`, `shown` lists every update it drew (for
+    tests: that list grows with the run)."""
 
     def __init__(self, sim: str, algo: str, trials: int, steps: int, trial: int = 0,
                  delay: float = 0.0, host: str = "127.0.0.1", port: int = 0,
                  fps: float = WATCH_FPS, noise: bool = True,
-                 label: str | None = None):  # fmt: skip
+                 label: str | None = None, keep_shown: bool = False):  # fmt: skip
         self.sim, self.algo, self.trials, self.steps = sim, algo, trials, steps
         self.trial, self.delay, self.host, self.port, self.fps = trial, delay, host, port, fps
         self.limit = known_limit(sim, noise)
@@ -158,6 +159,7 @@ class Watcher:
         _open(self.path, "w+").flush()
         self.spec = WatchSpec(trial, self.path, float(delay), float(fps), int(steps))
         self._proc = None
+        self._keep_shown = keep_shown
         self._shown: list[Shown] | None = None
         self.url = ""
 
@@ -176,7 +178,8 @@ class Watcher:
         setup = {"path": self.path, "host": self.host, "port": int(self.port), "fps": self.fps,
                  "label": self.label, "steps": self.steps, "limit": self.limit,
                  "delay": self.delay, "title": f"rlsnac {self.algo}/{self.sim}",
-                 "log": str(Path(self._dir) / "shown.jsonl")}  # fmt: skip
+                 "log": str(Path(self._dir) / "shown.jsonl") if self._keep_shown else None,
+                 "parent": os.getpid()}  # fmt: skip
         with open(Path(self._dir) / "viewer.log", "w") as err:
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "rlsnac.training.watch", json.dumps(setup)],
@@ -303,7 +306,7 @@ def serve(setup: dict) -> int:
     m = _open(setup["path"], "r")
     seen = 0.0
     view.show(None, text(setup, 0, np.nan, 0))
-    with open(setup["log"], "a") as log:
+    with open(setup["log"] or os.devnull, "a") as log:
         while True:
             done = closed.wait(1.0 / setup["fps"])
             got = _read(m)
@@ -317,6 +320,10 @@ def serve(setup: dict) -> int:
             if done:
                 break
     view.close()
+    if os.getppid() != setup["parent"]:  # the run died (SIGKILL): nobody else cleans up
+        import shutil
+
+        shutil.rmtree(Path(setup["path"]).parent, ignore_errors=True)
     return 0
 
 
