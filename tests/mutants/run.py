@@ -845,6 +845,32 @@ MUTANTS = [
           "docs[node.target.id] = nxt.value.value.strip().splitlines()[0]"),),
         ("tests/test_help.py::test_no_help_text_is_cut_mid_sentence[train_main]",),
     ),
+    Mutant(
+        "watch-shows-another-trial",
+        "the live view is fed the first trial of the watched trial's unit, not the watched one",
+        (("rlsnac/training/watch.py", "return Feed(spec, trial_ids.index(spec.trial))",
+          "return Feed(spec, 0)"),),
+        ("tests/test_watch.py::test_the_view_follows_the_watched_trial[kinematic-400]",),
+    ),
+    Mutant(
+        "watch-frozen",
+        "the live view is fed once, then never again (a frozen picture)",
+        (("rlsnac/training/watch.py", "self._next = now + self._period",
+          'self._next = float("inf")'),),
+        ("tests/test_watch.py::test_at_full_speed_the_view_is_throttled_but_moves",),
+    ),
+    Mutant(
+        "watch-binds-every-interface",
+        "the live view listens on every interface by default",
+        (("rlsnac/sims/live_view.py", "private=host == LOOPBACK", "private=False"),),
+        ("tests/test_watch.py::test_the_view_listens_on_loopback_only_by_default",),
+    ),
+    Mutant(
+        "watch-delay-ignored",
+        "--watch-delay is accepted but the watched trial is not slowed",
+        (("rlsnac/training/watch.py", "self.delay = float(spec.delay)", "self.delay = 0.0"),),
+        ("tests/test_watch.py::test_a_slowed_view_changes_no_reward",),
+    ),
 ]  # fmt: skip
 
 
