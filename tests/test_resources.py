@@ -68,3 +68,20 @@ def test_a_resumed_config_too_big_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "1000000000 trials" in err and "of memory" in err, err
     assert sorted(p.name for p in run.rglob("*")) == before
+
+
+def test_an_sb3_run_counts_its_rewards_in_memory(monkeypatch, tmp_path, capsys):
+    """SB3 learners hold their trials' rewards in memory (the lock-step learners stream
+    them): with 1 GB available a 4 x 2e7-step PPO run (three copies of 640 MB) is refused in
+    one line before anything is written, while the same RLS-NAC run's memory check passes."""
+    from rlsnac.learners.registry import LEARNERS
+
+    assert not LEARNERS["ppo"].streams_rewards and LEARNERS["nac"].streams_rewards
+    monkeypatch.setattr(resources, "memory_available", lambda: 2**30)
+    out = tmp_path / "run"
+    argv = ["--trials", "4", "--steps", "20000000", "--out", str(out), "--quiet"]
+    assert train_main(["--algo", "ppo", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "GB of memory; 1.1 GB is available" in err, err
+    assert not out.exists()
+    resources.check_fits(4, 20_000_000, "kinematic", out, streamed=True)  # nac's: fits

@@ -204,11 +204,6 @@ def _resume_target(args: argparse.Namespace):
         config = load_config(args.resume)
     except ValueError as err:
         raise UsageError(f"--resume {args.resume}: {err}") from None
-    if not LEARNERS[config.algo].resumable:
-        raise UsageError(
-            f"--resume is not supported for --algo {config.algo} (it keeps no checkpoints); "
-            "start the run again"
-        )
     return config, args.resume
 
 
@@ -252,9 +247,8 @@ def _parse(parser: Parser, argv: list[str] | None):
     kept = 0
     if args.resume is not None:  # what the run directory already holds is not needed again
         kept = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
-    # A learner that owns its env loop keeps its rewards in memory; the others stream them.
     check_fits(config.trials, config.steps, config.sim, out, already_written=kept,
-               streamed=LEARNERS[config.algo].resumable)  # fmt: skip
+               streamed=LEARNERS[config.algo].streams_rewards)  # fmt: skip
     return args, config, out
 
 
@@ -371,7 +365,7 @@ def train_main(argv: list[str] | None = None) -> int:
             if watcher is not None:
                 watcher.close()
     except OSError as err:  # a full disk, an I/O error, a read-only directory
-        resumable = LEARNERS[config.algo].resumable and (out / "checkpoints").is_dir()
+        resumable = (out / "checkpoints").is_dir()
         then = (
             f"the checkpoints in {out / 'checkpoints'} are intact; after fixing it: "
             f"{_resume_command(args, out)}"
@@ -441,10 +435,6 @@ def _train_and_report(prog: str, args, config: TrainConfig, out: Path, progress:
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 1
     except Interrupted as stop:
-        if not LEARNERS[config.algo].resumable:
-            print(f"{prog}: interrupted at step {stop.step} of {config.steps}; "
-                  f"--algo {config.algo} cannot be resumed", file=sys.stderr)  # fmt: skip
-            return 130
         print(
             f"{prog}: interrupted at step {stop.step} of {config.steps}; checkpoints are in "
             f"{out / 'checkpoints'}. Resume with: {_resume_command(args, out)}",

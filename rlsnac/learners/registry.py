@@ -52,10 +52,11 @@ class LearnerEntry:
     None: it needs nothing beyond the package's own dependencies."""
 
     @property
-    def resumable(self) -> bool:
-        """Whether `--resume` can continue it: every learner here checkpoints (the SB3 ones
-        by SB3's own save/load, `rlsnac.learners.sb3`)."""
-        return True
+    def streams_rewards(self) -> bool:
+        """Whether its rewards stream to the run directory as they come (a lock-step
+        learner: the trainer writes them in chunks); a whole-trial learner (SB3) holds its
+        trials' rewards in memory, which the up-front memory check counts."""
+        return self.trial_trainer is None
 
     @property
     def restartable(self) -> bool:

@@ -871,6 +871,12 @@ MUTANTS = [
         (("rlsnac/training/watch.py", "self.delay = float(spec.delay)", "self.delay = 0.0"),),
         ("tests/test_watch.py::test_a_slowed_view_changes_no_reward",),
     ),
+    Mutant(
+        "sb3-rewards-counted-as-streamed",
+        "the memory check counts an SB3 run's rewards as streamed: a run needing 3 x 32 GB starts",
+        (("rlsnac/cli/train.py", "streamed=LEARNERS[config.algo].streams_rewards", "streamed=True"),),
+        ("tests/test_resources.py::test_an_sb3_run_counts_its_rewards_in_memory",),
+    ),
 ]  # fmt: skip
 
 
