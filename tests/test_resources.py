@@ -74,10 +74,16 @@ def test_an_sb3_run_counts_its_rewards_in_memory(monkeypatch, tmp_path, capsys):
     """SB3 learners hold their trials' rewards in memory (the lock-step learners stream
     them): with 1 GB available a 4 x 2e7-step PPO run (three copies of 640 MB) is refused in
     one line before anything is written, while the same RLS-NAC run's memory check passes."""
+    import rlsnac.training.trainer as trainer
     from rlsnac.learners.registry import LEARNERS
 
     assert not LEARNERS["ppo"].streams_rewards and LEARNERS["nac"].streams_rewards
     monkeypatch.setattr(resources, "memory_available", lambda: 2**30)
+
+    def started(*args, **kwargs):  # the check let it through: fail now, not after hours
+        raise AssertionError("the 4 x 2e7-step PPO run was started")
+
+    monkeypatch.setattr(trainer, "train", started)
     out = tmp_path / "run"
     argv = ["--trials", "4", "--steps", "20000000", "--out", str(out), "--quiet"]
     assert train_main(["--algo", "ppo", *argv]) == 2
