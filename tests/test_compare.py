@@ -191,6 +191,14 @@ def test_committed_comparison_redraws_byte_for_byte(sim, tmp_path):
     assert png.read_bytes() == (ROOT / "renders" / f"compare_{sim}.png").read_bytes()
 
 
+def test_the_committed_regret_figure_redraws_byte_for_byte(tmp_path):
+    """renders/regret.png (the README links it) is what `--regret` draws from the committed
+    comparisons: stale data or a stale figure fails here."""
+    npz = [ROOT / "renders" / f"compare_{sim}.npz" for sim in ("kinematic", "mujoco")]
+    png = comparison.draw_regret(npz, tmp_path / "regret.png")
+    assert png.read_bytes() == (ROOT / "renders" / "regret.png").read_bytes()
+
+
 def test_regret_from_the_curves_equals_the_sum_over_the_raw_rewards():
     """Regret read off the saved curves is Σ (limit − r_t) over the raw rewards."""
     from rlsnac.experiments.comparison import (

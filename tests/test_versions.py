@@ -53,11 +53,12 @@ def test_every_engine_is_pinned_exactly_and_installed_as_pinned():
 def test_a_committed_result_names_the_pinned_engines_of_its_simulators(path):
     data = json.loads(path.read_text())
     want = expected(sims_in(data))
+    # At the top level, or in "meta" for the tables whose top level is their rows.
+    got = data.get("engine_versions", data.get("meta", {}).get("engine_versions"))
     if want:
-        assert data.get("engine_versions") == want, f"{path.name} was made with " \
-            f"{data.get('engine_versions')}, pyproject pins {want}"  # fmt: skip
+        assert got == want, f"{path.name} was made with {got}, pyproject pins {want}"
     else:
-        assert "engine_versions" not in data, f"{path.name}: a kinematic result names engines"
+        assert got is None, f"{path.name}: a kinematic result names engines"
 
 
 def test_the_mujoco_results_are_all_checked():
