@@ -280,9 +280,9 @@ def test_a_browser_shows_the_crawler_moving_and_ctrl_c_leaves_a_resumable_run(tm
     np.testing.assert_array_equal(np.load(out / "rewards.npy"), reference)
 
 
-def test_the_readme_states_the_views_rate():
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    assert f"at most {WATCH_FPS:g} times a second" in readme
+def test_the_usage_page_states_the_views_rate():
+    page = (Path(__file__).resolve().parents[1] / "docs" / "usage.md").read_text()
+    assert f"at most {WATCH_FPS:g} times a second" in " ".join(page.split())  # across lines
 
 
 def _save_pair(first: np.ndarray, second: np.ndarray) -> None:
