@@ -108,7 +108,7 @@ MUTANTS = [
     Mutant(
         "mujoco-limit-changed",
         "the committed MuJoCo limit changes",
-        (("rlsnac/data/limits.json", '"limit": 1.9110314765183354,', '"limit": 1.9,'),),
+        (("rlsnac/data/limits.json", '"limit": 1.911031476518335,', '"limit": 1.9,'),),
         ("tests/test_limit.py::test_known_limit_reads_the_committed_file",),
     ),
     Mutant(
@@ -624,7 +624,11 @@ MUTANTS = [
         "zoo-translation-drops-gamma",
         "the Zoo translation writes SB3's default gamma instead of ours (file regenerated)",
         (("rlsnac/learners/sb3.py", '        **kw,\n    }\n', '        **kw,\n        "gamma": 0.9,\n    }\n'),
-         ("rlsnac/data/zoo/a2c_mujoco.yml", "  gamma: 0.99\n", "  gamma: 0.9\n")),
+         ("rlsnac/data/zoo/a2c_mujoco.yml", "0.003\n  gamma: 0.99\n  n_steps: 32\n  gae_lambda: 1.0\n"
+          "  ent_coef: 0.0\nrlsnac/Crawler-v0:",
+          "0.003\n  gamma: 0.9\n  n_steps: 32\n  gae_lambda: 1.0\n  ent_coef: 0.0\nrlsnac/Crawler-v0:"),
+         ("rlsnac/data/zoo/a2c_mujoco.yml", "0.003\n  gamma: 0.99\n  n_steps: 32\n  gae_lambda: 1.0\n"
+          "  ent_coef: 0.0\n", "0.003\n  gamma: 0.9\n  n_steps: 32\n  gae_lambda: 1.0\n  ent_coef: 0.0\n")),
         ("tests/test_zoo.py::test_zoo_files_equal_the_cli_defaults[a2c-mujoco]",),
     ),
     Mutant(
