@@ -225,3 +225,11 @@ def test_a_replay_replaces_a_record_of_another_engine_even_if_lower(tmp_path):
     result["best"] = dict(result["best"], mean=0.5, per_seed=[0.5])  # now the same engine
     with pytest.raises(RefusedUpdate, match="learned_mbie = 1.0000"):
         store_replay(result, path)
+
+
+def test_remeasure_needs_a_simulator_with_an_engine(tmp_path):
+    path = tmp_path / "limits.json"
+    shutil.copy(LIMITS_FILE, path)
+    with pytest.raises(UsageError, match="sim='kinematic' has no engine release"):
+        remeasure_records("kinematic", path, write=True)
+    assert path.read_bytes() == LIMITS_FILE.read_bytes()

@@ -251,12 +251,14 @@ def remeasure_records(sim: str, path: str | os.PathLike | None = None,
     from rlsnac.core.limits_file import LIMITS_FILE, best_on_file, stamp
     from rlsnac.sims.registry import engine_versions
 
+    versions = engine_versions(sim)
+    if not versions:
+        raise UsageError(f"sim={sim!r} has no engine release to change; its search remakes it")
     path = LIMITS_FILE if path is None else Path(path)
     data = json.loads(Path(path).read_text())
     entry = data.get(sim)
     if not entry:
         raise UsageError(f"{path} has no {sim} entry")
-    versions = engine_versions(sim)
     rows, dropped = [], []
     for key, rec in entry.get("replays", {}).items():
         if not rec.get("policy") or "per_seed" not in rec:
