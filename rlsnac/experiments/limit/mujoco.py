@@ -59,6 +59,7 @@ from rlsnac.experiments.limit.jobs import MujocoJob, cycle_jobs, run_mujoco_jobs
 from rlsnac.experiments.limit.kinematic import noise_free_limit
 from rlsnac.experiments.limit.progress import Progress
 from rlsnac.experiments.limit.search import cem, logistic_cem
+from rlsnac.sims.registry import engine_field
 
 __all__ = ["QUICK_MUJOCO", "MujocoSettings", "mujoco_limits", "mujoco_model_hash"]
 
@@ -519,8 +520,6 @@ def mujoco_limits(
         "cem": cem_info,
     }
     out = _mujoco_result(cycles, noisy, settings, logistic, replays)
-    from rlsnac.sims.registry import engine_field
-
     return (
         out
         | engine_field("mujoco")
