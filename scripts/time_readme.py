@@ -3,8 +3,11 @@
 `python scripts/time_readme.py demo test [--repeat N] [--write-timings]`."""
 
 import sys
+from pathlib import Path
 
-from rlsnac.cli import time_readme_main
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the checkout's tools/
+
+from tools.time_readme import time_readme_main  # noqa: E402
 
 if __name__ == "__main__":
     sys.exit(time_readme_main())

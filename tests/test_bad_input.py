@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 from _helpers import script as script_cmd
 
-from rlsnac.cli import fig1_main, render_main, sweep_main, time_readme_main, train_main
+from rlsnac.cli import fig1_main, render_main, sweep_main, train_main
+from tools.time_readme import time_readme_main
 
 # (script, argv, text the message must contain); {run} is a finished run, {empty} an
 # empty folder.

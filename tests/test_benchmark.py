@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from rlsnac.cli import benchmark_main
+from tools.benchmark.cli import benchmark_main
 
 
 def test_benchmark_quick_prints_table_and_json(gl, tmp_path, capsys):
@@ -36,7 +36,7 @@ def test_benchmark_quick_prints_table_and_json(gl, tmp_path, capsys):
     assert ratio["median"] == pytest.approx(defaults["median"] / one_env["median"])
     assert ratio["target"] == "<= 0.35"
     # The progress lines count the rows against the number the time-left estimate expects.
-    from rlsnac.experiments.benchmark import _row_count
+    from tools.benchmark.table import _row_count
 
     err = captured.err
     assert len(rows) == _row_count(quick=True, cores=os.cpu_count() or 1)

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from rlsnac.cli.docs import docs_main
-from rlsnac.experiments.doc_numbers import NOT_MEASURED, check_pages, load_data, value
+from tools.docs.cli import docs_main
+from tools.docs.numbers import NOT_MEASURED, check_pages, load_data, value
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -94,7 +94,7 @@ def test_the_tables_columns_are_the_registrys_simulators_with_data(monkeypatch):
     with data but no registry entry gets none: the tables know no simulator by name."""
     import dataclasses
 
-    from rlsnac.experiments import doc_blocks
+    from tools.docs import blocks as doc_blocks
     from rlsnac.sims import registry
 
     d = load_data()

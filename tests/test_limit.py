@@ -18,23 +18,23 @@ from rlsnac.experiments.limit.cycles import (
     settled_gait,
     target_transient,
 )
-from rlsnac.experiments.limit.graph import (
+from tools.limit.graph import (
     _tight_cycle,
     cycle_mean,
     graph_value_iteration,
     max_mean_cycle,
 )
-from rlsnac.experiments.limit.grid import expected_reward, joint_grid, joint_transition, solve_grid
-from rlsnac.experiments.limit.jobs import MujocoJob, run_mujoco_job, run_mujoco_jobs
-from rlsnac.experiments.limit.kinematic import (
+from tools.limit.grid import expected_reward, joint_grid, joint_transition, solve_grid
+from tools.limit.jobs import MujocoJob, run_mujoco_job, run_mujoco_jobs
+from tools.limit.kinematic import (
     QUICK_KINEMATIC,
     noise_free_limit,
     noisy_limit,
     reachable_graph,
     replay_cycle,
 )
-from rlsnac.experiments.limit.mujoco import QUICK_MUJOCO, mujoco_limits
-from rlsnac.experiments.limit.search import THETA_BOUND, _scale_to_box, evaluate_thetas
+from tools.limit.mujoco import QUICK_MUJOCO, mujoco_limits
+from tools.limit.search import THETA_BOUND, _scale_to_box, evaluate_thetas
 from rlsnac.sims.kinematic import KinematicCrawler, body_displacement, next_angles
 
 # --------------------------------------------------------------------------------------------
@@ -508,7 +508,7 @@ def test_a_bad_kinematic_json_is_refused_before_the_search(tmp_path, capsys):
 def test_progress_lines_report_the_time_left():
     import itertools
 
-    from rlsnac.experiments.limit.progress import Progress, time_left
+    from tools.limit.progress import Progress, time_left
 
     clock = itertools.count(0, 4).__next__  # every item takes 4 s
     lines: list[str] = []

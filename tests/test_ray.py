@@ -242,7 +242,7 @@ def test_mujoco_limit_search_on_ray_equals_local(cluster, monkeypatch):
     mujoco_or_skip()
     import dataclasses
 
-    from rlsnac.experiments.limit.mujoco import QUICK_MUJOCO, mujoco_limits
+    from tools.limit.mujoco import QUICK_MUJOCO, mujoco_limits
     from rlsnac.training import backends
 
     on_ray = []

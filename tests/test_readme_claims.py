@@ -125,8 +125,8 @@ def test_import_rlsnac_sets_mujoco_gl_default(preset):
 def test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it():
     """`.ci/run` runs the README's test command, `scripts/time_readme.py` times that same
     command, and the README's quoted times were taken of it."""
-    from rlsnac.cli.time_readme import pytest_summary, readme_commands
-    from rlsnac.core.timings_file import read_timings
+    from tools.time_readme import pytest_summary, readme_commands
+    from tools.timings import read_timings
 
     cmds = readme_commands((ROOT / "README.md").read_text())
     assert cmds["demo"] == ("pip install -e .", "python scripts/train.py --preset demo")
@@ -143,7 +143,7 @@ def test_ci_runs_the_readmes_test_command_and_its_timing_is_of_it():
 def test_time_readme_records_the_medians_and_the_pytest_part_apart():
     """Medians and spans of the runs, the pytest part apart, and beside both the machine's
     speed before the runs (the median of its probes; a failed probe is left out)."""
-    from rlsnac.cli.time_readme import _entries, machine_text
+    from tools.time_readme import _entries, machine_text
 
     runs = [{"install": i, "run": r, "total": i + r, "passed": 605, "rate": rate}
             for i, r, rate in ((90, 160, 1200.4), (80, 150, None), (85, 170, 1900.0))]  # fmt: skip

@@ -6,26 +6,20 @@ written. The library below never imports this package; where it rejects user
 input it raises `rlsnac.core.errors.UsageError`, which the commands print.
 """
 
-from rlsnac.cli.benchmark import benchmark_main
 from rlsnac.cli.compare import compare_main
-from rlsnac.cli.docs import docs_main
 from rlsnac.cli.fig1 import fig1_main
 from rlsnac.cli.limit import limit_main
 from rlsnac.cli.render import render_main
 from rlsnac.cli.sweep import sweep_main
-from rlsnac.cli.time_readme import time_readme_main
 from rlsnac.cli.train import train_main
 from rlsnac.core.errors import UsageError
 
 __all__ = [
     "UsageError",
-    "benchmark_main",
     "compare_main",
-    "docs_main",
     "fig1_main",
     "limit_main",
     "render_main",
     "sweep_main",
-    "time_readme_main",
     "train_main",
 ]

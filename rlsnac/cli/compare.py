@@ -118,7 +118,7 @@ def compare_main(argv: list[str] | None = None) -> int:
                   f"({v['workers']} worker process(es), {v['run']})")  # fmt: skip
     print(f"wrote {args.out / f'compare_{args.sim}'}.{{png,md,npz,json}} (+ .meta.json)")
     if args.write_timings:
-        from rlsnac.core.timings_file import TIMINGS_FILE, record_timings
+        from tools.timings import TIMINGS_FILE, record_timings
 
         entries = {
             f"compare.{args.sim}.{k}": {

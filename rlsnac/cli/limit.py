@@ -126,26 +126,26 @@ def _check_args(args: argparse.Namespace) -> None:
 
 def _run(args: argparse.Namespace) -> tuple[dict, str]:
     """Runs the search of `args.sim`; (the JSON-ready result, its text table)."""
-    from rlsnac.experiments.limit.progress import Progress
+    from tools.limit.progress import Progress
 
     def write(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
     progress = Progress(write, bars=sys.stderr.isatty())
     if args.sim == "kinematic":
-        from rlsnac.experiments.limit.kinematic import (
+        from tools.limit.kinematic import (
             QUICK_KINEMATIC,
             KinematicSettings,
             kinematic_limits,
         )
-        from rlsnac.experiments.limit.report import format_kinematic
+        from tools.limit.report import format_kinematic
 
         settings = QUICK_KINEMATIC if args.quick else KinematicSettings()
         settings = dataclasses.replace(settings, workers=args.workers)
         result = kinematic_limits(settings, seed=args.seed, log=progress)
         return result, format_kinematic(result)
-    from rlsnac.experiments.limit.mujoco import QUICK_MUJOCO, MujocoSettings, mujoco_limits
-    from rlsnac.experiments.limit.report import format_mujoco
+    from tools.limit.mujoco import QUICK_MUJOCO, MujocoSettings, mujoco_limits
+    from tools.limit.report import format_mujoco
 
     settings_m = QUICK_MUJOCO if args.quick else MujocoSettings()
     settings_m = dataclasses.replace(settings_m, workers=args.workers, backend=args.backend)

@@ -6,7 +6,7 @@ from one identical run to the next (the git commit, library versions, wall times
 counts, whether a run was reused) goes to a sidecar `<stem>.meta.json` beside it, which
 .gitignore ignores. So regenerating identical results rewrites identical bytes and leaves
 `git status` clean; the timings that docs quote come from `renders/timings.json`
-(`rlsnac.core.timings_file`), never from a sidecar.
+(`tools.timings`), never from a sidecar.
 
 Each result file carries a stamp `"data": {"date", "commit"}`: the day the results were
 produced and the code's commit. It is kept when the results are unchanged, so it dates

@@ -191,7 +191,7 @@ def expected_seconds(
     100k trial-steps in renders/timings.json (the committed comparison's, or a later
     `compare.py --write-timings`) × its trial-steps. A rough guide: the timings were
     taken on a shared 2-core machine."""
-    from rlsnac.core.timings_file import read_timings
+    from tools.timings import read_timings
 
     timings = read_timings() if timings is None else timings
     out: dict[str, float | None] = {}

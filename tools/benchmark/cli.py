@@ -6,14 +6,14 @@ import sys
 from pathlib import Path
 
 from rlsnac.cli._args import Parser, UsageError, positive_int
-from rlsnac.core.timings_file import TIMINGS_FILE
+from tools.timings import TIMINGS_FILE
 
 
 def benchmark_main(argv: list[str] | None = None) -> int:
     """`scripts/benchmark.py`: the speed table (and --json)."""
     from rlsnac.core.atomic_files import write_json_atomic
-    from rlsnac.experiments.benchmark import SECTIONS, run
-    from rlsnac.experiments.benchmark_report import format_table
+    from tools.benchmark.report import format_table
+    from tools.benchmark.table import SECTIONS, run
 
     p = Parser(prog="benchmark.py", description="Speed of the simulators, learners and renderer.")
     p.add_argument("--quick", action="store_true", help="short measurements (a smoke test)")
@@ -47,8 +47,8 @@ def benchmark_main(argv: list[str] | None = None) -> int:
     if args.json is not None:
         write_json_atomic(args.json, result)
     if args.write_timings is not None:
-        from rlsnac.core.timings_file import record_timings
-        from rlsnac.experiments.benchmark_report import timing_entries
+        from tools.benchmark.report import timing_entries
+        from tools.timings import record_timings
 
         if args.quick:
             print(f"{p.prog}: error: --write-timings with --quick would record smoke-test "

@@ -11,14 +11,14 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from rlsnac.experiments.limit.cycles import Gait, target_transient
 
 from rlsnac.core import robot
 from rlsnac.core.seeding import BlockUniform, trial_seeds
 from rlsnac.experiments.limit.common import ACTIONS, action_index
-from rlsnac.experiments.limit.cycles import Gait, target_transient
-from rlsnac.experiments.limit.grid import interp_grid
-from rlsnac.experiments.limit.progress import Progress
 from rlsnac.learners import logistic_policy
+from tools.limit.grid import interp_grid
+from tools.limit.progress import Progress
 
 __all__ = ["MujocoJob", "cycle_jobs", "run_mujoco_job", "run_mujoco_jobs"]
 

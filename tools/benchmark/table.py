@@ -21,14 +21,15 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from rlsnac.core.robot import STEP_DEG
-from rlsnac.experiments.benchmark_sb3 import sb3_installed, sb3_rows
-from rlsnac.experiments.benchmark_vector import mujoco_vector_vs_raw
 from rlsnac.learners.registry import LEARNERS
 from rlsnac.training.run_config import TrainConfig
+from tools import ROOT
+from tools.benchmark.sb3 import sb3_installed, sb3_rows
+from tools.benchmark.vector import mujoco_vector_vs_raw
 
 
 def machine() -> dict:
-    from rlsnac.core.timings_file import cpu_model
+    from tools.timings import cpu_model
 
     return {
         "cpu": cpu_model(),
@@ -214,9 +215,8 @@ def fig1_cli_time(sim: str, steps: int) -> float:
     import subprocess
     import sys
     import tempfile
-    from pathlib import Path
 
-    script = Path(__file__).resolve().parents[2] / "scripts" / "reproduce_fig1.py"
+    script = ROOT / "scripts" / "reproduce_fig1.py"
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, str(script), "--sim", sim, "--steps", str(steps), "--out", tmp]
         t0 = time.perf_counter()
@@ -263,9 +263,8 @@ def cli_train_run(args: list[str]) -> tuple[float, float]:
     import subprocess
     import sys
     import tempfile
-    from pathlib import Path
 
-    script = Path(__file__).resolve().parents[2] / "scripts" / "train.py"
+    script = ROOT / "scripts" / "train.py"
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, str(script), *args, "--quiet", "--out", f"{tmp}/run"]
         out = subprocess.run([sys.executable, "-c", _PEAK, *cmd], check=True,
@@ -295,31 +294,38 @@ def ray_task_overhead(tasks: int = 20) -> float | None:
     except ImportError:
         return None
     from rlsnac.training import backends
-    from rlsnac.training.trainer import _Job, _run_unit
+
+    # merge: the trainer makes these public as `Job` and `run_unit`.
+    from rlsnac.training.trainer import _Job as Job
+    from rlsnac.training.trainer import _run_unit as run_unit
 
     cfg = TrainConfig(sim="kinematic", trials=1, steps=1)
-    job = _Job(cfg, [0], None, 0, None)
+    job = Job(cfg, [0], None, 0, None)
     with backends.ray_session(None):
-        backends.run_ray(_run_unit, [job], None)  # workers started, kernels loaded
+        backends.run_ray(run_unit, [job], None)  # workers started, kernels loaded
         t0 = time.perf_counter()
-        backends.run_ray(_run_unit, [job] * tasks, None)
+        backends.run_ray(run_unit, [job] * tasks, None)
         ray_s = (time.perf_counter() - t0) / tasks
     t0 = time.perf_counter()
     for _ in range(tasks):
-        _run_unit(job)
+        run_unit(job)
     return ray_s - (time.perf_counter() - t0) / tasks
 
 
 def scale_rows(row, say, quick: bool, full: bool, cores: int) -> None:
     """The scale rows: checkpoint cost, pool start-up, 2-worker speed-up, Ray overhead."""
-    cases = [("kinematic", 2, 20_000)] if quick else [("kinematic", 10, 1_000_000)]
+    # (sim, trials, steps, the checkpoint cost's target): the table's rows name the two
+    # simulators whose targets docs/scale.md states (a kinematic step is ~1 us, so a
+    # checkpoint weighs more on it).
+    cases = (
+        [("kinematic", 2, 20_000, "<= 1.2")] if quick else [("kinematic", 10, 1_000_000, "<= 1.2")]
+    )
     if not quick:
-        cases.append(("mujoco", 10, 20_000) if full else ("mujoco", 2, 2000))
-    for sim, trials, steps in cases:
+        cases.append(("mujoco", 10, 20_000, "<= 1.05") if full else ("mujoco", 2, 2000, "<= 1.05"))
+    for sim, trials, steps, target in cases:
         say(f"benchmark: checkpoint cost, {sim} {trials}x{steps}")
         free = train_cost(sim, trials, steps, False, workers=cores)
         ckpt = train_cost(sim, trials, steps, True, workers=cores)
-        target = "<= 1.2" if sim == "kinematic" else "<= 1.05"
         ratio = ckpt["wall"] / free["wall"]
         ok = ratio <= float(target[3:])
         one = {"min": None, "max": None, "n": 1}
@@ -528,10 +534,11 @@ def _fig1_rows(t: _Table, quick: bool, full: bool, repeats: int, rates: dict) ->
     """Full Fig. 1 timed (--full) or estimated from the rates; the CLI's fixed cost."""
     total = 2 * 10 * 20_000
     # The kinematic Fig. 1 runs its two learners one after the other in one process.
-    for sim, target in (("kinematic", 2.0), ("mujoco", 120.0)):
+    # (sim, its target in s, repeats): a full MuJoCo Fig. 1 takes minutes, so it runs once.
+    for sim, target, times in (("kinematic", 2.0, repeats), ("mujoco", 120.0, 1)):
         if full:
             t.say(f"benchmark: full Fig. 1 on {sim} ({t.eta()})")
-            s = _repeat(lambda s=sim: fig1_wall_time(s), repeats if sim == "kinematic" else 1)
+            s = _repeat(lambda s=sim: fig1_wall_time(s), times)
             t.row(f"Fig. 1 full ({sim}), reproduce_fig1()", s, "s", f"<= {target:g} s",
                   "timed: " + ("PASS" if s["median"] <= target else "MISS"))  # fmt: skip
         else:

@@ -22,9 +22,7 @@ import time
 from pathlib import Path
 
 from rlsnac.cli._args import Parser, UsageError
-
-#: The checkout (README.md, renders/).
-ROOT = Path(__file__).resolve().parents[2]
+from tools import ROOT
 
 #: The two commands, by what they do: the README's first and second `pip install` lines.
 WHICH = ("demo", "test")
@@ -86,7 +84,7 @@ def time_once(install: str, run: str, root: Path, log) -> dict:
 def machine_rate() -> float | None:
     """This machine's speed just before a run: the bare MuJoCo loop's control steps/s (the
     benchmark's row "mujoco raw mj_step loop"), or None where MuJoCo cannot load."""
-    from rlsnac.experiments.benchmark import raw_loop_rate
+    from tools.benchmark.table import raw_loop_rate
 
     try:
         return raw_loop_rate(_PROBE_STEPS)
@@ -101,7 +99,7 @@ def _median_rate(runs: list[dict]) -> float | None:
 
 def machine_text(load: float, rate: float | None) -> str:
     """The timings' machine line: CPU, cores, Python, load, speed, setting."""
-    from rlsnac.core.timings_file import machine_line
+    from tools.timings import machine_line
 
     speed = f", its bare MuJoCo loop at {rate:.0f} control steps/s" if rate else ""
     return f"{machine_line()}, load average {load:.1f} at start{speed}, {_SETTING}"
@@ -143,7 +141,7 @@ def _entries(which: str, install: str, run: str, runs: list[dict], commit: str) 
 
 def time_readme_main(argv: list[str] | None = None) -> int:
     """`scripts/time_readme.py`; returns the exit status (1 if a command failed)."""
-    from rlsnac.core.timings_file import TIMINGS_FILE, read_timings, record_timings
+    from tools.timings import TIMINGS_FILE, read_timings, record_timings
 
     p = Parser(prog="time_readme.py", description="Time the README's two set-up commands, "
                "each in a clean clone of the last commit with a new venv.")  # fmt: skip

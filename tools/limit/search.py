@@ -12,7 +12,7 @@ do best, lie on its boundary). The best theta is re-run with fresh seeds
 (mean +- s.e. over trials).
 
 `cem` is the search itself, for any scoring function (the MuJoCo refinement in
-`rlsnac.experiments.limit.mujoco` scores candidates in MuJoCo).
+`tools.limit.mujoco` scores candidates in MuJoCo).
 """
 
 from __future__ import annotations
@@ -26,9 +26,9 @@ import numpy as np
 from rlsnac.core import robot
 from rlsnac.core.seeding import BlockUniform, trial_seeds
 from rlsnac.experiments.limit.common import child_seeds_of, mean_se
-from rlsnac.experiments.limit.progress import Progress, time_left
 from rlsnac.learners import logistic_policy
 from rlsnac.sims.kinematic import KinematicCrawler
+from tools.limit.progress import Progress, time_left
 
 __all__ = ["THETA_BOUND", "cem", "evaluate_thetas", "logistic_cem"]
 

@@ -1,4 +1,4 @@
-"""The speed table of `rlsnac.experiments.benchmark.run` printed, and its rows as entries of
+"""The speed table of `tools.benchmark.table.run` printed, and its rows as entries of
 the committed timings file (renders/timings.json), which the docs quote."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ def _slug(name: str) -> str:
 
 def timing_entries(result: dict, command: str) -> tuple[dict[str, dict], str]:
     """({"benchmark.<row slug>": entry}, machine line) of a `run()` result, for
-    `rlsnac.core.timings_file.record_timings` (the docs quote them from there)."""
+    `tools.timings.record_timings` (the docs quote them from there)."""
     m = result["machine"]
     machine = (
         f"{m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}, "

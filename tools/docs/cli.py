@@ -10,7 +10,7 @@ from rlsnac.cli._args import Parser, UsageError
 
 def docs_main(argv: list[str] | None = None) -> int:
     """`scripts/docs.py`; returns the exit status (`--check`: 1 if anything is stale)."""
-    from rlsnac.experiments.doc_numbers import ROOT, check_pages, write_pages
+    from tools.docs.numbers import ROOT, check_pages, write_pages
 
     p = Parser(
         prog="docs.py",

@@ -18,12 +18,13 @@ import datetime as _dt
 import json
 import os
 import platform
-from pathlib import Path
+
+from tools import ROOT
 
 __all__ = ["TIMINGS_FILE", "machine_line", "read_timings", "record_timings"]
 
 #: The committed timings, in the checkout's renders/ folder.
-TIMINGS_FILE = Path(__file__).resolve().parents[2] / "renders" / "timings.json"
+TIMINGS_FILE = ROOT / "renders" / "timings.json"
 
 
 def cpu_model() -> str:

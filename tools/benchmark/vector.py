@@ -1,5 +1,5 @@
 """The Gymnasium vector env's speed against bare `mj_step` loops (a row of the table in
-`rlsnac.experiments.benchmark`)."""
+`tools.benchmark.table`)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """The MuJoCo crawler's limits (`rlsnac.sims.mujoco_crawler`): cycle search and replayed policies.
 
 Its env advances the joint targets inside `env.step`, so everything here steps envs,
-one per worker of a process pool (`rlsnac.experiments.limit.jobs`):
+one per worker of a process pool (`tools.limit.jobs`):
 
 * ``best_cycle``: every primitive binary action cycle up to a length L (a
   Lyndon word over the four actions: each cycle once up to rotation, none a
@@ -35,6 +35,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from rlsnac.experiments.limit.cycles import (
+    Gait,
+    canonical_cycle,
+    cycle_row,
+    lyndon_words,
+    neighbours,
+    settled_gait,
+)
 
 from rlsnac.core import limits_file, robot
 from rlsnac.core.errors import UsageError
@@ -46,20 +54,12 @@ from rlsnac.experiments.limit.common import (
     int_seed,
     mean_se,
 )
-from rlsnac.experiments.limit.cycles import (
-    Gait,
-    canonical_cycle,
-    cycle_row,
-    lyndon_words,
-    neighbours,
-    settled_gait,
-)
-from rlsnac.experiments.limit.grid import solve_grid
-from rlsnac.experiments.limit.jobs import MujocoJob, cycle_jobs, run_mujoco_jobs
-from rlsnac.experiments.limit.kinematic import noise_free_limit
-from rlsnac.experiments.limit.progress import Progress
-from rlsnac.experiments.limit.search import cem, logistic_cem
 from rlsnac.sims.registry import engine_field
+from tools.limit.grid import solve_grid
+from tools.limit.jobs import MujocoJob, cycle_jobs, run_mujoco_jobs
+from tools.limit.kinematic import noise_free_limit
+from tools.limit.progress import Progress
+from tools.limit.search import cem, logistic_cem
 
 __all__ = ["QUICK_MUJOCO", "MujocoSettings", "mujoco_limits", "mujoco_model_hash"]
 

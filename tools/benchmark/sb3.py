@@ -1,5 +1,5 @@
 """PPO's timing pair: the batched defaults against one env (rows of the table in
-`rlsnac.experiments.benchmark`)."""
+`tools.benchmark.table`)."""
 
 from __future__ import annotations
 

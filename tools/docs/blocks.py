@@ -1,6 +1,6 @@
 """The generated blocks of the docs (`<!-- generated: NAME ARG... -->`): `BLOCKS`.
 
-Each block is a function of the committed data (`rlsnac.experiments.doc_numbers.load_data`)
+Each block is a function of the committed data (`tools.docs.numbers.load_data`)
 and its arguments; `scripts/docs.py` writes its text between the markers. The tables of
 a comparison and of the ablation come from the same functions that write
 `renders/compare_<sim>.md` and `renders/ablation_nac-robust.md`, so a page and a
@@ -27,7 +27,7 @@ def _label(sim: str) -> str:
     return SIMULATORS[sim].label or sim
 
 
-def _timing(x, _d) -> str:
+def timing(x, _d) -> str:
     if x.get("value") is None:
         return NOT_MEASURED
     v = float(x["value"])
@@ -242,7 +242,7 @@ def block_timings_table(d: dict, prefix: str) -> str:
     head = "| measurement | value | unit | date |" + ("" if shared else " machine |")
     out = [head, "| --- | --- | --- | --- |" + ("" if shared else " --- |")]
     for key, e in rows.items():
-        cells = [f"{e.get('what') or key} (`{key}`)", _timing(e, d), e.get("unit", ""),
+        cells = [f"{e.get('what') or key} (`{key}`)", timing(e, d), e.get("unit", ""),
                  e.get("date") or ""]  # fmt: skip
         if not shared:
             cells.append(e.get("machine") or "")

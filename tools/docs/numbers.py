@@ -37,13 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
-from rlsnac.experiments.doc_blocks import BLOCKS, NOT_MEASURED, _timing
+from tools import ROOT
+from tools.docs.blocks import BLOCKS, NOT_MEASURED, timing
 
 __all__ = ["BLOCKS", "CALCS", "FORMATS", "Stale", "check_pages", "load_data", "render_page"]
 __all__ += ["doc_pages", "write_pages", "ROOT"]
-
-#: The checkout (README.md, docs/, renders/).
-ROOT = Path(__file__).resolve().parents[2]
 
 BLOCK_RE = re.compile(r"(<!-- generated: (.+?) -->\n)(.*?)(<!-- /generated -->)", re.S)
 INLINE_RE = re.compile(r"(<!-- n: (.+?) -->)(.*?)(<!-- /n -->)")
@@ -125,8 +123,8 @@ FORMATS: dict[str, Callable[[object, dict], str]] = {
     "k": lambda x, _d: f"{float(x) / 1000:.1f}k",
     "int": lambda x, _d: f"{float(x):,.0f}",
     "str": lambda x, _d: str(x),
-    "t": _timing,
-    "tu": lambda x, d: _timing(x, d) + ("" if x.get("value") is None else f" {x['unit']}"),
+    "t": timing,
+    "tu": lambda x, d: timing(x, d) + ("" if x.get("value") is None else f" {x['unit']}"),
     "list2": lambda x, _d: ", ".join("stopped" if v is None else f"{v:.2f}" for v in x),
     "when": _timing_when,
 }

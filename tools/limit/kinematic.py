@@ -10,9 +10,9 @@
   the cycle itself is read off the optimal n-edge walk. Every policy on this
   graph is a memoryless policy on the joint angles, so this is also the best
   memoryless (and, the system being deterministic, the best of any) policy.
-* ``limit_noisy``: value iteration on a joint-angle grid, see `rlsnac.experiments.limit.grid`.
+* ``limit_noisy``: value iteration on a joint-angle grid, see `tools.limit.grid`.
 * ``limit_logistic``: the paper's policy class by the cross-entropy method, see
-  `rlsnac.experiments.limit.search`.
+  `tools.limit.search`.
 
 `kinematic_limits` computes all three, as a JSON-ready dict.
 """
@@ -28,11 +28,11 @@ import numpy as np
 from rlsnac.core import robot
 from rlsnac.core.seeding import trial_seeds
 from rlsnac.experiments.limit.common import ACTIONS, child_seeds
-from rlsnac.experiments.limit.graph import cycle_mean, max_mean_cycle
-from rlsnac.experiments.limit.grid import GridSolution, simulate_grid_policy, solve_grid
-from rlsnac.experiments.limit.progress import Progress, time_left
-from rlsnac.experiments.limit.search import logistic_cem
 from rlsnac.sims.kinematic import DEFAULT_SUBSTEPS, KinematicCrawler, body_displacement, next_angles
+from tools.limit.graph import cycle_mean, max_mean_cycle
+from tools.limit.grid import GridSolution, simulate_grid_policy, solve_grid
+from tools.limit.progress import Progress, time_left
+from tools.limit.search import logistic_cem
 
 __all__ = [
     "QUICK_KINEMATIC",

@@ -28,9 +28,9 @@ import numpy as np
 from rlsnac.core import robot
 from rlsnac.core.seeding import trial_seeds
 from rlsnac.experiments.limit.common import ACTIONS, mean_se
-from rlsnac.experiments.limit.graph import relative_value_iteration
-from rlsnac.experiments.limit.progress import Progress
 from rlsnac.sims.kinematic import DEFAULT_SUBSTEPS, KinematicCrawler, body_displacement, next_angles
+from tools.limit.graph import relative_value_iteration
+from tools.limit.progress import Progress
 
 __all__ = [
     "GridSolution",
