@@ -94,8 +94,8 @@ def test_the_tables_columns_are_the_registrys_simulators_with_data(monkeypatch):
     with data but no registry entry gets none: the tables know no simulator by name."""
     import dataclasses
 
-    from tools.docs import blocks as doc_blocks
     from rlsnac.sims import registry
+    from tools.docs import blocks as doc_blocks
 
     d = load_data()
     d["compare"] = {**d["compare"], "toy": d["compare"]["kinematic"], "gone": {}}

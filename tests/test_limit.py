@@ -1,4 +1,5 @@
-"""The physical limit (`rlsnac.experiments.limit`): cycle search, value iteration, oracles, CLI."""
+"""The physical limit: the searches (tools/limit/: value iteration, oracles, CLI) and the
+committed limits the package reads (`rlsnac.core.limits_file`)."""
 
 import json
 import math
@@ -7,22 +8,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlsnac.cli.limit import limit_main
 from rlsnac.core import limits_file, robot
 from rlsnac.core.limits_file import known_limit
 from rlsnac.core.seeding import trial_seeds
 from rlsnac.experiments.limit.common import ACTIONS
-from rlsnac.experiments.limit.cycles import (
-    canonical_cycle,
-    lyndon_words,
-    settled_gait,
-    target_transient,
-)
+from rlsnac.sims.kinematic import KinematicCrawler, body_displacement, next_angles
+from tools.limit.cli import limit_main
 from tools.limit.graph import (
     _tight_cycle,
     cycle_mean,
-    graph_value_iteration,
     max_mean_cycle,
+    relative_value_iteration,
 )
 from tools.limit.grid import expected_reward, joint_grid, joint_transition, solve_grid
 from tools.limit.jobs import MujocoJob, run_mujoco_job, run_mujoco_jobs
@@ -31,11 +27,31 @@ from tools.limit.kinematic import (
     noise_free_limit,
     noisy_limit,
     reachable_graph,
-    replay_cycle,
 )
-from tools.limit.mujoco import QUICK_MUJOCO, mujoco_limits
+from tools.limit.mujoco import QUICK_MUJOCO, mujoco_limits, settled_gait
 from tools.limit.search import THETA_BOUND, _scale_to_box, evaluate_thetas
-from rlsnac.sims.kinematic import KinematicCrawler, body_displacement, next_angles
+
+# --------------------------------------------------------------------------------------------
+# Test-only references.
+
+
+def graph_value_iteration(succ: np.ndarray, reward: np.ndarray, **kwargs):
+    """`relative_value_iteration` on a deterministic graph (succ, reward as in
+    `max_mean_cycle`), with the multichain-safe pointwise stop."""
+    succ = np.asarray(succ, dtype=np.intp)
+    reward = np.asarray(reward, dtype=np.float64)
+    kwargs.setdefault("stop", "pointwise")
+    return relative_value_iteration(reward, lambda v: v[succ], **kwargs)
+
+
+def replay_cycle(cycle: list[dict], periods: int = 10) -> np.ndarray:
+    """The rewards, (1, periods * len(cycle)), of a cycle run open loop and noise-free in
+    `KinematicCrawler` from its first state."""
+    sim = KinematicCrawler([s for s, _ in trial_seeds(0, 1)], noise=False)
+    sim.angles_deg = np.array([cycle[0]["angles_deg"]], dtype=np.float64)
+    acts = np.array([row["action"] for row in cycle], dtype=np.float64)
+    return np.stack([sim.step(a[None, :]) for _ in range(periods) for a in acts], axis=1)
+
 
 # --------------------------------------------------------------------------------------------
 # Maximum mean cycle against a brute-force oracle.
@@ -244,35 +260,7 @@ def test_scale_to_box_keeps_directions():
 
 
 # --------------------------------------------------------------------------------------------
-# Cycle enumeration (MuJoCo search).
-
-
-def _necklaces(k, n):
-    """Number of primitive necklaces of length n over k letters (Moreau's formula)."""
-
-    def mobius(d):
-        res, x, p = 1, d, 2
-        while p * p <= x:
-            if x % p == 0:
-                x //= p
-                if x % p == 0:
-                    return 0
-                res = -res
-            p += 1
-        return -res if x > 1 else res
-
-    return sum(mobius(d) * k ** (n // d) for d in range(1, n + 1) if n % d == 0) // n
-
-
-def test_lyndon_words_are_all_primitive_cycles_once():
-    words = lyndon_words(4, 6)
-    assert len(words) == len(set(words))
-    for n in range(1, 7):
-        assert sum(len(w) == n for w in words) == _necklaces(4, n)
-    for w in words:
-        assert canonical_cycle(w) == w
-    assert canonical_cycle((2, 0, 1, 2, 0, 1)) == (0, 1, 2)
-    assert lyndon_words(2, 3, min_len=2) == [(0, 0, 1), (0, 1), (0, 1, 1)]
+# The gait a deterministic MuJoCo replay settles into (its value is measured over it).
 
 
 def test_settled_gait_finds_the_transient_and_the_period():
@@ -283,26 +271,6 @@ def test_settled_gait_finds_the_transient_and_the_period():
     assert settled_gait(acts) == ((3,), (2, 1, 0, 0))
     assert settled_gait([1] * 30) == ((), (1,))
     assert settled_gait(list(range(4)) * 3) is None  # too short to tell
-    # A prefix changes where the targets start, and the transient is counted after it.
-    words = [(0, 1), (0, 1)]
-    trans = target_transient(words, [(), (3, 3, 3)])
-    assert trans.shape == (2,) and (trans >= 0).all()
-
-
-def test_target_transient_reaches_the_periodic_targets():
-    words = lyndon_words(4, 5)
-    trans = target_transient(words)
-    zeros = np.zeros(2)
-    for w, tr in zip(words, trans, strict=True):
-        x = robot.JOINT_HOME_DEG.copy()
-        seq = []
-        for _ in range(tr + 2):
-            seq.append(x.copy())
-            for a in w:
-                x = next_angles(x, ACTIONS[a], zeros)
-        assert np.array_equal(seq[tr], seq[tr + 1])
-        if tr > 0:
-            assert not np.array_equal(seq[tr - 1], seq[tr])
 
 
 # --------------------------------------------------------------------------------------------
@@ -448,27 +416,25 @@ def test_mujoco_limits_tiny_run():
     import dataclasses
 
     settings = dataclasses.replace(
-        QUICK_MUJOCO,
-        max_len=2,
-        local_search_rounds=0,
-        noisy_top=1,
-        replay_steps=10,
-        replay_warmup=2,
-        noisy_steps=10,
-        noisy_warmup=2,
-        vi_resolution_deg=3.0,
+        QUICK_MUJOCO, replay_steps=10, replay_warmup=2, vi_resolution_deg=3.0
     )
     r = mujoco_limits(settings, seed=1)
-    for key in ("best_cycle", "best_cycle_noisy", "best_logistic"):
-        assert math.isfinite(r[key])
-    assert r["cycles_evaluated"] >= len(lyndon_words(4, 2))
-    assert r["best_cycle"] == max(row["value"] for row in r["top_cycles"])
+    assert math.isfinite(r["best_logistic"])
+    assert r["best_logistic"] == r["logistic"]["noisy"]["mean"]
     assert set(r["replays"]) == {
         "kinematic_cycle",
         "vi_policy",
         "kinematic_logistic",
         "kinematic_threshold",
     }
+    # What the committed file would keep: the limit is the best policy, and it says which.
+    from tools.limit.store import limits_entry
+
+    entry = limits_entry(r)
+    noisy = {k: v["noisy"] for k, v in entry["replays"].items()}
+    noisy["best_logistic"] = entry["best_logistic"]
+    assert entry["limit"] == max(noisy.values()) == noisy[entry["limit_source"]]
+    assert set(entry["replays"]) == set(r["replays"]) | {"best_threshold"}
 
 
 # --------------------------------------------------------------------------------------------

@@ -9,7 +9,7 @@ import pytest
 from rlsnac.cli.limit import limit_main
 from rlsnac.cli.train import train_main
 from rlsnac.core.errors import UsageError
-from rlsnac.core.limits_file import LIMITS_FILE, RefusedUpdate, update_limits_file
+from rlsnac.core.limits_file import LIMITS_FILE, RefusedUpdate
 from rlsnac.experiments.limit.replay import (
     ReplaySettings,
     policy_folder,
@@ -19,6 +19,7 @@ from rlsnac.experiments.limit.replay import (
     store_replay,
 )
 from rlsnac.sims.registry import engine_versions
+from tools.limit.store import update_limits_file
 
 SMALL = ReplaySettings(screen_seeds=2, final_seeds=3, steps=400, warmup=40, workers=1)
 

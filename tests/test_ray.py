@@ -242,8 +242,8 @@ def test_mujoco_limit_search_on_ray_equals_local(cluster, monkeypatch):
     mujoco_or_skip()
     import dataclasses
 
-    from tools.limit.mujoco import QUICK_MUJOCO, mujoco_limits
     from rlsnac.training import backends
+    from tools.limit.mujoco import QUICK_MUJOCO, mujoco_limits
 
     on_ray = []
     imap = backends.ray_imap
@@ -255,8 +255,7 @@ def test_mujoco_limit_search_on_ray_equals_local(cluster, monkeypatch):
     monkeypatch.setattr(backends, "ray_imap", counted)
 
     tiny = dataclasses.replace(
-        QUICK_MUJOCO, max_len=2, local_search_rounds=0, noisy_top=1, replay_steps=10,
-        replay_warmup=2, noisy_steps=10, noisy_warmup=2, vi_resolution_deg=3.0,
+        QUICK_MUJOCO, replay_steps=10, replay_warmup=2, vi_resolution_deg=3.0,
         cem_iterations=1, cem_population=4, cem_elite=2, cem_trials=2, cem_steps=20,
     )  # fmt: skip
     local = mujoco_limits(tiny, seed=2)

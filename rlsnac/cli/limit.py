@@ -1,30 +1,26 @@
-"""`scripts/limit.py`: the best achievable velocity of each simulator.
+"""`rlsnac.cli.limit`: the committed limits replayed, and learned policies measured against them.
 
-The searches are `rlsnac.experiments.limit`.
+`--replay RUN_DIR...` plays trained policies under motor noise (and, with
+`--update-limits`, raises the limit if one is faster); `--remeasure` plays the records on
+file again under the installed engine (`rlsnac.experiments.limit.replay`). The searches
+that made the limits are not part of the package: `scripts/limit.py` in the repository
+runs them (tools/limit/), with these two modes as well.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import dataclasses
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
-from rlsnac.cli._args import (
-    Parser,
-    UsageError,
-    add_backend_flags,
-    backend_address,
-    nonneg_int,
-    positive_int,
-)
+from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
 from rlsnac.core.limits_file import LIMITS_FILE, RefusedUpdate, committed_entry
-from rlsnac.experiments.limit import SEARCHES
 from rlsnac.sims.registry import SIMULATORS
 
 
 def limit_parser() -> argparse.ArgumentParser:
+    """The flags of the replays (the repository's searches add theirs to this parser)."""
     p = Parser(
         prog="limit.py",
         description="The best achievable average forward velocity (cm per control step) of "
@@ -32,23 +28,8 @@ def limit_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--sim", choices=list(SIMULATORS), required=True, help="simulator")
     p.add_argument("--json", type=Path, default=None, help="write the full result here")
-    p.add_argument("--quick", action="store_true", help="coarse settings (a few seconds)")
     p.add_argument("--seed", type=nonneg_int, default=0, help="root seed (0)")
     p.add_argument("--workers", type=positive_int, default=2, help="processes (2)")
-    p.add_argument(
-        "--max-len",
-        type=positive_int,
-        default=None,
-        help="mujoco: run every primitive cycle up to this length (8; 4 with --quick)",
-    )
-    p.add_argument(
-        "--kinematic-json",
-        type=Path,
-        default=None,
-        help="mujoco: take the logistic theta from this --sim kinematic --json file "
-        "(default: the committed rlsnac/data/limits.json)",
-    )
-    add_backend_flags(p, "MuJoCo episodes")
     p.add_argument(
         "--replay", nargs="+", type=Path, metavar="RUN_DIR",
         help="instead of the searches: replay every trial's final policy of these "
@@ -74,28 +55,18 @@ def limit_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _check_args(args: argparse.Namespace) -> None:
-    """Refuses flag combinations that cannot work, before anything runs."""
+def check_measure_args(args: argparse.Namespace, search_flags: Sequence[str] = ()) -> None:
+    """Refuses flag combinations of the replays that cannot work, before anything runs.
+    `search_flags`: the flags of the repository's searches that are set (tools/limit/cli.py);
+    `--remeasure` refuses them too."""
     if args.json is not None and args.json.is_dir():
         raise UsageError(f"--json {args.json} is a directory; expected a file path")
-    if args.update_limits and args.quick:
-        raise UsageError("--update-limits with --quick would store coarse values; drop one")
-    if args.sim not in SEARCHES and args.replay is None:
-        raise UsageError(
-            f"--sim {args.sim} has no limit search (searches: {', '.join(SEARCHES)}); "
-            "--replay RUN measures a trained policy on it"
-        )
-    if args.sim == "kinematic" and (args.max_len is not None or args.kinematic_json):
-        bad = "--max-len" if args.max_len is not None else "--kinematic-json"
-        raise UsageError(f"{bad} applies to --sim mujoco, not kinematic")
     if args.greedy and args.replay is None:
         raise UsageError("--greedy applies to --replay (the searches' policies are deterministic)")
     if args.remeasure:
-        other = [f for f, on in (("--replay", args.replay is not None), ("--quick", args.quick),
-                                 ("--greedy", args.greedy), ("--json", args.json is not None),
-                                 ("--max-len", args.max_len is not None),
-                                 ("--kinematic-json", args.kinematic_json is not None),
-                                 ("--backend ray", args.backend != "local")) if on]  # fmt: skip
+        other = [f for f, on in (("--replay", args.replay is not None), ("--greedy", args.greedy),
+                                 ("--json", args.json is not None)) if on]  # fmt: skip
+        other += list(search_flags)
         if other:
             raise UsageError(f"--remeasure replays the records on file; drop {', '.join(other)}")
         if not SIMULATORS[args.sim].engines:
@@ -105,61 +76,13 @@ def _check_args(args: argparse.Namespace) -> None:
         bad = [str(r) for r in args.replay if not r.is_dir()]
         if bad:
             raise UsageError(f"--replay {' '.join(bad)}: not a directory")
-        if args.quick or args.max_len is not None or args.kinematic_json is not None:
-            raise UsageError("--replay runs no search: drop --quick, --max-len, --kinematic-json")
-        if args.backend != "local":
-            raise UsageError("--replay runs in local processes; drop --backend ray")
+        # The one simulator whose limit is exact (value iteration over all its policies,
+        # docs/limits.md): a fact of its limit, not of its entry in the registry.
         if args.update_limits and args.sim == "kinematic":
             raise UsageError(
                 "--update-limits with --replay --sim kinematic: the kinematic limit is exact "
                 "(value iteration over all policies); a replay cannot raise it"
             )
-    if args.sim == "kinematic" and args.backend != "local":
-        raise UsageError(
-            "--backend ray applies to --sim mujoco (the kinematic search is vectorized "
-            "in this process)"
-        )
-    args.address = backend_address(args)
-    if args.kinematic_json is not None and not args.kinematic_json.is_file():
-        raise UsageError(f"--kinematic-json {args.kinematic_json} is not a file")
-
-
-def _run(args: argparse.Namespace) -> tuple[dict, str]:
-    """Runs the search of `args.sim`; (the JSON-ready result, its text table)."""
-    from tools.limit.progress import Progress
-
-    def write(msg: str) -> None:
-        print(msg, file=sys.stderr, flush=True)
-
-    progress = Progress(write, bars=sys.stderr.isatty())
-    if args.sim == "kinematic":
-        from tools.limit.kinematic import (
-            QUICK_KINEMATIC,
-            KinematicSettings,
-            kinematic_limits,
-        )
-        from tools.limit.report import format_kinematic
-
-        settings = QUICK_KINEMATIC if args.quick else KinematicSettings()
-        settings = dataclasses.replace(settings, workers=args.workers)
-        result = kinematic_limits(settings, seed=args.seed, log=progress)
-        return result, format_kinematic(result)
-    from tools.limit.mujoco import QUICK_MUJOCO, MujocoSettings, mujoco_limits
-    from tools.limit.report import format_mujoco
-
-    settings_m = QUICK_MUJOCO if args.quick else MujocoSettings()
-    settings_m = dataclasses.replace(settings_m, workers=args.workers, backend=args.backend)
-    if args.max_len is not None:
-        settings_m = dataclasses.replace(settings_m, max_len=args.max_len)
-    with contextlib.ExitStack() as stack:
-        if args.backend == "ray":
-            from rlsnac.training.backends import ray_session
-
-            stack.enter_context(ray_session(args.address))
-        result = mujoco_limits(
-            settings_m, seed=args.seed, kinematic_json=args.kinematic_json, log=progress
-        )
-    return result, format_mujoco(result)
 
 
 def _replay(args: argparse.Namespace, prog: str) -> int:
@@ -216,35 +139,23 @@ def _remeasure(args: argparse.Namespace, prog: str) -> int:
     return 0
 
 
+def run_measure(args: argparse.Namespace, prog: str) -> int:
+    """Runs `--remeasure` or `--replay` (checked by `check_measure_args`); the exit status."""
+    return _remeasure(args, prog) if args.remeasure else _replay(args, prog)
+
+
 def limit_main(argv: list[str] | None = None) -> int:
-    """`scripts/limit.py`; returns the exit status."""
+    """`rlsnac.cli.limit`: `--replay` or `--remeasure`; returns the exit status."""
     parser = limit_parser()
     try:
         args = parser.parse_args(argv)
-        _check_args(args)
+        check_measure_args(args)
+        if args.replay is None and not args.remeasure:
+            raise UsageError(
+                "give --replay RUN_DIR... or --remeasure; the limit searches are the "
+                "repository's scripts/limit.py (tools/limit/), not part of the package"
+            )
     except UsageError as err:
         print(f"{parser.prog}: error: {err}", file=sys.stderr)
         return 2
-    from rlsnac.core.atomic_files import write_json_atomic
-    from rlsnac.core.limits_file import update_limits_file
-
-    if args.remeasure:
-        return _remeasure(args, parser.prog)
-    if args.replay is not None:
-        return _replay(args, parser.prog)
-    try:
-        result, text = _run(args)
-    except UsageError as err:  # the library refused an input (e.g. a bad --kinematic-json)
-        print(f"{parser.prog}: error: {err}", file=sys.stderr)
-        return 2
-    result["quick"] = bool(args.quick)
-    print(text)
-    if args.json is not None:
-        write_json_atomic(args.json, result)
-    if args.update_limits:
-        try:
-            update_limits_file(result)
-        except RefusedUpdate as err:
-            print(f"{parser.prog}: refused: {err}", file=sys.stderr)
-            return 1
-    return 0
+    return run_measure(args, parser.prog)

@@ -5,7 +5,6 @@
   the cycle itself is read off the optimal n-edge walk.
 * `relative_value_iteration`: average-reward value iteration with the aperiodicity
   transform V <- tau T V + (1 - tau) V; min and max of (T V - V) bound the gain.
-  `graph_value_iteration` runs it on a deterministic graph.
 """
 
 from __future__ import annotations
@@ -19,7 +18,6 @@ __all__ = [
     "MeanCycle",
     "VIResult",
     "cycle_mean",
-    "graph_value_iteration",
     "max_mean_cycle",
     "relative_value_iteration",
 ]
@@ -268,11 +266,3 @@ def relative_value_iteration(
                 break
             d_prev = d
     return VIResult(d, float(d.min()), float(d.max()), v, q, it, converged)
-
-
-def graph_value_iteration(succ: np.ndarray, reward: np.ndarray, **kwargs) -> VIResult:
-    """`relative_value_iteration` on a deterministic graph (succ, reward as in
-    `max_mean_cycle`); defaults to the multichain-safe pointwise stop."""
-    succ, reward = _check_graph(succ, reward)
-    kwargs.setdefault("stop", "pointwise")
-    return relative_value_iteration(reward, lambda v: v[succ], **kwargs)

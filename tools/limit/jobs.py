@@ -7,11 +7,9 @@ everything here steps envs, one per worker of a process pool.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 
 import numpy as np
-from rlsnac.experiments.limit.cycles import Gait, target_transient
 
 from rlsnac.core import robot
 from rlsnac.core.seeding import BlockUniform, trial_seeds
@@ -20,7 +18,11 @@ from rlsnac.learners import logistic_policy
 from tools.limit.grid import interp_grid
 from tools.limit.progress import Progress
 
-__all__ = ["MujocoJob", "cycle_jobs", "run_mujoco_job", "run_mujoco_jobs"]
+__all__ = ["Gait", "MujocoJob", "run_mujoco_job", "run_mujoco_jobs"]
+
+#: An open-loop gait: (prefix, cycle), as action indices; the prefix is run once from the
+#: home pose, then the cycle repeats.
+Gait = tuple[tuple[int, ...], tuple[int, ...]]
 
 _KINDS = ("cycle", "grid", "logistic", "threshold")
 
@@ -144,34 +146,3 @@ def run_mujoco_jobs(
     with pool_context().Pool(workers) as pool:
         results = pool.imap(run_mujoco_job, jobs, chunksize=chunksize)
         return list(track(results, len(jobs), desc))
-
-
-def cycle_jobs(
-    gaits: Sequence[Gait],
-    *,
-    noise: bool,
-    seeds: Sequence[int],
-    extra_warmup_periods: int,
-    min_measure_steps: int,
-) -> list[MujocoJob]:
-    """One job per (gait, seed): the prefix, the targets' transient plus a few periods as
-    warm-up, then whole periods measured (at least two, at least `min_measure_steps`)."""
-    trans = target_transient([w for _, w in gaits], [pre for pre, _ in gaits])
-    jobs = []
-    for (pre, w), tr in zip(gaits, trans, strict=True):
-        length = len(w)
-        warm = len(pre) + (int(tr) + extra_warmup_periods) * length
-        periods = max(2, math.ceil(min_measure_steps / length))
-        for sd in seeds:
-            jobs.append(
-                MujocoJob(
-                    "cycle",
-                    int(sd),
-                    noise,
-                    warm,
-                    periods * length,
-                    actions=tuple(w),
-                    prefix=tuple(pre),
-                )
-            )
-    return jobs

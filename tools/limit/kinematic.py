@@ -26,9 +26,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from rlsnac.core import robot
-from rlsnac.core.seeding import trial_seeds
 from rlsnac.experiments.limit.common import ACTIONS, child_seeds
-from rlsnac.sims.kinematic import DEFAULT_SUBSTEPS, KinematicCrawler, body_displacement, next_angles
+from rlsnac.sims.kinematic import DEFAULT_SUBSTEPS, body_displacement, next_angles
 from tools.limit.graph import cycle_mean, max_mean_cycle
 from tools.limit.grid import GridSolution, simulate_grid_policy, solve_grid
 from tools.limit.progress import Progress, time_left
@@ -43,7 +42,6 @@ __all__ = [
     "noise_free_limit",
     "noisy_limit",
     "reachable_graph",
-    "replay_cycle",
 ]
 
 
@@ -141,24 +139,6 @@ def noise_free_limit(substeps: int = DEFAULT_SUBSTEPS) -> dict:
         "prefix": describe_cycle(g.angles_deg[prefix_nodes], prefix_acts),
         "method": "Karp maximum mean cycle on the BFS-reachable graph from the mid-range start",
     }
-
-
-def replay_cycle(
-    cycle: list[dict], periods: int = 10, noise: bool = False, seed: int = 0, trials: int = 1
-) -> np.ndarray:
-    """Runs a cycle open loop in `KinematicCrawler` from its first state.
-
-    Returns the rewards, (trials, periods * len(cycle)).
-    """
-    start = np.array(cycle[0]["angles_deg"], dtype=np.float64)
-    acts = np.array([row["action"] for row in cycle], dtype=np.float64)
-    sim = KinematicCrawler([s for s, _ in trial_seeds(seed, trials)], noise=noise)
-    sim.angles_deg = np.tile(start, (trials, 1))
-    out = []
-    for _ in range(periods):
-        for a in acts:
-            out.append(sim.step(np.tile(a, (trials, 1))))
-    return np.stack(out, axis=1)
 
 
 # --------------------------------------------------------------------------------------------

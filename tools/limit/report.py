@@ -53,31 +53,10 @@ def format_kinematic(r: dict) -> str:
     return "\n".join(lines)
 
 
-def _actions_str(actions: list) -> str:
-    return " ".join(f"({a1:+d},{a2:+d})" for a1, a2 in actions)
-
-
-def _prefix_note(row: dict) -> str:
-    return f" after a {len(row['prefix'])}-step prefix" if row["prefix"] else ""
-
-
 def format_mujoco(r: dict) -> str:
     """A readable table of a `mujoco_limits` result."""
-    c, cn, lg = r["cycle"], r["cycle_noisy"], r["logistic"]
-    pre = _prefix_note
-    lines = [
-        "MuJoCo crawler: best average forward velocity, cm per control step",
-        "",
-        f"open-loop cycles: {r['cycles_evaluated']} evaluated (all primitive cycles up to "
-        f"length {r['settings']['max_len']}, seeded ones, then one-step edits)",
-        f"  best noise-free: {c['value']:.4f}  ({c['length']} steps{pre(c)}) "
-        f"{_actions_str(c['actions'])}",
-        f"  best with noise: {cn['value']:.4f} ± {cn['se']:.4f} ({cn['length']} steps{pre(cn)}, "
-        f"{cn['noise_free']:.4f} noise-free) {_actions_str(cn['actions'])}",
-        "  top cycles without noise:",
-    ]
-    for row in r["top_cycles"][:8]:
-        lines.append(f"    {row['value']:.4f}  {_actions_str(row['actions'])}{pre(row)}")
+    lg = r["logistic"]
+    lines = ["MuJoCo crawler: best average forward velocity, cm per control step"]
     lines += ["", "replayed policies          noise-free      with noise"]
     for name, row in r["replays"].items():
         nf = row["noise_free"]
