@@ -169,13 +169,23 @@ def test_short_run_table_shows_the_final_velocity():
     assert "| final (3,000) |" in text and "| RLS-NAC | 2 | 0.500 ± 0.000 (29 %) |" in text
 
 
-def test_expected_duration_comes_from_the_timings_file():
+def test_expected_duration_comes_from_the_packaged_seconds():
     from rlsnac.experiments.comparison import expected_seconds
 
-    timings = {"compare.kinematic.ppo": {"value": 400.0}, "compare.kinematic.sga": {"value": None}}
+    seconds = {"ppo": 400.0, "sga": None}
     got = expected_seconds("kinematic", ["ppo", "sga", "dqn"], {"ppo": 2, "sga": 10, "dqn": 1},
-                           50_000, timings)  # fmt: skip
+                           50_000, seconds)  # fmt: skip
     assert got == {"ppo": 400.0, "sga": None, "dqn": None}
+    # By default the package's copy of the committed timings, which must equal them.
+    from tools.compare_timings import compare_seconds
+    from tools.timings import read_timings
+
+    committed = compare_seconds(read_timings())["mujoco"]
+    got = expected_seconds("mujoco", ["ppo", "nac"], {"ppo": 10, "nac": 10}, 100_000)
+    assert got == {k: committed[k] * 10 for k in ("ppo", "nac")}
+    from rlsnac.experiments.comparison import COMPARE_SECONDS
+
+    assert json.loads(COMPARE_SECONDS.read_text()) == compare_seconds(read_timings())
 
 
 @pytest.mark.parametrize("sim", ["kinematic", "mujoco"])

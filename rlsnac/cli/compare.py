@@ -10,10 +10,9 @@ from rlsnac.learners.registry import LEARNERS
 from rlsnac.sims.registry import SIMULATORS
 
 
-def compare_main(argv: list[str] | None = None) -> int:
-    """`scripts/compare.py`; returns the exit status."""
-    from rlsnac.experiments.comparison import LEARNER_SET, compare, draw
-    from rlsnac.training.trainer import Interrupted
+def compare_parser() -> Parser:
+    """The command's flags (the repository's scripts/compare.py adds `--write-timings`)."""
+    from rlsnac.experiments.comparison import LEARNER_SET
 
     p = Parser(
         prog="compare.py",
@@ -59,11 +58,15 @@ def compare_main(argv: list[str] | None = None) -> int:
         "OUT/regret.png; no training",
     )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.add_argument(
-        "--write-timings", action="store_true",
-        help="record each trained learner's seconds per 100k trial-steps in "
-        "renders/timings.json (what the docs and the next comparison's ETA read)",
-    )  # fmt: skip
+    return p
+
+
+def compare_main(argv: list[str] | None = None) -> int:
+    """`scripts/compare.py`; returns the exit status."""
+    from rlsnac.experiments.comparison import LEARNER_SET, compare, draw
+    from rlsnac.training.trainer import Interrupted
+
+    p = compare_parser()
     try:
         args = p.parse_args(argv)
         if args.regret is not None:
@@ -117,21 +120,4 @@ def compare_main(argv: list[str] | None = None) -> int:
             print(f"{v['label']}: {v['wall_s_per_100k']:.3g} s per 100k trial-steps "
                   f"({v['workers']} worker process(es), {v['run']})")  # fmt: skip
     print(f"wrote {args.out / f'compare_{args.sim}'}.{{png,md,npz,json}} (+ .meta.json)")
-    if args.write_timings:
-        from tools.timings import TIMINGS_FILE, record_timings
-
-        entries = {
-            f"compare.{args.sim}.{k}": {
-                "value": round(v["wall_s_per_100k"], 3), "unit": "s per 100k trial-steps",
-                "what": f"{k} in a {args.sim} comparison: wall time of its run over its "
-                f"trial-steps x 100k, {v['workers']} worker process(es)",
-                "command": "python scripts/compare.py " + " ".join(argv or sys.argv[1:]),
-            }
-            for k, v in meta["learners"].items()
-            # not the learners --merge kept from the existing files: their runs are older
-            if k in (args.learners or LEARNER_SET)
-            and v.get("run") in ("trained", "resumed") and "wall_s_per_100k" in v
-        }  # fmt: skip
-        record_timings(entries)
-        print(f"recorded {len(entries)} timings in {TIMINGS_FILE}")
     return 0

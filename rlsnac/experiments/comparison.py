@@ -184,20 +184,26 @@ def _run_learner(
     return res.rewards, wall, failed, res.workers, "resumed" if resume else "trained"
 
 
+#: Seconds per 100k trial-steps of each learner, by sim: the repository's measured ones,
+#: copied into the package (`scripts/compare.py --write-timings` rewrites it), so that an
+#: installed package estimates a comparison's duration without the checkout.
+COMPARE_SECONDS = Path(__file__).resolve().parent.parent / "data" / "compare_seconds.json"
+
+
 def expected_seconds(
-    sim: str, keys: list[str], trials: dict[str, int], steps: int, timings: dict | None = None
+    sim: str, keys: list[str], trials: dict[str, int], steps: int, seconds: dict | None = None
 ) -> dict[str, float | None]:
     """key -> the expected wall time of its run (None if never measured): its seconds per
-    100k trial-steps in renders/timings.json (the committed comparison's, or a later
-    `compare.py --write-timings`) × its trial-steps. A rough guide: the timings were
-    taken on a shared 2-core machine."""
-    from tools.timings import read_timings
-
-    timings = read_timings() if timings is None else timings
+    100k trial-steps (`seconds`, default `COMPARE_SECONDS`'s for `sim`) × its trial-steps.
+    A rough guide: the seconds were taken on a shared 2-core machine."""
+    if seconds is None:
+        try:
+            seconds = json.loads(COMPARE_SECONDS.read_text()).get(sim, {})
+        except (OSError, ValueError):
+            seconds = {}
     out: dict[str, float | None] = {}
     for k in keys:
-        e = timings.get(f"compare.{sim}.{k}")
-        v = None if e is None else e.get("value")
+        v = seconds.get(k)
         out[k] = None if v is None else float(v) * trials[k] * steps / 100_000
     return out
 
@@ -253,7 +259,7 @@ def compare(
     if log is not None and known:
         unknown = [k for k, v in expected.items() if v is None]
         log(
-            f"compare: expected about {_duration(sum(known))} in all (renders/timings.json"
+            f"compare: expected about {_duration(sum(known))} in all ({COMPARE_SECONDS.name}"
             + (f"; never measured: {', '.join(unknown)})" if unknown else ")")
         )
     started = time.perf_counter()

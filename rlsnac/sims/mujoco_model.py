@@ -17,13 +17,13 @@ from dm_control.mujoco import wrapper
 
 from rlsnac.core import robot
 
-#: The MJCF model. The one source is the repository's models/crawler.xml; the package
-#: holds a symlink to it (rlsnac/sims/models/crawler.xml), which a wheel turns into a copy,
-#: so a non-editable install finds the model too. Where symlinks are not checked out
-#: (Windows), the repository's file is used directly.
+#: The MJCF model: the package's rlsnac/sims/models/crawler.xml. In the repository it is a
+#: symlink to the one source, models/crawler.xml; a wheel holds a copy. Where a checkout
+#: keeps symlinks as text files (git on Windows without core.symlinks), that file holds the
+#: link's target, which is followed (a path relative to the link, as git wrote it).
 MODEL_PATH = (Path(__file__).parent / "models" / "crawler.xml").resolve()
-if not (MODEL_PATH.is_file() and MODEL_PATH.stat().st_size > 100):  # the link as a text file
-    MODEL_PATH = Path(__file__).resolve().parents[2] / "models" / "crawler.xml"
+if MODEL_PATH.is_file() and MODEL_PATH.stat().st_size < 200:  # the link as a text file
+    MODEL_PATH = (MODEL_PATH.parent / MODEL_PATH.read_text().strip()).resolve()
 
 #: The model's elements the simulator looks up by name (besides the arm's joints and
 #: actuators, named as `rlsnac.core.robot.JOINT_NAMES`).

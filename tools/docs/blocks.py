@@ -165,29 +165,23 @@ def block_limits_table(d: dict) -> str:
         + [f"{key.removeprefix('learned_').removesuffix('_greedy')} greedy {pm(rep[key])}"
            for key in greedy]
     )  # fmt: skip
-    # The MuJoCo searches' values are on file only when the search ran under the pinned
-    # MuJoCo (scripts/limit.py --sim mujoco --update-limits); the learned replays always are.
-    searched = "best_cycle" in m
+    # MuJoCo's logistic search is on file only when it ran under the pinned MuJoCo
+    # (scripts/limit.py --sim mujoco --update-limits); the learned replays always are. The
+    # open-loop cycle search was retired: its values are history (docs/history.md).
+    searched = "best_logistic" in m
     engine = ", ".join(f"{n} {v}" for n, v in m["engine_versions"].items())
     not_searched = f"not searched under {engine}"
     lines = [
         "| | kinematic | MuJoCo |",
         "| --- | --- | --- |",
         f"| noise-free, best cycle | {k['limit_noise_free']:.5f} (exact: Karp's max-mean "
-        f"cycle; a {len(k['noise_free_cycle'])}-step cycle) | "
-        + (
-            f"{m['best_cycle']:.4f} (the best cycle found: every primitive one up to length "
-            f"{m['settings']['max_len']}, then a local search up to length "
-            f"{m['settings']['local_search_max_len']})"
-            if searched
-            else not_searched
-        )
-        + " |",
+        f"cycle; a {len(k['noise_free_cycle'])}-step cycle) | {not_searched} (the cycle "
+        "search of mujoco 4.0.1: docs/history.md) |",
         f"| with ε ~ U[−4°, 4°] | **{k['limit_noisy']:.4f}** (average-reward value iteration, "
         f"{min(k['settings']['resolutions_deg'])}° grid); its policy simulated: "
         f"{k['limit_noisy_simulated']:.5f} | "
         + (
-            f"best cycle {m['best_cycle_noisy']:.4f}; best logistic θ {m['best_logistic']:.4f}; "
+            f"best logistic θ {m['best_logistic']:.4f}; "
             f"its threshold version {rep['best_threshold']['noisy']:.4f}; "
             if searched
             else ""
