@@ -188,6 +188,56 @@ def test_expected_duration_comes_from_the_packaged_seconds():
     assert json.loads(COMPARE_SECONDS.read_text()) == compare_seconds(read_timings())
 
 
+def test_write_timings_records_the_trained_learners_and_the_packaged_copy(
+    tmp_path, monkeypatch, capsys
+):
+    """`scripts/compare.py --write-timings` (tools/): after the package's comparison, each
+    trained learner's seconds per 100k trial-steps go into the timings file and the
+    package's copy; a redraw, which trains nothing, is refused in one line."""
+    import shutil
+
+    import tools.compare_timings as ct
+    from rlsnac.core.result_files import read_results
+
+    timings, seconds = tmp_path / "timings.json", tmp_path / "compare_seconds.json"
+    shutil.copy(ROOT / "renders" / "timings.json", timings)
+    monkeypatch.setattr(ct, "TIMINGS_FILE", timings)
+    monkeypatch.setattr(ct, "COMPARE_SECONDS", seconds)
+    before = json.loads(timings.read_text())["entries"]
+    argv = [
+        "--sim",
+        "kinematic",
+        "--learners",
+        "sga",
+        "--trials",
+        "1",
+        "--steps",
+        "2000",
+        "--out",
+        str(tmp_path / "out"),
+        "--runs",
+        "none",
+        "--quiet",
+        "--write-timings",
+    ]
+    assert ct.compare_main(argv) == 0
+    assert f"recorded 1 timings in {timings}" in capsys.readouterr().out
+    after = json.loads(timings.read_text())["entries"]
+    meta = read_results(tmp_path / "out" / "compare_kinematic.json")
+    entry = after.pop("compare.kinematic.sga")
+    assert entry["value"] == round(meta["learners"]["sga"]["wall_s_per_100k"], 3) > 0
+    assert entry["command"] == "python scripts/compare.py " + " ".join(argv)
+    assert after == {k: v for k, v in before.items() if k != "compare.kinematic.sga"}
+    packaged = json.loads(seconds.read_text())
+    assert packaged["kinematic"]["sga"] == entry["value"]
+    assert packaged["mujoco"] == {k.split(".", 2)[2]: v["value"] for k, v in after.items()
+                                  if k.startswith("compare.mujoco.")}  # fmt: skip
+    assert ct.compare_main(["--from-data", "x.npz", "--write-timings"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--from-data trains none" in err
+    assert json.loads(timings.read_text())["entries"]["compare.kinematic.sga"] == entry
+
+
 @pytest.mark.parametrize("sim", ["kinematic", "mujoco"])
 def test_committed_comparison_redraws_byte_for_byte(sim, tmp_path):
     """`--from-data` on the committed comparison gives back its table and figure

@@ -36,7 +36,7 @@ def compare_seconds(timings: dict[str, dict]) -> dict:
         "unit": "s per 100k trial-steps",
     }
     for key in sorted(timings):
-        parts = key.split(".")
+        parts = key.split(".", 2)
         if len(parts) == 3 and parts[0] == "compare":
             out.setdefault(parts[1], {})[parts[2]] = timings[key].get("value")
     return out
@@ -64,8 +64,8 @@ def _record(args, argv: list[str]) -> None:
         if k in (args.learners or LEARNER_SET)
         and v.get("run") in ("trained", "resumed") and "wall_s_per_100k" in v
     }  # fmt: skip
-    record_timings(entries)
-    write_compare_seconds()
+    record_timings(entries, TIMINGS_FILE)
+    write_compare_seconds(TIMINGS_FILE, COMPARE_SECONDS)
     print(f"recorded {len(entries)} timings in {TIMINGS_FILE}")
 
 
