@@ -1,7 +1,7 @@
 """Every number in the docs comes from the data: `scripts/docs.py --check` on the pages.
 
 The generated parts of README.md and docs/*.md (`<!-- generated: ... -->` blocks and
-`<!-- n: ... -->` numbers, rlsnac/experiments/doc_numbers.py) must equal what the
+`<!-- n: ... -->` numbers, tools/docs/numbers.py) must equal what the
 committed data give; a changed figure in renders/ or rlsnac/data/limits.json without
 regenerated pages fails here, naming each stale part.
 """

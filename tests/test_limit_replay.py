@@ -105,6 +105,34 @@ def test_replay_bad_input_is_one_line(planted_run, tmp_path, capsys):
     assert err.count("\n") == 1 and "--sim kinematic run" in err
 
 
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["--sim", "mujoco"], "give --replay RUN_DIR... or --remeasure"),
+        (["--sim", "kinematic", "--update-limits"], "the limit searches are the repository's"),
+        (["--sim", "mujoco", "--quick"], "unrecognized arguments: --quick"),
+        (["--sim", "mujoco", "--remeasure", "--json", "x.json"], "drop --json"),
+    ],
+)
+def test_the_package_command_replays_and_refuses_a_search_in_one_line(argv, needle, capsys):
+    """`rlsnac.cli.limit` (installed with the package) runs no search: without --replay or
+    --remeasure, or with a search's flag, it refuses in one line before anything runs."""
+    assert limit_main(argv) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.count("\n") == 1 and err.startswith("limit.py: error:")
+    assert needle in err
+
+
+def test_the_scripts_search_flags_are_refused_by_a_replay(planted_run, capsys):
+    """scripts/limit.py (tools/) runs the package's replay; its search flags are refused."""
+    from tools.limit.cli import limit_main as script_main
+
+    assert script_main(["--sim", "kinematic", "--replay", str(planted_run), "--quick"]) == 2
+    assert "--replay runs no search: drop --quick" in capsys.readouterr().err
+    assert script_main(["--sim", "mujoco", "--remeasure", "--kinematic-json", "k.json"]) == 2
+    assert "drop --kinematic-json" in capsys.readouterr().err
+
+
 def test_greedy_replay_plays_the_likelier_action(planted_run, tmp_path):
     """A softened copy of the best theta (x 0.05: it samples the wrong turn often) is slow
     sampled but as fast as the best theta greedily: greedy keeps only the sign of each

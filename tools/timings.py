@@ -68,7 +68,7 @@ def record_timings(
             data = json.load(f)
     except FileNotFoundError:
         data = {"about": "Timings the docs quote, each written by the command that measured "
-                "it (rlsnac/core/timings_file.py); value null = not yet measured.",
+                "it (tools/timings.py); value null = not yet measured.",
                 "entries": {}}  # fmt: skip
     machine = machine or machine_line()
     date = date or _dt.datetime.now(_dt.UTC).date().isoformat()

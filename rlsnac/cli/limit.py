@@ -24,7 +24,7 @@ def limit_parser() -> argparse.ArgumentParser:
     p = Parser(
         prog="limit.py",
         description="The best achievable average forward velocity (cm per control step) of "
-        "the crawler in each simulator; see rlsnac/experiments/limit/ for the methods.",
+        "the crawler in each simulator; see docs/limits.md for the methods.",
     )
     p.add_argument("--sim", choices=list(SIMULATORS), required=True, help="simulator")
     p.add_argument("--json", type=Path, default=None, help="write the full result here")

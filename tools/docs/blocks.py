@@ -6,7 +6,7 @@ a comparison and of the ablation come from the same functions that write
 `renders/compare_<sim>.md` and `renders/ablation_nac-robust.md`, so a page and a
 committed table cannot disagree.
 
-Layer: experiments.
+Part of the workshop (tools/), not of the package.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ def docs_main(argv: list[str] | None = None) -> int:
         prog="docs.py",
         description="Write every generated table and number of README.md and docs/*.md from "
         "the committed data (renders/*.json, renders/*.csv, rlsnac/data/limits.json, "
-        "renders/timings.json); see rlsnac/experiments/doc_numbers.py for the markers.",
+        "renders/timings.json); see tools/docs/numbers.py for the markers.",
     )
     p.add_argument("--check", action="store_true", help="change nothing; exit 1 if stale")
     p.add_argument("--root", type=Path, default=ROOT, help="the checkout (this one)")

@@ -22,8 +22,9 @@ The data are the committed files only (never a local `.meta.json` sidecar):
   is one of `FORMATS` (`f3`: 3 decimals, `pm3`: mean ± std, `pct:kinematic`: % of that
   limit, `k`: thousands, `t`: a timing or "not yet measured", ...).
 
-Layer: experiments (reads the data files; imports `comparison` and `ablation` for their
-table formats, so a committed table and its page cannot disagree).
+Part of the workshop (tools/). It reads the data files, and imports the package's
+`comparison` and `ablation` for their table formats, so a committed table and its page
+cannot disagree.
 """
 
 from __future__ import annotations
