@@ -7,6 +7,8 @@ would:
 * `tools.docs`: the docs' generated tables and numbers (`scripts/docs.py [--check]`);
 * `tools.benchmark`: the speed table (`scripts/benchmark.py`);
 * `tools.timings`: the committed timings file `renders/timings.json`, which the docs quote;
+* `tools.compare_timings`: `scripts/compare.py`, the package's comparison plus
+  `--write-timings` (into the timings file and the package's copy of the seconds);
 * `tools.time_readme`: the README's two commands timed in a clean clone
   (`scripts/time_readme.py`);
 * `tools.limit`: the limit searches, which made the committed `rlsnac/data/limits.json`,
