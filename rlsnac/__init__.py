@@ -7,7 +7,7 @@ layer or below (`tests/test_layers.py` reads this tuple and the folders):
     sims/         the simulators (kinematic, MuJoCo), batches of them, the Gymnasium env
     learners/     the learners and their registry
     training/     the run config, the trainer, run directories, process pool and Ray
-    experiments/  Fig. 1, the comparison, sweeps, plots, videos, benchmarks, the limit
+    experiments/  Fig. 1, the comparison, sweeps, plots, videos, the limit's replays
     cli/          the command line (`scripts/*.py` are thin wrappers)
 """
 
