@@ -88,7 +88,8 @@ def compare_main(argv: list[str] | None = None) -> int:
     except UsageError as err:
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
-    status = package_compare_main([a for a in argv if a != _FLAG])
+    command = "python scripts/compare.py " + " ".join(argv)  # an interrupted run's, all flags
+    status = package_compare_main([a for a in argv if a != _FLAG], command=command)
     if status == 0 and args.write_timings:
         _record(args, argv)
     return status

@@ -61,8 +61,9 @@ def compare_parser() -> Parser:
     return p
 
 
-def compare_main(argv: list[str] | None = None) -> int:
-    """`scripts/compare.py`; returns the exit status."""
+def compare_main(argv: list[str] | None = None, command: str | None = None) -> int:
+    """`scripts/compare.py`; returns the exit status. `command`: the command line that
+    continues an interrupted run (default `python scripts/compare.py ARGV`)."""
     from rlsnac.experiments.comparison import LEARNER_SET, compare, draw
     from rlsnac.training.trainer import Interrupted
 
@@ -106,7 +107,9 @@ def compare_main(argv: list[str] | None = None) -> int:
         print(f"{p.prog}: error: {err}", file=sys.stderr)
         return 2
     except Interrupted as stop:
-        again = "python scripts/compare.py " + " ".join(argv if argv is not None else sys.argv[1:])
+        again = command or "python scripts/compare.py " + " ".join(
+            argv if argv is not None else sys.argv[1:]
+        )
         where = f"; the runs are in {runs}" if runs is not None else " (--runs none: nothing kept)"
         print(f"{p.prog}: interrupted at step {stop.step} of a learner's run{where}. Continue "
               f"with the same command (finished learners are reused, the interrupted one "
