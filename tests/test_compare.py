@@ -169,13 +169,73 @@ def test_short_run_table_shows_the_final_velocity():
     assert "| final (3,000) |" in text and "| RLS-NAC | 2 | 0.500 ± 0.000 (29 %) |" in text
 
 
-def test_expected_duration_comes_from_the_timings_file():
+def test_expected_duration_comes_from_the_packaged_seconds():
     from rlsnac.experiments.comparison import expected_seconds
 
-    timings = {"compare.kinematic.ppo": {"value": 400.0}, "compare.kinematic.sga": {"value": None}}
+    seconds = {"ppo": 400.0, "sga": None}
     got = expected_seconds("kinematic", ["ppo", "sga", "dqn"], {"ppo": 2, "sga": 10, "dqn": 1},
-                           50_000, timings)  # fmt: skip
+                           50_000, seconds)  # fmt: skip
     assert got == {"ppo": 400.0, "sga": None, "dqn": None}
+    # By default the package's copy of the committed timings, which must equal them.
+    from tools.compare_timings import compare_seconds
+    from tools.timings import read_timings
+
+    committed = compare_seconds(read_timings())["mujoco"]
+    got = expected_seconds("mujoco", ["ppo", "nac"], {"ppo": 10, "nac": 10}, 100_000)
+    assert got == {k: committed[k] * 10 for k in ("ppo", "nac")}
+    from rlsnac.experiments.comparison import COMPARE_SECONDS
+
+    assert json.loads(COMPARE_SECONDS.read_text()) == compare_seconds(read_timings())
+
+
+def test_write_timings_records_the_trained_learners_and_the_packaged_copy(
+    tmp_path, monkeypatch, capsys
+):
+    """`scripts/compare.py --write-timings` (tools/): after the package's comparison, each
+    trained learner's seconds per 100k trial-steps go into the timings file and the
+    package's copy; a redraw, which trains nothing, is refused in one line."""
+    import shutil
+
+    import tools.compare_timings as ct
+    from rlsnac.core.result_files import read_results
+
+    timings, seconds = tmp_path / "timings.json", tmp_path / "compare_seconds.json"
+    shutil.copy(ROOT / "renders" / "timings.json", timings)
+    monkeypatch.setattr(ct, "TIMINGS_FILE", timings)
+    monkeypatch.setattr(ct, "COMPARE_SECONDS", seconds)
+    before = json.loads(timings.read_text())["entries"]
+    argv = [
+        "--sim",
+        "kinematic",
+        "--learners",
+        "sga",
+        "--trials",
+        "1",
+        "--steps",
+        "2000",
+        "--out",
+        str(tmp_path / "out"),
+        "--runs",
+        "none",
+        "--quiet",
+        "--write-timings",
+    ]
+    assert ct.compare_main(argv) == 0
+    assert f"recorded 1 timings in {timings}" in capsys.readouterr().out
+    after = json.loads(timings.read_text())["entries"]
+    meta = read_results(tmp_path / "out" / "compare_kinematic.json")
+    entry = after.pop("compare.kinematic.sga")
+    assert entry["value"] == round(meta["learners"]["sga"]["wall_s_per_100k"], 3) > 0
+    assert entry["command"] == "python scripts/compare.py " + " ".join(argv)
+    assert after == {k: v for k, v in before.items() if k != "compare.kinematic.sga"}
+    packaged = json.loads(seconds.read_text())
+    assert packaged["kinematic"]["sga"] == entry["value"]
+    assert packaged["mujoco"] == {k.split(".", 2)[2]: v["value"] for k, v in after.items()
+                                  if k.startswith("compare.mujoco.")}  # fmt: skip
+    assert ct.compare_main(["--from-data", "x.npz", "--write-timings"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--from-data trains none" in err
+    assert json.loads(timings.read_text())["entries"]["compare.kinematic.sga"] == entry
 
 
 @pytest.mark.parametrize("sim", ["kinematic", "mujoco"])

@@ -1,7 +1,7 @@
 """Every number in the docs comes from the data: `scripts/docs.py --check` on the pages.
 
 The generated parts of README.md and docs/*.md (`<!-- generated: ... -->` blocks and
-`<!-- n: ... -->` numbers, rlsnac/experiments/doc_numbers.py) must equal what the
+`<!-- n: ... -->` numbers, tools/docs/numbers.py) must equal what the
 committed data give; a changed figure in renders/ or rlsnac/data/limits.json without
 regenerated pages fails here, naming each stale part.
 """
@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from rlsnac.cli.docs import docs_main
-from rlsnac.experiments.doc_numbers import NOT_MEASURED, check_pages, load_data, value
+from tools.docs.cli import docs_main
+from tools.docs.numbers import NOT_MEASURED, check_pages, load_data, value
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -94,8 +94,8 @@ def test_the_tables_columns_are_the_registrys_simulators_with_data(monkeypatch):
     with data but no registry entry gets none: the tables know no simulator by name."""
     import dataclasses
 
-    from rlsnac.experiments import doc_blocks
     from rlsnac.sims import registry
+    from tools.docs import blocks as doc_blocks
 
     d = load_data()
     d["compare"] = {**d["compare"], "toy": d["compare"]["kinematic"], "gone": {}}

@@ -9,7 +9,7 @@ import pytest
 from rlsnac.cli.limit import limit_main
 from rlsnac.cli.train import train_main
 from rlsnac.core.errors import UsageError
-from rlsnac.core.limits_file import LIMITS_FILE, RefusedUpdate, update_limits_file
+from rlsnac.core.limits_file import LIMITS_FILE, RefusedUpdate
 from rlsnac.experiments.limit.replay import (
     ReplaySettings,
     policy_folder,
@@ -19,6 +19,7 @@ from rlsnac.experiments.limit.replay import (
     store_replay,
 )
 from rlsnac.sims.registry import engine_versions
+from tools.limit.store import update_limits_file
 
 SMALL = ReplaySettings(screen_seeds=2, final_seeds=3, steps=400, warmup=40, workers=1)
 
@@ -102,6 +103,34 @@ def test_replay_bad_input_is_one_line(planted_run, tmp_path, capsys):
     assert limit_main(["--sim", "mujoco", "--replay", str(planted_run)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--sim kinematic run" in err
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["--sim", "mujoco"], "give --replay RUN_DIR... or --remeasure"),
+        (["--sim", "kinematic", "--update-limits"], "the limit searches are the repository's"),
+        (["--sim", "mujoco", "--quick"], "unrecognized arguments: --quick"),
+        (["--sim", "mujoco", "--remeasure", "--json", "x.json"], "drop --json"),
+    ],
+)
+def test_the_package_command_replays_and_refuses_a_search_in_one_line(argv, needle, capsys):
+    """`rlsnac.cli.limit` (installed with the package) runs no search: without --replay or
+    --remeasure, or with a search's flag, it refuses in one line before anything runs."""
+    assert limit_main(argv) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.count("\n") == 1 and err.startswith("limit.py: error:")
+    assert needle in err
+
+
+def test_the_scripts_search_flags_are_refused_by_a_replay(planted_run, capsys):
+    """scripts/limit.py (tools/) runs the package's replay; its search flags are refused."""
+    from tools.limit.cli import limit_main as script_main
+
+    assert script_main(["--sim", "kinematic", "--replay", str(planted_run), "--quick"]) == 2
+    assert "--replay runs no search: drop --quick" in capsys.readouterr().err
+    assert script_main(["--sim", "mujoco", "--remeasure", "--kinematic-json", "k.json"]) == 2
+    assert "drop --kinematic-json" in capsys.readouterr().err
 
 
 def test_greedy_replay_plays_the_likelier_action(planted_run, tmp_path):

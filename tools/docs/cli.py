@@ -10,13 +10,13 @@ from rlsnac.cli._args import Parser, UsageError
 
 def docs_main(argv: list[str] | None = None) -> int:
     """`scripts/docs.py`; returns the exit status (`--check`: 1 if anything is stale)."""
-    from rlsnac.experiments.doc_numbers import ROOT, check_pages, write_pages
+    from tools.docs.numbers import ROOT, check_pages, write_pages
 
     p = Parser(
         prog="docs.py",
         description="Write every generated table and number of README.md and docs/*.md from "
         "the committed data (renders/*.json, renders/*.csv, rlsnac/data/limits.json, "
-        "renders/timings.json); see rlsnac/experiments/doc_numbers.py for the markers.",
+        "renders/timings.json); see tools/docs/numbers.py for the markers.",
     )
     p.add_argument("--check", action="store_true", help="change nothing; exit 1 if stale")
     p.add_argument("--root", type=Path, default=ROOT, help="the checkout (this one)")

@@ -18,12 +18,13 @@ import datetime as _dt
 import json
 import os
 import platform
-from pathlib import Path
+
+from tools import ROOT
 
 __all__ = ["TIMINGS_FILE", "machine_line", "read_timings", "record_timings"]
 
 #: The committed timings, in the checkout's renders/ folder.
-TIMINGS_FILE = Path(__file__).resolve().parents[2] / "renders" / "timings.json"
+TIMINGS_FILE = ROOT / "renders" / "timings.json"
 
 
 def cpu_model() -> str:
@@ -67,7 +68,7 @@ def record_timings(
             data = json.load(f)
     except FileNotFoundError:
         data = {"about": "Timings the docs quote, each written by the command that measured "
-                "it (rlsnac/core/timings_file.py); value null = not yet measured.",
+                "it (tools/timings.py); value null = not yet measured.",
                 "entries": {}}  # fmt: skip
     machine = machine or machine_line()
     date = date or _dt.datetime.now(_dt.UTC).date().isoformat()
