@@ -3,7 +3,7 @@
 
 import sys
 
-from rlsnac.cli.ablation import ablation_main
+from rlsnac.cli.ablation import main
 
 if __name__ == "__main__":
-    sys.exit(ablation_main())
+    sys.exit(main())

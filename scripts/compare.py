@@ -3,7 +3,7 @@
 
 import sys
 
-from rlsnac.cli import compare_main
+from rlsnac.cli.compare import main
 
 if __name__ == "__main__":
-    sys.exit(compare_main())
+    sys.exit(main())

@@ -3,7 +3,7 @@
 
 import sys
 
-from rlsnac.cli import render_main
+from rlsnac.cli.render import main
 
 if __name__ == "__main__":
-    sys.exit(render_main())
+    sys.exit(main())

@@ -3,7 +3,7 @@
 
 import sys
 
-from rlsnac.cli import fig1_main
+from rlsnac.cli.fig1 import main
 
 if __name__ == "__main__":
-    sys.exit(fig1_main())
+    sys.exit(main())

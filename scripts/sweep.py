@@ -3,7 +3,7 @@
 
 import sys
 
-from rlsnac.cli import sweep_main
+from rlsnac.cli.sweep import main
 
 if __name__ == "__main__":
-    sys.exit(sweep_main())
+    sys.exit(main())

@@ -3,7 +3,7 @@
 
 import sys
 
-from rlsnac.cli import train_main
+from rlsnac.cli.train import main
 
 if __name__ == "__main__":
-    sys.exit(train_main())
+    sys.exit(main())

@@ -1,31 +1,44 @@
-"""Command-line entry points (the top layer); `scripts/*.py` only call these.
+"""Command-line entry points (the top layer): one module per command, each with a
+`main(argv=None) -> int`, the target of its console script (`rlsnac-train` ->
+`rlsnac.cli.train:main`, pyproject.toml) and of `python -m rlsnac.cli.<command>`;
+`scripts/*.py` only call these.
 
-One module per command. Usage errors print one line on stderr
-(`<prog>: error: <what is wrong>`) and exit with status 2, before anything is
-written. The library below never imports this package; where it rejects user
-input it raises `rlsnac.core.errors.UsageError`, which the commands print.
+Usage errors print one line on stderr (`<prog>: error: <what is wrong>`) and exit with
+status 2, before anything is written. The library below never imports this package;
+where it rejects user input it raises `rlsnac.core.errors.UsageError`, which the commands
+print.
+
+Nothing is imported here eagerly: `python -m rlsnac.cli.train` runs the module as
+`__main__`, and a copy already imported by this package would make runpy warn and run
+the other one. The `<command>_main` names resolve on first use (`__getattr__`).
 """
 
-from rlsnac.cli.benchmark import benchmark_main
-from rlsnac.cli.compare import compare_main
-from rlsnac.cli.docs import docs_main
-from rlsnac.cli.fig1 import fig1_main
-from rlsnac.cli.limit import limit_main
-from rlsnac.cli.render import render_main
-from rlsnac.cli.sweep import sweep_main
-from rlsnac.cli.time_readme import time_readme_main
-from rlsnac.cli.train import train_main
-from rlsnac.core.errors import UsageError
+from __future__ import annotations
 
-__all__ = [
-    "UsageError",
-    "benchmark_main",
-    "compare_main",
-    "docs_main",
-    "fig1_main",
-    "limit_main",
-    "render_main",
-    "sweep_main",
-    "time_readme_main",
-    "train_main",
-]
+import importlib
+
+#: name -> the module of `rlsnac.cli` that defines it.
+_LAZY = {
+    "ablation_main": "rlsnac.cli.ablation",
+    "benchmark_main": "rlsnac.cli.benchmark",  # merge: moves to tools/
+    "compare_main": "rlsnac.cli.compare",
+    "docs_main": "rlsnac.cli.docs",  # merge: moves to tools/
+    "fig1_main": "rlsnac.cli.fig1",
+    "limit_main": "rlsnac.cli.limit",
+    "render_main": "rlsnac.cli.render",
+    "sweep_main": "rlsnac.cli.sweep",
+    "time_readme_main": "rlsnac.cli.time_readme",  # merge: moves to tools/
+    "train_main": "rlsnac.cli.train",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(_LAZY[name]), name)
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])

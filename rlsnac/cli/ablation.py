@@ -74,3 +74,12 @@ def ablation_main(argv: list[str] | None = None) -> int:
     print(Path(f"{stem}.md").read_text(), end="")
     print(f"wrote {stem}.{{md,json}}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The console script `rlsnac-ablation` and `python -m rlsnac.cli.ablation`: `ablation_main`."""
+    return ablation_main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -135,3 +135,12 @@ def compare_main(argv: list[str] | None = None) -> int:
         record_timings(entries)
         print(f"recorded {len(entries)} timings in {TIMINGS_FILE}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The console script `rlsnac-compare` and `python -m rlsnac.cli.compare`: `compare_main`."""
+    return compare_main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

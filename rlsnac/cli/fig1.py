@@ -74,3 +74,12 @@ def fig1_main(argv: list[str] | None = None) -> int:
         )
     print(f"wrote {args.out / f'fig1_{args.sim}{args.tag}'}.{{png,npz,json}}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The console script `rlsnac-fig1` and `python -m rlsnac.cli.fig1`: `fig1_main`."""
+    return fig1_main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -248,3 +248,12 @@ def limit_main(argv: list[str] | None = None) -> int:
             print(f"{parser.prog}: refused: {err}", file=sys.stderr)
             return 1
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The console script `rlsnac-limit` and `python -m rlsnac.cli.limit`: `limit_main`."""
+    return limit_main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -96,3 +96,12 @@ def _watch(prog: str, args) -> int:
     finally:
         watcher.close()
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The console script `rlsnac-render` and `python -m rlsnac.cli.render`: `render_main`."""
+    return render_main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -118,3 +118,12 @@ def sweep_main(argv: list[str] | None = None) -> int:
     print(Path(f"{stem}.md").read_text(), end="")
     print(f"({len(rows)} grid points) wrote {stem}.{{md,csv,json}}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The console script `rlsnac-sweep` and `python -m rlsnac.cli.sweep`: `sweep_main`."""
+    return sweep_main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

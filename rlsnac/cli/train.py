@@ -525,3 +525,12 @@ def _clear_run(out: Path) -> None:
                 for f in [*unit.glob("state-*.npz*"), *unit.glob("rewards-*.npy"),
                           *unit.glob("sb3-*")]:  # fmt: skip
                     f.unlink(missing_ok=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The console script `rlsnac-train` and `python -m rlsnac.cli.train`: `train_main`."""
+    return train_main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
