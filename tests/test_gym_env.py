@@ -8,6 +8,7 @@ import gymnasium
 import numpy as np
 import pytest
 from _helpers import SIMS
+from _reference import discrete_of
 from gymnasium.utils.env_checker import check_env
 
 import rlsnac
@@ -65,7 +66,7 @@ def test_discrete_actions_are_the_four_direction_pairs():
     dirs = {tuple(gym_env.directions_of(k)) for k in range(4)}
     assert dirs == {(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)}
     for k in range(4):
-        assert gym_env.discrete_of(gym_env.directions_of(k)) == k
+        assert discrete_of(gym_env.directions_of(k)) == k
 
 
 def test_box_actions_use_the_sign():
@@ -74,7 +75,7 @@ def test_box_actions_use_the_sign():
     env.reset(seed=2), box.reset(seed=2)
     for a in ([0.3, -0.7], [0.0, 1.0], [-1.0, -0.01]):
         r = env.step(np.array(a))[1]
-        assert r == box.step(gym_env.discrete_of(np.where(np.array(a) >= 0, 1, -1)))[1]
+        assert r == box.step(discrete_of(np.where(np.array(a) >= 0, 1, -1)))[1]
 
 
 def test_continuing_never_terminates_and_time_limit_only_truncates():

@@ -10,6 +10,7 @@ import os
 import gymnasium
 import numpy as np
 import pytest
+from _reference import discrete_of
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 import rlsnac  # noqa: F401  (registers the id)
@@ -38,7 +39,7 @@ def _actions(steps: int, seed: int = 0) -> np.ndarray:
     random steps, so the rewards are not all zero and the envs differ."""
     from rlsnac.sims.mujoco_crawler import CRAWL_GAIT
 
-    gait = [gym_env.discrete_of(np.array(d)) for d in CRAWL_GAIT]
+    gait = [discrete_of(np.array(d)) for d in CRAWL_GAIT]
     out = np.array([[gait[(t + 2 * k) % len(gait)] for k in range(N)] for t in range(steps)])
     rng = np.random.default_rng(seed)
     noise = rng.random(out.shape) < 0.2

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from _helpers import random_stream
+from _reference import grad_log_prob, log_prob, rls_update, sigmoid
 
 from rlsnac.learners import logistic_policy
 from rlsnac.learners.nac import CRITIC_DIM, RLSNAC
@@ -24,7 +25,7 @@ def test_rls_critic_equals_direct_least_squares(lam, beta):
         theta_t = learner.theta.copy()
         a_t = learner.act(s[t], u[t])
         learner.update(s[t], a_t, r[t], s[t + 1])
-        g = logistic_policy.grad_log_prob(theta_t, s[t], a_t)[0]
+        g = grad_log_prob(theta_t, s[t], a_t)[0]
         x_t = np.concatenate([s[t][0], g])
         d_t = np.concatenate([s[t][0] - cfg.gamma * s[t + 1][0], g])
         if t == 0:
@@ -51,7 +52,7 @@ def test_first_step_is_paper_initialisation():
     learner = RLSNAC(cfg, 1)
     a = learner.act(s[0], u[0])
     learner.update(s[0], a, r[0], s[1])
-    g = logistic_policy.grad_log_prob(np.zeros((1, 2, 3)), s[0], a)[0]
+    g = grad_log_prob(np.zeros((1, 2, 3)), s[0], a)[0]
     z0 = np.concatenate([s[0][0], g])
     d0 = np.concatenate([s[0][0] - cfg.gamma * s[1][0], g])
     m0 = cfg.delta * np.eye(9) + np.outer(z0, d0)
@@ -65,16 +66,14 @@ def test_grad_log_prob_equals_finite_differences():
     theta = rng.normal(0, 2, size=(n, 2, 3))
     s = np.concatenate([rng.uniform(-1, 1, (n, 2)), np.ones((n, 1))], axis=1)
     a = rng.choice([-1.0, 1.0], size=(n, 2))
-    g = logistic_policy.grad_log_prob(theta, s, a)
+    g = grad_log_prob(theta, s, a)
     h = 1e-6
     fd = np.zeros_like(g)
     for i in range(6):
         e = np.zeros(6)
         e[i] = h
         e = e.reshape(2, 3)
-        fd[:, i] = (
-            logistic_policy.log_prob(theta + e, s, a) - logistic_policy.log_prob(theta - e, s, a)
-        ) / (2 * h)
+        fd[:, i] = (log_prob(theta + e, s, a) - log_prob(theta - e, s, a)) / (2 * h)
     np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8)
 
 
@@ -83,7 +82,7 @@ def test_policy_is_numerically_safe_at_huge_logits():
     s = np.array([[1.0, -1.0, 1.0]])
     with np.errstate(all="raise"):
         p = logistic_policy.prob_plus(theta, s)
-        g = logistic_policy.grad_log_prob(theta, s, np.array([[1.0, -1.0]]))
+        g = grad_log_prob(theta, s, np.array([[1.0, -1.0]]))
     assert np.all(np.isfinite(p)) and np.all(np.isfinite(g))
 
 
@@ -92,7 +91,7 @@ def test_sampling_frequency_matches_probability():
     s = np.tile([0.3, -0.2, 1.0], (20000, 1))
     a = logistic_policy.sample(theta, s, np.random.default_rng(0).random((20000, 2)))
     freq = (a == 1).mean(axis=0)
-    np.testing.assert_allclose(freq, logistic_policy.sigmoid(np.array([1.0, -2.0])), atol=0.01)
+    np.testing.assert_allclose(freq, sigmoid(np.array([1.0, -2.0])), atol=0.01)
 
 
 @pytest.mark.parametrize(
@@ -139,12 +138,12 @@ def test_sga_update_by_hand():
     s = np.array([[0.5, -0.5, 1.0]])
     a = np.array([[1.0, -1.0]])
     learner.update(s, a, np.array([2.0]), s)
-    e0 = logistic_policy.grad_log_prob(np.zeros((1, 2, 3)), s, a)[0]
+    e0 = grad_log_prob(np.zeros((1, 2, 3)), s, a)[0]
     np.testing.assert_allclose(learner.theta.reshape(6), 0.1 * 2.0 * e0)
     assert learner.baseline[0] == pytest.approx(0.4)
     theta1 = learner.theta.copy()
     learner.update(s, a, np.array([1.0]), s)
-    e1 = logistic_policy.grad_log_prob(theta1, s, a)[0]
+    e1 = grad_log_prob(theta1, s, a)[0]
     np.testing.assert_allclose(
         learner.theta.reshape(6), theta1.reshape(6) + 0.1 * (1.0 - 0.4) * (e1 + 0.5 * e0)
     )
@@ -165,8 +164,6 @@ def test_inactive_rows_are_frozen():
 def test_rls_update_is_sherman_morrison_of_the_direct_update():
     """rls_update (eqs. 5, 6) on a batch: P_t = (beta M + z d^T)^-1 and
     [v;w]_t = P_t (beta b + z r) when P_{t-1} = M^-1 and [v;w]_{t-1} = M^-1 b."""
-    from rlsnac.learners.nac import rls_update
-
     rng = np.random.default_rng(5)
     n, k, beta = 4, CRITIC_DIM, 0.97
     m = rng.normal(size=(n, k, k)) + 5 * np.eye(k)

@@ -33,11 +33,6 @@ def _check(theta: np.ndarray, s: np.ndarray) -> int:
     return n
 
 
-def sigmoid(x: np.ndarray) -> np.ndarray:
-    """Logistic function without overflow for any finite x."""
-    return 0.5 * (1.0 + np.tanh(0.5 * x))
-
-
 # Row kernels: one trial's numbers, written as plain loops so that they do not
 # depend on how many trials are batched (and so the compiled kinematic loop in
 # `rlsnac.training.kinematic_loop` computes exactly what the step-by-step trainer computes).
@@ -84,12 +79,6 @@ def _act_batch(theta, s, u, a, p):
         act_row(theta[k], s[k], u[k], a[k], p[k])
 
 
-@njit(cache=True, error_model="numpy")
-def _grad_batch(s, a, p, g):
-    for k in range(s.shape[0]):
-        grad_row(s[k], a[k], p[k], g[k])
-
-
 def as_f64(x) -> np.ndarray:
     """x as a C-contiguous float64 array, the layout the kernels are compiled for."""
     return np.ascontiguousarray(x, dtype=np.float64)
@@ -120,30 +109,6 @@ def sample_with_prob(
     a, p = np.empty((n, NUM_JOINTS)), np.empty((n, NUM_JOINTS))
     _act_batch(theta, s, u, a, p)
     return a, p
-
-
-def grad_log_prob(
-    theta: np.ndarray, s: np.ndarray, a: np.ndarray, p: np.ndarray | None = None
-) -> np.ndarray:
-    """grad_theta log pi(a | s), flattened to (N, 6) in theta's (joint, feature) order.
-
-    `p` = prob_plus(theta, s) if the caller has it already (it saves a recomputation).
-    """
-    theta, s, a = as_f64(theta), as_f64(s), as_f64(a)
-    n = _check(theta, s)
-    if a.shape != (n, NUM_JOINTS):
-        raise ValueError(f"actions have shape {a.shape}; expected ({n}, 2)")
-    p = prob_plus(theta, s) if p is None else as_f64(p)
-    g = np.empty((n, THETA_DIM))
-    _grad_batch(s, a, p, g)
-    return g
-
-
-def log_prob(theta: np.ndarray, s: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """log pi(a | s), (N,); used by the finite-difference test of the gradient."""
-    logits = (theta * s[:, None, :]).sum(axis=-1)
-    # log sigmoid(a * logit), computed as -log(1 + exp(-a * logit)).
-    return -np.logaddexp(0.0, -a * logits).sum(axis=-1)
 
 
 class LogisticActor:

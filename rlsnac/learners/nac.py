@@ -172,39 +172,6 @@ def nac_row(
             theta[i, j] = min(max(theta[i, j] + alpha * vw[m + i * m + j], -bound), bound)
 
 
-@njit(cache=True, error_model="numpy")
-def _rls_batch(p, vw, z, d, r, beta):
-    for k in range(p.shape[0]):
-        rls_row(p[k], vw[k], z[k], d[k], r[k], beta)
-
-
-def rls_update(
-    p_tm1: np.ndarray,
-    vw_tm1: np.ndarray,
-    z_t: np.ndarray,
-    d_t: np.ndarray,
-    r_t: np.ndarray,
-    beta: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """One step of eqs. (5) and (6): (P_{t-1}, [v;w]_{t-1}) -> (P_t, [v;w]_t), new arrays.
-
-    Shapes: p (N, K, K), vw, z, d (N, K), r (N,).
-    """
-    n, k = np.shape(z_t)
-    if np.shape(p_tm1) != (n, k, k) or np.shape(vw_tm1) != (n, k) or np.shape(d_t) != (n, k):
-        raise ValueError(
-            f"rls_update shapes P{np.shape(p_tm1)} vw{np.shape(vw_tm1)} z{np.shape(z_t)} "
-            f"d{np.shape(d_t)} do not agree; expected P (N, K, K), vw/z/d (N, K)"
-        )
-    if np.shape(r_t) != (n,):
-        raise ValueError(f"rewards have shape {np.shape(r_t)}; expected ({n},)")
-    p_t = np.array(p_tm1, dtype=np.float64)
-    vw_t = np.array(vw_tm1, dtype=np.float64)
-    f64 = logistic_policy.as_f64
-    _rls_batch(p_t, vw_t, f64(z_t), f64(d_t), f64(r_t), float(beta))
-    return p_t, vw_t
-
-
 class NACConstants(NamedTuple):
     """The constants of `nac_row`, in the order of the learner's `cfg` array."""
 

@@ -112,12 +112,6 @@ def directions_of(action: int) -> np.ndarray:
     return DISCRETE_DIRECTIONS[int(action)].copy()
 
 
-def discrete_of(directions: np.ndarray) -> int:
-    """The discrete action 0..3 of turn directions (2,) in {-1, +1}."""
-    d = np.asarray(directions)
-    return int(sum(1 << i for i in range(robot.NUM_JOINTS) if d[i] > 0))
-
-
 class CrawlerGymEnv(gym.Env):
     """rlsnac/CrawlerKinematic-v0, rlsnac/CrawlerMujoco-v0 and rlsnac/Crawler-v0: the
     crawling two-link arm (see the module docstring).
