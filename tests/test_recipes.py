@@ -7,7 +7,9 @@ entry at the end of the registry's dict), and `scripts/train.py` runs there in p
 of its own (forked from a script server that imported the copy, PYTHONPATH = the copy):
 the example learner on every simulator with two workers, on the suite's Ray cluster, and
 through SIGKILL + `--resume`; RLS-NAC on the example simulator with
-one and two workers and through SIGKILL + `--resume`. Then the copy's own
+one and two workers and through SIGKILL + `--resume`, and PPO on it with one env and four
+(`--n-envs`). The example simulator also runs through `gymnasium.make` + `check_env` and
+`gymnasium.make_vec` in the copy, and what it lacks is refused in one line. Then the copy's own
 tests/test_layers.py and tests/test_registry.py (parametrized over the registries, so
 they cover the new entries) must pass there.
 """
@@ -270,3 +272,118 @@ def test_layer_and_registry_tests_pass_in_the_copy(repo):
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
     # They are parametrized over the registries: the new entries were among their cases.
     assert f"[{repo.algo}]" in proc.stdout and f"[{repo.sim}]" in proc.stdout
+
+
+# --- the recipe simulator through Gymnasium and Stable-Baselines3 -----------------------
+
+#: Run in the copy (its rlsnac, with the recipe installed): the Gymnasium env, the vector
+#: env and the refusals of what the recipe's simulator lacks; prints one JSON object.
+_GYMNASIUM = r"""
+import json, sys, warnings
+import gymnasium
+import numpy as np
+import rlsnac
+from gymnasium.utils.env_checker import check_env
+from rlsnac.core.seeding import trial_seeds
+from rlsnac.sims.gym_env import CrawlerGymEnv, directions_of
+from rlsnac.sims.gym_vector_env import CrawlerVectorEnv
+
+sim, n, steps = sys.argv[1], 3, 40
+out = {"rlsnac": rlsnac.__file__, "refused": {}}
+env = gymnasium.make("rlsnac/Crawler-v0", sim=sim)
+with warnings.catch_warnings():
+    warnings.simplefilter("error")  # the checker's warnings count as failures
+    check_env(env.unwrapped)
+actions = np.random.default_rng(1).integers(0, 4, size=(steps, n))
+# The single env against the dm_env env of the same seed, bit for bit.
+env.reset(seed=7)
+dm = rlsnac.make_env(sim, seed=7)
+dm.reset()
+single = {"same": True, "x_is_sum": True, "turns": []}
+total = 0.0
+for a in actions[:, 0]:
+    obs, r, terminated, truncated, info = env.step(int(a))
+    ts = dm.step(directions_of(int(a)))
+    total += r
+    single["same"] &= r == ts.reward and bool((obs == ts.observation["joint_angles"]).all())
+    single["x_is_sum"] &= info["x_position"] == total and not (terminated or truncated)
+    single["turns"] += np.abs(info["turn_deg"]).tolist()
+out["single"] = single
+# make_vec (its default mode for this id: the vector entry point): env k is trial k.
+vec = gymnasium.make_vec("rlsnac/Crawler-v0", num_envs=n, sim=sim)
+out["vector_class"] = type(vec).__name__
+vec.reset(seed=5)
+ref = [CrawlerGymEnv(sim, dm_seed=trial_seeds(5, n)[k][0]) for k in range(n)]
+for e in ref:
+    e.reset()
+vector = {"same": True, "x_is_sum": True, "moved": 0.0}
+sums = np.zeros(n)
+for a in actions:
+    obs, r, terminated, truncated, info = vec.step(a)
+    sums += r
+    for k, e in enumerate(ref):
+        o, rk = e.step(int(a[k]))[:2]
+        vector["same"] &= rk == r[k] and bool((o == obs[k]).all())
+    vector["x_is_sum"] &= bool((info["x_position"] == sums).all()) and not truncated.any()
+vector["moved"] = float(np.abs(sums).max())
+out["vector"] = vector
+
+
+def refused(name, make):
+    try:
+        make()
+    except (ValueError, TypeError) as err:
+        out["refused"][name] = str(err)
+    else:
+        out["refused"][name] = None
+
+
+refused("render", lambda: gymnasium.make("rlsnac/Crawler-v0", sim=sim, render_mode="rgb_array"))
+refused("time limit", lambda: CrawlerVectorEnv(2, sim, max_episode_steps=10))
+refused("vector render", lambda: CrawlerVectorEnv(2, sim, render_mode="rgb_array"))
+refused("vector reset", lambda: vec.reset())
+refused("camera", lambda: gymnasium.make("rlsnac/Crawler-v0", sim=sim, camera_name="tracking"))
+print(json.dumps(out))
+"""
+
+
+def test_recipe_simulator_runs_through_gymnasium_make_check_env_and_make_vec(repo, tmp_path):
+    """`gymnasium.make("rlsnac/Crawler-v0", sim=...)` passes `check_env` and equals the
+    simulator's dm_env env bit for bit; `make_vec` builds the batched vector env, whose
+    env k is the single env of trial k's seed; what it lacks is refused in one line."""
+    proc = subprocess.run(
+        [sys.executable, "-c", _GYMNASIUM, repo.sim],
+        cwd=tmp_path, env=repo.env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout)
+    assert out["rlsnac"].startswith(str(repo.root))  # the copy, with the recipe in it
+    single, vector = out["single"], out["vector"]
+    assert single["same"] and single["x_is_sum"]
+    # turn_deg: 12 +- 4 degrees per joint, or less where the joint's range clipped it
+    assert max(single["turns"]) <= 16.0 and sum(t >= 8.0 for t in single["turns"]) > 40
+    assert out["vector_class"] == "CrawlerVectorEnv"
+    assert vector["same"] and vector["x_is_sum"] and vector["moved"] > 0
+    for what, message in out["refused"].items():
+        assert message is not None, f"{what} was not refused"
+        assert "\n" not in message and repr(repo.sim) in message, (what, message)
+    assert "cannot render" in out["refused"]["render"]
+    assert "cannot reset a trial" in out["refused"]["time limit"]
+    assert "cannot reset a trial" in out["refused"]["vector reset"]
+
+
+@pytest.mark.parametrize("n_envs", ["1", "4"])
+def test_ppo_trains_on_recipe_simulator(repo, n_envs):
+    """`train.py --algo ppo --n-envs N` on the recipe's simulator: one env (the Gymnasium
+    env) or N in one batch (the vector env), checkpointed (its env's get_state)."""
+    run = repo.train("--algo", "ppo", "--sim", repo.sim, "--n-envs", n_envs, "--trials", "1",
+                     "--steps", "64", "--n-steps", "8", "--n-epochs", "1",
+                     "--checkpoint-every", "32", "--seed", "3")  # fmt: skip
+    config = json.loads((run / "config.json").read_text())["config"]
+    assert config["sim"] == repo.sim and config["learner"]["n_envs"] == int(n_envs)
+    rewards = np.load(run / "rewards.npy")
+    assert rewards.shape == (1, 64) and np.isfinite(rewards).all()
+    assert np.abs(rewards).sum() > 0  # the body moved
+    assert _summary(run)["trials_ok"] == 1
+    with np.load(run / "policy.npz") as f:
+        assert str(f["sim"]) == repo.sim and "sb3_zip_0" in f.files

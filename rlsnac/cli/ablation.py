@@ -56,6 +56,8 @@ def ablation_main(argv: list[str] | None = None) -> int:
     columns = []
     for col in ablation.COLUMNS:
         label, sim, trials, steps, overrides, workers = col
+        # A name switch, one of the few left: the table's MuJoCo column (named in
+        # `ablation.COLUMNS`) is the one --no-mujoco/--mujoco-trials/--mujoco-steps size.
         if sim == "mujoco":
             if args.no_mujoco:
                 continue

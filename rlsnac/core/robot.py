@@ -78,6 +78,13 @@ def normalize_angles(angles_deg: np.ndarray) -> np.ndarray:
     return normalized_angle(angles_deg, JOINT_LOWER_DEG, JOINT_UPPER_DEG - JOINT_LOWER_DEG)
 
 
+def angles_of(x: np.ndarray) -> np.ndarray:
+    """Normalized x (..., 2) -> joint angles in degrees (..., 2): `normalize_angles`'s
+    inverse (up to rounding), for a simulator that reports only its observation."""
+    span = JOINT_UPPER_DEG - JOINT_LOWER_DEG
+    return JOINT_LOWER_DEG + 0.5 * (np.asarray(x, dtype=np.float64) + 1.0) * span
+
+
 def features(x: np.ndarray) -> np.ndarray:
     """Normalized joint angles (..., 2) -> learner state s = [x1, x2, 1] (..., 3)."""
     x = np.asarray(x, dtype=np.float64)

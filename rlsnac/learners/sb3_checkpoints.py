@@ -17,6 +17,8 @@ import random
 
 import numpy as np
 
+from rlsnac.sims.registry import simulator_entry
+
 
 def rng_state(torch, model) -> dict:
     """The global RNGs SB3 draws from (torch: action sampling; numpy: DQN's epsilon and the
@@ -31,10 +33,23 @@ def rng_state(torch, model) -> dict:
 
 
 def env_state(env, sim: str, n_envs: int) -> dict:
+    """Every bit of the trial's simulator state: the batch's, or the one env's (its
+    `SimulatorEntry.env_state_holder`)."""
     if n_envs > 1:
         return env.get_state()  # the batch simulator's
-    dm = env.dm_env
-    return dm.sim.get_state() if sim == "kinematic" else dm.get_state()
+    return _state_holder(env, sim).get_state()
+
+
+def _state_holder(env, sim: str):
+    """The object with get_state()/set_state() of the single Gymnasium env `env` of `sim`;
+    a one-line TypeError if it has none (a recipe simulator's env must offer them)."""
+    holder = simulator_entry(sim).env_state_holder(env.dm_env)
+    if not (hasattr(holder, "get_state") and hasattr(holder, "set_state")):
+        raise TypeError(
+            f"sim={sim!r}: its env has no get_state()/set_state(), which the SB3 learners' "
+            'checkpoints need (docs/design.md, "Adding a simulator")'
+        )
+    return holder
 
 
 def load(cls, saved: dict, env, n_envs: int, sim: str, torch):
@@ -50,10 +65,8 @@ def load(cls, saved: dict, env, n_envs: int, sim: str, torch):
     st = saved["state"]
     if n_envs > 1:
         env.set_state(st["env"])
-    elif sim == "kinematic":
-        env.dm_env.sim.set_state(st["env"])
     else:
-        env.dm_env.set_state(st["env"])
+        _state_holder(env, sim).set_state(st["env"])
     torch.set_rng_state(torch.from_numpy(np.asarray(st["torch_rng"], dtype=np.uint8)))
     name, keys, pos, has_gauss, cached = st["np_random"]
     keys = np.asarray(keys, dtype=np.uint32)

@@ -78,8 +78,9 @@ from rlsnac.sims.registry import SIMULATORS, make_env
 
 #: The continuing id (the simulator a kwarg, no time limit), as first registered.
 ENV_ID = "rlsnac/Crawler-v0"
-#: One id per simulator, with a time limit: what tools that take only an id need.
-SIM_ENV_IDS = {"kinematic": "rlsnac/CrawlerKinematic-v0", "mujoco": "rlsnac/CrawlerMujoco-v0"}
+#: One id per simulator that names one (`SimulatorEntry.gym_id`), with a time limit: what
+#: tools that take only an id need.
+SIM_ENV_IDS = {sim: entry.gym_id for sim, entry in SIMULATORS.items() if entry.gym_id}
 #: The per-simulator ids' episode length in control steps (module docstring, "Episodes").
 MAX_EPISODE_STEPS = 1000
 ACTIONS = ("discrete", "box")
@@ -156,6 +157,10 @@ class CrawlerGymEnv(gym.Env):
       servo target's move; the measured angles are the observation). Zeros at reset.
     * ``reward_forward``: the reward (= ``x_velocity``; the only reward term). 0 at reset.
 
+    A simulator without a ``SimulatorEntry.pose`` (docs/design.md, "Adding a simulator"):
+    ``x_position`` is the sum of the rewards since the reset and ``turn_deg`` the change of
+    the observed joint angles.
+
     ``metadata["render_fps"]`` is the control rate, 1 / the simulator's control step
     (``rlsnac.core.robot.CONTROL_STEP_S`` = 0.4 s: 2.5), so a video of one frame per step
     plays in real time.
@@ -195,8 +200,10 @@ class CrawlerGymEnv(gym.Env):
         self.camera = check_options(sim, actions, camera_name, camera_id, xml_file)
         self._sim_options = {} if xml_file is None else {"model_path": str(xml_file)}
         self._entry = SIMULATORS[sim]
+        check_renders(sim, self._entry, self.render_mode)
         # The control rate of this simulator (the class's is the robot's, the same number).
-        self.metadata = {**self.metadata, "render_fps": 1.0 / self._entry.control_timestep}
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self._entry.control_timestep,
+                         "render_modes": render_modes(self._entry)}  # fmt: skip
         self.width, self.height = int(width), int(height)
         self.observation_space = spaces.Box(-1.0, 1.0, (robot.NUM_JOINTS,), np.float64)
         self.action_space = (
@@ -205,6 +212,7 @@ class CrawlerGymEnv(gym.Env):
             else spaces.Box(robot.ACTION_MIN, robot.ACTION_MAX, (robot.NUM_JOINTS,), np.float64)
         )
         self._env = None if dm_seed is None else self._make(dm_seed)
+        self._angles = np.zeros(robot.NUM_JOINTS)
         self._figure = None
         self._steps = 0
         self._travelled = 0.0
@@ -230,8 +238,10 @@ class CrawlerGymEnv(gym.Env):
         else:
             ts = self._env.reset(seed=seed)
         self._steps, self._travelled = 0, 0.0
-        x, _ = self._entry.pose(self._env)
-        return self._obs(ts), step_info(x, 0.0, np.zeros(robot.NUM_JOINTS))
+        obs = self._obs(ts)
+        self._angles = robot.angles_of(obs)  # for a simulator without `pose`
+        x = self._entry.pose(self._env)[0] if self._entry.pose is not None else 0.0
+        return obs, step_info(x, 0.0, np.zeros(robot.NUM_JOINTS))
 
     def step(self, action):
         if self._env is None:
@@ -243,15 +253,21 @@ class CrawlerGymEnv(gym.Env):
         else:
             a = robot.validate_action(action)
         pose = self._entry.pose
-        _, before = pose(self._env)
+        if pose is not None:
+            _, before = pose(self._env)
         ts = self._env.step(a)
-        x, after = pose(self._env)
         reward = float(ts.reward)
         self._steps += 1
         self._travelled += reward
+        obs = self._obs(ts)
+        if pose is not None:
+            x, after = pose(self._env)
+        else:  # the body's x since the reset, from the rewards; the observed angles' turn
+            before, after = self._angles, robot.angles_of(obs)
+            x, self._angles = self._travelled, after
         # Continuing task: never terminated; a dm_env time limit (off here) would truncate.
         info = step_info(x, reward, after - before)
-        return self._obs(ts), reward, False, bool(ts.last()), info
+        return obs, reward, False, bool(ts.last()), info
 
     @staticmethod
     def _obs(ts) -> np.ndarray:
@@ -317,6 +333,22 @@ def check_values(**values) -> None:
                 raise ValueError(f"noise={value!r} is not True or False{why}")
         elif isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValueError(f"{name}={value!r}; expected a positive integer (pixels)")
+
+
+def render_modes(entry, vector_path: str | None = None) -> list[str]:
+    """["rgb_array"] for a simulator with a `SimulatorEntry.snapshot` (and, in the vector
+    env, a batch of per-trial views: not `vector_path` "batch"), else none."""
+    return [] if entry.snapshot is None or vector_path == "batch" else ["rgb_array"]
+
+
+def check_renders(sim: str, entry, render_mode: str | None) -> None:
+    """A one-line ValueError if `render_mode` asks for frames of a simulator without a
+    `SimulatorEntry.snapshot`."""
+    if render_mode is not None and entry.snapshot is None:
+        raise ValueError(
+            f"render_mode={render_mode!r}: sim={sim!r} cannot render (its SimulatorEntry "
+            "has no snapshot); use render_mode=None"
+        )
 
 
 def check_kwargs(unknown: dict, allowed: tuple[str, ...]) -> None:

@@ -6,9 +6,14 @@
     obs, rewards, terminated, truncated, info = envs.step(envs.action_space.sample())
 
 `CrawlerVectorEnv` is the id's `vector_entry_point` (`rlsnac.sims.gym_env.register`). It
-steps N crawlers per call: the kinematic ones in one compiled call (`KinematicBatch`), the
-MuJoCo ones in one loop over N dm_control envs (`MujocoBatch`), with no wrapper or
-per-env Gymnasium object in between. Spaces, reward, info keys and options are those of
+steps N crawlers per call, as the simulator's `SimulatorEntry.vector_path` says: the
+kinematic ones in one compiled call (`KinematicBatch`, "crawler"), the MuJoCo ones in one
+loop over N dm_control envs (`MujocoBatch`, "physics"), with no wrapper or per-env
+Gymnasium object in between. Any other simulator's batch ("batch", e.g. the one of
+docs/design.md, "Adding a simulator") is stepped by its own `step`; as it cannot reset a
+trial, a time limit, a reset without a seed after steps and rendering are refused in one
+line, and the info's `x_position` is the rewards' sum since the reset, `turn_deg` the
+observed angles' change. Spaces, reward, info keys and options are those of
 `rlsnac.sims.gym_env.CrawlerGymEnv`, batched (`batch_space`; info: Gymnasium's vector
 layout, each key an (N, ...) array with its "_key" mask).
 
@@ -55,8 +60,10 @@ from rlsnac.sims.gym_env import (
     check_kwargs,
     check_options,
     check_render_mode,
+    check_renders,
     check_values,
     id_kwargs,
+    render_modes,
 )
 from rlsnac.sims.registry import SIMULATORS
 
@@ -100,19 +107,19 @@ class CrawlerVectorEnv(VectorEnv):
         _check_count("num_envs", num_envs, none_ok=False)
         _check_count("max_episode_steps", max_episode_steps)
         _check_count("num_threads", num_threads)
-        if sim == "kinematic" and num_threads not in (None, 1):
-            raise ValueError(
-                f"num_threads={num_threads}: the kinematic crawlers step in one compiled call; "
-                "num_threads applies to sim='mujoco'"
-            )
-        # MuJoCo: the envs are split over threads; mj_step releases the GIL, so their
+        self.render_mode = check_render_mode(render_mode, self.metadata)
+        self.camera = check_options(sim, actions, camera_name, camera_id, xml_file)
+        self._entry = SIMULATORS[sim]
+        #: How its batch is driven (`SimulatorEntry.vector_path`): "crawler", "physics", "batch".
+        self._path = path = self._entry.vector_path
+        check_renders(sim, self._entry, self.render_mode)
+        _check_path(sim, path, num_threads, max_episode_steps, render_mode)
+        # Physics: the envs are split over threads; mj_step releases the GIL, so their
         # physics runs on the cores at once (each env's own data and RNG: the same
         # results for any thread count). Default: one thread per core, at most one per env.
         cores = min(os.cpu_count() or 1, int(num_envs))
-        self.num_threads = 1 if sim == "kinematic" else int(num_threads or cores)
+        self.num_threads = int(num_threads or cores) if path == "physics" else 1
         self._pool = None
-        self.render_mode = check_render_mode(render_mode, self.metadata)
-        self.camera = check_options(sim, actions, camera_name, camera_id, xml_file)
         # As Gymnasium's own vector envs (SyncVectorEnv, AsyncVectorEnv) have it, attribute
         # and metadata key: clients read the attribute (TorchRL's GymWrapper wants DISABLED).
         self.autoreset_mode = _check_autoreset(autoreset_mode)
@@ -121,8 +128,8 @@ class CrawlerVectorEnv(VectorEnv):
         self.sim, self.noise, self.actions = sim, bool(noise), actions
         self.width, self.height = int(width), int(height)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
-        self._entry = SIMULATORS[sim]
         self.metadata["render_fps"] = 1.0 / self._entry.control_timestep
+        self.metadata["render_modes"] = render_modes(self._entry, path)
         self._options = {} if xml_file is None else {"model_path": str(xml_file)}
         self.single_observation_space = spaces.Box(-1.0, 1.0, (robot.NUM_JOINTS,), np.float64)
         self.single_action_space = (
@@ -133,6 +140,7 @@ class CrawlerVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         n = self.num_envs
+        self._pristine = False  # "batch": the batch is as built, not stepped yet
         self._batch = None if dm_seed is None else self._make(dm_seed)
         self._steps = np.zeros(n, dtype=np.int64)  # steps in the current episode
         self._done = np.zeros(n, dtype=bool)  # ended last step: reset at the next
@@ -145,7 +153,8 @@ class CrawlerVectorEnv(VectorEnv):
     def _make(self, seed: int | np.random.SeedSequence):
         seeds = [env_seed for env_seed, _ in trial_seeds(seed, self.num_envs)]
         batch = self._entry.make_batch(seeds, noise=self.noise, **self._options)
-        if self.sim == "mujoco":
+        self._pristine = True
+        if self._path == "physics":
             # Live views of each env's activations (the servo targets, rad) and their
             # indices in joint order.
             self._act = [
@@ -206,10 +215,12 @@ class CrawlerVectorEnv(VectorEnv):
             )
         resetting = self._done.copy()
         truncated = np.zeros(n, dtype=bool)
-        if self.sim == "kinematic":
+        if self._path == "crawler":
             rewards, turn = self._step_kinematic(directions, resetting)
-        else:
+        elif self._path == "physics":
             rewards, turn = self._step_mujoco(directions, resetting, truncated)
+        else:
+            rewards, turn = self._step_batch(directions)
         self._steps += 1
         self._steps[resetting] = 0
         self._travelled += rewards
@@ -238,7 +249,8 @@ class CrawlerVectorEnv(VectorEnv):
                 f"{self.sim} crawler {k}   step {self._steps[k]}\n"
                 f"travelled {self._travelled[k]:.1f} cm"
             )
-            env = batch.envs[k] if self.sim == "mujoco" else _KinematicView(batch.crawler, k)
+            # (A "batch" simulator's render_mode was refused: it has no per-trial view.)
+            env = batch.envs[k] if self._path == "physics" else _KinematicView(batch.crawler, k)
             frames.append(snap(env, self.width, self.height, caption, self.camera))
         return tuple(frames)
 
@@ -247,7 +259,7 @@ class CrawlerVectorEnv(VectorEnv):
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
-        if self._batch is not None and self.sim == "mujoco":
+        if self._batch is not None and self._path == "physics":
             for env in self._batch.envs:
                 env.close()
         self._batch = None
@@ -256,7 +268,14 @@ class CrawlerVectorEnv(VectorEnv):
     def _reset_envs(self, mask: np.ndarray, fresh: bool = False) -> None:
         """Resets the envs in `mask` to the start pose; their noise streams continue."""
         batch = self._batch
-        if self.sim == "kinematic":
+        if self._path == "batch":
+            if not self._pristine:
+                raise ValueError(
+                    f"sim={self.sim!r}: its batch cannot reset a trial (it offers step and "
+                    "observe only); reset(seed=...) builds a new one"
+                )
+            return  # as built: every trial at the start
+        if self._path == "crawler":
             crawler = batch.crawler
             crawler.angles_deg[mask] = robot.JOINT_HOME_DEG
             crawler.body_x_cm[mask] = 0.0
@@ -279,6 +298,19 @@ class CrawlerVectorEnv(VectorEnv):
         before = crawler.angles_deg
         rewards = self._batch.step(directions, int(self._steps[0]))
         return rewards, crawler.angles_deg - before
+
+    def _step_batch(self, directions: np.ndarray):
+        """One `step` of a "batch" simulator's N trials; the turn is the observed angles'."""
+        batch = self._batch
+        self._pristine = False
+        before = robot.angles_of(batch.observe())
+        rewards = batch.step(directions, int(self._steps[0]))
+        if not batch.alive.all():
+            raise RuntimeError(
+                f"sim={self.sim!r}: trial(s) {np.flatnonzero(~batch.alive).tolist()} stopped "
+                f"({batch.events}); a vector env of its batch cannot reset them"
+            )
+        return np.asarray(rewards, dtype=np.float64), robot.angles_of(batch.observe()) - before
 
     def _step_mujoco(self, directions: np.ndarray, resetting: np.ndarray, truncated: np.ndarray):
         n, threads = self.num_envs, self.num_threads
@@ -325,7 +357,9 @@ class CrawlerVectorEnv(VectorEnv):
         return self._batch.observe()
 
     def _positions(self) -> np.ndarray:
-        if self.sim == "kinematic":
+        if self._path == "batch":
+            return self._travelled.copy()  # the body's x since the reset, from the rewards
+        if self._path == "crawler":
             return self._batch.crawler.body_x_cm.copy()
         return np.array([env.physics._body_x_fast() * 100.0 for env in self._batch.envs])
 
@@ -367,6 +401,29 @@ def make_vector(**kwargs) -> CrawlerVectorEnv:
     """The ids' vector entry point: `CrawlerVectorEnv(**kwargs)`, a per-simulator id's
     `id_sim` as its `sim` (`rlsnac.sims.gym_env.id_kwargs`)."""
     return CrawlerVectorEnv(**id_kwargs(kwargs))
+
+
+def _check_path(sim: str, path: str, num_threads, max_episode_steps, render_mode) -> None:
+    """One-line ValueErrors for the options its `vector_path` cannot serve."""
+    if path not in ("crawler", "physics", "batch"):
+        raise ValueError(f"sim={sim!r}: vector_path={path!r} is not crawler, physics or batch")
+    if path != "physics" and num_threads not in (None, 1):
+        how = "one compiled call" if SIMULATORS[sim].compiled_loop else "one call"
+        threaded = [name for name, e in SIMULATORS.items() if e.vector_path == "physics"]
+        raise ValueError(
+            f"num_threads={num_threads}: the {sim} crawlers step in {how}; "
+            f"num_threads applies to sim={' or '.join(map(repr, threaded))}"
+        )
+    if path == "batch" and max_episode_steps is not None:
+        raise ValueError(
+            f"max_episode_steps={max_episode_steps}: sim={sim!r}'s batch cannot reset a trial "
+            "(it offers step and observe only), so its episodes cannot end; leave it None"
+        )
+    if path == "batch" and render_mode is not None:
+        raise ValueError(
+            f"render_mode={render_mode!r}: sim={sim!r}'s batch has no env per trial to render; "
+            "use render_mode=None"
+        )
 
 
 def _check_autoreset(mode) -> AutoresetMode:

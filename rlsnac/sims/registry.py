@@ -14,6 +14,7 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import dm_env
 import numpy as np
@@ -70,10 +71,29 @@ class SimulatorEntry:
     engines: tuple[str, ...] = ()
     """The distributions whose exact release its results depend on (pinned in
     pyproject.toml); a committed result of it names their versions (`engine_versions`)."""
+    gym_id: str | None = None
+    """Its own Gymnasium id, with episodes of `rlsnac.sims.gym_env.MAX_EPISODE_STEPS`
+    (`rlsnac.sims.gym_env.register`); None: it is reached through rlsnac/Crawler-v0 with
+    `sim=<its name>` alone."""
+    vector_path: str = "batch"
+    """How the batched Gymnasium vector env (`rlsnac.sims.gym_vector_env`) drives its batch:
+    "crawler": a `KinematicBatch` (N trials in one compiled call, in lock-step);
+    "physics": a `MujocoBatch` (one dm_control env per trial, each reset and stepped on its
+    own, over `num_threads` threads); "batch": any other `BatchSimulator`, of which it uses
+    `step` and `observe` alone, so it refuses what needs a trial reset (a time limit, a
+    reset without a seed after steps) and rendering (see there)."""
+    state_holder: Callable[[dm_env.Environment], Any] | None = None
+    """state_holder(env) -> the object that holds every bit of a make_env env's state, by
+    get_state() / set_state(state): what the SB3 learners' checkpoints of one env save;
+    None: the env itself."""
 
     def failures(self) -> tuple[type[BaseException], ...]:
         f = self.physics_failure
         return f() if callable(f) else f
+
+    def env_state_holder(self, env: dm_env.Environment):
+        """The object with get_state()/set_state() of a make_env env (`state_holder`)."""
+        return env if self.state_holder is None else self.state_holder(env)
 
 
 def _keyword_only(factory: Callable) -> list[str]:
@@ -149,6 +169,12 @@ def _kinematic_pose(env) -> tuple[float, np.ndarray]:
     return env.body_x_cm, env.angles_deg
 
 
+def _kinematic_state_holder(env):
+    # The KinematicCrawler: every bit of the env's state but its step count, which only its
+    # time_limit (off in the Gymnasium env and the SB3 trials) reads.
+    return env.sim
+
+
 def _mujoco_failures() -> tuple:
     from rlsnac.sims.mujoco_crawler import PhysicsFailure
 
@@ -160,13 +186,15 @@ SIMULATORS: dict[str, SimulatorEntry] = {
         KinematicEnv, _kinematic_env_options, KinematicBatch,
         "the paper's rule, compiled (the body slides, never lifts)",
         compiled_loop=True, frames=_kinematic_frames, snapshot=_kinematic_snapshot,
-        pose=_kinematic_pose,
+        pose=_kinematic_pose, gym_id="rlsnac/CrawlerKinematic-v0", vector_path="crawler",
+        state_holder=_kinematic_state_holder,
     ),
     "mujoco": SimulatorEntry(
         _mujoco_env, _mujoco_env_options, MujocoBatch, "models/crawler.xml in dm_control",
         frames=_mujoco_frames, snapshot=_mujoco_snapshot, cameras=CAMERAS, needs_gl=True,
         physics_failure=_mujoco_failures, check_installed=_mujoco_check, pose=_mujoco_pose,
-        label="MuJoCo", engines=("mujoco", "dm-control"),
+        label="MuJoCo", engines=("mujoco", "dm-control"), gym_id="rlsnac/CrawlerMujoco-v0",
+        vector_path="physics",
     ),
     # A new simulator's entry goes here, its module's import above (docs/design.md, "Adding a
     # simulator"; tests/test_recipes.py adds the example there).
