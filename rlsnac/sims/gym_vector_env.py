@@ -165,7 +165,8 @@ class CrawlerVectorEnv(VectorEnv):
 
     @property
     def batch(self):
-        """The batch simulator (after the first reset): `KinematicBatch` or `MujocoBatch`."""
+        """The batch simulator (after the first reset): `KinematicBatch`, `MujocoBatch` or
+        another simulator's (`SimulatorEntry.make_batch`)."""
         if self._batch is None:
             raise RuntimeError("call reset() first")
         return self._batch
