@@ -6,10 +6,11 @@ its first line names; the registry block's imports after the registry's imports,
 entry at the end of the registry's dict), and `scripts/train.py` runs there in processes
 of its own (forked from a script server that imported the copy, PYTHONPATH = the copy):
 the example learner on every simulator with two workers, on the suite's Ray cluster, and
-through SIGKILL + `--resume`; RLS-NAC on the example simulator with
-one and two workers and through SIGKILL + `--resume`, and PPO on it with one env and four
-(`--n-envs`). The example simulator also runs through `gymnasium.make` + `check_env` and
-`gymnasium.make_vec` in the copy, and what it lacks is refused in one line. Then the copy's own
+through SIGKILL + `--resume`; RLS-NAC on the example simulator with one and two workers
+and through SIGKILL + `--resume`, and PPO on it with one env and four (`--n-envs`), each
+resumed from an intermediate checkpoint. The example simulator also runs through
+`gymnasium.make` + `check_env` and `gymnasium.make_vec` in the copy, and what it lacks is
+refused in one line. Then the copy's own
 tests/test_layers.py and tests/test_registry.py (parametrized over the registries, so
 they cover the new entries) must pass there.
 """
@@ -373,17 +374,29 @@ def test_recipe_simulator_runs_through_gymnasium_make_check_env_and_make_vec(rep
 
 
 @pytest.mark.parametrize("n_envs", ["1", "4"])
-def test_ppo_trains_on_recipe_simulator(repo, n_envs):
+def test_ppo_trains_on_recipe_simulator_and_resumes_bit_identical(repo, n_envs, tmp_path):
     """`train.py --algo ppo --n-envs N` on the recipe's simulator: one env (the Gymnasium
-    env) or N in one batch (the vector env), checkpointed (its env's get_state)."""
+    env) or N in one batch (the vector env). Continued from its intermediate checkpoint
+    (the files written after it removed, as if killed there: the simulator's state came
+    from its env's get_state, or its batch's), it ends bit for bit as it did."""
     run = repo.train("--algo", "ppo", "--sim", repo.sim, "--n-envs", n_envs, "--trials", "1",
-                     "--steps", "64", "--n-steps", "8", "--n-epochs", "1",
+                     "--steps", "96", "--n-steps", "8", "--n-epochs", "1",
                      "--checkpoint-every", "32", "--seed", "3")  # fmt: skip
     config = json.loads((run / "config.json").read_text())["config"]
     assert config["sim"] == repo.sim and config["learner"]["n_envs"] == int(n_envs)
     rewards = np.load(run / "rewards.npy")
-    assert rewards.shape == (1, 64) and np.isfinite(rewards).all()
+    assert rewards.shape == (1, 96) and np.isfinite(rewards).all()
     assert np.abs(rewards).sum() > 0  # the body moved
     assert _summary(run)["trials_ok"] == 1
     with np.load(run / "policy.npz") as f:
         assert str(f["sim"]) == repo.sim and "sb3_zip_0" in f.files
+    killed = tmp_path / "killed"
+    shutil.copytree(run, killed)
+    unit = killed / "checkpoints" / "unit-000"
+    newest = sorted(unit.glob("sb3-*.npz"))[-1].name[: -len(".npz")]
+    for f in [*unit.glob(newest + "*"), *(p for p in killed.iterdir() if p.is_file())]:
+        if f.name != "config.json":
+            f.unlink()
+    resume(repo, killed)
+    assert _summary(killed)["resumed_from_step"] == [64]
+    assert _rewards(killed) == _rewards(run)
