@@ -417,13 +417,13 @@ def _check_path(sim: str, path: str, num_threads, max_episode_steps, render_mode
         )
     if path == "batch" and max_episode_steps is not None:
         raise ValueError(
-            f"max_episode_steps={max_episode_steps}: sim={sim!r}'s batch cannot reset a trial "
-            "(it offers step and observe only), so its episodes cannot end; leave it None"
+            f"max_episode_steps={max_episode_steps}: sim={sim!r}: its batch cannot reset a "
+            "trial (it offers step and observe only), so its episodes cannot end; leave it None"
         )
     if path == "batch" and render_mode is not None:
         raise ValueError(
-            f"render_mode={render_mode!r}: sim={sim!r}'s batch has no env per trial to render; "
-            "use render_mode=None"
+            f"render_mode={render_mode!r}: sim={sim!r}: its batch has no env per trial to "
+            "render; use render_mode=None"
         )
 
 
