@@ -56,6 +56,8 @@ def ablation_main(argv: list[str] | None = None) -> int:
     columns = []
     for col in ablation.COLUMNS:
         label, sim, trials, steps, overrides, workers = col
+        # A name switch, one of the few left: the table's MuJoCo column (named in
+        # `ablation.COLUMNS`) is the one --no-mujoco/--mujoco-trials/--mujoco-steps size.
         if sim == "mujoco":
             if args.no_mujoco:
                 continue
@@ -74,3 +76,12 @@ def ablation_main(argv: list[str] | None = None) -> int:
     print(Path(f"{stem}.md").read_text(), end="")
     print(f"wrote {stem}.{{md,json}}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The console script `rlsnac-ablation` and `python -m rlsnac.cli.ablation`: `ablation_main`."""
+    return ablation_main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -124,3 +124,12 @@ def compare_main(argv: list[str] | None = None, command: str | None = None) -> i
                   f"({v['workers']} worker process(es), {v['run']})")  # fmt: skip
     print(f"wrote {args.out / f'compare_{args.sim}'}.{{png,md,npz,json}} (+ .meta.json)")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The console script `rlsnac-compare` and `python -m rlsnac.cli.compare`: `compare_main`."""
+    return compare_main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

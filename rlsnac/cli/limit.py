@@ -159,3 +159,12 @@ def limit_main(argv: list[str] | None = None) -> int:
         print(f"{parser.prog}: error: {err}", file=sys.stderr)
         return 2
     return run_measure(args, parser.prog)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The console script `rlsnac-limit` and `python -m rlsnac.cli.limit`: `limit_main`."""
+    return limit_main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
