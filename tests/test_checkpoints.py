@@ -14,8 +14,8 @@ from _helpers import mujoco_or_skip
 from rlsnac.cli import train_main
 from rlsnac.core.state_files import StateFileError, read_state, state_bytes, write_state
 from rlsnac.learners.sga import SGAConfig
+from rlsnac.training.checkpoints import generations
 from rlsnac.training.run_config import TrainConfig
-from rlsnac.training.run_dir import generations
 from rlsnac.training.trainer import train
 
 
@@ -232,11 +232,11 @@ def test_a_full_buffer_forces_a_checkpoint_and_rewards_stay_bit_identical(
     """With a run directory a unit holds at most a chunk of rewards: a chunk of 100 steps
     (3 trials, 300 values) over 1,050 steps forces 10 checkpoints, and rewards.npy,
     streamed together from 11 chunks, is the in-memory run's rewards bit for bit."""
-    from rlsnac.training import run_dir
+    from rlsnac.training import checkpoints
 
     cfg = TrainConfig(trials=3, steps=1050, seed=3, algo="sga", learner=SGAConfig())
     plain = train(cfg, compiled=compiled)  # in memory: no run directory
-    monkeypatch.setattr(run_dir, "CHUNK_VALUES", 3 * 100)
+    monkeypatch.setattr(checkpoints, "CHUNK_VALUES", 3 * 100)
     seen = _spy_buffers(monkeypatch)
     res = train(cfg, run_dir=tmp_path, compiled=compiled)  # no checkpoint_every / seconds
     assert {w for w, _, _, _ in seen} == {100}  # the buffer never exceeds its chunk
@@ -262,11 +262,11 @@ def test_resume_streams_the_chunks_and_is_bit_identical(tmp_path, monkeypatch):
     """A run stopped after 4 forced checkpoints (as if killed in its 5th) resumes without
     loading its rewards: the unit's buffer is still one chunk, starting at the resumed
     step, and rewards.npy is the uninterrupted run's bit for bit."""
-    from rlsnac.training import run_dir, trainer
+    from rlsnac.training import checkpoints, trainer
 
     cfg = TrainConfig(trials=2, steps=1000, seed=6, algo="sga", learner=SGAConfig())
     plain = train(cfg)
-    monkeypatch.setattr(run_dir, "CHUNK_VALUES", 2 * 150)
+    monkeypatch.setattr(checkpoints, "CHUNK_VALUES", 2 * 150)
     save, calls = trainer.save_checkpoint, []
 
     def killed_in_the_fifth(folder, state, rewards, chunks):
@@ -280,7 +280,7 @@ def test_resume_streams_the_chunks_and_is_bit_identical(tmp_path, monkeypatch):
         train(cfg, run_dir=tmp_path)
     monkeypatch.setattr(trainer, "save_checkpoint", save)
     newest = generations(tmp_path / "checkpoints" / "unit-000")[0]
-    assert "rewards" not in run_dir.load_checkpoint(newest)  # checked, not loaded
+    assert "rewards" not in checkpoints.load_checkpoint(newest)  # checked, not loaded
     seen = _spy_buffers(monkeypatch)
     res = train(cfg, run_dir=tmp_path, resume=True)
     assert res.resumed_from_step == [600, 600]
@@ -291,9 +291,9 @@ def test_resume_streams_the_chunks_and_is_bit_identical(tmp_path, monkeypatch):
 
 def test_a_chunk_corrupted_before_the_end_stops_the_assembly(tmp_path, monkeypatch):
     """rewards.npy is assembled only from chunks whose CRC-32 matches: no file otherwise."""
-    from rlsnac.training import run_dir, trainer
+    from rlsnac.training import checkpoints, trainer
 
-    monkeypatch.setattr(run_dir, "CHUNK_VALUES", 2 * 100)
+    monkeypatch.setattr(checkpoints, "CHUNK_VALUES", 2 * 100)
     save = trainer.save_checkpoint
 
     def flip_the_first_chunk(folder, state, rewards, chunks):
@@ -306,7 +306,7 @@ def test_a_chunk_corrupted_before_the_end_stops_the_assembly(tmp_path, monkeypat
 
     monkeypatch.setattr(trainer, "save_checkpoint", flip_the_first_chunk)
     with pytest.raises(
-        run_dir.CheckpointError, match="rewards-000000000000-000000000100.npy is corrupt"
+        checkpoints.CheckpointError, match="rewards-000000000000-000000000100.npy is corrupt"
     ):
         train(TrainConfig(trials=2, steps=600, seed=1), run_dir=tmp_path)
     assert not list(tmp_path.glob("*rewards.npy*"))
@@ -314,16 +314,16 @@ def test_a_chunk_corrupted_before_the_end_stops_the_assembly(tmp_path, monkeypat
 
 def test_units_send_back_no_rewards_with_a_run_directory(tmp_path):
     """A pool worker's or Ray task's result names its chunks; the rewards stay on disk."""
-    from rlsnac.training.trainer import _Job, _run_unit
+    from rlsnac.training.trainer import Job, run_unit
 
     cfg = TrainConfig(trials=2, steps=300, seed=2)
-    out = _run_unit(_Job(cfg, [0, 1], str(tmp_path / "unit-000"), 0, None, chunk=128))
+    out = run_unit(Job(cfg, [0, 1], str(tmp_path / "unit-000"), 0, None, chunk=128))
     assert "rewards" not in out and [c[:2] for c in out["chunks"]] == [
         [0, 128],
         [128, 256],
         [256, 300],
     ]
-    assert "chunks" not in _run_unit(_Job(cfg, [0, 1], None, 0, None))
+    assert "chunks" not in run_unit(Job(cfg, [0, 1], None, 0, None))
 
 
 def test_write_run_keeps_an_assembled_rewards_npy_and_copies_it_elsewhere(tmp_path, monkeypatch):

@@ -96,7 +96,8 @@ def test_fig1_tag_with_a_dot_keeps_the_whole_name(tmp_path):
 
 
 def _direct_velocity(config) -> dict:
-    from rlsnac.training.trainer import train, velocity_stats
+    from rlsnac.training.run_stats import velocity_stats
+    from rlsnac.training.trainer import train
 
     return velocity_stats(train(config, workers=1).rewards, config.window)
 
@@ -104,7 +105,8 @@ def _direct_velocity(config) -> dict:
 def test_sweep_cells_are_direct_runs_of_their_configs():
     """Each cell's numbers are those of `train` on that cell's config (the grid is used)."""
     from rlsnac.experiments.sweep import grid_configs, sweep
-    from rlsnac.training.run_config import SGAConfig, TrainConfig
+    from rlsnac.learners.sga import SGAConfig
+    from rlsnac.training.run_config import TrainConfig
 
     base = TrainConfig(algo="sga", trials=2, steps=400, seed=1, learner=SGAConfig())
     grid = {"alpha": [0.005, 0.05], "trace": [0.5, 0.95]}
@@ -122,7 +124,8 @@ def test_sweep_cells_are_direct_runs_of_their_configs():
 
 def test_sweep_with_two_workers_equals_one(tmp_path):
     from rlsnac.experiments.sweep import sweep
-    from rlsnac.training.run_config import NACConfig, TrainConfig
+    from rlsnac.learners.nac import NACConfig
+    from rlsnac.training.run_config import TrainConfig
 
     base = TrainConfig(algo="nac", trials=2, steps=300, seed=2, learner=NACConfig())
     grid = {"lam": [0.5, 0.9], "alpha": [3e-4, 1e-3]}
@@ -134,7 +137,9 @@ def test_sweep_with_two_workers_equals_one(tmp_path):
 def test_fig1_curves_are_direct_runs_of_both_configs(tmp_path):
     """Fig. 1's two curves are RLS-NAC with --lam and SGA with its defaults, not one learner
     twice: the saved per-trial rewards equal direct `train` runs (steps > the 1,000 window)."""
-    from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig
+    from rlsnac.learners.nac import NACConfig
+    from rlsnac.learners.sga import SGAConfig
+    from rlsnac.training.run_config import TrainConfig
     from rlsnac.training.trainer import train
 
     argv = ["--trials", "2", "--steps", "1200", "--smooth", "50", "--lam", "0.9", "--seed", "3",

@@ -15,7 +15,7 @@ import pytest
 from _helpers import ScriptProcess, mujoco_or_skip, run_main, wait_until
 
 from rlsnac.cli import train_main
-from rlsnac.training.run_dir import generations
+from rlsnac.training.checkpoints import generations
 
 RUNS = {
     "kinematic": ["--sim", "kinematic", "--algo", "sga", "--trials", "2", "--steps", "400000",

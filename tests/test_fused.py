@@ -17,9 +17,11 @@ from _helpers import ROOT, env_with, script
 
 from rlsnac.core import robot
 from rlsnac.core.seeding import BLOCK, BlockUniform, trial_seeds
+from rlsnac.learners.nac import NACConfig
 from rlsnac.learners.nac_robust import RobustNACConfig
+from rlsnac.learners.sga import SGAConfig
 from rlsnac.sims.kinematic import GEOMETRY, KinematicCrawler
-from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.training.run_config import TrainConfig
 from rlsnac.training.trainer import train
 
 CASES = {
@@ -163,7 +165,9 @@ def test_warm_up_compiles_what_a_run_calls(sim, algo):
 _PROBE = """
 import json, sys
 from rlsnac.training import kinematic_loop
-from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig
+from rlsnac.learners.nac import NACConfig
+from rlsnac.learners.sga import SGAConfig
+from rlsnac.training.run_config import TrainConfig
 from rlsnac.training.trainer import make_learner, train
 
 

@@ -7,9 +7,11 @@ import pytest
 
 import rlsnac.training.trainer as train_mod
 from rlsnac.cli import train_main
+from rlsnac.learners.nac import NACConfig
 from rlsnac.sims.batch import MujocoBatch
-from rlsnac.training.run_config import NACConfig, TrainConfig
-from rlsnac.training.trainer import summarize, train, write_run
+from rlsnac.training.run_config import TrainConfig
+from rlsnac.training.run_dir import summarize, write_run
+from rlsnac.training.trainer import train
 
 # Strong forgetting (beta = 0.8) winds up P once the policy turns deterministic:
 # P grows like beta^-t in the directions the data no longer excite, so some

@@ -5,9 +5,8 @@ import pytest
 from _helpers import random_stream
 
 from rlsnac.learners import logistic_policy
-from rlsnac.learners.nac import CRITIC_DIM, RLSNAC
-from rlsnac.learners.sga import SGA
-from rlsnac.training.run_config import NACConfig, SGAConfig
+from rlsnac.learners.nac import CRITIC_DIM, RLSNAC, NACConfig
+from rlsnac.learners.sga import SGA, SGAConfig
 
 
 @pytest.mark.parametrize("lam,beta", [(0.5, 0.99), (0.9, 0.95), (0.0, 1.0)])

@@ -11,9 +11,9 @@ import pytest
 from _helpers import ROOT, random_stream
 
 from rlsnac.core.errors import UsageError
-from rlsnac.learners.nac import RLSNAC
+from rlsnac.learners.nac import RLSNAC, NACConfig
 from rlsnac.learners.nac_robust import RobustNAC, RobustNACConfig
-from rlsnac.training.run_config import NACConfig, TrainConfig
+from rlsnac.training.run_config import TrainConfig
 from rlsnac.training.trainer import train
 
 
@@ -299,7 +299,7 @@ def test_resume_from_a_mid_run_checkpoint_is_bit_identical(tmp_path, learner):
     removed) resumes from step 800 to the same rewards and learner state, bit for bit
     (with policy_rbf, theta (2, 12); with solve_every / alpha_tau, the row's step count)."""
     from rlsnac.core.state_files import read_state
-    from rlsnac.training.run_dir import generations
+    from rlsnac.training.checkpoints import generations
 
     cfg = TrainConfig(algo="nac-robust", trials=3, steps=1000, seed=5, learner=learner)
     plain = train(cfg)
@@ -359,7 +359,7 @@ def test_paper_learner_unchanged_committed_fig1_regenerates_exactly():
     """`--algo nac` is the paper, untouched: renders/fig1_kinematic.json's final velocities."""
     import json
 
-    from rlsnac.training.run_dir import velocity_stats
+    from rlsnac.training.run_stats import velocity_stats
 
     meta = json.loads((ROOT / "renders" / "fig1_kinematic.json").read_text())
     cfg = TrainConfig.from_dict(meta["configs"]["nac"]["config"])
@@ -375,7 +375,7 @@ def test_ablation_cells_are_direct_runs_with_the_column_overrides(tmp_path):
     import json
 
     from rlsnac.experiments import ablation
-    from rlsnac.training.run_dir import velocity_stats
+    from rlsnac.training.run_stats import velocity_stats
 
     cols = [("k", "kinematic", 2, 300, {"lam": 0.5, "alpha": 1e-3}, 1)]
     rows = ablation.ablation(cols, rows=[ablation.ROWS[1], ablation.ROWS[-1]], progress=None)
@@ -416,7 +416,7 @@ def test_default_bound_does_not_bind_where_the_papers_would():
 def test_readme_and_docs_headline_numbers():
     """The kinematic headline (10 x 20k, seed 0, defaults; and --lam 0.5) as README and
     docs/ablation.md print it."""
-    from rlsnac.training.run_dir import velocity_stats
+    from rlsnac.training.run_stats import velocity_stats
 
     readme, docs = (ROOT / "README.md").read_text(), (ROOT / "docs" / "ablation.md").read_text()
     for lam, text in [(None, "1.718 ± 0.009"), (0.5, "1.683 ± 0.023")]:

@@ -35,8 +35,8 @@ ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e '.
 pytestmark = pytest.mark.xdist_group("ray")
 
 from rlsnac.cli import sweep_main, train_main  # noqa: E402
+from rlsnac.training.checkpoints import checkpoint_step, generations  # noqa: E402
 from rlsnac.training.run_config import TrainConfig  # noqa: E402
-from rlsnac.training.run_dir import checkpoint_step, generations  # noqa: E402
 from rlsnac.training.trainer import train  # noqa: E402
 
 
@@ -243,16 +243,16 @@ def test_mujoco_limit_search_on_ray_equals_local(cluster, monkeypatch):
     import dataclasses
 
     from rlsnac.experiments.limit.mujoco import QUICK_MUJOCO, mujoco_limits
-    from rlsnac.training import backends
+    from rlsnac.training import backend_ray
 
     on_ray = []
-    imap = backends.ray_imap
+    imap = backend_ray.ray_imap
 
     def counted(fn, items, chunksize=1):
         on_ray.extend(items)
         return imap(fn, items, chunksize)
 
-    monkeypatch.setattr(backends, "ray_imap", counted)
+    monkeypatch.setattr(backend_ray, "ray_imap", counted)
 
     tiny = dataclasses.replace(
         QUICK_MUJOCO, max_len=2, local_search_rounds=0, noisy_top=1, replay_steps=10,
@@ -336,13 +336,13 @@ def test_a_raylets_last_log_lines_stay_off_the_terminal(capsys):
     sometimes, so the filter is also tested on its own.)"""
     from ray._private import worker
 
-    from rlsnac.training.backends import _quiet_ray_errors
+    from rlsnac.training.backend_ray import quiet_ray_errors
 
     def batch(pid, text: str) -> dict:
         return {"pid": pid, "ip": "127.0.0.1", "is_err": True, "lines": [text],
                 "task_name": None, "actor_name": None, "job": "01000000"}  # fmt: skip
 
-    with _quiet_ray_errors():
+    with quiet_ray_errors():
         worker.print_to_stdstream(batch("raylet", "worker_pool.cc:612: a raylet's line"), False)
         worker.print_to_stdstream(batch(4242, "a worker's own line"), False)
     err = capsys.readouterr().err
@@ -355,7 +355,7 @@ def test_a_raylet_line_printed_while_ray_shuts_down_stays_off_the_terminal(monke
     import ray
     from ray._private import worker
 
-    from rlsnac.training import backends
+    from rlsnac.training import backend_ray
 
     def shutdown() -> None:  # what the listener thread does on its way out
         worker.print_to_stdstream({"pid": "raylet", "is_err": False, "lines": [
@@ -364,8 +364,8 @@ def test_a_raylet_line_printed_while_ray_shuts_down_stays_off_the_terminal(monke
     monkeypatch.setattr(ray, "is_initialized", lambda: False)
     monkeypatch.setattr(ray, "init", lambda **kwargs: None)
     monkeypatch.setattr(ray, "shutdown", shutdown)
-    monkeypatch.delenv(backends.RAY_LOGS_ENV, raising=False)
-    with backends.ray_session():
+    monkeypatch.delenv(backend_ray.RAY_LOGS_ENV, raising=False)
+    with backend_ray.ray_session():
         pass
     out, err = capsys.readouterr()
     assert "marked dead" not in out + err, out + err

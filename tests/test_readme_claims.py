@@ -13,8 +13,11 @@ from _helpers import ROOT
 
 from rlsnac.cli import train_main
 from rlsnac.core.state_files import read_state
-from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig
-from rlsnac.training.trainer import train, velocity_stats
+from rlsnac.learners.nac import NACConfig
+from rlsnac.learners.sga import SGAConfig
+from rlsnac.training.run_config import TrainConfig
+from rlsnac.training.run_stats import velocity_stats
+from rlsnac.training.trainer import train
 
 LIMITS = json.loads((ROOT / "rlsnac" / "data" / "limits.json").read_text())
 

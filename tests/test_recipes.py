@@ -37,7 +37,7 @@ from _helpers import (
 )
 from mutants.run import copy_repository
 
-from rlsnac.training.run_dir import generations
+from rlsnac.training.checkpoints import generations
 
 DESIGN = ROOT / "docs" / "design.md"
 #: What the copy holds: the package, the scripts, the tests, the models (and the docs).

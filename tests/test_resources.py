@@ -9,7 +9,7 @@ import pytest
 from rlsnac.cli import train_main
 from rlsnac.core.errors import UsageError
 from rlsnac.training import resources
-from rlsnac.training.run_dir import chunk_steps
+from rlsnac.training.checkpoints import chunk_steps
 
 
 def test_the_estimate_grows_with_the_run():

@@ -11,7 +11,7 @@ import pytest
 from _helpers import ScriptProcess, alive, processes, wait_until
 
 from rlsnac.cli import train_main
-from rlsnac.training.run_dir import checkpoint_step, generations
+from rlsnac.training.checkpoints import checkpoint_step, generations
 
 
 def _wait_for_checkpoint(run: Path, proc: ScriptProcess, unit: int = 0, timeout=120.0):

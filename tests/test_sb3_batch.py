@@ -184,7 +184,8 @@ def test_the_committed_ppo_comparison_reruns_bit_for_bit():
 
     from _helpers import ROOT
 
-    from rlsnac.experiments.comparison import WINDOW, trailing_mean
+    from rlsnac.experiments.comparison import WINDOW
+    from rlsnac.experiments.plots import trailing_mean
 
     meta = json.loads((ROOT / "renders" / "compare_kinematic.json").read_text())["learners"]
     committed = meta["ppo"]

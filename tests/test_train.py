@@ -6,8 +6,12 @@ import numpy as np
 import pytest
 
 from rlsnac.cli import train_main
-from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig
-from rlsnac.training.trainer import final_velocity, load_policy, train
+from rlsnac.learners.nac import NACConfig
+from rlsnac.learners.sga import SGAConfig
+from rlsnac.training.run_config import TrainConfig
+from rlsnac.training.run_dir import load_policy
+from rlsnac.training.run_stats import final_velocity
+from rlsnac.training.trainer import train
 
 
 def test_same_seed_identical_and_different_seed_different():

@@ -24,7 +24,7 @@ from rlsnac.cli import render_main, train_main
 from rlsnac.learners.registry import learner_config
 from rlsnac.sims.live_view import LOOPBACK, LiveView, kinematic_qpos, pose_of
 from rlsnac.training.run_config import TrainConfig
-from rlsnac.training.trainer import _Job, _Unit, train
+from rlsnac.training.trainer import Job, _Unit, train
 from rlsnac.training.watch import VELOCITY_WINDOW, WATCH_FPS, Watcher
 
 #: One run per learner family and code path: the compiled kinematic loop (row learners),
@@ -75,7 +75,7 @@ def test_a_slowed_view_changes_no_reward(tmp_path):
 
 
 def _reference_unit(config: TrainConfig) -> _Unit:
-    return _Unit(_Job(config, list(range(config.trials)), None, 0, None))
+    return _Unit(Job(config, list(range(config.trials)), None, 0, None))
 
 
 @pytest.mark.parametrize("sim,steps", [("kinematic", 400), ("mujoco", 40)])

@@ -12,7 +12,7 @@ import os
 
 from rlsnac.core.errors import UsageError
 
-__all__ = ["Parser", "UsageError", "finite_float", "nonneg_int", "positive_int"]
+__all__ = ["Parser", "finite_float", "nonneg_int", "positive_int"]
 
 
 class Parser(argparse.ArgumentParser):

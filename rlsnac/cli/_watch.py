@@ -17,7 +17,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from rlsnac.cli._args import UsageError, nonneg_float, nonneg_int
+from rlsnac.cli._args import nonneg_float, nonneg_int
+from rlsnac.core.errors import UsageError
 
 
 def port(text: str) -> int:

@@ -5,7 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
+from rlsnac.cli._args import Parser, nonneg_int, positive_int
+from rlsnac.core.errors import UsageError
 from rlsnac.learners.registry import LEARNERS
 from rlsnac.sims.registry import SIMULATORS
 

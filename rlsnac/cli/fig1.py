@@ -5,14 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rlsnac.cli._args import (
-    Parser,
-    UsageError,
-    finite_float,
-    nonneg_int,
-    note_workers,
-    positive_int,
-)
+from rlsnac.cli._args import Parser, finite_float, nonneg_int, note_workers, positive_int
+from rlsnac.core.errors import UsageError
 from rlsnac.learners.nac import NACConfig
 from rlsnac.sims.registry import SIMULATORS
 

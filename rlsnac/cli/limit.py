@@ -153,7 +153,7 @@ def _run(args: argparse.Namespace) -> tuple[dict, str]:
         settings_m = dataclasses.replace(settings_m, max_len=args.max_len)
     with contextlib.ExitStack() as stack:
         if args.backend == "ray":
-            from rlsnac.training.backends import ray_session
+            from rlsnac.training.backend_ray import ray_session
 
             stack.enter_context(ray_session(args.address))
         result = mujoco_limits(

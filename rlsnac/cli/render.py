@@ -6,8 +6,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
+from rlsnac.cli._args import Parser, nonneg_int, positive_int
 from rlsnac.cli._watch import add_watch_flags, check_watch_args, start_watcher
+from rlsnac.core.errors import UsageError
 from rlsnac.sims.registry import SIMULATORS
 
 

@@ -20,7 +20,6 @@ from pathlib import Path
 
 from rlsnac.cli._args import (
     Parser,
-    UsageError,
     add_backend_flags,
     backend_address,
     nonneg_float,
@@ -29,6 +28,7 @@ from rlsnac.cli._args import (
 )
 from rlsnac.cli._fields import add_learner_flags, hyper_flags
 from rlsnac.cli._watch import add_watch_flags, check_watch_args, start_watcher
+from rlsnac.core.errors import UsageError
 from rlsnac.learners.registry import LEARNERS, learner_config
 from rlsnac.sims.registry import SIMULATORS
 from rlsnac.training.run_config import TrainConfig
@@ -310,7 +310,7 @@ def _preflight(prog: str, args, config: TrainConfig) -> int:
         if sim.check_installed is not None:
             sim.check_installed()
         if args.video and sim.needs_gl:
-            from rlsnac.experiments.videos import check_gl
+            from rlsnac.sims.mujoco_camera import check_gl
 
             check_gl()
     except (ImportError, RuntimeError) as err:
@@ -395,8 +395,9 @@ def _start_watch(prog: str, args, config: TrainConfig):
 def _train_and_report(prog: str, args, config: TrainConfig, out: Path, progress: bool,
                       watcher=None) -> int:  # fmt: skip
     """train() and the run's files; OSError when a write fails."""
-    from rlsnac.training.run_dir import CheckpointError
-    from rlsnac.training.trainer import Interrupted, WorkerFailed, train
+    from rlsnac.training.backend_common import WorkerFailed
+    from rlsnac.training.checkpoints import CheckpointError
+    from rlsnac.training.trainer import Interrupted, train
 
     try:
         result = train(
@@ -510,7 +511,8 @@ def _film(prog: str, args, config: TrainConfig, summary: dict, out: Path) -> int
 
 def _clear_run(out: Path) -> None:
     """--overwrite: remove the old run's files (only ours), so no stale checkpoint is resumed."""
-    from rlsnac.training.run_dir import CHECKPOINT_DIR, RESULT_FILES
+    from rlsnac.training.checkpoints import CHECKPOINT_DIR
+    from rlsnac.training.run_dir import RESULT_FILES
 
     for name in RESULT_FILES:
         (out / name).unlink(missing_ok=True)

@@ -22,9 +22,13 @@ from rlsnac.core.atomic_files import write_bytes_atomic, write_npz_atomic
 from rlsnac.core.limits_file import known_limit
 from rlsnac.core.result_files import write_results
 from rlsnac.experiments.plots import plot_fig1
+from rlsnac.learners.nac import NACConfig
+from rlsnac.learners.nac_robust import RobustNACConfig
+from rlsnac.learners.sga import SGAConfig
 from rlsnac.sims.registry import engine_field
-from rlsnac.training.run_config import NACConfig, RobustNACConfig, SGAConfig, TrainConfig
-from rlsnac.training.run_dir import resolved_config, velocity_stats
+from rlsnac.training.run_config import TrainConfig
+from rlsnac.training.run_dir import resolved_config
+from rlsnac.training.run_stats import velocity_stats
 from rlsnac.training.trainer import train
 
 #: (label, algo, learner config) per row: the defaults, each departure off in turn (the

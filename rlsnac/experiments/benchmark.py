@@ -294,19 +294,19 @@ def ray_task_overhead(tasks: int = 20) -> float | None:
         import ray  # noqa: F401
     except ImportError:
         return None
-    from rlsnac.training import backends
-    from rlsnac.training.trainer import _Job, _run_unit
+    from rlsnac.training import backend_ray
+    from rlsnac.training.trainer import Job, run_unit
 
     cfg = TrainConfig(sim="kinematic", trials=1, steps=1)
-    job = _Job(cfg, [0], None, 0, None)
-    with backends.ray_session(None):
-        backends.run_ray(_run_unit, [job], None)  # workers started, kernels loaded
+    job = Job(cfg, [0], None, 0, None)
+    with backend_ray.ray_session(None):
+        backend_ray.run_ray(run_unit, [job], None)  # workers started, kernels loaded
         t0 = time.perf_counter()
-        backends.run_ray(_run_unit, [job] * tasks, None)
+        backend_ray.run_ray(run_unit, [job] * tasks, None)
         ray_s = (time.perf_counter() - t0) / tasks
     t0 = time.perf_counter()
     for _ in range(tasks):
-        _run_unit(job)
+        run_unit(job)
     return ray_s - (time.perf_counter() - t0) / tasks
 
 

@@ -40,9 +40,9 @@ from rlsnac.core.errors import UsageError
 from rlsnac.core.limits_file import known_limit
 from rlsnac.core.result_files import read_results, write_results
 from rlsnac.experiments.plots import plot_panels, plot_smoothed, trailing_mean
-from rlsnac.learners.registry import LEARNERS, learner_entry
+from rlsnac.learners.registry import LEARNERS, learner_config, learner_entry
 from rlsnac.sims.registry import engine_field
-from rlsnac.training.run_config import TrainConfig, learner_config
+from rlsnac.training.run_config import TrainConfig
 from rlsnac.training.run_dir import resolved_config, start_run, write_run
 from rlsnac.training.trainer import train
 

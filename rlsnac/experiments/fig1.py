@@ -20,11 +20,15 @@ import numpy as np
 from rlsnac.core.atomic_files import write_npz_atomic
 from rlsnac.core.limits_file import known_limit
 from rlsnac.core.result_files import read_results, write_results
-from rlsnac.experiments.plots import curve_stats, plot_fig1, plot_heatmap
+from rlsnac.experiments.plots import plot_fig1, plot_heatmap
 from rlsnac.experiments.sweep import sweep, write_table
+from rlsnac.learners.nac import NACConfig
+from rlsnac.learners.registry import learner_config
+from rlsnac.learners.sga import SGAConfig
 from rlsnac.sims.registry import engine_field
-from rlsnac.training.run_config import NACConfig, SGAConfig, TrainConfig, learner_config
-from rlsnac.training.run_dir import resolved_config, velocity_stats
+from rlsnac.training.run_config import TrainConfig
+from rlsnac.training.run_dir import resolved_config
+from rlsnac.training.run_stats import velocity_stats
 from rlsnac.training.trainer import train
 
 
@@ -226,4 +230,4 @@ def _sweep_table(stem, base: TrainConfig, grid: dict, meta: dict, *, resume: boo
     return rows
 
 
-__all__ = ["grid_sweep", "reproduce_fig1", "draw_fig1", "sensitivity", "curve_stats"]
+__all__ = ["grid_sweep", "reproduce_fig1", "draw_fig1", "sensitivity"]

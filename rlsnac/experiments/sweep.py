@@ -31,9 +31,9 @@ import numpy as np
 
 from rlsnac.core.atomic_files import write_bytes_atomic, write_json_atomic
 from rlsnac.core.result_files import write_results
-from rlsnac.training.backends import die_with_parent
+from rlsnac.training.backend_pool import die_with_parent
 from rlsnac.training.run_config import TrainConfig
-from rlsnac.training.run_dir import velocity_stats
+from rlsnac.training.run_stats import velocity_stats
 from rlsnac.training.trainer import train
 
 
@@ -105,7 +105,7 @@ def sweep(
     `progress`: a bar over the grid's cells on stderr, with the time left.
     `cells_dir`: keep each finished cell there, and reuse the cells already there.
     `backend`: "local" (a process pool) or "ray" (tasks on a Ray cluster, see
-    `rlsnac.training.backends.ray_map`; `address` joins a running one).
+    `rlsnac.training.backend_ray.ray_map`; `address` joins a running one).
     """
     configs = grid_configs(base, grid)
     names = tuple(grid)
@@ -138,7 +138,7 @@ def sweep(
 
     try:
         if backend == "ray":
-            from rlsnac.training.backends import ray_map
+            from rlsnac.training.backend_ray import ray_map
 
             ray_map(_run_one, {i: (configs[i], names) for i in todo}, finished, address)
         elif workers == 1:

@@ -22,11 +22,10 @@ import numpy as np
 
 from rlsnac.core import robot
 from rlsnac.core.errors import UsageError
-from rlsnac.sims.mujoco_camera import RenderError, check_gl, mujoco_frames, overlay
+from rlsnac.sims.mujoco_camera import check_gl
 from rlsnac.sims.registry import simulator_entry
-from rlsnac.sims.stick_figure import film as kinematic_frames
 
-__all__ = ["RenderError", "check_gl", "film", "kinematic_frames", "mujoco_frames", "overlay"]
+__all__ = ["film"]
 
 VIDEO_EXTENSIONS = (".mp4", ".gif")
 

@@ -1,6 +1,6 @@
 """What the pool's fork server loads once, so that each MuJoCo worker forks ready.
 
-`rlsnac.training.backends` starts a fork server that imports this module; every pool worker
+`rlsnac.training.backend_pool` starts a fork server that imports this module; every pool worker
 is then a fork of it: the imports (numpy, numba, MuJoCo, dm_control, the package), numba's
 start-up and the step-by-step batch kernels (loaded from numba's cache, or compiled once)
 are already in memory, instead of ~2 s of imports and kernel loads per spawned worker.

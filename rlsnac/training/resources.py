@@ -5,7 +5,7 @@ before a run directory exists, instead of failing hours later in numpy's allocat
 kernel's OOM killer or a full disk. The estimate counts what grows with the run:
 
 * memory, with a run directory (the rewards stream to disk): each unit's buffer of the
-  rewards since its last checkpoint, at most `run_dir.chunk_steps` steps (64 MB a unit),
+  rewards since its last checkpoint, at most `checkpoints.chunk_steps` steps (64 MB a unit),
   the per-trial state (learner, simulator, random-stream blocks), and one MuJoCo
   environment per trial of a simulator without a compiled loop. The result's rewards are
   a memory map of rewards.npy, so nothing grows with the steps. Units: one for a
@@ -31,7 +31,7 @@ from pathlib import Path
 
 from rlsnac.core.errors import UsageError
 from rlsnac.sims.registry import simulator_entry
-from rlsnac.training.run_dir import chunk_steps
+from rlsnac.training.checkpoints import chunk_steps
 
 #: Bytes of one MuJoCo crawler environment (model, data, dm_control task), rounded up.
 ENV_BYTES = 8 * 2**20

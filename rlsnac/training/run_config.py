@@ -1,10 +1,11 @@
-"""The run config (`TrainConfig`), and each learner's config re-exported.
+"""The run config (`TrainConfig`): what a run computes.
 
 Every field is validated at construction; a bad value raises
 `rlsnac.core.errors.UsageError` (a ValueError) with a one-line message naming the
 field, the value and what is allowed. The learners and their frozen config dataclasses
 are the entries of `rlsnac.learners.registry.LEARNERS` (each config lives in its
-learner's module); the three the experiments build by name are re-exported here.
+learner's module, and is imported from there). How a run is executed is
+`rlsnac.training.run_options.RunOptions`.
 
 Layer: with the registry, above the simulators and learners.
 """
@@ -17,20 +18,8 @@ from dataclasses import dataclass, field
 from rlsnac.core import validation
 from rlsnac.core.errors import UsageError
 from rlsnac.learners.nac import NACConfig
-from rlsnac.learners.nac_robust import RobustNACConfig
-from rlsnac.learners.registry import LEARNERS, learner_config, learner_entry
-from rlsnac.learners.sga import SGAConfig
-from rlsnac.sims.registry import SIMULATORS, simulator_entry
-
-__all__ = [
-    "NACConfig",
-    "RobustNACConfig",
-    "SGAConfig",
-    "TrainConfig",
-    "learner_config",
-    "LEARNERS",
-    "SIMULATORS",
-]
+from rlsnac.learners.registry import learner_entry
+from rlsnac.sims.registry import simulator_entry
 
 
 @dataclass(frozen=True)

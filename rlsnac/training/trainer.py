@@ -1,7 +1,7 @@
 """Training: T steps of N independent trials of a learner on a simulator.
 
     result = train(TrainConfig(sim="kinematic", algo="nac", trials=10, steps=20_000))
-    write_run(result, "runs/nac")
+    write_run(result, "runs/nac")            # rlsnac.training.run_dir
 
 Each step t, for all trials of a *unit* at once:
 
@@ -19,17 +19,17 @@ Checkpoints. Every `checkpoint_every` steps, or (when that is 0) every
 `checkpoint_seconds` of wall time at a multiple of 64 steps, each unit atomically writes
 everything needed to continue exactly (learner, simulator and RNG states, no pickle)
 and the rewards since its last checkpoint to `<run>/checkpoints/unit-XXX/`
-(`rlsnac.training.run_dir`); `train(..., resume=True)` continues each unit from its newest
+(`rlsnac.training.checkpoints`); `train(..., resume=True)` continues each unit from its newest
 generation that reads back whole, so a run killed at any moment and resumed gives the
 same rewards as an uninterrupted one. With a run directory a unit holds only the rewards
-since its last checkpoint (at most `run_dir.chunk_steps` steps; a full buffer forces a
+since its last checkpoint (at most `checkpoints.chunk_steps` steps; a full buffer forces a
 checkpoint), and the result's rewards are `<run>/rewards.npy`, streamed together from the
 chunks and memory-mapped: memory is bounded by a chunk, not by the run. A stop request
 (SIGINT) is honoured at a step boundary: each unit checkpoints and returns. Where the
 steps are cut into chunks never changes the rewards (tested), so wall-time and forced
 checkpoints keep results bit-identical.
 
-Faults. A pool worker that dies (SIGKILL, OOM) is noticed by `rlsnac.training.backends`; its
+Faults. A pool worker that dies (SIGKILL, OOM) is noticed by `rlsnac.training.backend_pool`; its
 unit (and any unit the broken pool took with it) restarts from its last checkpoint, at
 most `max_restarts` times; `summary.json` lists the restarts. Past that, `WorkerFailed`.
 
@@ -38,9 +38,12 @@ whose learner state turns non-finite or larger than `max_abs_state` stops at
 that step: its rewards are NaN from then on, the event (trial, step, what,
 message) goes into `summary.json`, and the other trials go on.
 
-Where things are: this module is the loop; `rlsnac.training.run_dir` the run directory
-and checkpoints; `rlsnac.training.backends` runs units inline or in worker processes;
-`rlsnac.training.kinematic_loop` is the compiled kinematic loop. Layer: training.
+Where things are: this module is the loop; `rlsnac.training.run_options` how a run is
+executed; `rlsnac.training.checkpoints` the checkpoint format; `rlsnac.training.run_dir`
+the run directory's files; `rlsnac.training.run_stats` the statistics;
+`rlsnac.training.backends` runs units inline, in worker processes or as Ray tasks (one
+module each); `rlsnac.training.kinematic_loop` is the compiled kinematic loop.
+Layer: training.
 """
 
 from __future__ import annotations
@@ -63,30 +66,22 @@ from rlsnac.learners.base import Learner, policy_arrays
 from rlsnac.learners.registry import learner_entry
 from rlsnac.sims.live_view import pose_of
 from rlsnac.sims.registry import make_batch, simulator_entry
-from rlsnac.training import backends, kinematic_loop, watch
-from rlsnac.training.backends import WorkerFailed
-from rlsnac.training.run_config import NACConfig, TrainConfig
-from rlsnac.training.run_dir import (
+from rlsnac.training import backend_pool, backend_ray, backends, kinematic_loop, watch
+from rlsnac.training.checkpoints import (
     CHECKPOINT_DIR,
     CKPT_VERSION,
-    RESULT_FILES,
-    CheckpointError,
-    TrainResult,
     assemble_rewards,
     chunk_steps,
-    final_velocity,
     generation_step,
     load_checkpoint,
-    load_config,
-    load_policy,
     refuse_pickles,
     save_checkpoint,
     select_checkpoint,
-    summarize,
     unit_dir,
-    velocity_stats,
-    write_run,
 )
+from rlsnac.training.run_config import TrainConfig
+from rlsnac.training.run_dir import TrainResult
+from rlsnac.training.run_options import RunOptions
 from rlsnac.training.watch import WatchSpec
 
 #: How often (steps) a unit looks at the stop flag and reports progress.
@@ -136,7 +131,9 @@ def _saved_units(run_dir: Path | None, config: TrainConfig) -> list[list[int]] |
 
 
 @dataclasses.dataclass
-class _Job:
+class Job:
+    """What one unit needs to run (picklable: it goes to a worker process or a Ray task)."""
+
     config: TrainConfig
     trial_ids: list[int]
     checkpoint: str | None
@@ -163,7 +160,7 @@ class _Unit:
     of its last reward chunk on disk; width = `job.chunk`).
     """
 
-    def __init__(self, job: _Job):
+    def __init__(self, job: Job):
         config, ids = job.config, job.trial_ids
         self.job, self.config, self.ids = job, config, list(ids)
         seeds = trial_seeds(config.seed, config.trials)
@@ -273,18 +270,18 @@ class _Unit:
                 self.feed.step(t + 1, self.rewards[self.feed.index, t - off], self._pose)
 
 
-def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> dict:
+def run_unit(job: Job, unit_index: int = 0, stop=None, on_progress=None) -> dict:
     """Runs (or continues) one unit to the end, or until `stop` is set.
 
     Progress (steps done) goes to `on_progress(unit_index, t)` when given, else
     (inside a pool worker) to the pool's shared counters.
     """
     unit = _Unit(job)
-    stop = stop if stop is not None else backends.pool_stop()
+    stop = stop if stop is not None else backend_pool.pool_stop()
     if job.restore_from is not None:
         unit.restore(job.restore_from)
     unit.sim.alive &= unit.active
-    report = backends.progress_reporter(unit_index, on_progress)
+    report = backend_pool.progress_reporter(unit_index, on_progress)
 
     # Steps run in chunks that end at every multiple of _POLL and of checkpoint_every,
     # so the stop flag and the checkpoints are seen at the same steps on either path, and
@@ -341,17 +338,6 @@ def _run_unit(job: _Job, unit_index: int = 0, stop=None, on_progress=None) -> di
     return out
 
 
-def _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restarts) -> None:
-    if workers is not None and (isinstance(workers, bool) or int(workers) < 1):
-        raise ValueError(f"workers={workers!r} is not a positive integer")
-    if isinstance(checkpoint_every, bool) or int(checkpoint_every) < 0:
-        raise ValueError(f"checkpoint_every={checkpoint_every!r} is not an integer >= 0")
-    if not float(checkpoint_seconds) >= 0:
-        raise ValueError(f"checkpoint_seconds={checkpoint_seconds!r} is not a number >= 0")
-    if isinstance(max_restarts, bool) or int(max_restarts) < 0:
-        raise ValueError(f"max_restarts={max_restarts!r} is not an integer >= 0")
-
-
 def _refuse_checkpoint_args(algo, max_restarts, compiled) -> None:
     """A learner that owns its env loop checkpoints its own way (`whole_trials`) but is not
     restarted after a worker failure, and has no row kernels: those settings would be
@@ -369,40 +355,12 @@ def _warn(line: str) -> None:
     print(line, file=sys.stderr)
 
 
-def train(
-    config: TrainConfig,
-    progress: bool = False,
-    workers: int | None = None,
-    run_dir: str | Path | None = None,
-    checkpoint_every: int = 0,
-    resume: bool = False,
-    compiled: bool = True,
-    checkpoint_seconds: float = 0.0,
-    max_restarts: int | None = None,
-    backend: str = "local",
-    address: str | None = None,
-    tensorboard: str | Path | None = None,
-    watch: WatchSpec | None = None,
-) -> TrainResult:
+def train(config: TrainConfig, options: RunOptions | None = None, **fields) -> TrainResult:
     """Runs the experiment `config` and returns its rewards and final state.
 
-    Args:
-      progress: show a tqdm bar on stderr.
-      workers: processes for MuJoCo units (default: all cores; 1 = in this process).
-      run_dir: where checkpoints go (`<run_dir>/checkpoints/`); None = no checkpoints.
-      checkpoint_every: steps between checkpoints (0 = by `checkpoint_seconds`).
-      resume: continue each unit from its checkpoint in `run_dir`, if there is one.
-      compiled: run kinematic units through the compiled loop of `rlsnac.training.kinematic_loop`
-        (False: the step-by-step loop MuJoCo units use; same rewards bit for bit).
-      checkpoint_seconds: with checkpoint_every = 0, wall time between checkpoints
-        (0 = only at the end or on a stop). Either way the rewards do not change.
-      max_restarts: how often the pool may be restarted after a worker died (None: 3; a
-        whole-trial learner (SB3) is not restarted: None means 0 and more is refused).
-      backend: "local" (this process or a process pool) or "ray" (each unit a Ray task;
-        joins `address` / $RAY_ADDRESS, else starts a local Ray for the run). Workers
-        default to the cluster's CPUs. Same results either way.
-      watch: feed trial `watch.trial`'s state to a live view (`rlsnac.training.watch`;
-        backend "local"); the rewards do not change.
+    `options` (`rlsnac.training.run_options.RunOptions`) say how: processes, backend,
+    checkpoints, logs, live view; `fields` are RunOptions fields given by name instead
+    (`train(config, workers=1)`), applied over `options`. The rewards never depend on them.
 
     Raises:
       Interrupted: on SIGINT, after every unit wrote a checkpoint (needs `run_dir`
@@ -410,52 +368,46 @@ def train(
       CheckpointError: `resume` and a unit's checkpoints are all unusable (or pickles).
       WorkerFailed: a worker died after `max_restarts` restarts (checkpoints are kept).
     """
+    options = options if options is not None else RunOptions()
+    if fields:
+        options = dataclasses.replace(options, **fields)
     trainer = learner_entry(config.algo).trial_trainer
-    if max_restarts is None:
-        max_restarts = 3 if trainer is None else 0
-    _check_train_args(workers, checkpoint_every, checkpoint_seconds, max_restarts)
-    if backend not in ("local", "ray"):
-        raise ValueError(f"backend={backend!r}; expected 'local' or 'ray'")
-    if watch is not None and (backend != "local" or not 0 <= watch.trial < config.trials):
+    options = options.resolved(restartable=trainer is None)
+    watch = options.watch
+    if watch is not None and (options.backend != "local" or not 0 <= watch.trial < config.trials):
         raise ValueError(f"watch.trial={watch.trial} must be in 0..{config.trials - 1}, "
-                         f"with backend 'local' (got {backend!r})")  # fmt: skip
-    if tensorboard is not None:
+                         f"with backend 'local' (got {options.backend!r})")  # fmt: skip
+    if options.tensorboard is not None:
         from rlsnac.training.tensorboard_logs import check_log_dir
 
-        check_log_dir(tensorboard)
-    if trainer is not None:  # owns its env loop (Stable-Baselines3): one whole trial per unit
-        _refuse_checkpoint_args(config.algo, max_restarts, compiled)
-        from rlsnac.training import whole_trials
+        check_log_dir(options.tensorboard)
+    ray = options.backend == "ray"
+    with backend_ray.ray_session(options.address) if ray else contextlib.nullcontext():
+        if ray and options.workers is None:
+            options = dataclasses.replace(options, workers=backend_ray.ray_cpus())
+        if trainer is not None:  # owns its env loop (Stable-Baselines3): one trial per unit
+            _refuse_checkpoint_args(config.algo, options.max_restarts, options.compiled)
+            from rlsnac.training import whole_trials
 
-        with backends.ray_session(address) if backend == "ray" else contextlib.nullcontext():
-            if backend == "ray":
-                workers = workers or backends.ray_cpus()
-            result, stopped_at = whole_trials.train(
-                config, progress, workers, resume, trainer, backend=backend, run_dir=run_dir,
-                checkpoint_every=checkpoint_every, checkpoint_seconds=checkpoint_seconds,
-                tensorboard=tensorboard, watch=watch,
-            )  # fmt: skip
-        if result is None:
-            raise Interrupted(stopped_at)
-    elif backend == "ray":
-        with backends.ray_session(address):
-            result = _train(config, progress, workers or backends.ray_cpus(), run_dir,
-                            checkpoint_every, resume, compiled, checkpoint_seconds,
-                            max_restarts, backend)  # fmt: skip
-    else:
-        result = _train(config, progress, workers, run_dir, checkpoint_every, resume, compiled,
-                        checkpoint_seconds, max_restarts, backend, watch)  # fmt: skip
-    if tensorboard is not None:
+            result, stopped_at = whole_trials.train(config, options, trainer)
+            if result is None:
+                raise Interrupted(stopped_at)
+        else:
+            result = _train(config, options)
+    if options.tensorboard is not None:
         from rlsnac.training.tensorboard_logs import write_scalars
 
-        write_scalars(result.rewards, tensorboard, window=config.window)
+        write_scalars(result.rewards, options.tensorboard, window=config.window)
+    result.options = options
     return result
 
 
-def _train(config, progress, workers, run_dir, checkpoint_every, resume, compiled,
-           checkpoint_seconds, max_restarts, backend, watch=None) -> TrainResult:  # fmt: skip
-    workers = int(workers or os.cpu_count() or 1)
-    run_dir = Path(run_dir) if run_dir is not None else None
+def _train(config: TrainConfig, options: RunOptions) -> TrainResult:
+    """`train` of a lock-step learner, its `options` resolved (inside a Ray session for
+    backend "ray")."""
+    workers = int(options.workers or os.cpu_count() or 1)
+    run_dir = Path(options.run_dir) if options.run_dir is not None else None
+    resume = options.resume
     if resume and run_dir is not None:
         refuse_pickles(run_dir)
     units = (_saved_units(run_dir, config) if resume else None) or units_for(config, workers)
@@ -468,26 +420,27 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
     for i, ids in enumerate(units):
         folder = unit_dir(run_dir, i)
         jobs.append(
-            _Job(config, ids, folder, int(checkpoint_every),
-                 select_checkpoint(folder, _warn) if resume else None, compiled,
-                 float(checkpoint_seconds), chunk_steps(len(ids)) if folder else 0, watch=watch)
+            Job(config, ids, folder, int(options.checkpoint_every),
+                select_checkpoint(folder, _warn) if resume else None, options.compiled,
+                float(options.checkpoint_seconds), chunk_steps(len(ids)) if folder else 0,
+                watch=options.watch)
         )  # fmt: skip
 
-    def retry(i: int, job: _Job, dead: str) -> _Job:
+    def retry(i: int, job: Job, dead: str) -> Job:
         """A unit whose worker died continues from its newest usable generation; one line
         says what died and from which step the unit goes on."""
         job = dataclasses.replace(job, restore_from=select_checkpoint(job.checkpoint, _warn))
         _warn(f"restart: {dead}; unit {i} continues from step {_start_step(job):,}")
         return job
 
-    if backend == "local" and workers > 1:
-        backends.prestart_pool()  # its imports overlap the warm-up below
+    if options.backend == "local" and workers > 1:
+        backend_pool.prestart_pool()  # its imports overlap the warm-up below
     # Compile or load the kernels before the clock starts (see `kinematic_loop.warm_up`).
     jit = kinematic_loop.warm_up(
         lambda n: make_learner(config, n), kinematic=simulator_entry(config.sim).compiled_loop
     )
     bar = None
-    if progress:
+    if options.progress:
         from tqdm import tqdm
 
         total = config.trials * config.steps
@@ -497,16 +450,9 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
     t_start = [_start_step(j) for j in jobs]
     try:
         outs = backends.run_units(
-            _run_unit,
-            jobs,
-            workers,
-            bar,
-            config.steps,
-            retry,
-            int(max_restarts),
-            restarts,
-            backend,
-        )
+            run_unit, jobs, workers=workers, steps=config.steps, backend=options.backend,
+            bar=bar, retry=retry, max_restarts=int(options.max_restarts), restarts=restarts,
+        )  # fmt: skip
     finally:
         if bar is not None:
             bar.close()
@@ -534,7 +480,7 @@ def _train(config, progress, workers, run_dir, checkpoint_every, resume, compile
     return result
 
 
-def _start_step(job: _Job) -> int:
+def _start_step(job: Job) -> int:
     if job.restore_from is None:
         return 0
     return generation_step(job.restore_from)
@@ -567,24 +513,3 @@ def _collect(config: TrainConfig, outs: list[dict], rewards: np.ndarray, wall: f
         resumed_from_step=resumed_from,
         policy=policy,
     )
-
-
-__all__ = [
-    "CHECKPOINT_DIR",
-    "CheckpointError",
-    "WorkerFailed",
-    "RESULT_FILES",
-    "Interrupted",
-    "NACConfig",
-    "TrainConfig",
-    "TrainResult",
-    "final_velocity",
-    "load_config",
-    "load_policy",
-    "make_learner",
-    "summarize",
-    "train",
-    "units_for",
-    "velocity_stats",
-    "write_run",
-]

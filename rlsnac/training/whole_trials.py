@@ -24,8 +24,10 @@ import numpy as np
 
 from rlsnac.core.errors import UsageError
 from rlsnac.core.seeding import trial_seeds
-from rlsnac.training import backends, watch
-from rlsnac.training.run_dir import SB3_ZIP_KEY, TrainResult, unit_dir
+from rlsnac.training import backend_pool, backends, watch
+from rlsnac.training.checkpoints import unit_dir
+from rlsnac.training.run_dir import SB3_ZIP_KEY, TrainResult
+from rlsnac.training.run_options import RunOptions
 from rlsnac.training.tensorboard_logs import trial_log_dir
 
 
@@ -50,9 +52,9 @@ class TrialJob:
 
 def _run_trial(job: TrialJob, unit_index: int = 0, stop=None, on_progress=None) -> dict:
     (k,) = job.trial_ids
-    stop = stop if stop is not None else backends.pool_stop()
+    stop = stop if stop is not None else backend_pool.pool_stop()
     env_seed, learner_seed = trial_seeds(job.config.seed, job.config.trials)[k]
-    report = backends.progress_reporter(unit_index, on_progress)
+    report = backend_pool.progress_reporter(unit_index, on_progress)
     feed = watch.feed_for(job.watch, [k])
     kw = {} if feed is None else {"on_step": _on_step(feed)}
 
@@ -72,43 +74,35 @@ def _on_step(feed):
     return lambda t, reward, sim: feed.step(t, reward, lambda: pose_of(sim, 0))
 
 
-def train(
-    config,
-    progress: bool,
-    workers: int | None,
-    resume: bool,
-    trainer,
-    backend: str = "local",
-    run_dir=None,
-    checkpoint_every: int = 0,
-    checkpoint_seconds: float = 0.0,
-    tensorboard=None,
-    watch=None,
-):
+def train(config, options: RunOptions, trainer):
     """(TrainResult, None) or (None, step) when stopped on request at `step`.
 
-    `run_dir`: checkpoints go to `<run_dir>/checkpoints/unit-<k>/` (trial k), by the
+    `options.run_dir`: checkpoints go to `<run_dir>/checkpoints/unit-<k>/` (trial k), by the
     trainer's own save/load (`rlsnac.learners.sb3`, "Checkpoints and resume"); `resume`
     continues each trial from its newest one (a trial without one starts afresh).
-    `backend` "ray" (inside `backends.ray_session`): each trial is a Ray task; the same
+    `backend` "ray" (inside `backend_ray.ray_session`): each trial is a Ray task; the same
     rewards bit for bit (each trial is seeded alone and SB3 runs single-threaded)."""
-    if resume and run_dir is None:
+    run_dir, tensorboard = options.run_dir, options.tensorboard
+    if options.resume and run_dir is None:
         raise UsageError("resume needs the run directory that holds the checkpoints")
-    workers = min(int(workers or os.cpu_count() or 1), config.trials)
+    workers = min(int(options.workers or os.cpu_count() or 1), config.trials)
     jobs = [
-        TrialJob(config, [k], trainer, unit_dir(run_dir, k), int(checkpoint_every),
-                 float(checkpoint_seconds), bool(resume),
-                 None if tensorboard is None else str(trial_log_dir(tensorboard, k)), watch)
+        TrialJob(config, [k], trainer, unit_dir(run_dir, k), int(options.checkpoint_every),
+                 float(options.checkpoint_seconds), bool(options.resume),
+                 None if tensorboard is None else str(trial_log_dir(tensorboard, k)),
+                 options.watch)
         for k in range(config.trials)
     ]  # fmt: skip
     bar = None
-    if progress:
+    if options.progress:
         from tqdm import tqdm
 
         bar = tqdm(total=config.trials * config.steps, desc=f"{config.algo}/{config.sim}",
                    unit="step", file=sys.stderr)  # fmt: skip
     start = time.perf_counter()
-    outs = backends.run_units(_run_trial, jobs, workers, bar, config.steps, backend=backend)
+    outs = backends.run_units(
+        _run_trial, jobs, workers=workers, steps=config.steps, backend=options.backend, bar=bar
+    )
     if bar is not None:
         bar.close()
     stopped = [o["t"] for o in outs if o["interrupted"]]

@@ -127,18 +127,18 @@ def run_mujoco_jobs(
     backend: str = "local",
 ) -> list[dict]:
     """`run_mujoco_job` over a process pool (in order), or with `backend="ray"` (inside
-    `rlsnac.training.backends.ray_session`) as Ray tasks of `chunksize` jobs; `progress` tracks the
+    `backend_ray.ray_session`) as Ray tasks of `chunksize` jobs; `progress` tracks the
     jobs done. A job's result depends on the job alone, so never on the backend."""
     track = Progress.of(progress).track
     if backend == "ray":
-        from rlsnac.training.backends import ray_imap
+        from rlsnac.training.backend_ray import ray_imap
 
         return list(track(ray_imap(run_mujoco_job, list(jobs), chunksize), len(jobs), desc))
     if backend != "local":
         raise ValueError(f"backend={backend!r}; expected 'local' or 'ray'")
     if workers <= 1 or len(jobs) <= 1:
         return [run_mujoco_job(j) for j in track(jobs, len(jobs), desc)]
-    from rlsnac.training.backends import pool_context
+    from rlsnac.training.backend_pool import pool_context
 
     # fork, unless this process has other threads (or Ray's): then the fork server
     with pool_context().Pool(workers) as pool:

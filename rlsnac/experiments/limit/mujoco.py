@@ -94,7 +94,7 @@ class MujocoSettings:
     workers: int = 2
     backend: str = "local"
     """"local" (a pool of `workers` processes) or "ray" (Ray tasks, inside
-    `rlsnac.training.backends.ray_session`); the result is the same."""
+    `rlsnac.training.backend_ray.ray_session`); the result is the same."""
 
 
 QUICK_MUJOCO = MujocoSettings(
