@@ -20,8 +20,8 @@ MAINS = [name for name in cli.__all__ if name.endswith("_main")]
 CUT = re.compile(r"([,;:(]|\b(a|an|the|of|over|to|and|or|its|in|by|with|for|on))$")
 
 
-def _parsers(main_name: str, monkeypatch) -> list[argparse.ArgumentParser]:
-    """The parser(s) `main(["--help"])` prints, caught as it prints."""
+def _parsers(main_name: str, monkeypatch, *argv: str) -> list[argparse.ArgumentParser]:
+    """The parser(s) `main([*argv, "--help"])` prints, caught as it prints."""
     seen = []
 
     def catch(self, file=None):
@@ -30,7 +30,7 @@ def _parsers(main_name: str, monkeypatch) -> list[argparse.ArgumentParser]:
 
     monkeypatch.setattr(argparse.ArgumentParser, "print_help", catch)
     with pytest.raises(SystemExit):
-        getattr(cli, main_name)(["--help"])
+        getattr(cli, main_name)([*argv, "--help"])
     return seen
 
 
@@ -70,15 +70,51 @@ def _raw_docs(cls) -> dict[str, str]:
     return docs
 
 
-def test_learner_flags_show_the_fields_whole_first_paragraph(monkeypatch):
-    (parser,) = _parsers("train_main", monkeypatch)
+@pytest.mark.parametrize("algo", list(LEARNERS))
+def test_learner_flags_show_the_fields_whole_first_paragraph(algo, monkeypatch):
+    """`--algo X --help` lists X's fields, each with X's own docstring (its first paragraph,
+    whole) and X's default, and no other learner's flag."""
+    (parser,) = _parsers("train_main", monkeypatch, "--algo", algo)
     helps = {a.dest: a.help % {} for a in parser._actions if a.help}
-    owners = hyper_flags()  # a shared field's flag shows its first learner's docstring
-    checked = 0
-    for algo, entry in LEARNERS.items():
-        for name, doc in _raw_docs(entry.config).items():
-            paragraph = " ".join(doc.strip().split("\n\n")[0].split())
-            if name in helps and owners[name][0] == algo:
-                assert helps[name].startswith(paragraph), (name, helps[name])
-                checked += 1
-    assert checked > 30
+    docs = _raw_docs(LEARNERS[algo].config)
+    defaults = LEARNERS[algo].config()
+    for f in dataclasses.fields(LEARNERS[algo].config):
+        paragraph = " ".join(docs[f.name].strip().split("\n\n")[0].split())
+        assert helps[f.name] == f"{paragraph} ({getattr(defaults, f.name)})", f.name
+    others = set(hyper_flags()) - {f.name for f in dataclasses.fields(LEARNERS[algo].config)}
+    assert others and not others & set(helps)
+
+
+def test_a_shared_flag_name_has_each_learners_own_help(monkeypatch, capsys):
+    """--beta is RLS-NAC's forgetting factor in (0, 1] and MBIE-EB's exploration bonus in
+    cm: each learner's --help says its own."""
+    for algo, beta in [("nac", "RLS forgetting factor, in (0, 1]; 1 = no forgetting. (0.99)"),
+                       ("mbie", "MBIE-EB bonus beta / sqrt(n(c, a)) on a tried pair's reward, "
+                                "cm; >= 0 (0: none). (0.5)")]:  # fmt: skip
+        (parser,) = _parsers("train_main", monkeypatch, "--algo", algo)
+        assert {a.dest: a.help for a in parser._actions}["beta"] == beta
+    monkeypatch.undo()  # print the help for real
+    with pytest.raises(SystemExit):
+        cli.train_main(["--algo", "mbie", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--beta BETA MBIE-EB bonus" in text and "forgetting" not in text
+    assert "--shoulder-deg" in text and "--lam" not in text
+
+
+def test_a_flag_of_another_learner_is_refused_in_one_line(tmp_path, capsys):
+    """--lam with --algo mbie: exit 2 before anything is written, one line naming the flag,
+    the learners it belongs to and mbie's own flags."""
+    out = tmp_path / "run"
+    assert cli.train_main(["--algo", "mbie", "--lam", "0.9", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    mbie = ", ".join("--" + f.name.replace("_", "-") for f in LEARNERS["mbie"].fields())
+    assert err == (f"train.py: error: --lam applies to --algo nac/nac-robust, not mbie; "
+                   f"--algo mbie's flags: {mbie}\n")  # fmt: skip
+    assert not out.exists()
+    # the preset's learner scopes the flags too; --flag=value is seen as well
+    assert cli.train_main(["--preset", "paper", "--trace=0.5", "--out", str(out)]) == 2
+    assert capsys.readouterr().err == (
+        "train.py: error: --trace applies to --algo sga, not nac; --algo nac's flags: "
+        "--alpha, --beta, --gamma, --lam, --delta, --bound\n"
+    )
+    assert not out.exists()

@@ -113,16 +113,17 @@ def test_cli_bad_input_is_one_line_exit_2(argv, needle, tmp_path, capsys):
 def test_demo_preset_resolves_to_a_learning_config():
     """--preset demo is lambda = 0.9 on MuJoCo (the paper's 0.5 freezes there), filmed;
     an explicit flag wins over the preset; --preset paper is the paper's Section 3."""
-    from rlsnac.cli.train import _parse, train_parser
+    from rlsnac.cli.train import parse_command
     from rlsnac.learners.nac import NACConfig
 
-    args, cfg, out = _parse(train_parser(), ["--preset", "demo"])
+    cmd = parse_command(["--preset", "demo"])
+    cfg = cmd.config
     assert (cfg.sim, cfg.algo, cfg.trials, cfg.steps) == ("mujoco", "nac", 2, 12_000)
     assert cfg.learner == NACConfig(lam=0.9)
-    assert args.video and args.video_trial == "best" and out.name.endswith("-demo")
-    args, cfg, _ = _parse(train_parser(), ["--preset", "demo", "--steps", "50", "--lam", "0.7"])
+    assert cmd.video and cmd.video_trial == "best" and cmd.out.name.endswith("-demo")
+    cfg = parse_command(["--preset", "demo", "--steps", "50", "--lam", "0.7"]).config
     assert cfg.steps == 50 and cfg.learner.lam == 0.7
-    _, cfg, _ = _parse(train_parser(), ["--preset", "paper", "--sim", "mujoco"])
+    cfg = parse_command(["--preset", "paper", "--sim", "mujoco"]).config
     assert (cfg.sim, cfg.trials, cfg.steps, cfg.learner) == ("mujoco", 10, 20_000, NACConfig())
 
 
@@ -148,3 +149,30 @@ def test_workers_beyond_trials_is_said(tmp_path, capsys):
             str(tmp_path / "r"), "--quiet"]  # fmt: skip
     assert train_main(argv) == 0
     assert "note: --workers 8 reduced to 2" in capsys.readouterr().err
+
+
+def test_the_run_options_are_built_once_frozen_and_saved_resolved(tmp_path):
+    """train.py resolves its options once into a frozen RunOptions (the 3 restarts and the
+    20 s between checkpoints the flags left out, the --workers given) and config.json
+    records them beside the config; the library resolves the same restarts."""
+    import dataclasses
+
+    from rlsnac.cli.train import parse_command
+
+    out = tmp_path / "run"
+    argv = ["--trials", "1", "--steps", "50", "--workers", "1", "--out", str(out), "--quiet"]
+    cmd = parse_command(argv)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cmd.options.max_restarts = 0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cmd.config = None
+    assert train_main(argv) == 0
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["options"] == {
+        "progress": False, "workers": 1, "run_dir": str(out), "checkpoint_every": 0,
+        "checkpoint_seconds": 20.0, "resume": False, "compiled": True, "max_restarts": 3,
+        "backend": "local", "address": None, "tensorboard": None, "watch": None,
+    }  # fmt: skip
+    assert TrainConfig.from_dict(saved["config"]) == cmd.config
+    assert parse_command([*argv[:-3], "--max-restarts", "1"]).options.max_restarts == 1
+    assert train(cmd.config, workers=1).options.max_restarts == 3

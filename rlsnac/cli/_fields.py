@@ -1,9 +1,20 @@
 """CLI flags built from the learners' config dataclasses (`rlsnac.learners.registry.LEARNERS`).
 
-Each field of each learner's frozen dataclass becomes `--<field-name>`; the help
-text is the docstring written under the field, read from the source (Python
-keeps no attribute docstrings at run time). A field shared by several learners
-(alpha, bound) is one flag that applies to each of them.
+Each field of a learner's frozen dataclass becomes `--<field-name>`, scoped to that
+learner: `train.py --algo X` offers X's fields only, each with X's own help (the
+docstring written under the field, with its range) and X's default, and refuses another
+learner's flag in one line naming the flags X has. Two learners' fields of one name
+(nac's `--beta`, RLS forgetting, and mbie's, an exploration bonus in cm) are two flags
+that never meet.
+
+The docstrings are read from the source (Python keeps no attribute docstrings at run
+time) by the ~30 lines below rather than by tyro or jsonargparse, which do the same
+(`pip install --dry-run`: tyro 1.0.17 brings docstring_parser and typeguard;
+jsonargparse 4.54.0 nothing): both bring their own parser, and with it their own help
+layout, error messages and exit paths, where every command here keeps argparse's flags,
+the one-line errors of `rlsnac.cli._args.Parser` (exit 2), presets and --resume (which
+need to know which flags were given) and the `--algo NAME` interface; tyro would also
+make the learner a subcommand. What they would replace is this reader alone.
 """
 
 from __future__ import annotations
@@ -70,8 +81,49 @@ def _parse_type(default: object):
     return nonneg_int if isinstance(default, int) else finite_float
 
 
-def add_learner_flags(p: Parser) -> None:
-    """One argument group per learner, each field a flag (default None = the config's)."""
+def learner_fields(algo: str) -> list[str]:
+    """The fields of `algo`'s config that are flags (`hyper_flags`), in the config's order."""
+    flags = hyper_flags()
+    return [f.name for f in LEARNERS[algo].fields() if algo in flags.get(f.name, ())]
+
+
+def flag(name: str) -> str:
+    """The flag of field `name`: --<name with dashes>."""
+    return "--" + name.replace("_", "-")
+
+
+def foreign_flag(argv: list[str], algo: str) -> str | None:
+    """The first learner flag in `argv` that `algo` does not have (another learner's), as a
+    one-line refusal naming it, its learners and `algo`'s flags; None if there is none."""
+    own = set(learner_fields(algo))
+    owners = hyper_flags()
+    for token in argv:
+        if token == "--":
+            break
+        name = token[2:].split("=", 1)[0].replace("-", "_") if token.startswith("--") else ""
+        if name in owners and name not in own:
+            has = ", ".join(flag(f) for f in learner_fields(algo)) or "none"
+            return (f"{flag(name)} applies to --algo {'/'.join(owners[name])}, not {algo}; "
+                    f"--algo {algo}'s flags: {has}")  # fmt: skip
+    return None
+
+
+def add_learner_flags(p: Parser, algo: str | None = None) -> None:
+    """`algo`'s fields as flags, in one argument group, each with `algo`'s own help, range
+    and default (default None = the config's). `algo` None: every learner's fields (a field
+    of several learners is one flag, listed under the first; only --resume parses so, to
+    refuse them all)."""
+    if algo is not None:
+        entry = LEARNERS[algo]
+        docs, defaults = field_docs(entry.config), entry.config()
+        group = p.add_argument_group(f"{entry.label} (--algo {algo})")
+        for name in learner_fields(algo):
+            value = getattr(defaults, name)
+            group.add_argument(
+                flag(name), dest=name, type=_parse_type(value),
+                help=f"{docs.get(name, name)} ({value})".replace("%", "%%"),
+            )  # fmt: skip
+        return
     flags = hyper_flags()
     for algo, entry in LEARNERS.items():
         group = None
@@ -82,13 +134,7 @@ def add_learner_flags(p: Parser) -> None:
                 continue  # a shared field is listed under the first learner that has it
             if group is None:
                 group = p.add_argument_group(f"{entry.label} (--algo {algo})")
-            owners = flags[f.name]
-            shown = ", ".join(
-                f"{a} {getattr(LEARNERS[a].config(), f.name)}" for a in owners
-            ) if len(owners) > 1 else str(getattr(defaults, f.name))  # fmt: skip
             group.add_argument(
-                "--" + f.name.replace("_", "-"),
-                dest=f.name,
-                type=_parse_type(getattr(defaults, f.name)),
-                help=f"{docs.get(f.name, f.name)} ({shown})".replace("%", "%%"),
-            )
+                flag(f.name), dest=f.name, type=_parse_type(getattr(defaults, f.name)),
+                help=f"{docs.get(f.name, f.name)} ({getattr(defaults, f.name)})".replace("%", "%%"),
+            )  # fmt: skip

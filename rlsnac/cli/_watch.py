@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass
 
 from rlsnac.cli._args import nonneg_float, nonneg_int
 from rlsnac.core.errors import UsageError
@@ -58,9 +59,24 @@ def add_watch_flags(p: argparse.ArgumentParser, trial: bool, delay: float) -> No
     )  # fmt: skip
 
 
-def check_watch_args(args: argparse.Namespace, trials: int | None, delay: float) -> None:
-    """Fills in the defaults; UsageError (one line) for a flag without --watch, a trial out
-    of range or a host the viewer cannot bind."""
+@dataclass(frozen=True)
+class WatchRequest:
+    """The --watch flags, checked, their defaults filled in."""
+
+    port: int
+    """The viewer's port (0: the first free one from 8080 on)."""
+    trial: int | None
+    """The watched trial (None: the command has no --watch-trial)."""
+    delay: float
+    """Seconds slept after each control step shown."""
+    host: str
+    """The interface the viewer listens on."""
+
+
+def watch_request(args: argparse.Namespace, trials: int | None, delay: float):
+    """The checked --watch flags (a `WatchRequest`), or None without --watch; UsageError
+    (one line) for a flag without --watch, a trial out of range or a host the viewer
+    cannot bind. `args` is only read."""
     from rlsnac.sims.live_view import LOOPBACK, check_host
 
     given = [f for f in ("watch_trial", "watch_delay", "watch_host")
@@ -69,21 +85,31 @@ def check_watch_args(args: argparse.Namespace, trials: int | None, delay: float)
         if given:
             flags = ", ".join("--" + f.replace("_", "-") for f in given)
             raise UsageError(f"{flags} {'needs' if len(given) == 1 else 'need'} --watch")
-        return
+        return None
+    trial = getattr(args, "watch_trial", None)
     if trials is not None:
-        k = 0 if args.watch_trial is None else args.watch_trial
+        k = 0 if trial is None else trial
         if not 0 <= k < trials:
             raise UsageError(f"--watch-trial {k} is outside the run's trials 0..{trials - 1}")
-        args.watch_trial = k
-    args.watch_delay = delay if args.watch_delay is None else args.watch_delay
+        trial = k
     host = LOOPBACK if args.watch_host is None else args.watch_host
     try:
         check_host(host)
     except ValueError as err:
         raise UsageError(f"--watch-host: {err}") from None
-    args.watch_host = host
     if getattr(args, "backend", "local") != "local":
         raise UsageError("--watch needs --backend local (the watched trial runs on this machine)")
+    return WatchRequest(args.watch, trial, delay if args.watch_delay is None else args.watch_delay,
+                        host)  # fmt: skip
+
+
+def check_watch_args(args: argparse.Namespace, trials: int | None, delay: float) -> None:
+    """`watch_request`, its values written back into `args` (render.py's flags)."""
+    request = watch_request(args, trials, delay)
+    if request is not None:
+        if trials is not None:
+            args.watch_trial = request.trial
+        args.watch_delay, args.watch_host = request.delay, request.host
 
 
 def start_watcher(prog: str, watcher) -> tuple[object | None, int]:

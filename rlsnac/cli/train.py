@@ -13,9 +13,11 @@ Presets name whole experiments; any flag given explicitly overrides the preset's
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from rlsnac.cli._args import (
@@ -26,12 +28,13 @@ from rlsnac.cli._args import (
     nonneg_int,
     positive_int,
 )
-from rlsnac.cli._fields import add_learner_flags, hyper_flags
-from rlsnac.cli._watch import add_watch_flags, check_watch_args, start_watcher
+from rlsnac.cli._fields import add_learner_flags, foreign_flag, hyper_flags, learner_fields
+from rlsnac.cli._watch import WatchRequest, add_watch_flags, start_watcher, watch_request
 from rlsnac.core.errors import UsageError
 from rlsnac.learners.registry import LEARNERS, learner_config
 from rlsnac.sims.registry import SIMULATORS
 from rlsnac.training.run_config import TrainConfig
+from rlsnac.training.run_options import MAX_RESTARTS, RunOptions
 
 #: name -> (flag values it sets, one line saying what it is).
 PRESETS: dict[str, tuple[dict, str]] = {
@@ -49,8 +52,13 @@ PRESETS: dict[str, tuple[dict, str]] = {
 
 #: Default wall time between checkpoints: a checkpoint costs O(new steps), so this only
 #: bounds the work a kill loses; 20 s keeps the cost negligible on both simulators
-#: (docs/scale.md, Checkpoint cost).
+#: (docs/scale.md, Checkpoint cost). (The library's `RunOptions` default is 0: no
+#: checkpoint before the end, for a run that did not ask for a run directory.)
 CHECKPOINT_SECONDS = 20.0
+#: Control steps filmed by --video.
+VIDEO_STEPS = 100
+#: The experiment's defaults, which the help texts show.
+_DEFAULT = TrainConfig()
 
 #: Flags that define the experiment: refused together with --resume.
 _RUN_FLAGS = ("sim", "algo", "trials", "steps", "seed", "no_noise", "window", "preset")
@@ -60,22 +68,27 @@ def _experiment_flags() -> tuple[str, ...]:
     return (*_RUN_FLAGS, *hyper_flags())
 
 
-def train_parser() -> Parser:
+def train_parser(algo: str | None = _DEFAULT.algo) -> Parser:
+    """The parser of a command line for `algo`: its learner flags are `algo`'s (None:
+    every learner's, for --resume, which refuses them all)."""
     p = Parser(
         prog="train.py",
         description="Train a learner (RLS-NAC, SGA, ...) on the crawling two-link arm "
-        "(Park, Kim & Kang 2005).",
+        "(Park, Kim & Kang 2005). The learner flags listed are those of --algo (default "
+        f"{_DEFAULT.algo}): train.py --algo NAME --help lists NAME's.",
         epilog="presets: " + "; ".join(f"{name}: {text}" for name, (_, text) in PRESETS.items()),
     )
     # Experiment flags default to None so that --resume and --preset can tell which were given.
     p.add_argument("--preset", choices=list(PRESETS), help="a named experiment (see below)")
-    p.add_argument("--sim", choices=list(SIMULATORS), help="simulator (default kinematic)")
-    p.add_argument("--algo", choices=list(LEARNERS), help="learner (default nac = RLS-NAC)")
-    p.add_argument("--trials", type=positive_int, help="independent trials (10)")
-    p.add_argument("--steps", type=positive_int, help="steps per trial (20000)")
-    p.add_argument("--seed", type=nonneg_int, help="root seed (0)")
+    p.add_argument("--sim", choices=list(SIMULATORS), help=f"simulator (default {_DEFAULT.sim})")
+    p.add_argument("--algo", choices=list(LEARNERS),
+                   help=f"learner (default {_DEFAULT.algo} = RLS-NAC)")  # fmt: skip
+    p.add_argument("--trials", type=positive_int, help=f"independent trials ({_DEFAULT.trials})")
+    p.add_argument("--steps", type=positive_int, help=f"steps per trial ({_DEFAULT.steps})")
+    p.add_argument("--seed", type=nonneg_int, help=f"root seed ({_DEFAULT.seed})")
     p.add_argument("--no-noise", action="store_true", default=None, help="motor noise eps = 0")
-    p.add_argument("--window", type=positive_int, help="final-velocity window, steps (1000)")
+    p.add_argument("--window", type=positive_int,
+                   help=f"final-velocity window, steps ({_DEFAULT.window})")  # fmt: skip
     p.add_argument(
         "--out", type=Path, default=None, help="run directory (default runs/<time>-<algo>-<sim>)"
     )
@@ -105,8 +118,8 @@ def train_parser() -> Parser:
         "--max-restarts",
         type=nonneg_int,
         default=None,
-        help="restarts of the worker pool after a worker process died (3); each unit "
-        "continues from its last checkpoint, results unchanged",
+        help=f"restarts of the worker pool after a worker process died ({MAX_RESTARTS}); each "
+        "unit continues from its last checkpoint, results unchanged",
     )
     add_backend_flags(p, "trials")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -125,40 +138,65 @@ def train_parser() -> Parser:
         help="at the end, film a trial's final policy to <out>/video.mp4 (MuJoCo: EGL)",
     )
     p.add_argument(
-        "--video-steps", type=positive_int, default=None, help="control steps filmed (100)"
-    )
+        "--video-steps", type=positive_int, default=None,
+        help=f"control steps filmed ({VIDEO_STEPS})",
+    )  # fmt: skip
     p.add_argument(
         "--video-trial",
         default=None,
         help="which trial to film: a number, or 'best' (highest final velocity); default 0",
     )
     add_watch_flags(p, trial=True, delay=0.0)
-    add_learner_flags(p)
+    add_learner_flags(p, algo)
     return p
 
 
-def _apply_preset(args: argparse.Namespace) -> None:
-    """Fills the flags the preset sets and the user did not give."""
-    if args.preset is None:
-        return
-    values, _ = PRESETS[args.preset]
-    for name, value in values.items():
-        if getattr(args, name) is None:
-            setattr(args, name, value)
+class _Flags:
+    """The flags as given, with the preset's values where a flag was not given: read-only
+    (nothing below changes what the user typed)."""
+
+    def __init__(self, args: argparse.Namespace):
+        values = dict(vars(args))
+        if args.preset is not None and args.resume is None:  # --resume refuses a preset
+            preset, _ = PRESETS[args.preset]
+            values = {**values, **{k: v for k, v in preset.items() if values.get(k) is None}}
+        object.__setattr__(self, "_values", values)
+
+    def __getattr__(self, name: str):
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __setattr__(self, name: str, value) -> None:
+        raise AttributeError(f"the flags are read-only ({name})")
 
 
-def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    default = TrainConfig()
+def _algo_asked(argv: list[str]) -> str | None:
+    """The learner whose flags the command line may use: --algo's, else the preset's, else
+    the default; None with --resume (the saved run's learner: every learner flag is
+    refused) or an unknown --algo (the parser names the allowed ones)."""
+    pre = Parser(prog="train.py", add_help=False)
+    for name in ("--algo", "--preset", "--resume"):
+        pre.add_argument(name)
+    known, _ = pre.parse_known_args(argv)
+    if known.algo is not None:
+        return known.algo if known.algo in LEARNERS else None
+    if known.resume is not None:
+        return None
+    preset = PRESETS.get(known.preset, ({}, ""))[0]
+    return preset.get("algo", _DEFAULT.algo)
+
+
+def config_from_args(args) -> TrainConfig:
+    """The experiment of the (read-only) flags: `_DEFAULT`'s values where none was given."""
+    default = _DEFAULT
     algo = args.algo or default.algo
     overrides = {}
-    for flag, algos in hyper_flags().items():
+    for flag in learner_fields(algo):
         value = getattr(args, flag)
         if value is None:
             continue
-        if algo not in algos:
-            raise UsageError(
-                f"--{flag.replace('_', '-')} applies to --algo {'/'.join(algos)}, not {algo}"
-            )
         overrides[flag] = value
 
     def pick(name):
@@ -185,10 +223,10 @@ def _default_out(config: TrainConfig, preset: str | None) -> Path:
     return Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{name}"
 
 
-def _resume_target(args: argparse.Namespace):
+def _resume_target(args):
     from rlsnac.training.run_dir import load_config
 
-    given = [f for f in _experiment_flags() if getattr(args, f) not in (None, False)]
+    given = [f for f in _experiment_flags() if getattr(args, f, None) not in (None, False)]
     if given:
         flags = ", ".join("--" + f.replace("_", "-") for f in given)
         raise UsageError(f"{flags} would change the experiment; --resume uses the saved config")
@@ -219,16 +257,50 @@ def _video_trial(text: str | None, trials: int) -> int | str:
     return k
 
 
-def _parse(parser: Parser, argv: list[str] | None):
-    """(args, config, out) or UsageError; nothing is written."""
+@dataclass(frozen=True)
+class TrainCommand:
+    """A train.py command line, checked and resolved once (`parse_command`): the code below
+    it reads this, never the flags."""
+
+    config: TrainConfig
+    """What is trained (the saved config on --resume)."""
+    options: RunOptions
+    """How: the run directory, checkpoints, restarts, backend, logs, progress bar. Its
+    `run_dir` is `out`; `train_main` fills in the directory it created (without --out) and
+    the live view's spec once the viewer has started."""
+    out: Path
+    """The run directory (without --out: runs/<time>-<name>, another name if taken)."""
+    out_given: bool
+    """Whether --out (or --resume) named the directory."""
+    overwrite: bool
+    """--overwrite: replace the run already in --out."""
+    preset: str | None
+    """The preset's name, if one was given."""
+    video: bool
+    """Film a trial's final policy at the end."""
+    video_steps: int
+    """Control steps filmed."""
+    video_trial: int | str
+    """The trial filmed, or "best"."""
+    quiet: bool
+    """--quiet: no progress bars."""
+    watch: WatchRequest | None
+    """--watch and its flags, checked (None: no live view)."""
+
+
+def parse_command(argv: list[str] | None = None) -> TrainCommand:
+    """The checked command line, or UsageError (one line); nothing is written."""
     from rlsnac.training.run_dir import holds_run
 
-    args = parser.parse_args(argv)
-    args.address = backend_address(args)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    algo = _algo_asked(argv)
+    if algo is not None and (refused := foreign_flag(argv, algo)):
+        raise UsageError(refused)
+    args = _Flags(train_parser(algo).parse_args(argv))
+    address = backend_address(args)
     if args.resume is not None:
         config, out = _resume_target(args)
     else:
-        _apply_preset(args)
         config = config_from_args(args)
         out = args.out if args.out is not None else _default_out(config, args.preset)
         # Without --out, train_main creates the directory exclusively (another name if taken).
@@ -239,9 +311,9 @@ def _parse(parser: Parser, argv: list[str] | None):
                 f"--out {out} already holds a run; pass --overwrite, --resume {out}, "
                 "or choose another directory"
             )
-    args.video_trial = _video_trial(args.video_trial, config.trials)
-    check_watch_args(args, config.trials, delay=0.0)
-    _resolve_checkpoint_flags(args, config)
+    video_trial = _video_trial(args.video_trial, config.trials)
+    watch = watch_request(args, config.trials, delay=0.0)
+    options = _run_options(args, config, out, address)
     from rlsnac.training.resources import check_fits
 
     kept = 0
@@ -249,39 +321,54 @@ def _parse(parser: Parser, argv: list[str] | None):
         kept = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     check_fits(config.trials, config.steps, config.sim, out, already_written=kept,
                streamed=LEARNERS[config.algo].streams_rewards)  # fmt: skip
-    return args, config, out
+    return TrainCommand(
+        config=config, options=options, out=out,
+        out_given=args.out is not None or args.resume is not None, overwrite=args.overwrite,
+        preset=args.preset, video=bool(args.video),
+        video_steps=args.video_steps or VIDEO_STEPS, video_trial=video_trial,
+        quiet=args.quiet, watch=watch,
+    )  # fmt: skip
 
 
-def _resolve_checkpoint_flags(args: argparse.Namespace, config: TrainConfig) -> None:
-    """Fills in the checkpoint flags' defaults; a whole-trial learner (SB3) refuses
+def _run_options(args, config: TrainConfig, out: Path, address: str | None) -> RunOptions:
+    """The run's options, their defaults filled in; a whole-trial learner (SB3) refuses
     --max-restarts, which it would ignore (none is silently ignored)."""
-    if not LEARNERS[config.algo].restartable:
-        if args.max_restarts:
-            raise UsageError(
-                f"--max-restarts does not apply to --algo {config.algo}: a failed trial is not "
-                "restarted (it owns its env loop); resume the run from its checkpoints"
-            )
-        args.max_restarts = 0
-    if args.checkpoint_seconds is None:
-        args.checkpoint_seconds = CHECKPOINT_SECONDS
-    if args.max_restarts is None:
-        args.max_restarts = 3
+    restartable = LEARNERS[config.algo].restartable
+    if not restartable and args.max_restarts:
+        raise UsageError(
+            f"--max-restarts does not apply to --algo {config.algo}: a failed trial is not "
+            "restarted (it owns its env loop); resume the run from its checkpoints"
+        )
+    seconds = args.checkpoint_seconds
+    return RunOptions(
+        progress=not args.quiet and sys.stderr.isatty(),
+        workers=args.workers,
+        run_dir=out,
+        checkpoint_every=args.checkpoint_every,
+        checkpoint_seconds=CHECKPOINT_SECONDS if seconds is None else seconds,
+        resume=args.resume is not None,
+        max_restarts=args.max_restarts,
+        backend=args.backend,
+        address=address,
+        tensorboard=args.tensorboard,
+    ).resolved(restartable)
 
 
-def _workers_note(args: argparse.Namespace, config: TrainConfig) -> None:
+def _workers_note(cmd: TrainCommand) -> None:
     """Says so when the run will not use the --workers that was asked for."""
     from rlsnac.training.trainer import units_for
 
-    if args.workers is None:
+    config, asked = cmd.config, cmd.options.workers
+    if asked is None:
         return
-    used = len(units_for(config, args.workers))
-    if used < args.workers:
+    used = len(units_for(config, asked))
+    if used < asked:
         why = (
             f"{config.sim} runs all trials in one compiled process"
             if SIMULATORS[config.sim].compiled_loop
             else f"at most one process per trial, and there are {config.trials}"
         )
-        print(f"note: --workers {args.workers} reduced to {used}: {why}", file=sys.stderr)
+        print(f"note: --workers {asked} reduced to {used}: {why}", file=sys.stderr)
     cores = os.cpu_count() or 1
     if used > cores:
         print(
@@ -291,9 +378,10 @@ def _workers_note(args: argparse.Namespace, config: TrainConfig) -> None:
         )
 
 
-def _preflight(prog: str, args, config: TrainConfig) -> int:
+def _preflight(prog: str, cmd: TrainCommand) -> int:
     """Fails (exit 1) before anything is written if MuJoCo, the video or the learner's
     libraries (Stable-Baselines3) cannot work here."""
+    config = cmd.config
     check_installed = LEARNERS[config.algo].check_installed
     try:
         if check_installed is not None:
@@ -302,14 +390,14 @@ def _preflight(prog: str, args, config: TrainConfig) -> int:
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 1
     sim = SIMULATORS[config.sim]
-    if args.video and sim.frames is None:
+    if cmd.video and sim.frames is None:
         print(f"{prog}: error: --video: sim={config.sim!r} cannot be filmed (its registry "
               "entry has no frames)", file=sys.stderr)  # fmt: skip
         return 1
     try:
         if sim.check_installed is not None:
             sim.check_installed()
-        if args.video and sim.needs_gl:
+        if cmd.video and sim.needs_gl:
             from rlsnac.sims.mujoco_camera import check_gl
 
             check_gl()
@@ -323,44 +411,49 @@ def train_main(argv: list[str] | None = None) -> int:
     """`scripts/train.py`; returns the exit status."""
     from rlsnac.training.run_dir import create_unique, start_run
 
-    parser = train_parser()
+    prog = "train.py"
     try:
-        args, config, out = _parse(parser, argv)
+        cmd = parse_command(argv)
     except UsageError as err:
-        print(f"{parser.prog}: error: {err}", file=sys.stderr)
+        print(f"{prog}: error: {err}", file=sys.stderr)
         return 2
-    if _preflight(parser.prog, args, config):
+    if _preflight(prog, cmd):
         return 1
-    if args.tensorboard is not None:
+    tensorboard, out = cmd.options.tensorboard, cmd.out
+    if tensorboard is not None:
         from rlsnac.training.tensorboard_logs import check_log_dir
 
         try:
-            check_log_dir(args.tensorboard)
+            check_log_dir(tensorboard)
         except ImportError as err:
-            print(f"{parser.prog}: error: {err}", file=sys.stderr)
+            print(f"{prog}: error: {err}", file=sys.stderr)
             return 1
         except UsageError as err:
-            print(f"{parser.prog}: error: {err}", file=sys.stderr)
+            print(f"{prog}: error: {err}", file=sys.stderr)
             return 2
-    if args.resume is not None and (out / "summary.json").exists():
+    if cmd.options.resume and (out / "summary.json").exists():
         print(f"{out}: the run is already complete (summary.json exists); nothing to do")
         return 0
-    if args.preset is not None:
-        print(f"preset {args.preset}: {PRESETS[args.preset][1]}", file=sys.stderr)
-    _workers_note(args, config)
-    progress = not args.quiet and sys.stderr.isatty()
-    watcher, code = _start_watch(parser.prog, args, config)  # before anything is written
+    if cmd.preset is not None:
+        print(f"preset {cmd.preset}: {PRESETS[cmd.preset][1]}", file=sys.stderr)
+    _workers_note(cmd)
+    watcher, code = _start_watch(prog, cmd)  # before anything is written
     if code:
         return code
     try:
-        if args.resume is None:
-            if args.out is None:  # runs/<time>-<name>, or -2, -3, ... if another run has it
+        if not cmd.options.resume:
+            if not cmd.out_given:  # runs/<time>-<name>, or -2, -3, ... if another run has it
                 out = create_unique(out)
-            elif args.overwrite and out.is_dir():
+            elif cmd.overwrite and out.is_dir():
                 _clear_run(out)
-            start_run(config, out)
+        # The two values known only now: the directory made, the live view's spec.
+        options = dataclasses.replace(
+            cmd.options, run_dir=out, watch=None if watcher is None else watcher.spec
+        )
+        if not cmd.options.resume:
+            start_run(cmd.config, out, options)
         try:
-            return _train_and_report(parser.prog, args, config, out, progress, watcher)
+            return _train_and_report(prog, cmd, options)
         finally:
             if watcher is not None:
                 watcher.close()
@@ -368,56 +461,44 @@ def train_main(argv: list[str] | None = None) -> int:
         resumable = (out / "checkpoints").is_dir()
         then = (
             f"the checkpoints in {out / 'checkpoints'} are intact; after fixing it: "
-            f"{_resume_command(args, out)}"
+            f"{_resume_command(cmd.options, out)}"
             if resumable
             else "start the run again after fixing it"
         )
         print(
-            f"{parser.prog}: error: cannot write {err.filename}: {err.strerror}; {then}",
+            f"{prog}: error: cannot write {err.filename}: {err.strerror}; {then}",
             file=sys.stderr,
         )
         return 1
 
 
-def _start_watch(prog: str, args, config: TrainConfig):
+def _start_watch(prog: str, cmd: TrainCommand):
     """--watch: (the started `rlsnac.training.watch.Watcher`, 0), (None, 0) without it, or
     (None, 1) after a one-line error."""
-    if args.watch is None:
+    if cmd.watch is None:
         return None, 0
     from rlsnac.training.watch import Watcher
 
+    config, w = cmd.config, cmd.watch
     return start_watcher(prog, Watcher(
-        config.sim, config.algo, config.trials, config.steps, trial=args.watch_trial,
-        delay=args.watch_delay, host=args.watch_host, port=args.watch, noise=config.noise,
+        config.sim, config.algo, config.trials, config.steps, trial=w.trial,
+        delay=w.delay, host=w.host, port=w.port, noise=config.noise,
     ))  # fmt: skip
 
 
-def _train_and_report(prog: str, args, config: TrainConfig, out: Path, progress: bool,
-                      watcher=None) -> int:  # fmt: skip
+def _train_and_report(prog: str, cmd: TrainCommand, options: RunOptions) -> int:
     """train() and the run's files; OSError when a write fails."""
     from rlsnac.training.backend_common import WorkerFailed
     from rlsnac.training.checkpoints import CheckpointError
     from rlsnac.training.trainer import Interrupted, train
 
+    config, out = cmd.config, Path(options.run_dir)
     try:
-        result = train(
-            config,
-            progress=progress,
-            workers=args.workers,
-            run_dir=out,
-            checkpoint_every=args.checkpoint_every,
-            checkpoint_seconds=args.checkpoint_seconds,
-            resume=args.resume is not None,
-            max_restarts=args.max_restarts,
-            backend=args.backend,
-            address=args.address,
-            tensorboard=args.tensorboard,
-            watch=None if watcher is None else watcher.spec,
-        )
+        result = train(config, options)
     except KeyboardInterrupt:  # --backend ray: the tasks were cancelled, checkpoints kept
         print(
             f"{prog}: interrupted; checkpoints are in {out / 'checkpoints'}. "
-            f"Resume with: {_resume_command(args, out)}",
+            f"Resume with: {_resume_command(options, out)}",
             file=sys.stderr,
         )
         return 130
@@ -426,9 +507,9 @@ def _train_and_report(prog: str, args, config: TrainConfig, out: Path, progress:
         return 2
     except WorkerFailed as err:
         print(
-            f"{prog}: error: {err}; gave up after --max-restarts {args.max_restarts}. "
+            f"{prog}: error: {err}; gave up after --max-restarts {options.max_restarts}. "
             f"Checkpoints are kept in {out / 'checkpoints'}. "
-            f"Resume with: {_resume_command(args, out)}",
+            f"Resume with: {_resume_command(options, out)}",
             file=sys.stderr,
         )
         return 1
@@ -438,25 +519,26 @@ def _train_and_report(prog: str, args, config: TrainConfig, out: Path, progress:
     except Interrupted as stop:
         print(
             f"{prog}: interrupted at step {stop.step} of {config.steps}; checkpoints are in "
-            f"{out / 'checkpoints'}. Resume with: {_resume_command(args, out)}",
+            f"{out / 'checkpoints'}. Resume with: {_resume_command(options, out)}",
             file=sys.stderr,
         )
         return 130
-    return _report(prog, args, config, result, out)
+    return _report(prog, cmd, result, out)
 
 
-def _resume_command(args, out: Path) -> str:
+def _resume_command(options: RunOptions, out: Path) -> str:
     """The command that continues this run, on the backend (and cluster) it used."""
     line = f"python scripts/train.py --resume {out}"
-    if args.backend == "ray":
-        line += " --backend ray" + (f" --address {args.address}" if args.address else "")
+    if options.backend == "ray":
+        line += " --backend ray" + (f" --address {options.address}" if options.address else "")
     return line
 
 
-def _report(prog: str, args, config: TrainConfig, result, out: Path) -> int:
+def _report(prog: str, cmd: TrainCommand, result, out: Path) -> int:
     """Writes the run's files, prints the summary line, films the video if asked."""
     from rlsnac.training.run_dir import write_run
 
+    config, tensorboard = cmd.config, cmd.options.tensorboard
     summary = write_run(result, out)
     if summary.get("kernels_compiled"):
         print(
@@ -474,9 +556,9 @@ def _report(prog: str, args, config: TrainConfig, result, out: Path) -> int:
         f"{config.steps} steps), {summary['wall_time_s']:.1f} s, "
         f"{summary['steps_per_s']:.0f} trial-steps/s -> {out}"
     )
-    if args.tensorboard is not None:
-        print(f"tensorboard: a run per trial in {args.tensorboard} "
-              f"(tensorboard --logdir {args.tensorboard})")  # fmt: skip
+    if tensorboard is not None:
+        print(f"tensorboard: a run per trial in {tensorboard} "
+              f"(tensorboard --logdir {tensorboard})")  # fmt: skip
     for ev in summary["events"]:
         print(
             f"  trial {ev['trial']} stopped at step {ev['step']}: {ev['message']}", file=sys.stderr
@@ -484,23 +566,23 @@ def _report(prog: str, args, config: TrainConfig, result, out: Path) -> int:
     if summary["trials_ok"] == 0:
         print(f"{prog}: error: all {config.trials} trials failed", file=sys.stderr)
         return 1
-    if args.video:
-        return _film(prog, args, config, summary, out)
+    if cmd.video:
+        return _film(prog, cmd, summary, out)
     return 0
 
 
-def _film(prog: str, args, config: TrainConfig, summary: dict, out: Path) -> int:
+def _film(prog: str, cmd: TrainCommand, summary: dict, out: Path) -> int:
     from rlsnac.experiments import videos
 
-    trial = args.video_trial
+    config, trial = cmd.config, cmd.video_trial
     if trial == "best":
         finals = [(v, k) for k, v in enumerate(summary["final_velocity"]) if v is not None]
         trial = max(finals)[1]
     try:
         line = videos.film(
             out / "video.mp4", policy_run=out, trial=trial, sim=config.sim,
-            steps=args.video_steps or 100, seed=config.seed, noise=config.noise,
-            progress=not args.quiet and sys.stderr.isatty(),
+            steps=cmd.video_steps, seed=config.seed, noise=config.noise,
+            progress=not cmd.quiet and sys.stderr.isatty(),
         )  # fmt: skip
     except (RuntimeError, ValueError) as err:  # the training results are kept
         print(f"{prog}: error: video not written: {err}", file=sys.stderr)
