@@ -407,7 +407,7 @@ def _train(config: TrainConfig, options: RunOptions) -> TrainResult:
     backend "ray")."""
     workers = int(options.workers or os.cpu_count() or 1)
     run_dir = Path(options.run_dir) if options.run_dir is not None else None
-    resume = options.resume
+    resume, backend = options.resume, options.backend
     if resume and run_dir is not None:
         refuse_pickles(run_dir)
     units = (_saved_units(run_dir, config) if resume else None) or units_for(config, workers)
@@ -433,7 +433,7 @@ def _train(config: TrainConfig, options: RunOptions) -> TrainResult:
         _warn(f"restart: {dead}; unit {i} continues from step {_start_step(job):,}")
         return job
 
-    if options.backend == "local" and workers > 1:
+    if backend == "local" and workers > 1:
         backend_pool.prestart_pool()  # its imports overlap the warm-up below
     # Compile or load the kernels before the clock starts (see `kinematic_loop.warm_up`).
     jit = kinematic_loop.warm_up(
@@ -450,7 +450,7 @@ def _train(config: TrainConfig, options: RunOptions) -> TrainResult:
     t_start = [_start_step(j) for j in jobs]
     try:
         outs = backends.run_units(
-            run_unit, jobs, workers=workers, steps=config.steps, backend=options.backend,
+            run_unit, jobs, workers=workers, steps=config.steps, backend=backend,
             bar=bar, retry=retry, max_restarts=int(options.max_restarts), restarts=restarts,
         )  # fmt: skip
     finally:
