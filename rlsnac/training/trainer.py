@@ -381,12 +381,13 @@ def train(config: TrainConfig, options: RunOptions | None = None, **fields) -> T
         from rlsnac.training.tensorboard_logs import check_log_dir
 
         check_log_dir(options.tensorboard)
+    if trainer is not None:
+        _refuse_checkpoint_args(config.algo, options.max_restarts, options.compiled)
     ray = options.backend == "ray"
     with backend_ray.ray_session(options.address) if ray else contextlib.nullcontext():
         if ray and options.workers is None:
             options = dataclasses.replace(options, workers=backend_ray.ray_cpus())
         if trainer is not None:  # owns its env loop (Stable-Baselines3): one trial per unit
-            _refuse_checkpoint_args(config.algo, options.max_restarts, options.compiled)
             from rlsnac.training import whole_trials
 
             result, stopped_at = whole_trials.train(config, options, trainer)
