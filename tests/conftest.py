@@ -75,11 +75,11 @@ def _numba_cache_filled(tmp_path_factory):
 @pytest.fixture(scope="session")
 def gl():
     """Skips a rendering test only when offscreen GL was tried here and failed."""
-    from rlsnac.experiments import videos
+    from rlsnac.sims.mujoco_camera import RenderError, check_gl
 
     try:
-        videos.check_gl()
-    except videos.RenderError as err:
+        check_gl()
+    except RenderError as err:
         pytest.skip(f"no OpenGL backend for offscreen rendering: {err}")
 
 

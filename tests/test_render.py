@@ -8,6 +8,7 @@ from _helpers import ROOT
 import rlsnac
 from rlsnac.cli import render_main
 from rlsnac.experiments import videos
+from rlsnac.sims import mujoco_camera
 
 
 def _synthetic(n, h=48, w=64):
@@ -69,7 +70,7 @@ def test_filmed_trajectory_is_the_trained_one(gl):
     expected = [env.step(a).reward for a in actions]
     filmed = []
     it = iter(actions)
-    frames = videos.mujoco_frames(
+    frames = mujoco_camera.mujoco_frames(
         rlsnac.make_env("mujoco", seed=5), lambda obs: next(it), len(actions),
         width=32, height=24, frames_per_step=2, on_step=lambda t, r: filmed.append(r),
     )  # fmt: skip
@@ -106,11 +107,11 @@ def test_no_gl_backend_is_a_clear_one_line_error(tmp_path, script):
 
     env = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
     probe = subprocess.run(
-        [sys.executable, "-c", "from rlsnac.experiments import videos; videos.check_gl()"],
+        [sys.executable, "-c", "from rlsnac.sims.mujoco_camera import check_gl; check_gl()"],
         capture_output=True, text=True, timeout=120, env=env, cwd=ROOT,
     )  # fmt: skip
     if probe.returncode == 0:
-        pytest.skip("videos.check_gl() succeeds with MUJOCO_GL=osmesa here: no failure to show")
+        pytest.skip("check_gl() succeeds with MUJOCO_GL=osmesa here: no failure to show")
     out = tmp_path / ("v.mp4" if script == "render" else "run")
     argv = {
         "render": ["--gait", "crawl", "--steps", "1", "--out", str(out)],
@@ -130,7 +131,7 @@ def test_no_gl_backend_is_a_clear_one_line_error(tmp_path, script):
 
 
 # --- what the frames show, overlay text masked -----------------------------------------
-# The overlay (videos.overlay: two lines of text, top left) and the kinematic figure's title
+# The overlay (mujoco_camera.overlay: two lines of text, top left) and the kinematic figure's title
 # change every frame, so "frames differ" says nothing about the scene: these look below them.
 
 

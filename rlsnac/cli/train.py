@@ -57,8 +57,11 @@ PRESETS: dict[str, tuple[dict, str]] = {
 CHECKPOINT_SECONDS = 20.0
 #: Control steps filmed by --video.
 VIDEO_STEPS = 100
-#: The experiment's defaults, which the help texts show.
+#: --watch-delay's default: training speed.
+WATCH_DELAY = 0.0
+#: The experiment's and the run's defaults, which the flags and their help texts show.
 _DEFAULT = TrainConfig()
+_RUN_DEFAULT = RunOptions()
 
 #: Flags that define the experiment: refused together with --resume.
 _RUN_FLAGS = ("sim", "algo", "trials", "steps", "seed", "no_noise", "window", "preset")
@@ -104,8 +107,9 @@ def train_parser(algo: str | None = _DEFAULT.algo) -> Parser:
     p.add_argument(
         "--checkpoint-every",
         type=nonneg_int,
-        default=0,
-        help="steps between checkpoints (default 0: every --checkpoint-seconds instead)",
+        default=_RUN_DEFAULT.checkpoint_every,
+        help=f"steps between checkpoints (default {_RUN_DEFAULT.checkpoint_every}: every "
+        "--checkpoint-seconds instead)",
     )
     p.add_argument(
         "--checkpoint-seconds",
@@ -146,7 +150,7 @@ def train_parser(algo: str | None = _DEFAULT.algo) -> Parser:
         default=None,
         help="which trial to film: a number, or 'best' (highest final velocity); default 0",
     )
-    add_watch_flags(p, trial=True, delay=0.0)
+    add_watch_flags(p, trial=True, delay=WATCH_DELAY)
     add_learner_flags(p, algo)
     return p
 
@@ -312,7 +316,7 @@ def parse_command(argv: list[str] | None = None) -> TrainCommand:
                 "or choose another directory"
             )
     video_trial = _video_trial(args.video_trial, config.trials)
-    watch = watch_request(args, config.trials, delay=0.0)
+    watch = watch_request(args, config.trials, delay=WATCH_DELAY)
     options = _run_options(args, config, out, address)
     from rlsnac.training.resources import check_fits
 
