@@ -9,7 +9,10 @@ from pathlib import Path
 import pytest
 from _helpers import script as script_cmd
 
-from rlsnac.cli import fig1_main, render_main, sweep_main, train_main
+from rlsnac.cli.fig1 import fig1_main
+from rlsnac.cli.render import render_main
+from rlsnac.cli.sweep import sweep_main
+from rlsnac.cli.train import train_main
 from tools.time_readme import time_readme_main
 
 # (script, argv, text the message must contain); {run} is a finished run, {empty} an

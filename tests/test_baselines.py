@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from _helpers import run_main
 
-from rlsnac.cli import render_main, train_main
+from rlsnac.cli.render import render_main
+from rlsnac.cli.train import train_main
 from rlsnac.learners import qlearn
 from rlsnac.learners.registry import LEARNERS, learner_config
 from rlsnac.training.run_config import TrainConfig

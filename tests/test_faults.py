@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from _helpers import ScriptProcess, env_with, mujoco_or_skip, processes, wait_until
 
-from rlsnac.cli import train_main
+from rlsnac.cli.train import train_main
 
 ARGS = [
     "--sim", "mujoco", "--trials", "2", "--steps", "1500", "--checkpoint-every", "100",
@@ -100,7 +100,7 @@ def test_concurrent_runs_never_share_a_directory(tmp_path):
 
 def test_local_backend_never_imports_ray(tmp_path):
     code = (
-        "import sys; from rlsnac.cli import train_main; "
+        "import sys; from rlsnac.cli.train import train_main; "
         f"assert train_main(['--steps', '100', '--trials', '1', '--quiet', '--out', "
         f"{str(tmp_path / 'r')!r}]) == 0; assert 'ray' not in sys.modules"
     )

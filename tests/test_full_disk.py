@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from _helpers import ScriptProcess, mujoco_or_skip, run_main, wait_until
 
-from rlsnac.cli import train_main
-from rlsnac.training.run_dir import generations
+from rlsnac.cli.train import train_main
+from rlsnac.training.checkpoints import generations
 
 RUNS = {
     "kinematic": ["--sim", "kinematic", "--algo", "sga", "--trials", "2", "--steps", "400000",

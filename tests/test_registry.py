@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from numba import cfunc
 
-from rlsnac.cli import train_main
+from rlsnac.cli.train import train_main
 from rlsnac.learners import logistic_policy, registry
 from rlsnac.learners.base import HEALTHY_SIGNATURE, STEP_SIGNATURE, RowLearner, row_within
 from rlsnac.sims.registry import SIMULATORS

@@ -5,7 +5,7 @@ import subprocess
 
 from _helpers import ScriptProcess, wait_until
 
-from rlsnac.cli import sweep_main
+from rlsnac.cli.sweep import sweep_main
 from rlsnac.experiments import sweep as sweep_mod
 
 # 6 cells of ~0.25 s each on an idle core: slow enough to kill the sweep between cells

@@ -12,10 +12,10 @@ from __future__ import annotations
 import os
 import sys
 
-from rlsnac.cli._args import UsageError
 from rlsnac.cli.compare import compare_main as package_compare_main
 from rlsnac.cli.compare import compare_parser
 from rlsnac.core.atomic_files import write_json_atomic
+from rlsnac.core.errors import UsageError
 from rlsnac.core.result_files import read_results
 from rlsnac.experiments.comparison import COMPARE_SECONDS, LEARNER_SET
 from tools.timings import TIMINGS_FILE, read_timings, record_timings

@@ -21,7 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError
+from rlsnac.cli.arguments import Parser
+from rlsnac.core.errors import UsageError
 from tools import ROOT
 
 #: The two commands, by what they do: the README's first and second `pip install` lines.

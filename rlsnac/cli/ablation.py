@@ -6,7 +6,8 @@ import sys
 import time
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, positive_int
+from rlsnac.cli.arguments import Parser, positive_int
+from rlsnac.core.errors import UsageError
 from rlsnac.sims.registry import SIMULATORS, engine_field
 
 

@@ -14,7 +14,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, nonneg_int, positive_int
+from rlsnac.cli.arguments import Parser, nonneg_int, positive_int
+from rlsnac.core.errors import UsageError
 from rlsnac.core.limits_file import LIMITS_FILE, RefusedUpdate, committed_entry
 from rlsnac.sims.registry import SIMULATORS
 

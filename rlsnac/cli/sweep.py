@@ -8,9 +8,8 @@ import os
 import sys
 from pathlib import Path
 
-from rlsnac.cli._args import (
+from rlsnac.cli.arguments import (
     Parser,
-    UsageError,
     add_backend_flags,
     backend_address,
     finite_float,
@@ -18,6 +17,7 @@ from rlsnac.cli._args import (
     note_workers,
     positive_int,
 )
+from rlsnac.core.errors import UsageError
 from rlsnac.learners.nac import NACConfig
 from rlsnac.learners.registry import LEARNERS, learner_config
 from rlsnac.sims.registry import SIMULATORS

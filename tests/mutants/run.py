@@ -85,13 +85,13 @@ MUTANTS = [
     Mutant(
         "resume-from-zero-kinematic",
         "--resume ignores the checkpoint and retrains from step 0 (kinematic)",
-        (("_run_unit", "    if job.restore_from is not None:\n", "    if False:\n"),),
+        (("run_unit", "    if job.restore_from is not None:\n", "    if False:\n"),),
         ("tests/test_resume.py::test_sigkill_then_resume_is_bit_identical[kinematic]",),
     ),
     Mutant(
         "resume-from-zero-mujoco",
         "--resume ignores the checkpoint and retrains from step 0 (MuJoCo)",
-        (("_run_unit", "    if job.restore_from is not None:\n", "    if False:\n"),),
+        (("run_unit", "    if job.restore_from is not None:\n", "    if False:\n"),),
         ("tests/test_resume.py::test_sigkill_then_resume_is_bit_identical[mujoco]",
          "tests/test_resume.py::test_sigint_checkpoints_and_resumes[mujoco]"),
     ),
@@ -147,7 +147,7 @@ MUTANTS = [
     Mutant(
         "checkpoint-every-ignored",
         "train.py --checkpoint-every is ignored (always 100)",
-        (("_train_and_report", "checkpoint_every=args.checkpoint_every,",
+        (("_run_options", "checkpoint_every=args.checkpoint_every,",
           "checkpoint_every=100,"),),
         ("tests/test_readme_claims.py::test_checkpoint_every",),
     ),
@@ -189,7 +189,7 @@ MUTANTS = [
         "library-imports-cli",
         "a library module reaches up into the CLI with a function-level import",
         (("_run_one", "    config, names = args\n",
-          "    from rlsnac.cli import _args  # noqa: F401\n    config, names = args\n"),),
+          "    from rlsnac.cli import arguments  # noqa: F401\n    config, names = args\n"),),
         ("tests/test_layers.py::test_every_module_has_a_layer_and_imports_only_downwards",
          "tests/test_layers.py::test_the_library_never_imports_the_cli"),
     ),
@@ -349,8 +349,8 @@ MUTANTS = [
         "dead-worker-not-restarted",
         "a SIGKILLed pool worker ends the run instead of restarting its unit",
         (("run_pool",
-          "_restart_or_fail(dead, unfinished, jobs, None if stop.is_set() else retry,",
-          "_restart_or_fail(dead, unfinished, jobs, None,"),),
+          "restart_or_fail(dead, unfinished, jobs, None if stop.is_set() else retry,",
+          "restart_or_fail(dead, unfinished, jobs, None,"),),
         ("tests/test_faults.py::test_killed_worker_restarts_from_its_checkpoint_bit_identical",),
     ),
     Mutant(
@@ -387,8 +387,8 @@ MUTANTS = [
         "ray-worker-death-fatal",
         "a SIGKILLed Ray worker ends the run instead of restarting its unit",
         (("run_ray",
-          "_restart_or_fail(dead, [i], jobs, None if stop.is_set() else retry,",
-          "_restart_or_fail(dead, [i], jobs, None,"),),
+          "restart_or_fail(dead, [i], jobs, None if stop.is_set() else retry,",
+          "restart_or_fail(dead, [i], jobs, None,"),),
         ("tests/test_ray.py::test_sigkilled_ray_worker_restarts_from_its_checkpoint",),
     ),
     Mutant(
@@ -589,7 +589,7 @@ MUTANTS = [
     Mutant(
         "ray-logs-unfiltered",
         "Ray's raylet log lines reach the user's terminal",
-        (("_quiet_ray_errors.filtered", '        if data.get("pid") == "raylet":\n            return\n',
+        (("quiet_ray_errors.filtered", '        if data.get("pid") == "raylet":\n            return\n',
           ""),),
         ("tests/test_ray.py::test_lost_ray_node_heals_bit_identical_with_one_line",
          "tests/test_ray.py::test_a_raylets_last_log_lines_stay_off_the_terminal"),
@@ -892,7 +892,7 @@ MUTANTS = [
     Mutant(
         "sb3-rewards-counted-as-streamed",
         "the memory check counts an SB3 run's rewards as streamed: a run needing 3 x 32 GB starts",
-        (("_parse", "streamed=LEARNERS[config.algo].streams_rewards", "streamed=True"),),
+        (("parse_command", "streamed=LEARNERS[config.algo].streams_rewards", "streamed=True"),),
         ("tests/test_resources.py::test_an_sb3_run_counts_its_rewards_in_memory",),
     ),
 ]  # fmt: skip

@@ -5,7 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError, positive_int
+from rlsnac.cli.arguments import Parser, positive_int
+from rlsnac.core.errors import UsageError
 from tools.timings import TIMINGS_FILE
 
 

@@ -293,18 +293,15 @@ def ray_task_overhead(tasks: int = 20) -> float | None:
         import ray  # noqa: F401
     except ImportError:
         return None
-    from rlsnac.training import backends
-
-    # merge: the trainer makes these public as `Job` and `run_unit`.
-    from rlsnac.training.trainer import _Job as Job
-    from rlsnac.training.trainer import _run_unit as run_unit
+    from rlsnac.training import backend_ray
+    from rlsnac.training.trainer import Job, run_unit
 
     cfg = TrainConfig(sim="kinematic", trials=1, steps=1)
     job = Job(cfg, [0], None, 0, None)
-    with backends.ray_session(None):
-        backends.run_ray(run_unit, [job], None)  # workers started, kernels loaded
+    with backend_ray.ray_session(None):
+        backend_ray.run_ray(run_unit, [job], None)  # workers started, kernels loaded
         t0 = time.perf_counter()
-        backends.run_ray(run_unit, [job] * tasks, None)
+        backend_ray.run_ray(run_unit, [job] * tasks, None)
         ray_s = (time.perf_counter() - t0) / tasks
     t0 = time.perf_counter()
     for _ in range(tasks):

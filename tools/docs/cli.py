@@ -5,7 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rlsnac.cli._args import Parser, UsageError
+from rlsnac.cli.arguments import Parser
+from rlsnac.core.errors import UsageError
 
 
 def docs_main(argv: list[str] | None = None) -> int:

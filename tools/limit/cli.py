@@ -14,9 +14,10 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from rlsnac.cli._args import UsageError, add_backend_flags, backend_address
+from rlsnac.cli.arguments import add_backend_flags, backend_address
 from rlsnac.cli.limit import check_measure_args, run_measure
 from rlsnac.cli.limit import limit_parser as measure_parser
+from rlsnac.core.errors import UsageError
 from rlsnac.core.limits_file import RefusedUpdate
 from tools.limit.progress import Progress
 
@@ -39,7 +40,7 @@ def _mujoco(args: argparse.Namespace, progress: Progress) -> tuple[dict, str]:
     settings = dataclasses.replace(settings, workers=args.workers, backend=args.backend)
     with contextlib.ExitStack() as stack:
         if args.backend == "ray":
-            from rlsnac.training.backends import ray_session
+            from rlsnac.training.backend_ray import ray_session
 
             stack.enter_context(ray_session(args.address))
         result = mujoco_limits(

@@ -14,7 +14,3 @@ This package imports none of its submodules, so `import rlsnac.experiments.limit
 light. The library never imports the CLI; where it rejects user input it raises
 `rlsnac.core.errors.UsageError`.
 """
-
-from rlsnac.core.limits_file import LIMITS_FILE, known_limit
-
-__all__ = ["LIMITS_FILE", "known_limit"]
