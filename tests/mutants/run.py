@@ -126,13 +126,6 @@ MUTANTS = [
         ("tests/test_limit.py::test_known_limit_reads_the_committed_file",),
     ),
     Mutant(
-        "sga-default-changed",
-        "SGA's tuned default baseline rate changes (the README's results table moves)",
-        (("SGAConfig.baseline_rate", "    baseline_rate: float = 0.003\n",
-          "    baseline_rate: float = 0.01\n"),),
-        ("tests/test_readme_claims.py::test_readme_kinematic_results_table",),
-    ),
-    Mutant(
         "no-noise-ignored",
         "train.py --no-noise trains with noise",
         (("config_from_args", "noise=not args.no_noise,", "noise=True,"),),
@@ -157,12 +150,6 @@ MUTANTS = [
         (("rlsnac/__init__.py", 'os.environ.setdefault("MUJOCO_GL", "egl")',
           'os.environ["MUJOCO_GL"] = "egl"'),),
         ("tests/test_readme_claims.py::test_import_rlsnac_sets_mujoco_gl_default",),
-    ),
-    Mutant(
-        "no-compile-note",
-        "train.py prints no note when numba compiled kernels",
-        (("_report", 'if summary.get("kernels_compiled"):', "if False:"),),
-        ("tests/test_fused.py::test_warm_up_from_a_cold_cache",),
     ),
     Mutant(
         "fixed-camera-is-tracking",
@@ -481,13 +468,6 @@ MUTANTS = [
         (("renders/compare_kinematic.json", '          "mean": 1.7267102934471859,',
           '          "mean": 1.7167102934471859,'),),
         ("tests/test_docs.py::test_the_docs_match_the_committed_data",),
-    ),
-    Mutant(
-        "doc-tables-name-the-simulators",
-        "the cost table lists the two simulators by name, not the registry's with data",
-        (("block_cost_table", '    sims = _sims(d, "compare")\n    keys = list(',
-          '    sims = ["kinematic", "mujoco"]\n    keys = list('),),
-        ("tests/test_docs.py::test_the_tables_columns_are_the_registrys_simulators_with_data",),
     ),
     Mutant(
         "limits-record-lowered",
@@ -857,13 +837,6 @@ MUTANTS = [
         ("tests/test_sb3_batch.py::test_ppo_minibatch_larger_than_the_rollout_warns_not_and_changes_nothing",),
     ),
     Mutant(
-        "help-first-line-only",
-        "a learner flag's --help is its docstring's first line (cut mid-sentence)",
-        (("_own_field_docs", "docs[node.target.id] = first_paragraph(nxt.value.value)",
-          "docs[node.target.id] = nxt.value.value.strip().splitlines()[0]"),),
-        ("tests/test_help.py::test_no_help_text_is_cut_mid_sentence[train_main]",),
-    ),
-    Mutant(
         "watch-shows-another-trial",
         "the live view is fed the first trial of the watched trial's unit, not the watched one",
         (("feed_for", "return Feed(spec, trial_ids.index(spec.trial))",
@@ -894,6 +867,62 @@ MUTANTS = [
         "the memory check counts an SB3 run's rewards as streamed: a run needing 3 x 32 GB starts",
         (("parse_command", "streamed=LEARNERS[config.algo].streams_rewards", "streamed=True"),),
         ("tests/test_resources.py::test_an_sb3_run_counts_its_rewards_in_memory",),
+    ),
+    # --- the library's shape: flags scoped to their learner, the registry, the wheel ---------
+    Mutant(
+        "foreign-flag-accepted",
+        "a flag of another learner (--lam with --algo mbie) is accepted, and ignored",
+        (("foreign_flag", "        if name in owners and name not in own:", "        if False:"),),
+        ("tests/test_help.py::test_a_flag_of_another_learner_is_refused_in_one_line",),
+    ),
+    Mutant(
+        "learner-flags-of-nac",
+        "every learner's flags carry nac's help and defaults (mbie's --beta is the forgetting factor)",
+        (("add_learner_flags", "docs, defaults = field_docs(entry.config), entry.config()",
+          'docs, defaults = field_docs(LEARNERS["nac"].config), entry.config()'),),
+        ("tests/test_help.py::test_a_shared_flag_name_has_each_learners_own_help",),
+    ),
+    Mutant(
+        "run-options-no-restarts",
+        "the resolved run options restart no failed trial (the default of 3 is lost)",
+        (("RunOptions.resolved", "max_restarts=MAX_RESTARTS if restartable else 0)",
+          "max_restarts=0)"),),
+        ("tests/test_train.py::test_the_run_options_are_built_once_frozen_and_saved_resolved",),
+    ),
+    Mutant(
+        "recipe-vector-env-stands-still",
+        "the vector env reports x = 0 for a simulator stepped through its own batch",
+        (("CrawlerVectorEnv._positions",
+          "return self._travelled.copy()  # the body's x since the reset, from the rewards",
+          "return np.zeros(self.num_envs)"),),
+        ("tests/test_recipes.py::test_recipe_simulator_runs_through_gymnasium_make_check_env_and_make_vec",),
+    ),
+    Mutant(
+        "sb3-checkpoint-state-of-the-wrapper",
+        "an SB3 checkpoint saves the env wrapper's state, not the simulator's that holds it",
+        (("_state_holder", "    holder = simulator_entry(sim).env_state_holder(env.dm_env)",
+          "    holder = env.dm_env"),),
+        ("tests/test_sb3_batch.py::test_sb3_resume_is_bit_identical[ppo-kinematic-1]",),
+    ),
+    Mutant(
+        "sb3-resume-drops-env-state",
+        "an SB3 resume restores the model but not the simulator's state",
+        (("load", '        _state_holder(env, sim).set_state(st["env"])', "        _state_holder(env, sim)"),),
+        ("tests/test_recipes.py::test_ppo_trains_on_recipe_simulator_and_resumes_bit_identical[1]",),
+    ),
+    Mutant(
+        "cli-package-imports-a-command",
+        "rlsnac.cli imports a command: python -m rlsnac.cli.train warns and runs nothing",
+        (("rlsnac/cli/__init__.py", 'would make runpy warn and run the other one.\n"""\n',
+          'would make runpy warn and run the other one.\n"""\n\n'
+          "from rlsnac.cli.train import train_main  # noqa: F401\n"),),
+        ("tests/test_wheel.py::test_python_m_runs_the_command",),
+    ),
+    Mutant(
+        "limit-command-searches-silently",
+        "the package's limit command, given neither --replay nor --remeasure, does nothing and exits 0",
+        (("limit_main", "        if args.replay is None and not args.remeasure:", "        if False:"),),
+        ("tests/test_limit_replay.py::test_the_package_command_replays_and_refuses_a_search_in_one_line",),
     ),
 ]  # fmt: skip
 
