@@ -55,6 +55,17 @@ def test_zoo_files_equal_the_cli_defaults(algo, sim):
     )
 
 
+def test_the_writer_remakes_the_shipped_files_and_refuses_a_sim_without_an_id(tmp_path):
+    written = zoo.write_zoo_files(str(tmp_path))
+    assert sorted(os.path.basename(p) for p in written) == sorted(os.listdir(zoo.ZOO_DIR))
+    for path in written:
+        shipped = Path(zoo.ZOO_DIR) / os.path.basename(path)
+        assert Path(path).read_bytes() == shipped.read_bytes(), path
+    with pytest.raises(ValueError, match=r"^sim='endpoint' has no Gymnasium id of its own.*"
+                       "kinematic, mujoco$"):  # fmt: skip
+        zoo.zoo_yaml("ppo", "endpoint")
+
+
 def test_zoo_files_are_package_data():
     pyproject = (ROOT / "pyproject.toml").read_text()
     assert '"data/zoo/*.yml"' in pyproject

@@ -19,9 +19,9 @@ from __future__ import annotations
 import os
 import sys
 
+from rlsnac.core.atomic_files import write_bytes_atomic
 from rlsnac.learners.sb3 import ALGOS, CONFIGS, ZOO_ENV_ID, zoo_hyperparams
 from rlsnac.sims.gym_env import SIM_ENV_IDS
-from rlsnac.sims.registry import SIMULATORS
 from rlsnac.training.run_config import TrainConfig
 
 #: Where the files are shipped (package data).
@@ -37,6 +37,11 @@ def zoo_yaml(algo: str, sim: str) -> str:
     dataclass's, TrainConfig's steps and noise) for RL Zoo 3, keyed by the env ids: the
     simulator's own id (`SIM_ENV_IDS`, episodes of 1,000 steps) and the continuing
     `ENV_ID` (the simulator in `env_kwargs`). Zoo reads the entry of its `--env`."""
+    if sim not in SIM_ENV_IDS:
+        raise ValueError(
+            f"sim={sim!r} has no Gymnasium id of its own (its SimulatorEntry's gym_id), so RL "
+            f"Zoo has no --env for it; the simulators with one: {', '.join(SIM_ENV_IDS)}"
+        )
     defaults = TrainConfig(sim=sim, algo=algo, learner=CONFIGS[algo]())
     sim_id = SIM_ENV_IDS[sim]
     lines = [
@@ -71,15 +76,15 @@ def _yaml_scalar(value) -> str:
 
 
 def write_zoo_files(folder: str | None = None) -> list[str]:
-    """Writes rlsnac/data/zoo/<algo>_<sim>.yml for every SB3 algo and simulator; the paths."""
+    """Writes rlsnac/data/zoo/<algo>_<sim>.yml, atomically, for every SB3 algo and every
+    simulator with a Gymnasium id of its own; the paths."""
     folder = folder or ZOO_DIR
     os.makedirs(folder, exist_ok=True)
     paths = []
     for algo in ALGOS:
-        for sim in SIMULATORS:
+        for sim in SIM_ENV_IDS:
             path = zoo_path(algo, sim, folder)
-            with open(path, "w") as f:
-                f.write(zoo_yaml(algo, sim))
+            write_bytes_atomic(path, zoo_yaml(algo, sim).encode())
             paths.append(path)
     return paths
 
