@@ -74,7 +74,34 @@ def load_data(root: Path = ROOT) -> dict:
     for p in sorted(r.glob("sweep_*.csv")):
         with open(p, newline="") as f:
             data["sweep"][p.stem.removeprefix("sweep_")] = list(csv.DictReader(f))
+    data["config"], data["robot"] = _config_defaults(), _robot_constants()
     return data
+
+
+def _config_defaults() -> dict:
+    """{algo: {field: default}} of every learner's config (`LEARNERS`), and "train":
+    `TrainConfig`'s plain fields: the one home of the defaults the pages quote."""
+    import dataclasses
+
+    from rlsnac.learners.registry import LEARNERS
+    from rlsnac.training.run_config import TrainConfig
+
+    def plain(cls) -> dict:
+        return {f.name: f.default for f in dataclasses.fields(cls)
+                if f.default is not dataclasses.MISSING}  # fmt: skip
+
+    return {"train": plain(TrainConfig)} | {k: plain(e.config) for k, e in LEARNERS.items()}
+
+
+def _robot_constants() -> dict:
+    """The robot's numbers (`rlsnac.core.robot`, upper-case names), arrays as lists."""
+    from rlsnac.core import robot
+
+    out = {}
+    for name, v in vars(robot).items():
+        if name.isupper() and isinstance(v, int | float | tuple | np.ndarray):
+            out[name] = list(np.asarray(v).tolist()) if not isinstance(v, int | float) else v
+    return out
 
 
 # --- values -----------------------------------------------------------------------------
@@ -124,6 +151,7 @@ FORMATS: dict[str, Callable[[object, dict], str]] = {
     "k": lambda x, _d: f"{float(x) / 1000:.1f}k",
     "int": lambda x, _d: f"{float(x):,.0f}",
     "str": lambda x, _d: str(x),
+    "g": lambda x, _d: f"{float(x):g}",
     "t": timing,
     "tu": lambda x, d: timing(x, d) + ("" if x.get("value") is None else f" {x['unit']}"),
     "list2": lambda x, _d: ", ".join("stopped" if v is None else f"{v:.2f}" for v in x),
