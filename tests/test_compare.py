@@ -125,7 +125,7 @@ def test_bad_learner_name_is_one_line(tmp_path):
 
 #: Sampling noise of a 1,000-step mean at the optimum (kinematic: the optimal policy's
 #: 128 x 20,000-step check, 1.74241 +- 0.00020 for the mean, is a std of ~0.010 for one
-#: 1,000-step window; docs/limits.md). A curve has ~100 independent windows per trial
+#: 1,000-step window; docs/robot.md). A curve has ~100 independent windows per trial
 #: per 100k steps, whose maximum is ~3 stds above their mean: 5 stds bound it.
 WINDOW_NOISE = 5 * 0.010
 

@@ -47,7 +47,7 @@ def test_check_names_each_stale_block_and_number(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "README.md: stale: <!-- generated: compare-headline -->" in err
     assert "<!-- n: compare/kinematic/learners/nac-robust/at/100000#mean3 -->" in err
-    assert "docs/baselines.md: stale: <!-- generated: compare-table kinematic -->" in err
+    assert "docs/comparison.md: stale: <!-- generated: compare-table kinematic -->" in err
     assert docs_main(["--root", str(root)]) == 0
     assert docs_main(["--check", "--root", str(root)]) == 0
     assert "1.600" in (root / "README.md").read_text()
@@ -70,12 +70,12 @@ def test_every_timing_has_a_machine_and_a_date():
             assert e["machine"] and e["date"] and e["unit"], key
 
 
-def test_window_noise_in_limits_md_is_the_tests_constant():
-    """docs/limits.md's σ of one 1,000-step window is the one tests/test_compare.py
+def test_window_noise_in_robot_md_is_the_tests_constant():
+    """docs/robot.md's σ of one 1,000-step window is the one tests/test_compare.py
     allows for (its WINDOW_NOISE is 5 σ)."""
     from tests.test_compare import WINDOW_NOISE
 
-    assert f"σ ≈ {WINDOW_NOISE / 5:.3f}" in (ROOT / "docs" / "limits.md").read_text()
+    assert f"σ ≈ {WINDOW_NOISE / 5:.3f}" in (ROOT / "docs" / "robot.md").read_text()
 
 
 @pytest.mark.parametrize(

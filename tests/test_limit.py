@@ -307,7 +307,7 @@ def test_known_limit_reads_the_committed_file(monkeypatch, tmp_path, noise_free)
         ("kinematic", True): 1.7421198767694266,
         ("kinematic", False): 1.7549692137482005,
         ("mujoco", True): 1.911031476518335,  # PPO's best, greedy (limit.py --replay --greedy)
-        # None: the MuJoCo searches have not run under the pinned MuJoCo (docs/limits.md).
+        # None: the MuJoCo searches have not run under the pinned MuJoCo (docs/robot.md).
         ("mujoco", False): None,
     }
     for (sim, noise), value in committed.items():

@@ -58,7 +58,7 @@ def test_slugs_follow_githubs_rules():
 
 def test_the_pages_are_found():
     names = {p.relative_to(ROOT).as_posix() for p in PAGES}
-    assert {"README.md", "docs/design.md", "docs/limits.md"} <= names
+    assert {"README.md", "docs/design.md", "docs/robot.md"} <= names
 
 
 @pytest.mark.parametrize("page", PAGES, ids=[p.relative_to(ROOT).as_posix() for p in PAGES])

@@ -415,10 +415,10 @@ def test_default_bound_does_not_bind_where_the_papers_would():
 
 def test_readme_and_docs_headline_numbers():
     """The kinematic headline (10 x 20k, seed 0, defaults; and --lam 0.5) as README and
-    docs/ablation.md print it."""
+    docs/robust.md print it."""
     from rlsnac.training.run_stats import velocity_stats
 
-    readme, docs = (ROOT / "README.md").read_text(), (ROOT / "docs" / "ablation.md").read_text()
+    readme, docs = (ROOT / "README.md").read_text(), (ROOT / "docs" / "robust.md").read_text()
     for lam, text in [(None, "1.718 ± 0.009"), (0.5, "1.683 ± 0.023")]:
         learner = RobustNACConfig() if lam is None else RobustNACConfig(lam=lam)
         st = velocity_stats(train(TrainConfig(algo="nac-robust", learner=learner)).rewards, 1000)

@@ -25,7 +25,7 @@ def limit_parser() -> argparse.ArgumentParser:
     p = Parser(
         prog="limit.py",
         description="The best achievable average forward velocity (cm per control step) of "
-        "the crawler in each simulator; see docs/limits.md for the methods.",
+        "the crawler in each simulator; see docs/robot.md for the methods.",
     )
     p.add_argument("--sim", choices=list(SIMULATORS), required=True, help="simulator")
     p.add_argument("--json", type=Path, default=None, help="write the full result here")
@@ -78,7 +78,7 @@ def check_measure_args(args: argparse.Namespace, search_flags: Sequence[str] = (
         if bad:
             raise UsageError(f"--replay {' '.join(bad)}: not a directory")
         # The one simulator whose limit is exact (value iteration over all its policies,
-        # docs/limits.md): a fact of its limit, not of its entry in the registry.
+        # docs/robot.md): a fact of its limit, not of its entry in the registry.
         if args.update_limits and args.sim == "kinematic":
             raise UsageError(
                 "--update-limits with --replay --sim kinematic: the kinematic limit is exact "

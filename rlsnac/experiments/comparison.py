@@ -8,7 +8,7 @@
 
 Every learner trains `trials` trials of `steps` steps from the same root seed (trial k
 of every learner meets the same motor-noise stream), with its package defaults (SB3's
-from the sweep in docs/baselines.md). The velocity of a trial at step t is its trailing
+from the sweep in docs/comparison.md). The velocity of a trial at step t is its trailing
 mean online reward over the 1,000 steps before t (cm/step). The table per learner:
 
 * velocity at 5k / 20k / 100k steps (mean ± std over trials) and its share of the limit;
@@ -382,7 +382,7 @@ def table(meta: dict) -> str:
         f"Comparison on the {meta['sim']} crawler: {tr} trials per learner (see the table) × "
         f"{meta['steps']:,} steps, seed {meta['seed']}. Velocity = trailing mean online "
         f"reward over {meta['window']:,} steps, cm/step, mean ± std over trials; limit "
-        f"{_fmt(limit)} (docs/limits.md).",
+        f"{_fmt(limit)} (docs/robot.md).",
         "",
         "| learner | trials | " + " | ".join(heads) + " | steps to 90 % of the limit | "
         f"regret, first {REGRET_STEPS // 1000}k steps (m) | failed |",
@@ -411,7 +411,7 @@ def table(meta: dict) -> str:
               f"Regret: the distance lost against the limit, Σ (limit − r_t) over the first "
               f"{REGRET_STEPS:,} steps, in metres, mean ± std over trials (a stopped trial "
               "counts as standing still). "
-              "Wall times: renders/timings.json (docs/performance.md)."]  # fmt: skip
+              "Wall times: renders/timings.json (docs/comparison.md)."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

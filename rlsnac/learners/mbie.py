@@ -88,7 +88,7 @@ by the trainer's uniform u_t[0]: the j-th tied action, j = floor(u_t[0] x #ties)
 the learner is deterministic from its seed. prob_t[i] = pi(a_i = +1 | s_t) is the share
 of tied actions that raise joint i (1 or 0 without a tie).
 
-What it needs, and where it would not carry over (docs/model_based.md): a state that is
+What it needs, and where it would not carry over (docs/comparison.md): a state that is
 (nearly) the two observed angles, small enough to tabulate; the MuJoCo body's pitch and
 velocities are not observed and are averaged into the model. A larger or continuous
 state, or one that needs generalization between cells, is not for this learner.
@@ -100,7 +100,7 @@ without one) n (S, 4), rsum (S, 4), n_next (S, 4, K) counts by offset
 m_1 (b_1, 2, W_1 + 1), m_2 (b_2, 2, W_2 + 1) (fine grid; counted in both modes) and the
 step count t. The step for one trial is `mbie_step`, the policy `mbie_act`, the check
 `mbie_healthy`: fixed-signature kernels run by the compiled kinematic loop and step by
-step alike. Measured: docs/model_based.md.
+step alike. Measured: docs/comparison.md; its ablation: docs/history.md.
 """
 
 from __future__ import annotations
@@ -143,7 +143,7 @@ def _grid(cell_deg: tuple[float, float]) -> tuple[tuple[int, int], tuple[int, in
 @dataclass(frozen=True)
 class MBIEConfig:
     """MBIE-EB on a fine grid of the joint angles backed off to a coarse one (see the module
-    docstring); the defaults are the ablation's choice (docs/model_based.md)."""
+    docstring); the defaults are the ablation's choice (docs/history.md)."""
 
     shoulder_deg: float = 3.0
     """Fine grid: cell size of the shoulder, deg (cells = max(1, round(39 / shoulder_deg))),

@@ -68,7 +68,7 @@ docs/robust.md.
 4. **A richer policy class** (`policy_rbf`, `policy_rbf_width`, off = 0). The
    paper's policy is logistic in s = [x1, x2, 1] per joint: each joint's decision
    boundary is a straight line in the angle plane, which caps what any learner of
-   that class reaches (docs/limits.md). Here
+   that class reaches (docs/robot.md). Here
 
        pi(a_i = +1 | s) = sigmoid(theta_i^T psi(s)),
        psi(s) = [x1, x2, 1, rbf_11(s), ..., rbf_nn(s)]     (F = 3 + n^2 features),

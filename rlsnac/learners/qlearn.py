@@ -37,7 +37,7 @@ DIRECTIONS = np.array(
 
 @dataclass(frozen=True)
 class QLearnConfig:
-    """Tabular Q-learning, epsilon-greedy; defaults from the sweep in docs/baselines.md."""
+    """Tabular Q-learning, epsilon-greedy; defaults from the sweep in docs/comparison.md."""
 
     alpha: float = 0.5
     """Learning rate alpha of Q <- Q + alpha (r + gamma max Q' - Q), in (0, 1]."""

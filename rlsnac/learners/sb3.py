@@ -69,7 +69,7 @@ torch is imported only by `train_trial` and `policy_actions` (`import_torch`), a
 before the trial's env exists: importing torch's compiler stack (triton, with its own
 LLVM) after Mesa's llvmpipe (EGL, its own LLVM) is loaded can crash with SIGSEGV;
 `import_torch` also makes triton unimportable in the process, so the order does not
-matter either (docs/decisions.md, "torch and GL").
+matter either (docs/design.md, "torch and GL").
 
 Layer: learners (imports the simulators' Gymnasium env and the base).
 """
@@ -118,7 +118,7 @@ class SB3Config:
 @dataclass(frozen=True)
 class PPOConfig(SB3Config):
     """SB3 PPO with an MLP policy over the Gymnasium env; n_envs, n_steps, batch_size,
-    learning_rate and gae_lambda from the sweeps in docs/baselines.md (16 crawlers of one
+    learning_rate and gae_lambda from the sweeps in docs/comparison.md (16 crawlers of one
     batch, rollouts of 32 x 16 = 512 samples, minibatches of 256), the rest SB3's defaults
     (SB3's own: learning_rate 3e-4, n_steps 2048, batch_size 64, n_epochs 10, gae_lambda
     0.95, clip_range 0.2)."""
@@ -153,7 +153,7 @@ class PPOConfig(SB3Config):
 @dataclass(frozen=True)
 class A2CConfig(SB3Config):
     """SB3 A2C with an MLP policy; n_envs, n_steps and learning_rate from the sweeps in
-    docs/baselines.md (16 crawlers of one batch, rollouts of 32 x 16 samples; SB3's
+    docs/comparison.md (16 crawlers of one batch, rollouts of 32 x 16 samples; SB3's
     defaults: learning_rate 7e-4, n_steps 5, gae_lambda 1)."""
 
     learning_rate: float = 3e-3  # the base's docstring
@@ -175,7 +175,7 @@ class A2CConfig(SB3Config):
 @dataclass(frozen=True)
 class DQNConfig(SB3Config):
     """SB3 DQN with an MLP Q-network; learning_rate, learning_starts,
-    target_update_interval, n_envs and train_freq from the sweeps in docs/baselines.md (4
+    target_update_interval, n_envs and train_freq from the sweeps in docs/comparison.md (4
     crawlers of one batch, a gradient step after every vector step; SB3's defaults:
     learning_rate 1e-4, learning_starts 100, batch_size 32, train_freq 4,
     target_update_interval 10000, exploration_fraction 0.1, exploration_final_eps 0.05,

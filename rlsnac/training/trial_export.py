@@ -3,7 +3,7 @@
 `export_trial(run_dir, k, dest)` keeps trial k's policy (and SB3 zip) and the run's config
 with `trials` 1, so `scripts/limit.py --replay dest`, `scripts/render.py --policy dest`
 and `rlsnac.experiments.videos.run_policy_actions(dest, 0)` play it exactly as trial k of
-the original run (the replays that set the limits keep theirs this way: docs/limits.md).
+the original run (the replays that set the limits keep theirs this way: docs/robot.md).
 """
 
 from __future__ import annotations

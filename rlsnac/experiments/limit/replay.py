@@ -15,7 +15,7 @@ videos play them) in the simulator with motor noise, and measures its velocity:
 With `--update-limits` the re-measured best enters `rlsnac/data/limits.json` as the
 replay "learned_<algo>", and becomes the sim's limit if it beats the value on file.
 So the "best achievable" velocity is never below a policy a learner found: it is a
-lower bound on the true best (docs/limits.md), raised by whatever is measured faster.
+lower bound on the true best (docs/robot.md), raised by whatever is measured faster.
 
 Each (run, trial, seed) measurement is an independent job; they run in a process pool.
 """
@@ -64,7 +64,7 @@ def _measure(job: tuple[str, int, int, int, int, bool]) -> float:
     from rlsnac.sims.registry import make_env
 
     # The policy first: an SB3 policy imports torch, which must come before the MuJoCo
-    # env's GL libraries (docs/baselines.md, the triton/EGL crash).
+    # env's GL libraries (docs/design.md, "torch and GL").
     root = np.random.SeedSequence(seed)
     pol_seed, env_seed = root.spawn(2)
     act, sim = run_policy_actions(Path(run_dir), trial, seed=int_seed(pol_seed), greedy=greedy)
