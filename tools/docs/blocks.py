@@ -151,7 +151,7 @@ def block_sweep_grid(d: dict, name: str, row: str, col: str, *fixed: str) -> str
 
 
 def block_limits_table(d: dict) -> str:
-    """The best achievable velocity of each simulator (limits.md's table)."""
+    """The best achievable velocity of each simulator (robot.md's table)."""
     k, m = d["limits"]["kinematic"], d["limits"]["mujoco"]
     rep = m["replays"]
 
