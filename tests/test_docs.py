@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from tools.docs.cli import docs_main
-from tools.docs.numbers import NOT_MEASURED, check_pages, load_data, value
+from tools.docs.numbers import NOT_MEASURED, check_pages, load_data, render_page, value
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -105,3 +105,27 @@ def test_the_tables_columns_are_the_registrys_simulators_with_data(monkeypatch):
     assert header == "| learner | kinematic | MuJoCo | Toy | measured |", header
     headline = doc_blocks.block_compare_headline(d)
     assert ", kinematic / MuJoCo / Toy |" in headline and "gone" not in headline
+
+
+def test_config_and_robot_markers_read_the_codes_values():
+    """`config/<algo>/<field>` is that learner's config default (`LEARNERS`), `config/train/`
+    `TrainConfig`'s, and `robot/<NAME>` `rlsnac.core.robot`'s number: a default changed in
+    the code makes the page that quotes it stale."""
+    import dataclasses
+
+    from rlsnac.core import robot
+    from rlsnac.learners.registry import LEARNERS
+    from rlsnac.training.run_config import TrainConfig
+
+    d = load_data(ROOT)
+    assert set(d["config"]) == {"train", *LEARNERS}
+    for algo, entry in LEARNERS.items():
+        for f in dataclasses.fields(entry.config):
+            assert value(f"config/{algo}/{f.name}#str", d) == str(f.default), (algo, f.name)
+    assert value("config/sga/alpha#g", d) == f"{LEARNERS['sga'].config().alpha:g}"
+    assert value("config/train/window#int", d) == f"{TrainConfig().window:,}"
+    assert value("robot/JOINT_LOWER_DEG/1#g", d) == f"{robot.JOINT_LOWER_DEG[1]:g}"
+    assert value("robot/SHOULDER_CM/0#g", d) == f"{robot.SHOULDER_CM[0]:g}"
+    d["config"]["nac"]["alpha"] = 0.5
+    text, changed = render_page("α = <!-- n: config/nac/alpha#g -->0.0003<!-- /n -->", d)
+    assert changed == ["n: config/nac/alpha#g"] and "-->0.5<" in text
