@@ -924,6 +924,27 @@ MUTANTS = [
         (("limit_main", "        if args.replay is None and not args.remeasure:", "        if False:"),),
         ("tests/test_limit_replay.py::test_the_package_command_replays_and_refuses_a_search_in_one_line",),
     ),
+    # --- the docs' comparative claims --------------------------------------------------------
+    Mutant(
+        "comparative-bold-without-interval",
+        "the comparatives table bolds the highest IQM even where its interval does not separate it",
+        (("_column", "return cis, top if lead else None, sentence", "return cis, top, sentence"),),
+        ("tests/test_doc_stats.py::test_a_learner_is_bold_only_where_it_is_ahead_of_every_other",),
+    ),
+    Mutant(
+        "prob-improvement-ties-win",
+        "the probability of improvement counts a tie as a win",
+        (("prob_improvement", "return ((x > y) + 0.5 * (x == y)).mean(axis=(-2, -1))",
+          "return ((x >= y) + 0.0 * (x == y)).mean(axis=(-2, -1))"),),
+        ("tests/test_doc_stats.py::test_probability_of_improvement_is_mann_whitneys_u_over_the_pairs",),
+    ),
+    Mutant(
+        "spread-claim-without-interval",
+        "the Fig. 1 verdict says 'a smaller spread' whatever the std ratio's interval",
+        (("block_fig1_verdict", '-1: "a smaller spread"}[stats.separated(rlo, rhi, at=1.0)]',
+          '-1: "a smaller spread"}[-1]'),),
+        ("tests/test_doc_stats.py::test_the_fig1_verdict_says_smaller_spread_only_when_its_interval_is_below_one",),
+    ),
 ]  # fmt: skip
 
 

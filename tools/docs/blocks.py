@@ -11,9 +11,13 @@ Part of the workshop (tools/), not of the package.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
+import numpy as np
+
 from rlsnac.sims.registry import SIMULATORS
+from tools.docs import stats
 
 NOT_MEASURED = "not yet measured"
 
@@ -65,7 +69,9 @@ def block_fig1_results(d: dict) -> str:
 
 def block_compare_headline(d: dict) -> str:
     """The model-based learner, nac-robust and PPO at 5k / 20k / 100k steps, steps to 90 %
-    and the regret over the first 20k steps, both simulators; the best of each in bold."""
+    and the regret over the first 20k steps, both simulators (means over trials); bold where
+    a learner is ahead of both others (`_lead`: each probability of improvement's 95 %
+    interval above 0.5), not merely highest."""
     sims = _sims(d, "compare")
     labels = {"mbie": "mbie (model-based)", "nac-robust": "nac-robust", "ppo": "PPO (swept)"}
     keys = [k for k in labels if all(k in d["compare"][s]["learners"] for s in sims)]
@@ -73,29 +79,33 @@ def block_compare_headline(d: dict) -> str:
     out = ["| | at 5k | at 20k | at 100k | steps to 90 % | regret to 20k, m |",
            "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
 
-    def cell(k: str, s: str, c: str) -> tuple[float, str]:
-        """(score, higher is better; the text) of one cell."""
+    def cell(k: str, s: str, c: str) -> tuple[np.ndarray, bool, str]:
+        """(the trials, lower is better, the text of the mean) of one cell."""
         v = d["compare"][s]["learners"][k]
         if c == "reach":
-            m = v["steps_to_90pct"]["median"]
-            return -m, f"{m / 1000:.1f}k"
+            return _reach(d, s, k), True, f"{v['steps_to_90pct']['median'] / 1000:.1f}k"
         if c == "regret":
-            m = v["regret_20k"]["mean"]
-            return -round(m), f"{m:.0f}"
-        m = v["at"][c]["mean"]
-        return round(m, 3), f"{m:.3f}"
+            return np.array(v["regret_20k"]["per_trial"]), True, f"{v['regret_20k']['mean']:.0f}"
+        return _at(d, s, k, step=int(c)), False, f"{v['at'][c]['mean']:.3f}"
 
+    lead = {}
+    for s in sims:
+        for c in cols:
+            lower = cell(keys[0], s, c)[1]
+            lead[s, c] = _lead({k: cell(k, s, c)[0] for k in keys}, lower)
     for k in keys:
         parts = []
         for c in cols:
-            texts = []
-            for s in sims:
-                score, text = cell(k, s, c)
-                best = max(cell(o, s, c)[0] for o in keys)
-                texts.append(f"**{text}**" if score >= best else text)
+            texts = [f"**{cell(k, s, c)[2]}**" if lead[s, c] == k else cell(k, s, c)[2]
+                     for s in sims]  # fmt: skip
             parts.append(" / ".join(texts))
         out.append(f"| {labels[k]}, {' / '.join(map(_label, sims))} | " + " | ".join(parts)
                    + " |")  # fmt: skip
+    out.append("")
+    out.append(
+        "Steps to 90 %: the median. Bold: ahead of both others (each probability of "
+        "improvement's 95 % interval above 0.5)."
+    )
     return "\n".join(out) + "\n"
 
 
@@ -338,9 +348,147 @@ def block_data_line(d: dict, *sources: str) -> str:
 
 
 #: NAME -> (data, *ARGS) -> the block's text.
+
+
+# --- comparative claims, with their intervals (tools.docs.stats) -------------------------
+
+#: The budgets the comparatives compare at (steps; multiples of the curves' spacing).
+BUDGETS = (1000, 2000, 5000, 20_000, 100_000)
+
+
+def _failed_as_zero(values) -> np.ndarray:
+    """Trials as an array; a failed trial (its critic overflowed; None or NaN) counts as
+    0 cm/step: the trainer stops it, so it moves no more."""
+    v = np.array([np.nan if x is None else x for x in values], dtype=float)
+    return np.where(np.isfinite(v), v, 0.0)
+
+
+def _at(d: dict, sim: str, key: str, *, step: int) -> np.ndarray:
+    """Each trial's trailing 1,000-step velocity at `step` (the comparison's curves)."""
+    every = d["compare"][sim]["curve_every"]
+    with np.load(d["root"] / "renders" / f"compare_{sim}.npz") as f:
+        return _failed_as_zero(f[key][:, step // every - 1])
+
+
+def _reach(d: dict, sim: str, key: str) -> np.ndarray:
+    """Each trial's steps to 90 % of the limit; a trial that never got there counts as the
+    whole budget."""
+    c = d["compare"][sim]
+    got = c["learners"][key]["steps_to_90pct"]["per_trial"]
+    return np.array([c["steps"] if x is None else x for x in got], dtype=float)
+
+
+def _k(x: float) -> str:
+    return f"{x / 1000:.0f}k" if x % 1000 == 0 else f"{x / 1000:.1f}k"
+
+
+def _v(x: float) -> str:
+    """A velocity, 3 decimals, never "-0.000"."""
+    return f"{round(x, 3) + 0.0:.3f}"
+
+
+def _lead(vals: dict[str, np.ndarray], lower: bool) -> str | None:
+    """The learner better than every other one (each probability of improvement's interval
+    above 0.5), if there is one."""
+    best = (min if lower else max)(vals, key=lambda k: stats.iqm(vals[k]))
+    ok = all(stats.separated(*_better(vals[best], vals[o], lower)[1:]) > 0
+             for o in vals if o != best)  # fmt: skip
+    return best if ok else None
+
+
+def _better(x: np.ndarray, y: np.ndarray, lower_is_better: bool) -> tuple[float, float, float]:
+    """P(a trial of x is better than one of y), with its interval."""
+    if lower_is_better:
+        x, y = -x, -y
+    return stats.bootstrap_ci([x, y], stats.prob_improvement)
+
+
+def _column(d, sim, keys, get, lower) -> tuple[dict, str | None, str]:
+    """The IQM (interval) of each learner for one column; the learner separated from every
+    other one (or None); the sentence that says so, or that none is."""
+    vals = {k: get(k) for k in keys}
+    cis = {k: stats.bootstrap_ci([v], stats.iqm) for k, v in vals.items()}
+    order = sorted(keys, key=lambda k: cis[k][0], reverse=not lower)
+    top, nxt = order[0], order[1]
+    p = {o: _better(vals[top], vals[o], lower) for o in order[1:]}
+    lead = all(stats.separated(lo, hi) > 0 for _, lo, hi in p.values())
+    pt, lo, hi = p[nxt]
+    verdict = ("ahead of every other learner (each interval above 0.5)" if lead else
+               "not separated from the next (its interval contains 0.5)" if
+               stats.separated(lo, hi) == 0 else "ahead of the next, not of all")  # fmt: skip
+    sentence = (
+        f"{top} has the {'lowest' if lower else 'highest'} IQM; P({top} better than "
+        f"{nxt}, the next) = {pt:.2f} ({lo:.2f}–{hi:.2f}): {verdict}"
+    )
+    return cis, top if lead else None, sentence
+
+
+def block_comparatives(d: dict, sim: str) -> str:
+    """Every learner of a comparison at each of `BUDGETS` and its steps to 90 % of the limit:
+    the interquartile mean over trials with its 95 % stratified-bootstrap interval, bold
+    where that learner is ahead of every other one (each probability of improvement's
+    interval above 0.5); then, per column, who leads and by how much (rliable's statistics:
+    `tools.docs.stats`)."""
+    c = d["compare"][sim]
+    keys = list(c["learners"])
+    budgets = [b for b in BUDGETS if b <= c["steps"]]
+    cols = [(f"at {_k(b)}", functools.partial(_at, d, sim, step=b), False, _v) for b in budgets]
+    cols.append(("steps to 90 %", functools.partial(_reach, d, sim), True, _k))
+    cells = {k: [] for k in keys}
+    lines = []
+    for name, get, lower, fmt in cols:
+        cis, lead, sentence = _column(d, sim, keys, get, lower)
+        for k in keys:
+            m, lo, hi = cis[k]
+            never = lower and lo >= c["steps"]
+            text = "not reached" if never else f"{fmt(m)} ({fmt(lo)}–{fmt(hi)})"
+            cells[k].append(f"**{text}**" if k == lead else text)
+        lines.append(f"* {name}: {sentence}.")
+    trials = len(c["learners"][keys[0]]["final_per_trial"])
+    out = [f"| {_label(sim)}, IQM of {trials} trials (95 % CI) | "
+           + " | ".join(n for n, *_ in cols) + " |",
+           "| --- |" + " --- |" * len(cols)]  # fmt: skip
+    out += [f"| {k} | " + " | ".join(cells[k]) + " |" for k in keys]
+    note = (
+        f"Velocity: the trailing {c['window']:,}-step mean, cm per control step; a trial "
+        "that failed counts as 0 from then on (it moves no more); one that never reached "
+        "90 % of the limit counts as the whole budget. Bold: ahead of every other learner."
+    )
+    return "\n".join(out) + "\n\n" + note + "\n\n" + "\n".join(lines) + "\n"
+
+
+def _fig1_trials(d: dict, name: str, algo: str) -> np.ndarray:
+    return _failed_as_zero(d["fig1"][name]["final_velocity"][algo]["per_trial"])
+
+
+def block_fig1_verdict(d: dict) -> str:
+    """RLS-NAC with λ = 0.9 against SGA at the end of Fig. 1, per simulator: the
+    probability of improvement and the ratio of the spreads (std over trials), each with
+    its 95 % stratified-bootstrap interval, and what they allow to be said."""
+    out = []
+    for sim in [s for s in SIMULATORS if f"{s}_lam0.9" in d["fig1"] and s in d["fig1"]]:
+        x, y = _fig1_trials(d, f"{sim}_lam0.9", "nac"), _fig1_trials(d, sim, "sga")
+        p, plo, phi = stats.bootstrap_ci([x, y], stats.prob_improvement)
+        r, rlo, rhi = stats.bootstrap_ci(
+            [x, y], lambda a, b: np.std(a, axis=-1, ddof=1) / np.std(b, axis=-1, ddof=1)
+        )
+        beats = {1: "faster than SGA", 0: "not separated from SGA", -1: "slower than SGA"}[
+            stats.separated(plo, phi)
+        ]
+        spread = {1: "a wider spread", 0: "a spread not separated from SGA's",
+                  -1: "a smaller spread"}[stats.separated(rlo, rhi, at=1.0)]  # fmt: skip
+        out.append(
+            f"* {_label(sim)}: {beats}, P(improvement) = {p:.2f} ({plo:.2f}–{phi:.2f}); "
+            f"{spread}, std ratio {r:.2f} ({rlo:.2f}–{rhi:.2f})."
+        )
+    return "\n".join(out) + "\n"
+
+
 BLOCKS: dict[str, Callable[..., str]] = {
     "fig1-results": block_fig1_results,
     "compare-headline": block_compare_headline,
+    "comparatives": block_comparatives,
+    "fig1-verdict": block_fig1_verdict,
     "compare-table": block_compare_table,
     "ablation-table": block_ablation_table,
     "sweep-grid": block_sweep_grid,
