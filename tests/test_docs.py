@@ -10,6 +10,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tools.docs.cli import docs_main
@@ -99,6 +100,8 @@ def test_the_tables_columns_are_the_registrys_simulators_with_data(monkeypatch):
 
     d = load_data()
     d["compare"] = {**d["compare"], "toy": d["compare"]["kinematic"], "gone": {}}
+    with np.load(ROOT / "renders" / "compare_kinematic.npz") as f:  # its trials' curves
+        d["curves"] = {"toy": {k: f[k] for k in f.files}}
     toy = dataclasses.replace(registry.SIMULATORS["kinematic"], label="Toy")
     monkeypatch.setitem(registry.SIMULATORS, "toy", toy)
     header = doc_blocks.block_cost_table(d).splitlines()[0]

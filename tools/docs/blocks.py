@@ -366,8 +366,11 @@ def _failed_as_zero(values) -> np.ndarray:
 def _at(d: dict, sim: str, key: str, *, step: int) -> np.ndarray:
     """Each trial's trailing 1,000-step velocity at `step` (the comparison's curves)."""
     every = d["compare"][sim]["curve_every"]
-    with np.load(d["root"] / "renders" / f"compare_{sim}.npz") as f:
-        return _failed_as_zero(f[key][:, step // every - 1])
+    curves = d.setdefault("curves", {})
+    if sim not in curves:  # read once per run of the generator
+        with np.load(d["root"] / "renders" / f"compare_{sim}.npz") as f:
+            curves[sim] = {k: f[k] for k in f.files}
+    return _failed_as_zero(curves[sim][key][:, step // every - 1])
 
 
 def _reach(d: dict, sim: str, key: str) -> np.ndarray:
