@@ -7,13 +7,15 @@ must sit inside a marker, `<!-- n: PATH#FORMAT -->..<!-- /n -->` or a
 or it goes. Exempt pages: the history (`docs/history.md`, `docs/history-*.md`: dated,
 superseded measurements, kept as they were) and files starting with `_`.
 
-Not scanned (removed before the scan): the markers' contents, HTML comments, fenced code
-blocks, inline code (`...`), link targets (`](...)`), bare URLs and `doi:` identifiers.
+Not scanned (removed before the scan): the markers' contents, HTML comments, code blocks
+(fenced, or indented by 4 spaces outside a list), inline code (`...`), link targets
+(`](...)`), bare URLs and `doi:` identifiers.
 
 **Measurement-like** (flagged), in the remaining prose:
 
 * a decimal number: `1.588`, `0.04`, `-0.3`, `1.5k`;
-* a number with thousands separators: `1,096`, `20,000`;
+* a number with thousands separators, `1,096`, `20,000`, or an integer of four digits or
+  more that is not a year (1900–2099) nor a citation's (`LNAI 3801`): `1469`, `100000`;
 * a number with a unit of time, size, speed, length or mass: `134 s`, `5 min`, `2 h`, `40 ms`,
   `12 MB` (B, KB, kB, MB, GB, KiB, MiB, GiB), `34 cm`, `3 mm`, `12 m`, `1 kg`, `1,100 steps/s`,
   `it/s`, `fps`; with or without a space;
@@ -22,12 +24,13 @@ blocks, inline code (`...`), link targets (`](...)`), bare URLs and `doi:` ident
 
 **Not measurement-like** (not flagged):
 
-* a plain integer without a unit: counts of trials or pages, years (`2005`), dates
+* a plain integer under 1000 without a unit: counts of trials or pages, years (`2005`), dates
   (`2026-12-24`: integers between hyphens), equation, section, figure and table numbers,
   the paper's page numbers (`pp. 65–72`), citations (`[8]`, `LNAI 3801`);
-* `20k`, `100k`: a budget of steps (the comparison's checkpoints), an integer;
-* a version: `3.2.1` (two dots or more), `v1.2`, or a decimal after a software name or a
-  version sign (`Python ≥ 3.11`, `MuJoCo 3.2`, `torch==2.13`);
+* `20k`, `100k`: a budget of steps, as the comparison's tables name their checkpoints
+  (a setting; `1.5k`, a decimal, is flagged);
+* a version: `3.2.1` (two dots or more), `v1.2`, or a decimal after a software name, with
+  or without a version sign (`Python ≥ 3.11`, `MuJoCo 3.2`, `torch==2.13`);
 * a section or equation number: `§3.2`, `Sec. 3.2`, `eq. (4.1)`;
 * part of a name: a number glued to a letter or `_` (`nac-lam0.9`, `v0`, `fig1_mujoco`);
 * a setting, not a measurement: a decimal after a Greek parameter symbol (`λ = 0.9`,
@@ -36,8 +39,8 @@ blocks, inline code (`...`), link targets (`](...)`), bare URLs and `doi:` ident
 * degrees (`12°`, the robot's joint ranges from the paper's specification).
 
 The allow-list `ALLOW` is (page, exact text, reason): an offender is allowed when it lies
-inside an occurrence of that text on its line. Each entry must still be needed (a test
-fails on one that no longer matches a page that exists).
+inside an occurrence of that text on its line (page `*`: on any scanned page). Each entry
+must still be needed (a test fails on one that no longer matches a page that exists).
 
 Run as a script, it prints the offenders of the given pages (default: all scanned pages)
 as `page:line: text  | the line`, and a count per page:
@@ -59,6 +62,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: (page, exact text, reason): the whole allow-list. Keep it small; a reason each.
 ALLOW: list[tuple[str, str, str]] = [
+    (
+        "*",
+        "90 % of the limit",
+        "the threshold of the comparison's 'steps to 90 %' (rlsnac.experiments.comparison"
+        ".TARGET, its tables' own heading), a definition on every page that uses it",
+    ),
+    ("*", "steps to 90 %", "the same threshold, as the tables' column is named"),
     (
         "docs/robot.md",
         "upper arm 34 cm, forearm 20 cm",
@@ -82,7 +92,7 @@ ALLOW: list[tuple[str, str, str]] = [
 EXEMPT = re.compile(r"(^|/)_[^/]*$|^docs/history(-[^/]*)?\.md$")
 
 _UNIT = (
-    r"(?:steps/s|it/s|fps|ms|µs|us|ns|s|sec|seconds?|min|minutes?|h|hours?|"
+    r"(?:(?:trial-)?steps/s|it/s|fps|ms|µs|us|ns|s|sec|seconds?|min|minutes?|h|hours?|"
     r"[KkMGT]i?B|B|bytes|cm|mm|km|m|kg)"
 )
 #: A number (sign, thousands, decimals), not glued to a word or a dot before it.
@@ -101,6 +111,7 @@ VERSION_BEFORE = re.compile(
 SECTION_BEFORE = re.compile(
     r"(?:§|\bsec(?:tion)?\.?|\beq(?:uation)?s?\.?|\bfig(?:ure)?\.?)\s*\(?$", re.I
 )
+CITATION_BEFORE = re.compile(r"(?:\b(?:LNAI|LNCS|vol|no|pp?)\.?|\bISBN|\bISSN)\s*$", re.I)
 SETTING_BEFORE = re.compile(r"(?:[λαβγδεηκμνρστωΛ]\w*\s*(?:=|≈|:)?\s*|--[\w-]+[ =])$")
 
 _BLOCK = re.compile(r"<!-- generated: .+? -->\n.*?<!-- /generated -->", re.S)
@@ -128,9 +139,39 @@ def _blank(m: re.Match) -> str:
     return re.sub(r"[^\n]", " ", m[0])
 
 
+_LIST_ITEM = re.compile(r"^\s*(?:[*+-]|\d+[.)])\s")
+
+
+def _blank_indented_code(text: str) -> str:
+    """`text` with its indented code blocks blanked: lines indented by 4 spaces or a tab
+    after a blank line, outside a list (where such lines continue the item)."""
+    lines = text.split("\n")
+    in_code = False
+    context = ""  # the last non-blank line outside a code block
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        indented = line.startswith(("    ", "\t"))
+        after_blank = i > 0 and not lines[i - 1].strip()
+        if indented and (in_code or (after_blank and not _in_list(context))):
+            in_code = True
+            lines[i] = " " * len(line)
+            continue
+        in_code = False
+        context = line
+    return "\n".join(lines)
+
+
+def _in_list(line: str) -> bool:
+    return bool(_LIST_ITEM.match(line) or line.startswith((" ", "\t")))
+
+
 def prose(text: str) -> str:
     """`text` with everything the scan does not read blanked out, positions kept."""
-    for pattern in (_BLOCK, _INLINE, _COMMENT, _FENCE, _CODE, _LINK_TARGET, _URL):
+    for pattern in (_BLOCK, _INLINE, _COMMENT, _FENCE):
+        text = pattern.sub(_blank, text)
+    text = _blank_indented_code(text)
+    for pattern in (_CODE, _LINK_TARGET, _URL):
         text = pattern.sub(_blank, text)
     return text
 
@@ -157,7 +198,10 @@ def measurements(text: str) -> list[tuple[int, int]]:
             continue
         if decimal and VERSION_BEFORE.search(before):
             continue
-        if decimal or "," in num or unit:
+        big = not decimal and "," not in num and len(num) >= 4
+        if big and (1900 <= int(num) <= 2099 or CITATION_BEFORE.search(before)):
+            big = False  # a year, or a citation's volume or page
+        if decimal or "," in num or unit or big:
             end = m.end() + (unit.end() if unit else 1 if k else 0)
             out.append((m.start() - len(m["sign"]), end))
     return out
@@ -166,7 +210,7 @@ def measurements(text: str) -> list[tuple[int, int]]:
 def _allowed(page: str, line: str, span: tuple[int, int], used: set[int] | None) -> bool:
     """Whether the (column) span of `line` lies inside an allow-list text of `page`."""
     for i, (p, text, _reason) in enumerate(ALLOW):
-        if p != page:
+        if p not in (page, "*"):
             continue
         for m in re.finditer(re.escape(text), line):
             if m.start() <= span[0] and span[1] <= m.end():
@@ -247,10 +291,16 @@ the limit is <!-- n: limits/mujoco/limit#f3 -->1.911<!-- /n -->.
 python scripts/train.py --watch-delay 0.05 --steps 12,000
 ```
 
+    python scripts/train.py --steps 20,000
+
 Run `--watch-delay 0.05`; RLS-NAC with λ = 0.9 as in the paper (2005, pp. 65–72, eq. 3.2),
 MuJoCo 3.2.1 on Python ≥
 3.11, `nac-lam0.9`, nac-lam0.9, 20k steps, 10 trials, 12°, 3 × 800 MB, 10 × 20 cells,
-[a link](renders/compare_0.5.md), doi:10.1007/11596448_9, 2026-12-24.
+[a link](renders/compare_0.5.md), doi:10.1007/11596448_9, 2026-12-24, LNAI 3801.
+* A list item
+
+    continues here after 1.5 s, at trial 1469.
+
 It took 5 min and 1,096 steps/s, used 12 MB, 91 % of the limit, 7× faster, and -0.25.
 """
 
@@ -262,13 +312,15 @@ def test_planted_decimals_are_flagged_and_markers_are_not():
     found = [(o.line, o.text) for o in scan_text(PLANTED, "docs/planted.md")]
     assert found == [
         (3, "1.588 cm"),
-        (18, "800 MB"),
-        (20, "5 min"),
-        (20, "1,096 steps/s"),
-        (20, "12 MB"),
-        (20, "91 %"),
-        (20, "7×"),
-        (20, "-0.25"),
+        (20, "800 MB"),
+        (24, "1.5 s"),
+        (24, "1469"),
+        (26, "5 min"),
+        (26, "1,096 steps/s"),
+        (26, "12 MB"),
+        (26, "91 %"),
+        (26, "7×"),
+        (26, "-0.25"),
     ]
     # the marker's own text, typed outside it, is flagged
     assert [o.text for o in scan_text("It is 1.911 here.\n", "docs/x.md")] == ["1.911"]
@@ -277,11 +329,14 @@ def test_planted_decimals_are_flagged_and_markers_are_not():
 
 def test_the_allow_list_allows_only_its_text_on_its_page():
     """An allow-list entry allows its exact text on its page only; the same number
-    elsewhere on the line, or on another page, is flagged."""
-    page, text, _ = ALLOW[0]
+    elsewhere on the line, or on another page, is flagged; a `*` entry holds on any page."""
+    page, text = "docs/robot.md", "upper arm 34 cm, forearm 20 cm"
+    assert (page, text) in [(p, t) for p, t, _ in ALLOW]
     line = f"The spec: {text}; measured 34 cm.\n"
     assert [o.text for o in scan_text(line, page)] == ["34 cm"]
-    assert len(scan_text(line, "docs/other.md")) == len(measurements(text)) + 1
+    assert [o.text for o in scan_text(line, "docs/other.md")] == ["34 cm", "20 cm", "34 cm"]
+    line = "The steps to 90 % of the limit; 90 % of trials.\n"
+    assert [o.text for o in scan_text(line, "docs/any.md")] == ["90 %"]
 
 
 def test_every_allow_list_entry_is_needed():
@@ -292,7 +347,7 @@ def test_every_allow_list_entry_is_needed():
     stale = [
         (page, text)
         for i, (page, text, _) in enumerate(ALLOW)
-        if (ROOT / page).is_file() and i not in used
+        if (page == "*" or (ROOT / page).is_file()) and i not in used
     ]
     assert not stale, f"allow-list entries matching nothing: {stale}"
 
