@@ -664,31 +664,50 @@ def _job(p: Plan, parse_only: bool, whole: bool = False) -> dict:
     }  # fmt: skip
 
 
+class _Pages:
+    """The results of each page's commands, run on first use (so `-k PAGE` runs only that
+    page's): `tier(page)` -> results by id."""
+
+    def __init__(self, run):
+        self._run, self._done = run, {}
+
+    def __call__(self, page: str) -> dict[str, dict]:
+        if page not in self._done:
+            self._done[page] = self._run(page)
+        return self._done[page]
+
+
 @pytest.fixture(scope="module")
 def default_tier(tmp_path_factory):
-    """Every page's commands parsed, and those run here run shrunk, a process a page, in
-    one copy of the checkout (its runs/ and tmp/ emptied between pages, so that a page
-    reads only what its own commands wrote; numba's caches filled once): results by id."""
-    before = _porcelain(ROOT)
+    """A page's commands parsed, and those run here run shrunk, in one process, in one
+    copy of the checkout for every page (its runs/ and tmp/ emptied before each page, so a
+    page reads only what its own commands wrote; numba's caches filled once)."""
     base = tmp_path_factory.mktemp("doc_commands")
     copy = copy_checkout(base / "checkout")
-    results: dict[str, dict] = {"copy": {"path": str(copy)}}
-    for i, page in enumerate(dict.fromkeys(p.shown.page for p in RUNS)):
+
+    def run(page: str) -> dict[str, dict]:
         for scratch in ("runs", "tmp"):
             shutil.rmtree(copy / scratch, ignore_errors=True)
         plans = [p for p in RUNS if p.shown.page == page]
         jobs = [_job(p, parse_only=True) for p in plans]
         jobs += [_job(p, parse_only=False) for p in plans if p.runs_here]
-        done = run_jobs(jobs, copy, base / f"logs{i:02d}", timeout=600)
+        done = run_jobs(jobs, copy, base / re.sub(r"\W", "_", page), timeout=600)
         for job in jobs:
             done[job["id"]]["args"] = job["args"]
-            if not job["parse_only"]:  # what the later checks read, before the next page
+            if not job["parse_only"]:  # what the checks read, before the next page's run
                 done[job["id"]]["wrote"] = {
                     flag: (copy / v).exists() for flag, v in _outputs(job["args"]).items()
                 }
-        results.update(done)
-    results["porcelain"] = {"before": before, "after": _porcelain(ROOT)}
-    return results
+        return done
+
+    return _Pages(run)
+
+
+@pytest.fixture(scope="module")
+def checkout_unchanged():
+    """Asserts, when called, that the checkout's `git status` is as at the start."""
+    before = _porcelain(ROOT)
+    return lambda: _porcelain(ROOT) == before
 
 
 def _outputs(args: list[str]) -> dict[str, str]:
@@ -807,7 +826,7 @@ def _failure(p: Plan, r: dict, what: str) -> str:
 @pytest.mark.parametrize("p", RUNS, ids=[p.shown.id for p in RUNS])
 def test_the_cli_parses_each_command_as_shown(p, default_tier):
     """The CLI's parser accepts the command as the page shows it."""
-    r = default_tier.get("parse " + p.shown.id, {})
+    r = default_tier(p.shown.page)["parse " + p.shown.id]
     if r.get("rc") != 0:
         pytest.fail(_failure(p, r, "the parser refused it"), pytrace=False)
 
@@ -816,10 +835,10 @@ SMALL = [p for p in RUNS if p.runs_here]
 
 
 @pytest.mark.parametrize("p", SMALL, ids=[p.shown.id for p in SMALL])
-def test_each_command_runs_small(p, default_tier):
+def test_each_command_runs_small(p, default_tier, checkout_unchanged):
     """The command, shrunk, exits 0 without a traceback, writes its --out/--json or prints,
     in under SMALL_SECONDS; the checkout is as it was."""
-    r = default_tier[p.shown.id]
+    r = default_tier(p.shown.page)[p.shown.id]
     if r.get("rc") != 0 or "Traceback" in (r.get("err") or ""):
         pytest.fail(_failure(p, r, f"shrunk to {shlex.join(r.get('args', p.small))}"),
                     pytrace=False)  # fmt: skip
@@ -829,7 +848,7 @@ def test_each_command_runs_small(p, default_tier):
     if not r["wrote"] and p.kind.cli not in SILENT:
         assert (r["out"] + r["err"]).strip(), f"{p.shown.id}: printed nothing"
     assert r["seconds"] < SMALL_SECONDS, f"{p.shown.id}: {r['seconds']:.0f} s: a rule misses"
-    assert default_tier["porcelain"]["after"] == default_tier["porcelain"]["before"]
+    assert checkout_unchanged(), "the command changed the checkout, not only its copy"
 
 
 #: CLIs silent on success: docs.py rewrites the stale parts (tests/test_docs.py checks them).
@@ -872,21 +891,25 @@ SLOW = [p for p in RUNS if p.shown.long or p.ray]
 
 @pytest.fixture(scope="module")
 def slow_tier(tmp_path_factory):
-    """Every page with a long or Ray command, in a fresh git copy: results by id."""
-    results: dict[str, dict] = {}
-    for page in dict.fromkeys(p.shown.page for p in SLOW):
+    """A page in a fresh git copy, a process a command: the long ones whole, the others
+    shrunk (a Ray one on Ray; the rest for what later commands read), each one's changes
+    to the copy's committed files recorded, then undone."""
+
+    def run(page: str) -> dict[str, dict]:
         base = tmp_path_factory.mktemp("slow_" + re.sub(r"\W", "_", page))
         copy = copy_checkout(base / "checkout", git=True)
-        for p in (p for p in RUNS if p.shown.page == page):
-            whole = p.shown.long
-            if not whole and p.small is None:
-                continue
-            r = run_jobs([_job(p, parse_only=False, whole=whole)], copy, base / "logs",
-                         timeout=24 * 3600)  # fmt: skip
-            r[p.shown.id]["changed"] = _porcelain(copy, tracked_only=True)
+        results: dict[str, dict] = {}
+        for i, p in enumerate(p for p in RUNS if p.shown.page == page):
+            if not p.shown.long and p.small is None:
+                continue  # unmarked and long: test_a_long_command_is_marked_long fails
+            job = _job(p, parse_only=False, whole=p.shown.long)
+            r = run_jobs([job], copy, base / f"logs{i:03d}", timeout=24 * 3600)
+            r[job["id"]]["changed"] = _porcelain(copy, tracked_only=True)
             results.update(r)
             subprocess.run(["git", "checkout", "-q", "--", "."], cwd=copy, check=True)
-    return results
+        return results
+
+    return _Pages(run)
 
 
 @pytest.mark.slow
@@ -894,7 +917,7 @@ def slow_tier(tmp_path_factory):
 def test_each_long_command_runs_whole(p, slow_tier):
     """A long command runs whole (a Ray one shrunk); one that writes committed data
     leaves it as committed."""
-    r = slow_tier[p.shown.id]
+    r = slow_tier(p.shown.page)[p.shown.id]
     if r.get("rc") != 0:
         pytest.fail(_failure(p, r, "whole" if p.shown.long else "shrunk"), pytrace=False)
     changed = [
