@@ -18,6 +18,9 @@ filters its output). A test id is the command's `page:line` (`#k`: its k-th part
   cluster's node, an environment setting, a check of files the commands above wrote);
 * `python -m rl_zoo3.…`, `python -c "…rl_zoo3…"`: covered by tests/test_clients_doc.py,
   on the page it reads (its `PAGE`); on another page, a failure (move it there);
+* `ls`, `cat`, `head`, `tail`, `wc`, `du`, `jq`, `tree`, `file`, `grep`, `python -c …`:
+  a read of what the commands above wrote: run as shown (a shell, in the copy, in page
+  order); it must exit 0 and print;
 * anything else: a failure (add a kind).
 
 **How a command runs.** In a copy of the checkout (its tracked and untracked, not ignored
@@ -301,7 +304,14 @@ KINDS: list[tuple[str, str, str]] = [
         "RL Zoo's commands (rl_zoo3): tests/test_clients_doc.py runs its page's block, small"
         " (slow tier)",
     ),
+    (
+        "shell",
+        r"^(?:ls|cat|head|tail|wc|du|jq|tree|file|grep|python3? -c) ",
+        "a shell command that reads what the commands above it wrote: run as shown, in the"
+        " copy, in page order",
+    ),
 ]
+
 _CLI_NAMES = {"reproduce_fig1": "fig1"}
 
 
@@ -311,7 +321,7 @@ def kind(argv: tuple[str, ...]) -> Kind | None:
     words = " ".join(argv)
     for name, pattern, reason in KINDS:
         if re.search(pattern, words):
-            return Kind(name, reason)
+            return Kind(name, reason, ("shell", "") if name == "shell" else ("", ""))
     if len(argv) >= 2 and argv[0] == "python":
         if m := re.fullmatch(r"scripts/(\w+)\.py", argv[1]):
             return Kind("run", "", ("path", argv[1]), _CLI_NAMES.get(m[1], m[1]))
@@ -495,6 +505,8 @@ class Plan:
     @property
     def runs_here(self) -> bool:
         """Run (shrunk) in the default tier."""
+        if self.kind is not None and self.kind.name == "shell":
+            return not self.shown.long
         return (
             self.kind is not None
             and self.kind.name == "run"
@@ -600,7 +612,10 @@ def _run_one(job: dict, log: Path) -> dict:
         sys.stdout.flush(), sys.stderr.flush()
         os.dup2(out.fileno(), 1), os.dup2(err.fileno(), 2)
         try:
-            if how == "path":
+            if how == "shell":
+                command = re.sub(r"^python3? ", f"{shlex.quote(sys.executable)} ", target)
+                rc = subprocess.run(command, shell=True, check=False).returncode
+            elif how == "path":
                 runpy.run_path(target, run_name="__main__")
             elif how == "module":
                 runpy.run_module(target, run_name="__main__", alter_sys=True)
@@ -649,6 +664,8 @@ def _runner(spec: Path, results: Path) -> None:
 
 PLANS = [plan(c) for c in all_commands()]
 RUNS = [p for p in PLANS if p.kind is not None and p.kind.name == "run"]
+#: What the default and slow tiers run, in page order: the CLIs' runs and the shell reads.
+SEQUENCE = [p for p in PLANS if p.kind is not None and p.kind.name in ("run", "shell")]
 
 
 def _inside(args: list[str]) -> list[str]:
@@ -657,6 +674,9 @@ def _inside(args: list[str]) -> list[str]:
 
 
 def _job(p: Plan, parse_only: bool, whole: bool = False) -> dict:
+    if p.kind.name == "shell":
+        return {"id": p.shown.id, "how": ["shell", p.shown.text], "cli": "", "args": [],
+                "parse_only": False, "env": list(p.shown.env)}  # fmt: skip
     args = _inside(p.args if (parse_only or whole) else p.small)
     return {
         "id": ("parse " if parse_only else "") + p.shown.id, "how": list(p.kind.how),
@@ -688,9 +708,10 @@ def default_tier(tmp_path_factory):
     def run(page: str) -> dict[str, dict]:
         for scratch in ("runs", "tmp"):
             shutil.rmtree(copy / scratch, ignore_errors=True)
-        plans = [p for p in RUNS if p.shown.page == page]
-        jobs = [_job(p, parse_only=True) for p in plans]
-        jobs += [_job(p, parse_only=False) for p in plans if p.runs_here]
+        jobs = [_job(p, parse_only=True) for p in RUNS if p.shown.page == page]
+        jobs += [
+            _job(p, parse_only=False) for p in SEQUENCE if p.shown.page == page and p.runs_here
+        ]
         done = run_jobs(jobs, copy, base / re.sub(r"\W", "_", page), timeout=600)
         for job in jobs:
             done[job["id"]]["args"] = job["args"]
@@ -831,7 +852,7 @@ def test_the_cli_parses_each_command_as_shown(p, default_tier):
         pytest.fail(_failure(p, r, "the parser refused it"), pytrace=False)
 
 
-SMALL = [p for p in RUNS if p.runs_here]
+SMALL = [p for p in SEQUENCE if p.runs_here]
 
 
 @pytest.mark.parametrize("p", SMALL, ids=[p.shown.id for p in SMALL])
@@ -840,8 +861,8 @@ def test_each_command_runs_small(p, default_tier, checkout_unchanged):
     in under SMALL_SECONDS; the checkout is as it was."""
     r = default_tier(p.shown.page)[p.shown.id]
     if r.get("rc") != 0 or "Traceback" in (r.get("err") or ""):
-        pytest.fail(_failure(p, r, f"shrunk to {shlex.join(r.get('args', p.small))}"),
-                    pytrace=False)  # fmt: skip
+        how = "as shown" if p.kind.name == "shell" else f"shrunk to {shlex.join(r['args'])}"
+        pytest.fail(_failure(p, r, how), pytrace=False)
     missing = [f"{flag} {path}" for flag, path in _outputs(r["args"]).items()
                if not r["wrote"][flag]]  # fmt: skip
     assert not missing, f"{p.shown.id}: not written: {missing}"
@@ -868,7 +889,15 @@ def test_the_checks_catch_what_they_claim(tmp_path):
         {**train, "id": "foreign", "args": ["--algo", "sga", "--lam", "0.9"], "parse_only": True},
         {**train, "id": "good", "args": ["--out", "runs/x", "--trials", "2"], "parse_only": True},
     ]
+    shell = {"how": ["shell", ""], "cli": "", "env": [], "args": [], "parse_only": False}
+    where = "python -c 'import rlsnac; print(rlsnac.__file__)'"
+    jobs += [{**shell, "id": "ls", "how": ["shell", "ls scripts"]},
+             {**shell, "id": "ls nothing", "how": ["shell", "ls runs/nothing"]},
+             {**shell, "id": "py", "how": ["shell", where]}]  # fmt: skip
     r = run_jobs(jobs, copy, tmp_path / "logs", timeout=120)
+    assert r["ls"]["rc"] == 0 and "train.py" in r["ls"]["out"]
+    assert r["ls nothing"]["rc"] != 0
+    assert r["py"]["out"].strip() == str(copy / "rlsnac" / "__init__.py")
     assert r["bad"]["rc"] == 2 and "--bogus" in r["bad"]["err"]
     assert r["foreign"]["rc"] == 2 and "--lam" in r["foreign"]["err"]
     assert r["good"]["rc"] == 0 and not (copy / "runs").exists()
@@ -899,8 +928,8 @@ def slow_tier(tmp_path_factory):
         base = tmp_path_factory.mktemp("slow_" + re.sub(r"\W", "_", page))
         copy = copy_checkout(base / "checkout", git=True)
         results: dict[str, dict] = {}
-        for i, p in enumerate(p for p in RUNS if p.shown.page == page):
-            if not p.shown.long and p.small is None:
+        for i, p in enumerate(p for p in SEQUENCE if p.shown.page == page):
+            if p.kind.name == "run" and not p.shown.long and p.small is None:
                 continue  # unmarked and long: test_a_long_command_is_marked_long fails
             job = _job(p, parse_only=False, whole=p.shown.long)
             r = run_jobs([job], copy, base / f"logs{i:03d}", timeout=24 * 3600)
