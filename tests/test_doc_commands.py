@@ -28,9 +28,12 @@ files, and numba's caches) in a temporary folder, with the copy first on PYTHONP
 `--out renders`, `--update-limits`, `--write-timings` and the default `runs/…` folders
 write into the copy, and a later command reads what an earlier one on the same page wrote
 (`--resume runs/mj`, `--policy runs/showcase`), as on a reader's machine. The checkout's
-`git status --porcelain` must be the same after. A page's commands run in page order in one
-Python process (each through `runpy`, as `python scripts/X.py` would, its output to its own
-file), so the default tier pays the interpreter's and the imports' start once per page.
+`git status --porcelain` must be the same after. The default tier runs a page's commands
+in page order in one Python process (each through `runpy`, as `python scripts/X.py` would,
+its output to its own files; a shell read in a shell), so it pays the interpreter's and the
+imports' start once a page; one copy serves every page, its runs/ and tmp/ emptied before
+each page (a page reads only what its own commands wrote). A page's commands run on first
+use: `-k PAGE` runs that page's only.
 
 **The default tier** (a test per command):
 
@@ -45,11 +48,11 @@ file), so the default tier pays the interpreter's and the imports' start once pe
 that starts with `long` (`python scripts/compare.py --sim mujoco --out renders  # long:
 hours`); an unmarked one fails here, naming what makes it long. **The slow tier**
 (`python -m pytest -m slow tests/test_doc_commands.py`) runs every page in a fresh copy
-(a git repository of one commit): the long commands whole, the `--backend ray` ones shrunk
-(a local Ray instance), and the others shrunk, for what later commands read. A long
-command that writes into renders/ or rlsnac/data/ must leave every committed file as it was
-(`git status` of the copy; renders/timings.json excepted for `--write-timings`): the
-regeneration reproduces the committed data.
+(a git repository of one commit), a process a command: the long commands whole, the
+`--backend ray` ones shrunk (a local Ray instance), and the others shrunk, for what later
+commands read. A long command that writes into renders/ or rlsnac/data/ must leave every
+committed file as it was (`git status` of the copy; renders/timings.json excepted for
+`--write-timings`): the regeneration reproduces the committed data.
 
 **SHRINK**, per CLI (`+`: added if absent; a value already smaller stays), and why:
 
@@ -58,8 +61,8 @@ regeneration reproduces the committed data.
 * train, fig1, sweep, compare, ablation `--fig1`: `--steps` + 320: a few hundred steps run
   every part of a run (learner, checkpoints, report); 320 is a multiple of most `--n-envs`
   (SB3's batched trials need one; a command's `--n-envs N` rounds it to a multiple of N).
-* train: `--video-steps` 2 (+ with `--video` or `--preset`): the film's code is the same
-  for any length.
+* train: `--video-steps` 2 (+ with `--video` or a preset that films): the film's code is
+  the same for any length.
 * train, render: `--watch-delay` 0 (+ with `--watch`): it only sleeps; results do not
   change.
 * train, fig1, sweep, compare: `--workers` at most 2: this machine's cores.
@@ -410,6 +413,15 @@ def _steps(args: list[str], small: int = 320) -> None:
     _cap(args, "--steps", small)
 
 
+def _films(args: list[str]) -> bool:
+    """Whether the command's `--preset` films a trial at the end (train.py's PRESETS)."""
+    from rlsnac.cli.train import PRESETS
+
+    span = _values(args, "--preset")
+    name = args[span[0]] if span and span[1] > span[0] else None
+    return bool(PRESETS.get(name, ({}, ""))[0].get("video"))
+
+
 def _regenerates(args: list[str]) -> str | None:
     """What makes a command write committed data, or None."""
     span = _values(args, "--out")
@@ -432,7 +444,7 @@ def shrink(cli: str, args: list[str]) -> list[str] | None:
     elif cli == "train":
         _cap(a, "--trials", 2)
         _steps(a)
-        if _has(a, "--video") or _has(a, "--preset"):
+        if _has(a, "--video") or _films(a):
             _cap(a, "--video-steps", 2)
         if _has(a, "--watch"):
             _cap(a, "--watch-delay", 0)
