@@ -13,7 +13,7 @@ Not scanned (removed before the scan): the markers' contents, HTML comments, cod
 
 **Measurement-like** (flagged), in the remaining prose:
 
-* a decimal number: `1.588`, `0.04`, `-0.3`, `1.5k`;
+* a decimal number: `1.588`, `0.04`, `-0.3`, `1.5k`, `3e-4`;
 * a number with thousands separators, `1,096`, `20,000`, or an integer of four digits or
   more that is not a year (1900–2099) nor a citation's (`LNAI 3801`): `1469`, `100000`;
 * a number with a unit of time, size, speed, length or mass: `134 s`, `5 min`, `2 h`, `40 ms`,
@@ -97,7 +97,8 @@ _UNIT = (
 )
 #: A number (sign, thousands, decimals), not glued to a word or a dot before it.
 NUMBER = re.compile(
-    r"(?<![\w.,])(?P<sign>[-−+]?)(?P<num>\d{1,3}(?:,\d{3})+(?:\.\d+)?|\d+(?:\.\d+)?)"
+    r"(?<![\w.,])(?P<sign>[-−+]?)(?P<num>\d{1,3}(?:,\d{3})+(?:\.\d+)?|\d+(?:\.\d+)?"
+    r"(?:[eE][-+]?\d+)?)"
     r"(?P<tail>\.\d)?"
 )
 UNIT_AFTER = re.compile(rf"[ \u00a0\u202f]?(?P<unit>{_UNIT}|%|×|x)(?![\w/])")
@@ -188,7 +189,7 @@ def measurements(text: str) -> list[tuple[int, int]]:
         unit = UNIT_AFTER.match(after)
         if unit and unit["unit"] in ("×", "x") and re.match(r"[ \u00a0\u202f]?[×x][ ]?\d", after):
             unit = None  # a product, 10 × 20: not a ratio
-        decimal = "." in num
+        decimal = "." in num or "e" in num.lower()
         k = decimal and K_AFTER.match(after)
         if re.match(r"[^\W\d]", after) and not (unit or k):
             continue  # part of a name (11596448_9), or a word glued to it
@@ -302,6 +303,7 @@ MuJoCo 3.2.1 on Python ≥
     continues here after 1.5 s, at trial 1469.
 
 It took 5 min and 1,096 steps/s, used 12 MB, 91 % of the limit, 7× faster, and -0.25.
+A loss of 3e-4 with α = 3e-4.
 """
 
 
@@ -321,6 +323,7 @@ def test_planted_decimals_are_flagged_and_markers_are_not():
         (26, "91 %"),
         (26, "7×"),
         (26, "-0.25"),
+        (27, "3e-4"),
     ]
     # the marker's own text, typed outside it, is flagged
     assert [o.text for o in scan_text("It is 1.911 here.\n", "docs/x.md")] == ["1.911"]
