@@ -64,7 +64,8 @@ committed file as it was (`git status` of the copy; renders/timings.json excepte
 * train: `--video-steps` 2 (+ with `--video` or a preset that films): the film's code is
   the same for any length.
 * train, render: `--watch-delay` 0 (+ with `--watch`): it only sleeps; results do not
-  change.
+  change. A `--watch` run serves the viewer (on the first free port from 8080, 127.0.0.1)
+  while it trains or replays, and exits at its end, so it runs here like any other.
 * train, fig1, sweep, compare: `--workers` at most 2: this machine's cores.
 * compare: `--trials` + 1, `--sb3-trials` 1, `--learners` + its first 2 (default `nac
   sga`): every learner goes through the same loop, and each has its own tests.
