@@ -340,7 +340,10 @@ def kind(argv: tuple[str, ...]) -> Kind | None:
 def args_of(argv: tuple[str, ...], k: Kind) -> list[str]:
     """The command's arguments after the program (`python scripts/x.py`, `rlsnac-x`, ...)."""
     skip = {"path": 2, "module": 3, "entry": 1}[k.how[0]]
-    return list(argv[skip:])
+    out: list[str] = []
+    for a in argv[skip:]:  # --flag=value as --flag value: the same to argparse
+        out += a.split("=", 1) if re.match(r"--[\w-]+=", a) else [a]
+    return out
 
 
 # --- shrinking --------------------------------------------------------------------------
@@ -823,6 +826,9 @@ def test_the_rules_shrink_and_name_long_commands():
     assert _regenerates("--sim mujoco --out renders".split()) is not None
     assert _regenerates("--sim mujoco --out runs/x".split()) is None
     assert _regenerates("--remeasure --update-limits".split()) is not None
+    k = kind(("python", "scripts/train.py", "--out=renders/x", "--steps=20000"))
+    assert args_of(("python", "scripts/train.py", "--out=renders/x"), k) == ["--out", "renders/x"]
+    assert _regenerates(args_of(("python", "scripts/train.py", "--out=renders/x"), k))
 
 
 def zoo_page() -> str:
