@@ -934,7 +934,8 @@ def test_the_checks_catch_what_they_claim(tmp_path):
 
 # --- the slow tier: long commands whole, Ray ones shrunk --------------------------------
 
-SLOW = [p for p in RUNS if p.shown.long or p.ray]
+#: Long ones, and Ray ones that need no mark (an unmarked long one fails in the default tier).
+SLOW = [p for p in RUNS if p.shown.long or (p.ray and p.long_because is None)]
 
 
 @pytest.fixture(scope="module")
@@ -948,7 +949,7 @@ def slow_tier(tmp_path_factory):
         copy = copy_checkout(base / "checkout", git=True)
         results: dict[str, dict] = {}
         for i, p in enumerate(p for p in SEQUENCE if p.shown.page == page):
-            if p.kind.name == "run" and not p.shown.long and p.small is None:
+            if p.kind.name == "run" and not p.shown.long and p.long_because:
                 continue  # unmarked and long: test_a_long_command_is_marked_long fails
             job = _job(p, parse_only=False, whole=p.shown.long)
             r = run_jobs([job], copy, base / f"logs{i:03d}", timeout=24 * 3600)
