@@ -69,23 +69,6 @@ ALLOW: list[tuple[str, str, str]] = [
         ".TARGET, its tables' own heading), a definition on every page that uses it",
     ),
     ("*", "steps to 90 %", "the same threshold, as the tables' column is named"),
-    (
-        "docs/robot.md",
-        "upper arm 34 cm, forearm 20 cm",
-        "the robot's specification (Kimura's, the paper's reference [8]), a definition of"
-        " the model and not a measurement; the models' tests check their links against it",
-    ),
-    (
-        "docs/robot.md",
-        "shoulder at (32, 18) cm",
-        "the robot's specification, as above",
-    ),
-    (
-        "docs/robot.md",
-        "over the first 0.3 s of each 0.4 s control step",
-        "the paper's servo timing, the models' definition (rlsnac.core.robot.CONTROL_STEP_S,"
-        " tested against dm_control's control timestep)",
-    ),
 ]
 
 #: The pages the scan reads: README.md and docs/*.md, but not the history or `_` files.
@@ -330,11 +313,11 @@ def test_planted_decimals_are_flagged_and_markers_are_not():
     assert scan_text("It is <!-- n: limits/mujoco/limit#f3 -->1.911<!-- /n --> here.\n", "x") == []
 
 
-def test_the_allow_list_allows_only_its_text_on_its_page():
+def test_the_allow_list_allows_only_its_text_on_its_page(monkeypatch):
     """An allow-list entry allows its exact text on its page only; the same number
     elsewhere on the line, or on another page, is flagged; a `*` entry holds on any page."""
     page, text = "docs/robot.md", "upper arm 34 cm, forearm 20 cm"
-    assert (page, text) in [(p, t) for p, t, _ in ALLOW]
+    monkeypatch.setitem(globals(), "ALLOW", [*ALLOW, (page, text, "a page's own entry")])
     line = f"The spec: {text}; measured 34 cm.\n"
     assert [o.text for o in scan_text(line, page)] == ["34 cm"]
     assert [o.text for o in scan_text(line, "docs/other.md")] == ["34 cm", "20 cm", "34 cm"]
