@@ -229,21 +229,28 @@ def block_cost_table(d: dict) -> str:
 
 def block_timings_table(d: dict, prefix: str) -> str:
     """Every timing whose key starts with `prefix`: value, unit, what and date; the
-    machine once below the table if the rows share it, else per row."""
+    machine once below the table if the rows share it, else a letter per row and each
+    machine once below (a machine line is longer than most rows), and each row named by
+    its measurement alone, without its key (the long benchmark table, which must fit a
+    page; its keys are the benchmark rows' slugs, tools/benchmark/report.py)."""
     rows = {k: e for k, e in d["timings"].items() if k.startswith(prefix)}
-    machines = {e.get("machine") for e in rows.values()}
+    machines = list(dict.fromkeys(e.get("machine") for e in rows.values()))
     shared = len(machines) == 1
+    label = {m: chr(ord("A") + i) if i < 26 else f"M{i}" for i, m in enumerate(machines)}
     head = "| measurement | value | unit | date |" + ("" if shared else " machine |")
     out = [head, "| --- | --- | --- | --- |" + ("" if shared else " --- |")]
     for key, e in rows.items():
-        cells = [f"{e.get('what') or key} (`{key}`)", timing(e, d), e.get("unit", ""),
-                 e.get("date") or ""]  # fmt: skip
+        name = f"{e.get('what') or key} (`{key}`)" if shared else e.get("what") or key
+        cells = [name, timing(e, d), e.get("unit", ""), e.get("date") or ""]
         if not shared:
-            cells.append(e.get("machine") or "")
+            cells.append(label[e.get("machine")])
         out.append("| " + " | ".join(cells) + " |")
     if shared and rows:
-        m = machines.pop()
+        m = machines[0]
         out += ["", f"Machine: {m}." if m else "Machine: not yet measured."]
+    elif rows:
+        out += [""] + [f"Machine {label[m]}: {m or 'not recorded'}.  " for m in machines]
+        out[-1] = out[-1].rstrip()
     return "\n".join(out) + "\n"
 
 

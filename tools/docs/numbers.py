@@ -229,6 +229,31 @@ def _calc_sweep_share(d: dict, name: str, frac: str) -> str:
     return f"{hit}/{len(rows)}"
 
 
+def _calc_const(_d: dict, module: str, name: str, scale: str = "1") -> str:
+    """A constant of the package, or a config dataclass's field default
+    (`calc/const/rlsnac.learners.nac/NACConfig.lam`), times `scale`: a default typed on a
+    page would drift from the code. Integers print with thousands separators."""
+    import dataclasses
+    import importlib
+
+    obj = importlib.import_module(module)
+    *owners, attr = name.split(".")
+    for owner in owners:
+        obj = getattr(obj, owner)
+    if dataclasses.is_dataclass(obj):
+        x = {f.name: f.default for f in dataclasses.fields(obj)}[attr]
+        if x is dataclasses.MISSING:
+            raise ValueError(f"{name} has no plain default")
+    else:
+        x = getattr(obj, attr)
+    x = x * float(scale) if scale != "1" else x
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return str(x)
+    if isinstance(x, int) or float(x).is_integer() and abs(x) < 1e15:
+        return f"{int(x):,}"
+    return f"{x:g}"
+
+
 #: calc/NAME/ARG/... -> NAME(data, *ARGS) -> text.
 CALCS: dict[str, Callable[..., str]] = {
     "cost_range": _calc_cost_range,
@@ -244,6 +269,7 @@ CALCS: dict[str, Callable[..., str]] = {
     "count_fall": _calc_count_fall,
     "sweep_best": _calc_sweep_best,
     "sweep_share": _calc_sweep_share,
+    "const": _calc_const,
 }
 
 
