@@ -1,5 +1,5 @@
 """The crawler from the tools RL users already run, through the registered ids and their
-defaults (docs/clients.md): SB3's evaluation, Gymnasium's wrappers, TorchRL and shimmy.
+defaults (docs/howto-rl-tools.md): SB3's evaluation, Gymnasium's wrappers, TorchRL and shimmy.
 RL Zoo's train, enjoy and record_video are in tests/test_zoo.py."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""docs/clients.md: every code block on the page runs, at small sizes (the replacements
+"""docs/howto-rl-tools.md: every code block on the page runs, at small sizes (the replacements
 below, each checked to occur on the page so that none stops applying unnoticed), each
 block a new Python process or shell command as a reader would run it."""
 
@@ -12,7 +12,7 @@ from _helpers import ROOT
 
 from rlsnac.training.zoo import ZOO_DIR
 
-PAGE = ROOT / "docs" / "clients.md"
+PAGE = ROOT / "docs" / "howto-rl-tools.md"
 #: page text -> the test's smaller version (a whole episode of frames takes minutes here).
 SMALLER = {
     'render_mode="rgb_array")': (
@@ -28,6 +28,7 @@ SMALLER = {
 }
 #: What each block prints, in page order (a regex each).
 PYTHON_OUTPUT = [
+    r"^\[\s*-?\d\.\d+\s+-?\d\.\d+\] -?\d\S* -?\d",  # make: the observation, reward, x_velocity
     r"^\S+ 10\n$",  # RecordEpisodeStatistics: the return and the (shortened) length
     r"vector_entry_point CrawlerVectorEnv .*\nsync SyncVectorEnv .*\nasync AsyncVectorEnv ",
     r"return -?\d+\.\d \+/- \d+\.\d cm a 1,000-step episode: -?\d\.\d{3} cm/step\n",
@@ -39,7 +40,7 @@ PYTHON_OUTPUT = [
 def _blocks(kind: str) -> list[str]:
     text = PAGE.read_text()
     for old, new in SMALLER.items():
-        assert old in text, f"docs/clients.md no longer has {old!r}: update SMALLER"
+        assert old in text, f"{PAGE.name} no longer has {old!r}: update SMALLER"
         text = text.replace(old, new)
     return re.findall(rf"```{kind}\n(.*?)```", text, flags=re.S)
 

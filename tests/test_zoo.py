@@ -73,7 +73,7 @@ def test_zoo_files_are_package_data():
 
 
 def test_rl_zoo_trains_with_evaluation_and_enjoys_with_returns(tmp_path, monkeypatch, capsys):
-    """The commands of docs/clients.md on the kinematic id, shortened (-n 2000 training
+    """The commands of docs/howto-rl-tools.md on the kinematic id, shortened (-n 2000 training
     steps, an evaluation of one whole episode every 1,024, 1,001 enjoyed steps: one
     episode's return printed), through RL Zoo's own entry points in this process
     (`python -m rl_zoo3.train ARGS` is `rl_zoo3.train.train()` with those ARGS)."""
@@ -107,7 +107,7 @@ def test_rl_zoo_trains_with_evaluation_and_enjoys_with_returns(tmp_path, monkeyp
 
 def test_rl_zoo_records_the_simulator_it_trained_on(tmp_path, monkeypatch, capsys, gl):
     """record_video has no --gym-packages: the documented route imports rlsnac first
-    (docs/clients.md). Its first frame is the MuJoCo crawler's, not the stick figure."""
+    (docs/howto-rl-tools.md). Its first frame is the MuJoCo crawler's, not the stick figure."""
     pytest.importorskip("rl_zoo3")
     import subprocess
 
