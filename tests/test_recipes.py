@@ -1,4 +1,4 @@
-"""The recipes of docs/design.md work as written: "Adding a learner" and "Adding a
+"""The recipes of docs/howto-runs.md work as written: "Adding a learner" and "Adding a
 simulator" are each one new module plus one registry entry, and nothing else.
 
 The docs' code blocks are written into a copy of the repository (the module as the file
@@ -42,7 +42,7 @@ from mutants.run import copy_repository
 
 from rlsnac.training.checkpoints import generations
 
-DESIGN = ROOT / "docs" / "design.md"
+RECIPES = ROOT / "docs" / "howto-runs.md"
 #: What the copy holds: the package, the scripts, the tests, the models (and the docs).
 COPIED = ("rlsnac", "scripts", "tests", "models", "docs", "pyproject.toml")
 _SKIP_DIRS = {"__pycache__", ".git", ".pytest_cache", ".ruff_cache", "runs", "build", "dist"}
@@ -53,7 +53,7 @@ _SKIP_DIRS = {"__pycache__", ".git", ".pytest_cache", ".ruff_cache", "runs", "bu
 
 def recipe(heading: str) -> SimpleNamespace:
     """The two ```python blocks of `## <heading>`: the module and its registry lines."""
-    text = DESIGN.read_text()
+    text = RECIPES.read_text()
     start = text.index(f"\n## {heading}\n")
     end = text.find("\n## ", start + 1)
     section = text[start : end if end >= 0 else len(text)]

@@ -52,7 +52,7 @@ PRESETS: dict[str, tuple[dict, str]] = {
 
 #: Default wall time between checkpoints: a checkpoint costs O(new steps), so this only
 #: bounds the work a kill loses; 20 s keeps the cost negligible on both simulators
-#: (docs/scale.md, Checkpoint cost). (The library's `RunOptions` default is 0: no
+#: (docs/howto-runs.md, checkpoints). (The library's `RunOptions` default is 0: no
 #: checkpoint before the end, for a run that did not ask for a run directory.)
 CHECKPOINT_SECONDS = 20.0
 #: Control steps filmed by --video.

@@ -1,5 +1,5 @@
 """The learners by name: a new learner is one module plus one entry in `LEARNERS`
-(docs/design.md, "Adding a learner", has a complete example; tests/test_recipes.py adds
+(docs/howto-runs.md, "Adding a learner", has a complete example; tests/test_recipes.py adds
 it to a copy of the repository exactly as written there and trains it).
 
     LEARNERS["nac"].config        -> NACConfig (a frozen dataclass, one docstring per field)
@@ -104,7 +104,7 @@ LEARNERS: dict[str, LearnerEntry] = {
         )
         for algo in sb3.ALGOS
     },
-    # A new learner's entry goes here, its module's import above (docs/design.md, "Adding a
+    # A new learner's entry goes here, its module's import above (docs/howto-runs.md, "Adding a
     # learner"; tests/test_recipes.py adds the example there).
 }
 

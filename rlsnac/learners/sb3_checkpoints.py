@@ -47,7 +47,7 @@ def _state_holder(env, sim: str):
     if not (hasattr(holder, "get_state") and hasattr(holder, "set_state")):
         raise TypeError(
             f"sim={sim!r}: its env has no get_state()/set_state(), which the SB3 learners' "
-            'checkpoints need (docs/design.md, "Adding a simulator")'
+            'checkpoints need (docs/howto-runs.md, "Adding a simulator")'
         )
     return holder
 

@@ -157,7 +157,7 @@ class CrawlerGymEnv(gym.Env):
       servo target's move; the measured angles are the observation). Zeros at reset.
     * ``reward_forward``: the reward (= ``x_velocity``; the only reward term). 0 at reset.
 
-    A simulator without a ``SimulatorEntry.pose`` (docs/design.md, "Adding a simulator"):
+    A simulator without a ``SimulatorEntry.pose`` (docs/howto-runs.md, "Adding a simulator"):
     ``x_position`` is the sum of the rewards since the reset and ``turn_deg`` the change of
     the observed joint angles.
 

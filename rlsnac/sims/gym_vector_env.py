@@ -10,7 +10,7 @@ steps N crawlers per call, as the simulator's `SimulatorEntry.vector_path` says:
 kinematic ones in one compiled call (`KinematicBatch`, "crawler"), the MuJoCo ones in one
 loop over N dm_control envs (`MujocoBatch`, "physics"), with no wrapper or per-env
 Gymnasium object in between. Any other simulator's batch ("batch", e.g. the one of
-docs/design.md, "Adding a simulator") is stepped by its own `step`; as it cannot reset a
+docs/howto-runs.md, "Adding a simulator") is stepped by its own `step`; as it cannot reset a
 trial, a time limit, a reset without a seed after steps and rendering are refused in one
 line, and the info's `x_position` is the rewards' sum since the reset, `turn_deg` the
 observed angles' change. Spaces, reward, info keys and options are those of

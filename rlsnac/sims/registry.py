@@ -1,5 +1,5 @@
 """The simulators by name: a new simulator is one module plus one entry in `SIMULATORS`
-(docs/design.md, "Adding a simulator", has a complete example; tests/test_recipes.py adds
+(docs/howto-runs.md, "Adding a simulator", has a complete example; tests/test_recipes.py adds
 it to a copy of the repository exactly as written there and trains on it).
 
     SIMULATORS["mujoco"].make_env(seed, **options)  -> a dm_env.Environment (one trial)
@@ -196,7 +196,7 @@ SIMULATORS: dict[str, SimulatorEntry] = {
         label="MuJoCo", engines=("mujoco", "dm-control"), gym_id="rlsnac/CrawlerMujoco-v0",
         vector_path="physics",
     ),
-    # A new simulator's entry goes here, its module's import above (docs/design.md, "Adding a
+    # A new simulator's entry goes here, its module's import above (docs/howto-runs.md, "Adding a
     # simulator"; tests/test_recipes.py adds the example there).
 }  # fmt: skip
 

@@ -312,7 +312,7 @@ def ray_task_overhead(tasks: int = 20) -> float | None:
 def scale_rows(row, say, quick: bool, full: bool, cores: int) -> None:
     """The scale rows: checkpoint cost, pool start-up, 2-worker speed-up, Ray overhead."""
     # (sim, trials, steps, the checkpoint cost's target): the table's rows name the two
-    # simulators whose targets docs/scale.md states (a kinematic step is ~1 us, so a
+    # simulators whose targets this module states (a kinematic step is ~1 us, so a
     # checkpoint weighs more on it).
     cases = (
         [("kinematic", 2, 20_000, "<= 1.2")] if quick else [("kinematic", 10, 1_000_000, "<= 1.2")]
