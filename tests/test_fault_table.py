@@ -1,4 +1,4 @@
-"""docs/scale.md's table of faults names tests that exist."""
+"""docs/howto-runs.md's table of faults names tests that exist."""
 
 import ast
 import re
@@ -15,7 +15,7 @@ def _tests_of(path: Path) -> set[str]:
 
 
 def test_every_test_the_fault_table_names_exists():
-    page = (ROOT / "docs" / "scale.md").read_text()
+    page = (ROOT / "docs" / "howto-runs.md").read_text()
     table = page.split("### Faults tried, each with its test", 1)[1].split("\n## ", 1)[0]
     named = re.findall(r"`(tests/[\w/]+\.py)(?:::(\w+))?", table)
     assert len(named) >= 15

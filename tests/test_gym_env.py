@@ -213,8 +213,9 @@ def test_version_history_and_register_envs_are_documented():
 
     doc = gym_env.CrawlerGymEnv.__doc__
     assert "## Version History" in doc and "* v0:" in doc
-    page = (Path(__file__).resolve().parents[1] / "docs" / "gym.md").read_text()
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    page = (docs / "reference.md").read_text()
     assert "## Version History" in page and "* v0:" in page
-    assert "gymnasium.register_envs(rlsnac)" in page
+    assert "gymnasium.register_envs(rlsnac)" in (docs / "howto-rl-tools.md").read_text()
     assert "gymnasium.register_envs(rlsnac)" in gym_env.__doc__
     gymnasium.register_envs(rlsnac)  # Gymnasium's no-op, as documented

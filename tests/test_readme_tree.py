@@ -1,4 +1,4 @@
-"""docs/layout.md's folder tree (a line per module) against the package: a module added
+"""docs/reference.md's folder tree (a line per module) against the package: a module added
 or moved shows up here until the tree is updated."""
 
 from pathlib import Path
@@ -7,8 +7,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "rlsnac"
 
 
 def test_the_readme_tree_lists_every_module():
-    """docs/layout.md's folder tree names every module of the package, and nothing else."""
-    readme = (PACKAGE.parent / "docs" / "layout.md").read_text()
+    """docs/reference.md's folder tree names every module of the package, and nothing else."""
+    readme = (PACKAGE.parent / "docs" / "reference.md").read_text()
     block = readme.split("```text\nrlsnac/\n", 1)[1].split("```", 1)[0]
     listed, folder = set(), ""
     for line in block.splitlines():

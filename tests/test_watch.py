@@ -8,6 +8,7 @@ so, where there is none (.ci/run installs it).
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -281,8 +282,9 @@ def test_a_browser_shows_the_crawler_moving_and_ctrl_c_leaves_a_resumable_run(tm
     np.testing.assert_array_equal(np.load(out / "rewards.npy"), reference)
 
 
-def test_the_usage_page_states_the_views_rate():
-    page = (Path(__file__).resolve().parents[1] / "docs" / "usage.md").read_text()
+def test_the_reference_states_the_views_rate():
+    page = (Path(__file__).resolve().parents[1] / "docs" / "reference.md").read_text()
+    page = re.sub(r"<!-- /?n[^>]*-->", "", page)  # the number is a generated marker's
     assert f"at most {WATCH_FPS:g} times a second" in " ".join(page.split())  # across lines
 
 
