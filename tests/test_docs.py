@@ -65,6 +65,46 @@ def test_a_placeholder_timing_reads_not_yet_measured():
         assert value(f"timings/{key}#t", d) == expected
 
 
+def test_a_constant_marker_reads_the_code(monkeypatch):
+    """`calc/const/MODULE/NAME` is the package's constant or a config field's default, so
+    a page's default cannot drift from the code: a changed constant makes its marker stale."""
+    from rlsnac.learners.nac import NACConfig
+    from rlsnac.sims import gym_env
+    from tools.docs.numbers import render_page
+
+    d = load_data()
+    spec = "calc/const/rlsnac.sims.gym_env/MAX_EPISODE_STEPS"
+    assert value(spec, d) == f"{gym_env.MAX_EPISODE_STEPS:,}"
+    assert value("calc/const/rlsnac.learners.nac/NACConfig.lam", d) == f"{NACConfig().lam:g}"
+    page = (ROOT / "docs" / "reference.md").read_text()
+    assert f"<!-- n: {spec} -->" in page
+    assert render_page(page, d)[1] == []
+    monkeypatch.setattr(gym_env, "MAX_EPISODE_STEPS", 500)
+    text, changed = render_page(page, d)
+    assert f"n: {spec}" in changed and f"<!-- n: {spec} -->500<!-- /n -->" in text
+
+
+def test_a_timings_table_of_several_machines_names_each_once():
+    """Rows measured on different machines get a letter each, and each machine's line is
+    printed once below the table (the benchmark table must fit its page)."""
+    from tools.docs.blocks import block_timings_table
+
+    one, two = "CPU X, load average 0.1 at start", "CPU X, load average 2.0 at start"
+    entry = {"unit": "s", "date": "2026-01-01"}
+    d = {"timings": {
+        "t.a": {**entry, "value": 1.0, "what": "first", "machine": one},
+        "t.b": {**entry, "value": 2.0, "what": "second", "machine": two},
+        "t.c": {**entry, "value": 3.0, "what": "third", "machine": one},
+    }}  # fmt: skip
+    table = block_timings_table(d, "t.")
+    rows = [r for r in table.splitlines() if r.startswith("| ") and "---" not in r][1:]
+    assert [r.rsplit("|", 2)[1].strip() for r in rows] == ["A", "B", "A"]
+    assert table.count(one) == 1 and table.count(two) == 1
+    assert f"Machine A: {one}." in table and f"Machine B: {two}." in table
+    shared = block_timings_table(d, "t.a")
+    assert "machine |" not in shared and f"Machine: {one}." in shared
+
+
 def test_every_timing_has_a_machine_and_a_date():
     for key, e in load_data(ROOT)["timings"].items():
         if e["value"] is not None:
@@ -109,43 +149,3 @@ def test_the_tables_columns_are_the_registrys_simulators_with_data(monkeypatch):
     assert header == "| learner | kinematic | MuJoCo | Toy | measured |", header
     headline = doc_blocks.block_compare_headline(d)
     assert ", kinematic / MuJoCo / Toy |" in headline and "gone" not in headline
-
-
-def test_a_constant_marker_reads_the_code(monkeypatch):
-    """`calc/const/MODULE/NAME` is the package's constant or a config field's default, so
-    a page's default cannot drift from the code: a changed constant makes its marker stale."""
-    from rlsnac.learners.nac import NACConfig
-    from rlsnac.sims import gym_env
-    from tools.docs.numbers import render_page
-
-    d = load_data()
-    spec = "calc/const/rlsnac.sims.gym_env/MAX_EPISODE_STEPS"
-    assert value(spec, d) == f"{gym_env.MAX_EPISODE_STEPS:,}"
-    assert value("calc/const/rlsnac.learners.nac/NACConfig.lam", d) == f"{NACConfig().lam:g}"
-    page = (ROOT / "docs" / "reference.md").read_text()
-    assert f"<!-- n: {spec} -->" in page
-    assert render_page(page, d)[1] == []
-    monkeypatch.setattr(gym_env, "MAX_EPISODE_STEPS", 500)
-    text, changed = render_page(page, d)
-    assert f"n: {spec}" in changed and f"<!-- n: {spec} -->500<!-- /n -->" in text
-
-
-def test_a_timings_table_of_several_machines_names_each_once():
-    """Rows measured on different machines get a letter each, and each machine's line is
-    printed once below the table (the benchmark table must fit its page)."""
-    from tools.docs.blocks import block_timings_table
-
-    one, two = "CPU X, load average 0.1 at start", "CPU X, load average 2.0 at start"
-    entry = {"unit": "s", "date": "2026-01-01"}
-    d = {"timings": {
-        "t.a": {**entry, "value": 1.0, "what": "first", "machine": one},
-        "t.b": {**entry, "value": 2.0, "what": "second", "machine": two},
-        "t.c": {**entry, "value": 3.0, "what": "third", "machine": one},
-    }}  # fmt: skip
-    table = block_timings_table(d, "t.")
-    rows = [r for r in table.splitlines() if r.startswith("| ") and "---" not in r][1:]
-    assert [r.rsplit("|", 2)[1].strip() for r in rows] == ["A", "B", "A"]
-    assert table.count(one) == 1 and table.count(two) == 1
-    assert f"Machine A: {one}." in table and f"Machine B: {two}." in table
-    shared = block_timings_table(d, "t.a")
-    assert "machine |" not in shared and f"Machine: {one}." in shared
