@@ -84,7 +84,7 @@ def reproduce_fig1(
     # One learner after the other, in this process: a kinematic learner takes a
     # fraction of a second in the compiled loop of `rlsnac.training.kinematic_loop`, less than a
     # process start (not two threads: the fixed start-up costs hold the GIL;
-    # docs/design.md). MuJoCo runs spread their trials over `workers` processes.
+    # docs/history.md). MuJoCo runs spread their trials over `workers` processes.
     for k, (algo, cfg) in enumerate(configs.items()):
         if log is not None:
             done = sum(wall.values())

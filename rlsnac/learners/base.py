@@ -177,7 +177,7 @@ def _call_batch(dispatcher, *args) -> None:
 
     The dispatcher re-types the first-class kernel argument (a numba FunctionType) on every
     call, three calls per step: most of a one-trial learner step from Python (a worker's
-    MuJoCo trial pays it every step; docs/design.md). The entry point of the overload
+    MuJoCo trial pays it every step; docs/history.md). The entry point of the overload
     for the same argument kinds runs the same machine code without that typing."""
     key = (dispatcher, *map(_arg_kind, args))
     entry = _ENTRY_POINTS.get(key)

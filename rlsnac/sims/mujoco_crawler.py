@@ -149,7 +149,7 @@ class Physics(mujoco.Physics):
         self._warning_numbers = self.data.warning.number  # a live view of the counters
         # Counters already reported in a PhysicsFailure (mj_resetData zeroes all), also as
         # bytes: comparing bytes is cheaper per control step than numpy's any()
-        # (docs/design.md).
+        # (docs/history.md).
         self._warnings_reported = np.zeros_like(self._warning_numbers)
         self._reported_bytes = self._warnings_reported.tobytes()
         # The raw mujoco structs and live views of their arrays (refreshed on every reload).
@@ -160,7 +160,7 @@ class Physics(mujoco.Physics):
 
     # Hot-path twins of `joint_angles_deg` / `body_x` / the observation, via ids resolved by
     # name at load and plain float arithmetic: right after a long C loop every numpy call is
-    # cache-cold, and dm_control's named indexing is dearer still (docs/design.md).
+    # cache-cold, and dm_control's named indexing is dearer still (docs/history.md).
     # Tested bit-identical to the named accessors and to `robot.normalize_angles`.
     def _arm_angles_deg_fast(self) -> np.ndarray:
         return np.rad2deg(self._qpos[self._arm_qadr])
@@ -520,7 +520,7 @@ def _validate_action(action: object) -> np.ndarray:
 
     The shortcut accepts only what `robot.validate_action` accepts and returns the same
     values (tested); everything else, and every error, goes through `robot.validate_action`.
-    It trims the env's Python overhead per control step (docs/design.md).
+    It trims the env's Python overhead per control step (docs/history.md).
     """
     if type(action) is np.ndarray and action.shape == (2,) and action.dtype == np.float64:
         a0, a1 = action.tolist()

@@ -2,7 +2,7 @@
 
 Why: with numpy on (N, .) arrays one lock-step of the kinematic simulator and a
 learner is some 70 small numpy calls, and their fixed cost, not the arithmetic, was
-almost all of a run's time (profiled with cProfile; docs/design.md has the
+almost all of a run's time (profiled with cProfile; docs/history.md has the
 numbers). Here, for each trial of the unit and each step t0 <= t < t1:
 
     s_t   = [x(angles), 1]                          (robot.normalize_angles)
