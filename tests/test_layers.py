@@ -127,7 +127,7 @@ PRIVATE_IMPORTS_ALLOWED: set[tuple[str, str, str]] = set()
 #: (module, name, importer) a module may offer although it imports the name from elsewhere,
 #: each with the reason ("*": any importer, `__all__` included).
 REEXPORTS_ALLOWED = {
-    # The package's one documented entry: `rlsnac.make_env` (README, docs/gym.md).
+    # The package's one documented entry: `rlsnac.make_env` (README, docs/reference.md).
     ("__init__", "make_env", "*"),
 }
 #: Modules whose re-exports are not checked, each with the reason.
