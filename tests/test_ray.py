@@ -47,9 +47,9 @@ def cluster(ray_cluster):
     return ray_cluster
 
 
-#: The runs of the tests of a killed unit, node or driver below: long enough (about a
-#: second a unit) for a kill to land mid-run, and one local reference for them all.
-KILL_STEPS, KILL_SEED = 1500, 6
+#: The runs of the tests of a killed unit, node or driver below: long enough (a second or
+#: more a unit) for a kill to land mid-run, and one local reference for them all.
+KILL_STEPS, KILL_SEED = 3000, 6
 KILL_ARGS = ["--sim", "mujoco", "--trials", "2", "--steps", str(KILL_STEPS),
              "--checkpoint-every", "100", "--seed", str(KILL_SEED), "--quiet"]  # fmt: skip
 
