@@ -373,11 +373,17 @@ def _failed_as_zero(values) -> np.ndarray:
 def _at(d: dict, sim: str, key: str, *, step: int) -> np.ndarray:
     """Each trial's trailing 1,000-step velocity at `step` (the comparison's curves)."""
     every = d["compare"][sim]["curve_every"]
-    curves = d.setdefault("curves", {})
-    if sim not in curves:  # read once per run of the generator
+    return _failed_as_zero(curves(d, sim)[key][:, step // every - 1])
+
+
+def curves(d: dict, sim: str) -> dict[str, np.ndarray]:
+    """A committed comparison's curves (trials x points, `renders/compare_<sim>.npz`), read
+    once per run of the generator and kept in `d["curves"]`."""
+    kept = d.setdefault("curves", {})
+    if sim not in kept:
         with np.load(d["root"] / "renders" / f"compare_{sim}.npz") as f:
-            curves[sim] = {k: f[k] for k in f.files}
-    return _failed_as_zero(curves[sim][key][:, step // every - 1])
+            kept[sim] = {k: f[k] for k in f.files}
+    return kept[sim]
 
 
 def _reach(d: dict, sim: str, key: str) -> np.ndarray:

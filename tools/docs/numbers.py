@@ -40,7 +40,7 @@ import numpy as np
 
 from tools import ROOT
 from tools.docs import stats
-from tools.docs.blocks import BLOCKS, NOT_MEASURED, timing
+from tools.docs.blocks import BLOCKS, NOT_MEASURED, curves, timing
 
 __all__ = ["BLOCKS", "CALCS", "FORMATS", "Stale", "check_pages", "load_data", "render_page"]
 __all__ += ["doc_pages", "write_pages", "ROOT"]
@@ -174,11 +174,6 @@ def _fmt_pct(x, d: dict, sim: str) -> str:
     return f"{100 * _mean(x) / d['limits'][sim]['limit']:.0f}"
 
 
-def _curves(d: dict, sim: str) -> dict[str, np.ndarray]:
-    with np.load(d["root"] / "renders" / f"compare_{sim}.npz") as f:
-        return {k: f[k] for k in f.files}
-
-
 def _span(vals: list[float], digits: int) -> str:
     lo, hi = min(vals), max(vals)
     return f"{lo:.{digits}f}–{hi:.{digits}f}"
@@ -199,18 +194,18 @@ def _calc_cost_ratio(d: dict, sim: str, num: str, keys: str) -> str:
 
 def _calc_peak_mean(d: dict, sim: str, key: str) -> str:
     """The maximum over the curve of the mean over trials."""
-    return f"{np.nanmax(np.nanmean(_curves(d, sim)[key], axis=0)):.3f}"
+    return f"{np.nanmax(np.nanmean(curves(d, sim)[key], axis=0)):.3f}"
 
 
 def _calc_peak_window(d: dict, sim: str, key: str) -> str:
     """The fastest single trial's 1,000-step window."""
-    return f"{np.nanmax(_curves(d, sim)[key]):.3f}"
+    return f"{np.nanmax(curves(d, sim)[key]):.3f}"
 
 
 def _calc_min_after(d: dict, sim: str, keys: str, step: str) -> str:
     """The slowest window of any trial of `keys` after `step` steps."""
     every = d["compare"][sim]["curve_every"]
-    c = _curves(d, sim)
+    c = curves(d, sim)
     return f"{min(np.nanmin(c[k][:, int(step) // every :]) for k in keys.split(',')):.3f}"
 
 
@@ -241,7 +236,7 @@ def _calc_curve_at(d: dict, sim: str, key: str, step: str) -> str:
     """mean ± std over trials of a comparison curve at `step` (any multiple of its
     curve_every, e.g. 50,000, which the table does not show)."""
     every = d["compare"][sim]["curve_every"]
-    v = _curves(d, sim)[key][:, int(step) // every - 1]
+    v = curves(d, sim)[key][:, int(step) // every - 1]
     v = v[np.isfinite(v)]
     return f"{v.mean():.3f} ± {v.std(ddof=1):.3f}"
 
@@ -249,7 +244,7 @@ def _calc_curve_at(d: dict, sim: str, key: str, step: str) -> str:
 def _calc_count_fall(d: dict, sim: str, key: str, below: str, after: str) -> str:
     """How many trials' curves fall below `below` after `after` steps."""
     every = d["compare"][sim]["curve_every"]
-    c = _curves(d, sim)[key][:, int(after) // every :]
+    c = curves(d, sim)[key][:, int(after) // every :]
     return str(int(np.sum(np.nanmin(c, axis=1) < float(below))))
 
 
