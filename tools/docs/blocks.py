@@ -426,9 +426,8 @@ def _column(d, sim, keys, get, lower) -> tuple[dict, str | None, str]:
     cis = {k: stats.bootstrap_ci([v], stats.iqm) for k, v in vals.items()}
     order = sorted(keys, key=lambda k: cis[k][0], reverse=not lower)
     top, nxt = order[0], order[1]
-    p = {o: _better(vals[top], vals[o], lower) for o in order[1:]}
-    lead = all(stats.separated(lo, hi) > 0 for _, lo, hi in p.values())
-    pt, lo, hi = p[nxt]
+    lead = _lead(vals, lower) == top
+    pt, lo, hi = _better(vals[top], vals[nxt], lower)
     verdict = ("ahead of every other learner (each interval above 0.5)" if lead else
                "not separated from the next (its interval contains 0.5)" if
                stats.separated(lo, hi) == 0 else "ahead of the next, not of all")  # fmt: skip
